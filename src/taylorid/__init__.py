@@ -1,0 +1,58 @@
+"""taylorid: nonlinear state-space identification with multivariable Taylor polynomials.
+
+The model is ``x' = f(x, u)``, ``y = g(x, u)`` where every ``f_i`` and ``g_j``
+is a polynomial in the states and inputs (plus optional named extra terms),
+fitted by linear algebra from samples of states, inputs and derivatives.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from . import derivatives, metrics, sampling
+from .basis import MonomialLibrary, Term, n_features
+from .derivatives import FiniteDifference, SavitzkyGolay, SmoothingSpline, get_differentiator
+from .exceptions import (
+    DataError,
+    IllConditionedWarning,
+    ModelFileError,
+    NotFittedError,
+    SimulationWarning,
+    SingularMatrixError,
+)
+from .model import TaylorModel, ValidationReport
+from .simulation import SimulationResult
+from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, get_solver
+
+try:
+    __version__ = version("taylorid")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0"
+
+__all__ = [
+    "STLSQ",
+    "DataError",
+    "ExactSolver",
+    "FiniteDifference",
+    "IllConditionedWarning",
+    "LeastSquares",
+    "ModelFileError",
+    "MonomialLibrary",
+    "NotFittedError",
+    "Ridge",
+    "SavitzkyGolay",
+    "SimulationResult",
+    "SimulationWarning",
+    "SingularMatrixError",
+    "SmoothingSpline",
+    "TaylorModel",
+    "Term",
+    "ValidationReport",
+    "__version__",
+    "derivatives",
+    "get_differentiator",
+    "get_solver",
+    "metrics",
+    "n_features",
+    "sampling",
+]

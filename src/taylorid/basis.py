@@ -1,0 +1,384 @@
+"""The multivariable Taylor basis: all monomials of chosen degrees, plus named extra terms.
+
+For ``p`` variables ``z = [x1 ... xn, u1 ... um]`` the degree-``k`` block
+``z^[k]`` holds every monomial of total degree ``k`` in the paper's order,
+which is that of ``itertools.combinations_with_replacement`` over variable
+indices: ``z1^3, z1^2 z2, ..., z1^2 zp, z1 z2^2, z1 z2 z3, ..., zp^3``. It has
+``C(p + k - 1, k)`` columns (the paper's "c(n, k)" is this multiset count).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._params import ParamsMixin
+from ._validation import as_2d, check_is_fitted
+from .exceptions import DataError
+
+__all__ = ["MonomialLibrary", "Term", "n_features"]
+
+#: Rows evaluated at a time; keeps the working set of one block in cache.
+_ROW_CHUNK = 8192
+
+
+def n_features(p: int, degrees: Sequence[int] = (1, 3), include_bias: bool = False) -> int:
+    """Number of basis columns for ``p`` variables, before anything is built.
+
+    ``sum_k C(p + k - 1, k)`` over the degrees (degree 0 counts one column).
+
+    Examples
+    --------
+    >>> n_features(6, (1, 3))
+    62
+    >>> n_features(6, (0, 1, 2, 3))
+    84
+    """
+    degs = _normalise_degrees(degrees, include_bias)
+    return sum(math.comb(p + k - 1, k) for k in degs)
+
+
+def _normalise_degrees(degrees: Sequence[int] | int, include_bias: bool) -> tuple[int, ...]:
+    if isinstance(degrees, int | np.integer):
+        degrees = tuple(range(1, int(degrees) + 1))
+    try:
+        degs = tuple(int(d) for d in degrees)
+    except (TypeError, ValueError):
+        raise ValueError(f"degrees must be a sequence of integers, got {degrees!r}.") from None
+    if not degs:
+        raise ValueError("degrees must name at least one degree, e.g. (1, 3).")
+    if any(d < 0 for d in degs):
+        raise ValueError(f"degrees must be non-negative, got {degs}.")
+    if len(set(degs)) != len(degs):
+        raise ValueError(f"degrees must not repeat, got {degs}.")
+    if include_bias and 0 not in degs:
+        degs = (0, *degs)
+    return degs
+
+
+_TERM_FUNCS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
+    "sign": lambda v, s: np.sign(v),
+    "tanh": lambda v, s: np.tanh(v / s),
+    "abs": lambda v, s: np.abs(v),
+    "sin": lambda v, s: np.sin(v / s),
+    "cos": lambda v, s: np.cos(v / s),
+    "abs_times": lambda v, s: v * np.abs(v),
+}
+
+
+@dataclass(frozen=True)
+class Term:
+    """A named extra basis function of one variable, safe to save in a model file.
+
+    Parameters
+    ----------
+    kind : {"sign", "tanh", "abs", "sin", "cos", "abs_times"}
+        ``tanh``, ``sin`` and ``cos`` use ``v / scale``; ``abs_times`` is ``v |v|``.
+    var : int
+        Index of the variable in ``z = [x, u]`` (0-based).
+    scale : float
+        Scale for ``tanh``/``sin``/``cos`` (e.g. ``Term("tanh", 1, 0.01)`` is ``tanh(x2/0.01)``).
+
+    Examples
+    --------
+    >>> t = Term("tanh", 1, 0.01)
+    >>> t.label(["x1", "x2"])
+    'tanh(x2/0.01)'
+    >>> float(t(np.array([[0.0, 1.0]]))[0])
+    1.0
+    """
+
+    kind: str
+    var: int
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in _TERM_FUNCS:
+            raise ValueError(f"Unknown term kind {self.kind!r}; known kinds: {sorted(_TERM_FUNCS)}.")
+        if not (isinstance(self.var, int | np.integer) and self.var >= 0):
+            raise ValueError(f"Term.var must be a non-negative variable index, got {self.var!r}.")
+        if not (np.isfinite(self.scale) and self.scale > 0):
+            raise ValueError(f"Term.scale must be positive, got {self.scale!r}.")
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        if self.var >= z.shape[1]:
+            raise DataError(
+                f"Term {self.kind} refers to variable index {self.var}, "
+                f"but the data have {z.shape[1]} variables."
+            )
+        return _TERM_FUNCS[self.kind](z[:, self.var], self.scale)
+
+    def label(self, names: Sequence[str]) -> str:
+        v = names[self.var] if self.var < len(names) else f"z{self.var + 1}"
+        if self.kind in ("tanh", "sin", "cos") and self.scale != 1.0:
+            return f"{self.kind}({v}/{self.scale:g})"
+        if self.kind == "abs_times":
+            return f"{v}|{v}|"
+        return f"{self.kind}({v})"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "var": int(self.var), "scale": float(self.scale)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Term:
+        return cls(str(d["kind"]), int(d["var"]), float(d.get("scale", 1.0)))
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to allocate, from /proc/meminfo or sysconf."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+class MonomialLibrary(ParamsMixin):
+    """Monomials of chosen total degrees over ``p`` variables, plus extra terms.
+
+    Parameters
+    ----------
+    degrees : sequence of int or int, default (1, 3)
+        Total degrees to include, in this order. An int ``k`` means ``(1, ..., k)``.
+        The paper's robot model uses ``(1, 3)``: odd terms only.
+    include_bias : bool, default False
+        Prepend the constant column (degree 0) if ``degrees`` does not include 0.
+    extra_terms : sequence, optional
+        Extra columns appended after the monomials: `Term` objects, or
+        ``(name, callable)`` pairs where ``callable(z)`` maps the ``(N, p)``
+        array ``z`` to an ``(N,)`` array. Only `Term` objects can be saved in
+        model files.
+
+    Attributes
+    ----------
+    n_features_in_ : int
+        Number of variables ``p``.
+    powers_ : ndarray of shape (n_monomials, p)
+        Integer exponents of each monomial column (extra terms follow them).
+    n_output_features_ : int
+        Number of columns ``L`` (monomials plus extra terms).
+
+    Examples
+    --------
+    >>> lib = MonomialLibrary(degrees=(1, 2)).fit(np.zeros((1, 2)))
+    >>> lib.get_feature_names(["a", "b"])
+    ['a', 'b', 'a^2', 'a b', 'b^2']
+    >>> lib.transform(np.array([[2.0, 3.0]]))
+    array([[2., 3., 4., 6., 9.]])
+    """
+
+    def __init__(
+        self,
+        degrees: Sequence[int] | int = (1, 3),
+        include_bias: bool = False,
+        extra_terms: Sequence[Any] | None = None,
+    ) -> None:
+        self.degrees = degrees
+        self.include_bias = include_bias
+        self.extra_terms = extra_terms
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, z: Any, y: Any = None) -> MonomialLibrary:
+        """Learn the number of variables from ``z`` (N, p) and build the evaluation plan."""
+        z = as_2d(z, "z")
+        return self._fit_p(z.shape[1])
+
+    def _fit_p(self, p: int) -> MonomialLibrary:
+        degs = _normalise_degrees(self.degrees, self.include_bias)
+        self._degrees = degs
+        self.n_features_in_ = int(p)
+        self._extra = self._check_extra_terms(p)
+        combos = {k: list(itertools.combinations_with_replacement(range(p), k)) for k in degs}
+        rows = []
+        for k in degs:
+            for c in combos[k]:
+                r = np.zeros(p, dtype=np.int64)
+                for i in c:
+                    r[i] += 1
+                rows.append(r)
+        self.powers_ = np.array(rows, dtype=np.int64).reshape(len(rows), p)
+        self.n_output_features_ = self.powers_.shape[0] + len(self._extra)
+        # Evaluation plan: for degree k, the columns starting with variable i are
+        # z_i times the tail of the degree-(k-1) block starting at variable i.
+        kmax = max(degs)
+        self._plan: dict[int, list[tuple[int, int, int, int]]] = {}
+        for k in range(2, kmax + 1):
+            prev = list(itertools.combinations_with_replacement(range(p), k - 1))
+            cur = list(itertools.combinations_with_replacement(range(p), k))
+            steps = []
+            for i in range(p):
+                a = next(j for j, c in enumerate(cur) if c[0] == i)
+                b = a + sum(1 for c in cur if c[0] == i)
+                tail = next(j for j, c in enumerate(prev) if c[0] >= i)
+                steps.append((i, a, b, tail))
+            self._plan[k] = steps
+        self._block_size = {k: math.comb(p + k - 1, k) for k in range(0, kmax + 1)}
+        offsets, off = {}, 0
+        for k in degs:
+            offsets[k] = off
+            off += self._block_size[k]
+        self._offsets = offsets
+        return self
+
+    def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
+        out = []
+        for i, term in enumerate(self.extra_terms or ()):
+            if isinstance(term, Term):
+                if term.var >= p:
+                    raise ValueError(
+                        f"extra_terms[{i}] = {term} refers to variable index {term.var}, "
+                        f"but there are only {p} variables (states then inputs)."
+                    )
+                out.append((None, term, term))
+            elif (
+                isinstance(term, tuple)
+                and len(term) == 2
+                and isinstance(term[0], str)
+                and callable(term[1])
+            ):
+                out.append((term[0], term[1], None))
+            else:
+                raise ValueError(
+                    f"extra_terms[{i}] must be a Term or a (name, callable) pair, got {term!r}."
+                )
+        return out
+
+    # -------------------------------------------------------------- evaluation
+    def n_bytes(self, n_samples: int) -> int:
+        """Bytes of the float64 basis for ``n_samples`` rows."""
+        check_is_fitted(self, "powers_")
+        return int(n_samples) * self.n_output_features_ * 8
+
+    def transform(self, z: Any, out: np.ndarray | None = None) -> np.ndarray:
+        """Evaluate the basis on ``z`` (N, p), returning an (N, L) float64 array.
+
+        Each degree-``k`` column is one degree-``(k-1)`` column times one
+        variable, written in place into one preallocated array.
+        """
+        check_is_fitted(self, "powers_")
+        z = as_2d(z, "z")
+        n, p = z.shape
+        if p != self.n_features_in_:
+            raise DataError(f"Expected {self.n_features_in_} variables in z, got {p}.")
+        L = self.n_output_features_
+        if out is None:
+            need = n * L * 8
+            avail = _available_memory()
+            if avail is not None and need > avail:
+                raise MemoryError(
+                    f"The basis would need N x L x 8 = {n} x {L} x 8 bytes = {need / 1e9:.2f} GB, "
+                    f"more than the {avail / 1e9:.2f} GB available. Fit in chunks instead: "
+                    f"TaylorModel.fit(..., chunk_size=100_000)."
+                )
+            out = np.empty((n, L), dtype=np.float64)
+        elif out.shape != (n, L) or out.dtype != np.float64:
+            raise ValueError(f"out must be a float64 array of shape {(n, L)}, got {out.shape}.")
+        for start in range(0, n, _ROW_CHUNK):
+            stop = min(start + _ROW_CHUNK, n)
+            self._transform_rows(z[start:stop], out[start:stop])
+        return out
+
+    def _transform_rows(self, z: np.ndarray, out: np.ndarray) -> None:
+        n = z.shape[0]
+        degs = self._degrees
+        kmax = max(degs)
+        prev: np.ndarray | None = None
+        for k in range(0, kmax + 1):
+            size = self._block_size[k]
+            if k in self._offsets:
+                o = self._offsets[k]
+                block = out[:, o : o + size]
+            elif k >= 1:
+                block = np.empty((n, size))
+            else:
+                continue
+            if k == 0:
+                block.fill(1.0)
+                continue
+            if k == 1:
+                block[...] = z
+            else:
+                for i, a, b, tail in self._plan[k]:
+                    np.multiply(z[:, i : i + 1], prev[:, tail:], out=block[:, a:b])
+            prev = block
+        base = self.powers_.shape[0]
+        for j, (name, fn, _) in enumerate(self._extra):
+            col = np.asarray(fn(z), dtype=np.float64).reshape(-1)
+            if col.shape[0] != n:
+                label = name or str(fn)
+                raise DataError(
+                    f"extra term {label!r} returned {col.shape[0]} values for {n} samples."
+                )
+            out[:, base + j] = col
+
+    def fit_transform(self, z: Any, y: Any = None) -> np.ndarray:
+        """``fit(z)`` then ``transform(z)``."""
+        return self.fit(z).transform(z)
+
+    def jacobian(self, z: Any) -> np.ndarray:
+        """Derivatives of the monomial columns: array (N, L_monomials, p).
+
+        ``d/dz_j prod_i z_i^a_i = a_j z_j^(a_j - 1) prod_{i != j} z_i^a_i``.
+        Extra terms are differentiated by central differences.
+        """
+        check_is_fitted(self, "powers_")
+        z = as_2d(z, "z")
+        P = self.powers_
+        n, p = z.shape
+        jac = np.empty((n, self.n_output_features_, p))
+        for j in range(p):
+            Pj = P.copy()
+            coef = Pj[:, j].astype(float)
+            Pj[:, j] = np.maximum(Pj[:, j] - 1, 0)
+            jac[:, : P.shape[0], j] = coef * np.prod(z[:, None, :] ** Pj[None, :, :], axis=2)
+        base = P.shape[0]
+        for k, (_, fn, _) in enumerate(self._extra):
+            for j in range(p):
+                h = 1e-6 * max(1.0, float(np.max(np.abs(z[:, j]))))
+                zp, zm = z.copy(), z.copy()
+                zp[:, j] += h
+                zm[:, j] -= h
+                jac[:, base + k, j] = (np.asarray(fn(zp)) - np.asarray(fn(zm))) / (2 * h)
+        return jac
+
+    # ------------------------------------------------------------------- names
+    def get_feature_names(self, input_names: Sequence[str] | None = None) -> list[str]:
+        """Readable names of the columns, e.g. ``'x1^2 x2'``; ``'1'`` for the constant."""
+        check_is_fitted(self, "powers_")
+        p = self.n_features_in_
+        names = list(input_names) if input_names is not None else [f"z{i + 1}" for i in range(p)]
+        if len(names) != p:
+            raise ValueError(f"Expected {p} input names, got {len(names)}.")
+        out = []
+        for row in self.powers_:
+            parts = [
+                names[i] if e == 1 else f"{names[i]}^{e}" for i, e in enumerate(row) if e > 0
+            ]
+            out.append(" ".join(parts) if parts else "1")
+        for name, _, term in self._extra:
+            out.append(term.label(names) if term is not None else name)
+        return out
+
+    @property
+    def degrees_(self) -> tuple[int, ...]:
+        """Degrees actually used (with 0 first when ``include_bias``)."""
+        check_is_fitted(self, "powers_")
+        return self._degrees
+
+    @property
+    def terms_(self) -> list[Term | None]:
+        """The extra terms: a `Term`, or ``None`` for an unregistered callable."""
+        check_is_fitted(self, "powers_")
+        return [t for _, _, t in self._extra]

@@ -1,0 +1,613 @@
+"""`TaylorModel`: the estimator that composes basis, derivatives, samples and solver.
+
+``fit`` reads as the method: estimate derivatives (or take the given ones),
+append the inputs to the states, evaluate the Taylor basis, solve for the
+coefficients of every state equation (and of the output equation) at once.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from ._params import ParamsMixin
+from ._validation import (
+    as_2d,
+    as_list,
+    check_consistent_length,
+    check_is_fitted,
+    check_time,
+    column_names,
+)
+from .basis import MonomialLibrary
+from .derivatives import Differentiator, get_differentiator
+from .exceptions import DataError
+from .simulation import SimulationResult, simulate_discrete, simulate_ode
+from .solvers import LeastSquares, Solver, get_solver
+
+__all__ = ["TaylorModel", "ValidationReport"]
+
+
+def _format_coef(c: float, precision: int) -> str:
+    a = abs(c)
+    if a == 0 or 1e-3 <= a < 1e5:
+        return f"{a:.{precision}f}"
+    return f"{a:.{precision}e}"
+
+
+@dataclass
+class _Trajectory:
+    x: np.ndarray
+    u: np.ndarray | None
+    y: np.ndarray | None
+    t: np.ndarray | None
+    x_dot: np.ndarray | None
+
+
+class TaylorModel(ParamsMixin):
+    """Nonlinear state-space model ``x' = f(x, u)``, ``y = g(x, u)`` with Taylor-polynomial f, g.
+
+    Each ``f_i`` and ``g_j`` is ``[z^[k1] z^[k2] ...] @ theta`` over
+    ``z = [x, u]`` (the paper's eq. 2), plus optional extra terms.
+
+    Parameters
+    ----------
+    degrees : sequence of int, default (1, 3)
+        Degrees of the monomial blocks; see `MonomialLibrary`.
+    include_bias : bool, default False
+        Include the constant term.
+    extra_terms : sequence, optional
+        Extra basis functions (`Term` objects or ``(name, callable)`` pairs).
+    solver : Solver or str, optional
+        `LeastSquares` (default), `ExactSolver` (the paper's square system),
+        `Ridge`, `STLSQ`, or a registry name.
+    differentiation : Differentiator or str, optional
+        How to estimate ``x'`` from ``x`` and ``t`` when ``x_dot`` is not given.
+        Default: second-order central differences (``"fd"``).
+    time : {"continuous", "discrete"}
+        ``"discrete"`` regresses ``x[k+1]`` on the basis at ``k`` (a
+        polynomial state-space map).
+
+    Attributes
+    ----------
+    coef_ : ndarray (n_states, L)
+        Coefficients of the state equations, columns in basis order.
+    coef_output_ : ndarray (n_outputs, L) or None
+        Coefficients of the output equation (eq. 10), if ``y`` was given.
+    coef_stderr_ : ndarray (n_states, L) or None
+        Standard errors of ``coef_`` from the least-squares covariance.
+    feature_names_ : list of str
+        Names of the basis columns.
+    powers_ : ndarray (n_monomials, n_states + n_inputs)
+        Exponents of the monomial columns over ``[x, u]``.
+    diagnostics_ : dict
+        The solver's figures: rank, cond, residual norms, ``log10_abs_det``...
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 10, 2001)
+    >>> x = np.column_stack([np.sin(t), np.cos(t)])
+    >>> model = TaylorModel(degrees=(1,)).fit(x, t=t)
+    >>> print(model.equations(precision=3, tol=1e-6))
+    x1' = 1.000 x2
+    x2' = -1.000 x1
+    """
+
+    def __init__(
+        self,
+        degrees: Sequence[int] | int = (1, 3),
+        *,
+        include_bias: bool = False,
+        extra_terms: Sequence[Any] | None = None,
+        solver: Solver | str | None = None,
+        differentiation: Differentiator | str | None = None,
+        time: str = "continuous",
+    ) -> None:
+        self.degrees = degrees
+        self.include_bias = include_bias
+        self.extra_terms = extra_terms
+        self.solver = solver
+        self.differentiation = differentiation
+        self.time = time
+
+    # ----------------------------------------------------------------- fitting
+    def fit(
+        self,
+        x: Any,
+        u: Any = None,
+        x_dot: Any = None,
+        t: Any = None,
+        y: Any = None,
+        *,
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+        differentiation: Any = "__default__",
+    ) -> TaylorModel:
+        """Fit the coefficients.
+
+        Parameters
+        ----------
+        x : array (N, n) or DataFrame, or a list of them (several experiments)
+            Measured states, time along axis 0.
+        u : array (N, m) or (N,), optional
+            Inputs.
+        x_dot : array (N, n), optional
+            Measured derivatives. If omitted they are estimated from ``t``.
+        t : array (N,) or float, optional
+            Sample times, or the sampling interval.
+        y : array (N, q) or (N,), optional
+            Outputs, to fit the output equation ``y = g(x, u)``.
+        state_names, input_names, output_names : sequence of str, optional
+            Names; by default DataFrame column names or ``x1..``, ``u1..``, ``y1..``.
+        differentiation : optional
+            Overrides the ``differentiation`` parameter for this call (``None``
+            forces the default estimator).
+
+        Several experiments are passed as lists; their ends are never joined.
+        """
+        if self.time not in ("continuous", "discrete"):
+            raise ValueError(f"time must be 'continuous' or 'discrete', got {self.time!r}.")
+        diff_spec = self.differentiation if differentiation == "__default__" else differentiation
+        trajs, names = self._collect(x, u, x_dot, t, y, state_names, input_names, output_names)
+        self.state_names_, self.input_names_, self.output_names_ = names
+        n = trajs[0].x.shape[1]
+        m = 0 if trajs[0].u is None else trajs[0].u.shape[1]
+        q = 0 if trajs[0].y is None else trajs[0].y.shape[1]
+        self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
+
+        differ = get_differentiator(diff_spec) if self.time == "continuous" else None
+        Z_parts, T_parts, trimmed = [], [], 0
+        for k, tr in enumerate(trajs):
+            if self.time == "discrete":
+                rows = slice(0, tr.x.shape[0] - 1)
+                target = tr.x[1:]
+                keep = np.ones(tr.x.shape[0] - 1, dtype=bool)
+            else:
+                rows = slice(None)
+                if tr.x_dot is not None:
+                    target = tr.x_dot
+                    keep = np.ones(tr.x.shape[0], dtype=bool)
+                elif tr.t is not None:
+                    target, keep = differ(tr.x, tr.t)
+                else:
+                    where = f" (experiment {k})" if len(trajs) > 1 else ""
+                    raise DataError(
+                        f"Pass x_dot (measured derivatives) or t (sample times or the sampling "
+                        f"interval) so that derivatives can be estimated{where}."
+                    )
+            zx = tr.x[rows]
+            parts = [zx] if tr.u is None else [zx, tr.u[rows]]
+            z = np.hstack(parts)[keep]
+            tgt = target[keep]
+            if tr.y is not None:
+                tgt = np.hstack([tgt, tr.y[rows][keep]])
+            trimmed += int((~keep).sum())
+            Z_parts.append(z)
+            T_parts.append(tgt)
+        Z = np.vstack(Z_parts)
+        targets = np.vstack(T_parts)
+
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)
+        library._fit_p(n + m)
+        L = library.n_output_features_
+        if Z.shape[0] < L:
+            raise DataError(
+                f"Too few samples: {Z.shape[0]} usable samples for L = {L} unknown coefficients "
+                f"per equation. At least {L} are needed (more for least squares); use fewer "
+                f"degrees or more data."
+            )
+        theta = library.transform(Z)
+        solver = LeastSquares() if self.solver is None else get_solver(self.solver)
+        coef = solver.solve(theta, targets)
+
+        self.library_ = library
+        self.solver_ = solver
+        self.differentiation_ = differ
+        self.powers_ = library.powers_
+        self.feature_names_ = library.get_feature_names(self.state_names_ + self.input_names_)
+        self.coef_ = np.ascontiguousarray(coef[:, :n].T)
+        self.coef_output_ = np.ascontiguousarray(coef[:, n:].T) if q else None
+        diag = dict(solver.diagnostics_)
+        cov_unit = diag.pop("_cov_unit", None)
+        diag.update(
+            n_trajectories=len(trajs),
+            n_samples_trimmed=trimmed,
+            n_states=n,
+            n_inputs=m,
+            n_outputs=q,
+        )
+        self.diagnostics_ = diag
+        self.coef_stderr_, self.coef_output_stderr_ = self._stderr(diag, cov_unit, n, q)
+        self.n_features_in_ = n + m
+        self.state_scale_ = np.max(np.abs(np.vstack([tr.x for tr in trajs])), axis=0)
+        return self
+
+    def _collect(
+        self,
+        x: Any,
+        u: Any,
+        x_dot: Any,
+        t: Any,
+        y: Any,
+        state_names: Sequence[str] | None,
+        input_names: Sequence[str] | None,
+        output_names: Sequence[str] | None,
+    ) -> tuple[list[_Trajectory], tuple[list[str], list[str], list[str]]]:
+        xs = as_list(x)
+        n_traj = len(xs)
+        lists = {}
+        for name, val in (("u", u), ("x_dot", x_dot), ("t", t), ("y", y)):
+            if val is None:
+                lists[name] = [None] * n_traj
+            elif isinstance(x, list | tuple):
+                if not isinstance(val, list | tuple) and name == "t" and np.ndim(val) == 0:
+                    lists[name] = [val] * n_traj
+                elif not isinstance(val, list | tuple) or len(val) != n_traj:
+                    raise DataError(
+                        f"x is a list of {n_traj} experiments, so {name} must be a list of "
+                        f"{n_traj} as well."
+                    )
+                else:
+                    lists[name] = list(val)
+            else:
+                lists[name] = [val]
+        s_names = list(state_names) if state_names else column_names(xs[0])
+        i_names = list(input_names) if input_names else column_names(lists["u"][0])
+        o_names = list(output_names) if output_names else column_names(lists["y"][0])
+        trajs = []
+        n_cols = None
+        for k in range(n_traj):
+            X = as_2d(xs[k], "x", names=s_names)
+            if n_cols is not None and X.shape[1] != n_cols:
+                raise DataError(f"Experiment {k} has {X.shape[1]} states, expected {n_cols}.")
+            n_cols = X.shape[1]
+            U = None if lists["u"][k] is None else as_2d(lists["u"][k], "u", allow_1d=True, names=i_names)
+            Y = None if lists["y"][k] is None else as_2d(lists["y"][k], "y", allow_1d=True, names=o_names)
+            XD = None
+            if lists["x_dot"][k] is not None:
+                XD = as_2d(lists["x_dot"][k], "x_dot", allow_1d=X.shape[1] == 1, names=s_names)
+                if XD.shape[1] != X.shape[1]:
+                    raise DataError(f"x_dot has {XD.shape[1]} columns, x has {X.shape[1]}.")
+            check_consistent_length(x=X, u=U, x_dot=XD, y=Y)
+            T = None if lists["t"][k] is None else check_time(lists["t"][k], X.shape[0])
+            trajs.append(_Trajectory(X, U, Y, T, XD))
+        n = trajs[0].x.shape[1]
+        m = 0 if trajs[0].u is None else trajs[0].u.shape[1]
+        q = 0 if trajs[0].y is None else trajs[0].y.shape[1]
+        for k, tr in enumerate(trajs):
+            mk = 0 if tr.u is None else tr.u.shape[1]
+            qk = 0 if tr.y is None else tr.y.shape[1]
+            if (mk, qk) != (m, q):
+                raise DataError(f"Experiment {k} has {mk} inputs and {qk} outputs, expected {m} and {q}.")
+        s_names = s_names or [f"x{i + 1}" for i in range(n)]
+        i_names = i_names or [f"u{i + 1}" for i in range(m)]
+        o_names = o_names or [f"y{i + 1}" for i in range(q)]
+        for what, nm, cnt in (("state", s_names, n), ("input", i_names, m), ("output", o_names, q)):
+            if len(nm) != cnt:
+                raise DataError(f"Expected {cnt} {what} names, got {len(nm)}: {nm}.")
+        all_names = s_names + i_names
+        if len(set(all_names)) != len(all_names):
+            raise DataError(f"State and input names must be distinct, got {all_names}.")
+        return trajs, (s_names, i_names, o_names)
+
+    @staticmethod
+    def _stderr(
+        diag: dict[str, Any], cov_unit: np.ndarray | None, n: int, q: int
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if cov_unit is None:
+            return None, None
+        dof = diag["n_samples"] - diag["rank"]
+        if dof <= 0:
+            return None, None
+        sigma2 = np.asarray(diag["residual_norm"]) ** 2 / dof
+        se = np.sqrt(np.outer(sigma2, np.clip(np.diag(cov_unit), 0, None)))
+        se = se / np.asarray(diag["column_scale"])[None, :]
+        return se[:n], (se[n:] if q else None)
+
+    # -------------------------------------------------------------- evaluation
+    def _z(self, x: Any, u: Any) -> np.ndarray:
+        check_is_fitted(self)
+        X = as_2d(x, "x", names=self.state_names_)
+        if X.shape[1] != self.n_states_:
+            raise DataError(f"Expected {self.n_states_} states in x, got {X.shape[1]}.")
+        if self.n_inputs_ == 0:
+            if u is not None and np.size(u):
+                raise DataError("This model was fitted without inputs, but u was given.")
+            return X
+        if u is None:
+            raise DataError(f"This model has {self.n_inputs_} input(s); pass u.")
+        U = as_2d(u, "u", allow_1d=True, names=self.input_names_)
+        if U.shape[1] != self.n_inputs_:
+            raise DataError(f"Expected {self.n_inputs_} inputs in u, got {U.shape[1]}.")
+        check_consistent_length(x=X, u=U)
+        return np.hstack([X, U])
+
+    def predict(self, x: Any, u: Any = None) -> np.ndarray:
+        """``f(x, u)`` at each sample: derivative estimates (N, n) (next states if discrete)."""
+        return self.library_.transform(self._z(x, u)) @ self.coef_.T
+
+    def predict_output(self, x: Any, u: Any = None) -> np.ndarray:
+        """``g(x, u)`` at each sample (N, q)."""
+        if self.coef_output_ is None:
+            raise DataError("This model has no output equation; fit it with y=... first.")
+        return self.library_.transform(self._z(x, u)) @ self.coef_output_.T
+
+    def score(self, x: Any, u: Any = None, x_dot: Any = None, t: Any = None) -> float:
+        """R^2 of ``predict`` against ``x_dot`` (or derivatives estimated from ``t``), averaged over states."""
+        check_is_fitted(self)
+        X = as_2d(x, "x")
+        if self.time == "discrete":
+            pred = self.predict(X[:-1], None if u is None else as_2d(u, "u", allow_1d=True)[:-1])
+            return float(np.mean(metrics.r2(X[1:], pred)))
+        if x_dot is None:
+            if t is None:
+                raise DataError("Pass x_dot or t to score the model.")
+            x_dot, valid = self.differentiation_(X, check_time(t, X.shape[0]))
+        else:
+            x_dot = as_2d(x_dot, "x_dot", allow_1d=X.shape[1] == 1)
+            valid = np.ones(X.shape[0], dtype=bool)
+        pred = self.predict(X, u)
+        return float(np.mean(metrics.r2(x_dot[valid], pred[valid])))
+
+    # ------------------------------------------------------------- callables
+    def _eval_one(self, z: np.ndarray) -> np.ndarray:
+        lib = self.library_
+        row = np.prod(z[None, :] ** lib.powers_, axis=1)
+        if lib._extra:
+            extra = [float(np.asarray(fn(z[None, :])).reshape(-1)[0]) for _, fn, _ in lib._extra]
+            row = np.concatenate([row, extra])
+        return row
+
+    def _jac_one(self, z: np.ndarray) -> np.ndarray:
+        dtheta = self.library_.jacobian(z[None, :])[0]  # (L, p)
+        return self.coef_ @ dtheta[:, : self.n_states_]
+
+    def f(self, t: float, x: Any, u: Any = None, params: Any = None) -> np.ndarray:
+        """State equation as a plain callable ``f(t, x, u)`` for `solve_ivp` or ``control.nlsys``.
+
+        ``x`` is one state vector (n,) or an array (N, n).
+        """
+        check_is_fitted(self)
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim == 2:
+            return self.predict(x, u)
+        z = x if self.n_inputs_ == 0 else np.concatenate([x, np.atleast_1d(u).astype(float)])
+        return self.coef_ @ self._eval_one(z)
+
+    def g(self, t: float, x: Any, u: Any = None, params: Any = None) -> np.ndarray:
+        """Output equation as a plain callable ``g(t, x, u)``."""
+        check_is_fitted(self)
+        if self.coef_output_ is None:
+            raise DataError("This model has no output equation; fit it with y=... first.")
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim == 2:
+            return self.predict_output(x, u)
+        z = x if self.n_inputs_ == 0 else np.concatenate([x, np.atleast_1d(u).astype(float)])
+        return self.coef_output_ @ self._eval_one(z)
+
+    # ------------------------------------------------------------- simulation
+    def simulate(
+        self,
+        x0: Any,
+        t: Any,
+        u: Any = None,
+        *,
+        hold: str = "zoh",
+        method: str = "LSODA",
+        rtol: float = 1e-6,
+        atol: float | None = None,
+        bound: Any = None,
+        max_nfev: int | None = None,
+        substeps: int = 1,
+    ) -> SimulationResult:
+        """Free-run simulation from ``x0`` over the times ``t`` driven by ``u``.
+
+        Parameters
+        ----------
+        x0 : array (n,)
+            Initial state.
+        t : array (K,)
+            Sample times (for a discrete model, only their count matters).
+        u : array (K, m), callable ``u(t)``, or None
+            Input samples or function.
+        hold : {"zoh", "linear"}
+            Input between samples: held (zero-order hold) or linearly interpolated.
+        method : str
+            ``solve_ivp`` method (default ``"LSODA"``, which handles stiff
+            models), or ``"rk4"`` (fixed step, ``substeps`` per sample).
+        rtol, atol : float
+            Tolerances; ``atol`` defaults to ``1e-9`` times the training state scale.
+        bound : float or array (n,), optional
+            Stop when ``|x_i|`` exceeds it; default 10 times the largest
+            ``|x_i|`` seen in training.
+        max_nfev : int, optional
+            Evaluation budget (default ``2000 * len(t)``).
+
+        Returns
+        -------
+        SimulationResult
+            ``t``, ``x``, ``y`` (if an output equation was fitted), ``success``, ``message``.
+        """
+        check_is_fitted(self)
+        n = self.n_states_
+        x0 = np.asarray(x0, dtype=np.float64).reshape(-1)
+        if x0.shape[0] != n:
+            raise DataError(f"Expected {n} initial states in x0, got {x0.shape[0]}.")
+        t_arr = np.asarray(t, dtype=np.float64)
+        K = int(t_arr.shape[0]) if t_arr.ndim else int(t_arr)
+        if self.n_inputs_ and u is None:
+            raise DataError(f"This model has {self.n_inputs_} input(s); pass u.")
+        scale = np.where(self.state_scale_ > 0, self.state_scale_, 1.0)
+        bound = 10.0 * scale if bound is None else bound
+        u_arr = None
+        if u is not None and not callable(u):
+            u_arr = as_2d(u, "u", allow_1d=True)
+            if u_arr.shape[0] != K:
+                raise DataError(
+                    f"Found input variables with inconsistent numbers of samples: [t: {K}, u: {u_arr.shape[0]}]."
+                )
+        if self.time == "discrete":
+            step = lambda xk, uk: self.coef_ @ self._eval_one(np.concatenate([xk, uk]))  # noqa: E731
+            res = simulate_discrete(step, x0, K, u_arr, bound=bound, t=t_arr if t_arr.ndim else None)
+        else:
+            t_arr = check_time(t_arr, K)
+            rhs = lambda xk, uk: self.coef_ @ self._eval_one(np.concatenate([xk, uk]))  # noqa: E731
+            jac = lambda xk, uk: self._jac_one(np.concatenate([xk, uk]))  # noqa: E731
+            res = simulate_ode(
+                rhs,
+                x0,
+                t_arr,
+                u if callable(u) else u_arr,
+                hold=hold,
+                method=method,
+                rtol=rtol,
+                atol=1e-9 * scale if atol is None else atol,
+                bound=bound,
+                max_nfev=max_nfev,
+                jac=jac,
+                substeps=substeps,
+            )
+        if self.coef_output_ is not None and len(res.t):
+            res.y = self.predict_output(res.x, res.u if self.n_inputs_ else None)
+        return res
+
+    # -------------------------------------------------------------- validation
+    def validate(
+        self,
+        x: Any,
+        u: Any = None,
+        t: Any = None,
+        x_dot: Any = None,
+        **simulate_kwargs: Any,
+    ) -> ValidationReport:
+        """One-step (derivative) and free-run figures per state on a validation trajectory.
+
+        NRMSE is normalised by the standard deviation of the measured signal.
+        """
+        check_is_fitted(self)
+        X = as_2d(x, "x", names=self.state_names_)
+        if t is None:
+            raise DataError("validate needs t (sample times or the sampling interval).")
+        tt = check_time(t, X.shape[0]) if self.time == "continuous" else np.arange(X.shape[0], dtype=float)
+        U = None if u is None else as_2d(u, "u", allow_1d=True)
+        if self.time == "continuous":
+            if x_dot is None:
+                xd, valid = self.differentiation_(X, tt)
+            else:
+                xd, valid = as_2d(x_dot, "x_dot"), np.ones(X.shape[0], dtype=bool)
+            pred = self.predict(X, U)
+            one = metrics.nrmse(xd[valid], pred[valid])
+        else:
+            pred = self.predict(X[:-1], None if U is None else U[:-1])
+            one = metrics.nrmse(X[1:], pred)
+        sim = self.simulate(X[0], tt, U, **simulate_kwargs)
+        k = len(sim.t)
+        rows = []
+        for i, name in enumerate(self.state_names_):
+            rows.append(
+                {
+                    "state": name,
+                    "one_step_nrmse": float(one[i]),
+                    "free_run_nrmse": float(metrics.nrmse(X[:k, i], sim.x[:, i])[0]),
+                    "free_run_rmse": float(metrics.rmse(X[:k, i], sim.x[:, i])[0]),
+                    "free_run_fit_percent": float(metrics.fit_percent(X[:k, i], sim.x[:, i])[0]),
+                }
+            )
+        return ValidationReport(rows=rows, simulation=sim, n_samples=X.shape[0])
+
+    # ------------------------------------------------------------------ output
+    def equations(
+        self, precision: int = 4, *, uncertainty: bool = False, tol: float = 0.0
+    ) -> str:
+        """One readable line per state (and output), e.g. ``x1' = 1.0000 x2``.
+
+        Parameters
+        ----------
+        precision : int
+            Digits after the decimal point.
+        uncertainty : bool
+            Show ``± standard error`` after each coefficient (least squares only).
+        tol : float
+            Hide terms whose coefficient has absolute value <= ``tol``.
+        """
+        check_is_fitted(self)
+        lines = []
+        lhs_state = (lambda s: f"{s}[k+1]") if self.time == "discrete" else (lambda s: f"{s}'")
+        blocks = [(self.coef_, self.coef_stderr_, [lhs_state(s) for s in self.state_names_])]
+        if self.coef_output_ is not None:
+            blocks.append((self.coef_output_, self.coef_output_stderr_, list(self.output_names_)))
+        if uncertainty and self.coef_stderr_ is None:
+            raise DataError(
+                "Standard errors need a least-squares fit with more samples than coefficients."
+            )
+        for coef, se, lhs in blocks:
+            for i, name in enumerate(lhs):
+                terms = []
+                for j, c in enumerate(coef[i]):
+                    if c == 0 or abs(c) <= tol:
+                        continue
+                    sign = "-" if c < 0 else "+"
+                    body = _format_coef(c, precision)
+                    if uncertainty:
+                        body = f"({body} ± {_format_coef(se[i, j], precision)})"
+                    feat = self.feature_names_[j]
+                    term = body if feat == "1" else f"{body} {feat}"
+                    terms.append((sign, term))
+                if not terms:
+                    rhs = "0"
+                else:
+                    first_sign, first = terms[0]
+                    rhs = ("-" if first_sign == "-" else "") + first
+                    rhs += "".join(f" {s} {tm}" for s, tm in terms[1:])
+                lines.append(f"{name} = {rhs}")
+        return "\n".join(lines)
+
+    def coefficient_table(self) -> list[dict[str, Any]]:
+        """Rows ``{equation, term, coef, stderr, ci95_low, ci95_high}`` of every coefficient."""
+        check_is_fitted(self)
+        rows = []
+        blocks = [(self.coef_, self.coef_stderr_, [f"{s}'" for s in self.state_names_])]
+        if self.coef_output_ is not None:
+            blocks.append((self.coef_output_, self.coef_output_stderr_, list(self.output_names_)))
+        for coef, se, lhs in blocks:
+            for i, name in enumerate(lhs):
+                for j, feat in enumerate(self.feature_names_):
+                    s = float(se[i, j]) if se is not None else math.nan
+                    rows.append(
+                        {
+                            "equation": name,
+                            "term": feat,
+                            "coef": float(coef[i, j]),
+                            "stderr": s,
+                            "ci95_low": float(coef[i, j] - 1.96 * s),
+                            "ci95_high": float(coef[i, j] + 1.96 * s),
+                        }
+                    )
+        return rows
+
+
+@dataclass
+class ValidationReport:
+    """Per-state validation figures, with the free-run simulation they came from."""
+
+    rows: list[dict[str, Any]]
+    simulation: SimulationResult
+    n_samples: int
+
+    def __str__(self) -> str:
+        head = f"{'state':>8} {'one-step NRMSE':>15} {'free-run NRMSE':>15} {'fit %':>8}"
+        lines = [head]
+        for r in self.rows:
+            lines.append(
+                f"{r['state']:>8} {r['one_step_nrmse']:>15.4g} {r['free_run_nrmse']:>15.4g} "
+                f"{r['free_run_fit_percent']:>8.2f}"
+            )
+        if not self.simulation.success:
+            lines.append(f"free run stopped early: {self.simulation.message}")
+        return "\n".join(lines)

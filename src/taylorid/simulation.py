@@ -1,0 +1,315 @@
+"""Free-run simulation of state-space models, guarded against blow-up.
+
+Polynomial models fitted to data are often unstable outside the region the
+data covered. Every simulation here is bounded: a bound on ``|x|`` and on the
+number of right-hand-side evaluations stop it with ``success=False``, a
+`SimulationWarning` and the part simulated so far, instead of hanging.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .exceptions import DataError, SimulationWarning
+
+__all__ = ["SimulationResult", "input_function", "simulate_discrete", "simulate_ode"]
+
+
+@dataclass
+class SimulationResult:
+    """What a simulation returns (like python-control's ``TimeResponseData``).
+
+    Attributes
+    ----------
+    t : ndarray (K,)
+        Times reached (``K <= len(t)`` requested when the run stopped early).
+    x : ndarray (K, n)
+        States at those times.
+    y : ndarray (K, q) or None
+        Outputs, where the model has an output equation.
+    u : ndarray (K, m) or None
+        Inputs at those times.
+    success : bool
+        Whether the whole requested span was simulated.
+    message : str
+        Why it stopped.
+    nfev : int
+        Right-hand-side evaluations.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray | None = None
+    u: np.ndarray | None = None
+    success: bool = True
+    message: str = "The simulation reached the end of the time span."
+    nfev: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (
+            f"SimulationResult(n_steps={len(self.t)}, n_states={self.x.shape[1]}, "
+            f"success={self.success}, message={self.message!r})"
+        )
+
+
+def input_function(
+    t: np.ndarray, u: np.ndarray | None, hold: str = "zoh"
+) -> Callable[[float], np.ndarray]:
+    """A function ``u(tau)`` from input samples: zero-order hold or linear interpolation."""
+    if u is None:
+        empty = np.zeros(0)
+        return lambda tau: empty
+    if hold not in ("zoh", "linear"):
+        raise ValueError(f"input hold must be 'zoh' or 'linear', got {hold!r}.")
+    n = len(t)
+
+    if hold == "zoh":
+
+        def u_of(tau: float) -> np.ndarray:
+            k = int(np.searchsorted(t, tau, side="right")) - 1
+            return u[min(max(k, 0), n - 1)]
+
+    else:
+
+        def u_of(tau: float) -> np.ndarray:
+            k = int(np.searchsorted(t, tau, side="right")) - 1
+            k = min(max(k, 0), n - 2)
+            w = (tau - t[k]) / (t[k + 1] - t[k])
+            w = min(max(w, 0.0), 1.0)
+            return (1.0 - w) * u[k] + w * u[k + 1]
+
+    return u_of
+
+
+class _Budget(Exception):
+    pass
+
+
+def simulate_ode(
+    rhs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    t: np.ndarray,
+    u: np.ndarray | Callable[[float], Any] | None = None,
+    *,
+    hold: str = "zoh",
+    method: str = "LSODA",
+    rtol: float = 1e-6,
+    atol: float = 1e-9,
+    bound: np.ndarray | float | None = None,
+    max_nfev: int | None = None,
+    jac: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    substeps: int = 1,
+) -> SimulationResult:
+    """Integrate ``x' = rhs(x, u)`` and sample it at ``t``.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(x, u)`` for one state vector ``x`` (n,) and input ``u`` (m,).
+    x0 : array (n,)
+        Initial state at ``t[0]``.
+    t : array (K,)
+        Strictly increasing sample times.
+    u : array (K, m), callable or None
+        Input samples (held or interpolated, see ``hold``) or ``u(tau)``.
+    hold : {"zoh", "linear"}
+        Zero-order hold (the input is constant between samples, as a DAC
+        holds it) or linear interpolation between samples.
+    method : str
+        A `scipy.integrate.solve_ivp` method (``"LSODA"`` by default: it
+        switches to a stiff method when needed), or ``"rk4"``: fixed-step
+        classical Runge-Kutta with ``substeps`` steps per sample interval.
+    rtol, atol : float
+        Tolerances for ``solve_ivp``.
+    bound : float or array (n,), optional
+        Stop when any ``|x_i|`` exceeds ``bound_i``.
+    max_nfev : int, optional
+        Stop after this many evaluations of ``rhs`` (default ``2000 * K``).
+    jac : callable, optional
+        ``jac(x, u)`` -> (n, n), passed to the implicit methods.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> res = simulate_ode(lambda x, u: -x, np.array([1.0]), t)
+    >>> res.success, bool(abs(res.x[-1, 0] - np.exp(-1.0)) < 1e-6)
+    (True, True)
+    """
+    t = np.asarray(t, dtype=np.float64)
+    x0 = np.asarray(x0, dtype=np.float64).reshape(-1)
+    K = t.shape[0]
+    if K < 2:
+        raise DataError("simulation needs at least two time points.")
+    if callable(u):
+        u_of = u
+        u_samples = np.array([np.atleast_1d(u(tk)) for tk in t]) if K else None
+        segments = [(0, K - 1)]
+    else:
+        u_samples = None if u is None else np.asarray(u, dtype=np.float64).reshape(K, -1)
+        u_of = input_function(t, u_samples, hold)
+        segments = _segments(u_samples, hold, K)
+    if bound is None:
+        bound_arr = np.full(x0.shape, np.inf)
+    else:
+        bound_arr = np.broadcast_to(np.asarray(bound, dtype=np.float64), x0.shape)
+    max_nfev = 2000 * K if max_nfev is None else int(max_nfev)
+    nfev = 0
+
+    def fun(tau: float, x: np.ndarray) -> np.ndarray:
+        nonlocal nfev
+        nfev += 1
+        if nfev > max_nfev:
+            raise _Budget
+        return rhs(x, u_of(tau))
+
+    xs = np.full((K, x0.shape[0]), np.nan)
+    xs[0] = x0
+    reached = 0
+    success, message = True, "The simulation reached the end of the time span."
+    if np.any(np.abs(x0) > bound_arr):
+        success, message = False, "The initial state is outside the bound."
+    elif method == "rk4":
+        reached, success, message, nfev = _rk4(rhs, u_of, t, xs, bound_arr, substeps, max_nfev)
+    else:
+
+        def escape(tau: float, x: np.ndarray) -> float:
+            return float(np.min(bound_arr - np.abs(x)))
+
+        escape.terminal = True  # type: ignore[attr-defined]
+        jac_fun = None
+        if jac is not None and method in ("LSODA", "BDF", "Radau"):
+            jac_fun = lambda tau, x: jac(x, u_of(tau))  # noqa: E731
+        for a, b in segments:
+            kwargs: dict[str, Any] = {"jac": jac_fun} if jac_fun is not None else {}
+            try:
+                sol = solve_ivp(
+                    fun,
+                    (t[a], t[b]),
+                    xs[a],
+                    method=method,
+                    t_eval=t[a : b + 1],
+                    rtol=rtol,
+                    atol=atol,
+                    events=escape,
+                    **kwargs,
+                )
+            except _Budget:
+                success = False
+                message = f"Stopped after {max_nfev} right-hand-side evaluations near t = {t[a]:.6g}."
+                break
+            got = sol.y.shape[1]
+            xs[a : a + got] = sol.y.T
+            reached = a + got - 1
+            if sol.status == 1 or not np.all(np.isfinite(sol.y)):
+                t_stop = sol.t_events[0][0] if sol.t_events and len(sol.t_events[0]) else t[reached]
+                success = False
+                message = f"The state left the bound |x| <= {bound_arr.tolist()} at t = {t_stop:.6g}."
+                break
+            if sol.status < 0:
+                success, message = False, f"The integrator failed: {sol.message}"
+                break
+    n_ok = reached + 1 if not success else K
+    if success:
+        n_ok = K
+    res = SimulationResult(
+        t=t[:n_ok],
+        x=xs[:n_ok],
+        u=None if u_samples is None else u_samples[:n_ok],
+        success=success,
+        message=message,
+        nfev=nfev,
+    )
+    if not success:
+        warnings.warn(message, SimulationWarning, stacklevel=3)
+    return res
+
+
+def _segments(u: np.ndarray | None, hold: str, K: int) -> list[tuple[int, int]]:
+    """Integration segments: the whole span, or runs of a held constant input."""
+    if u is None or hold == "linear":
+        return [(0, K - 1)]
+    change = np.flatnonzero(np.any(np.diff(u, axis=0) != 0, axis=1)) + 1
+    bounds = [0, *change.tolist(), K - 1]
+    segs = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b > a:
+            segs.append((a, b))
+    return segs or [(0, K - 1)]
+
+
+def _rk4(
+    rhs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    u_of: Callable[[float], np.ndarray],
+    t: np.ndarray,
+    xs: np.ndarray,
+    bound: np.ndarray,
+    substeps: int,
+    max_nfev: int,
+) -> tuple[int, bool, str, int]:
+    nfev = 0
+    x = xs[0].copy()
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(len(t) - 1):
+            h = (t[k + 1] - t[k]) / substeps
+            for s in range(substeps):
+                tau = t[k] + s * h
+                # Zero-order hold: the input of interval k throughout it.
+                uk = u_of(tau)
+                um = u_of(tau + 0.5 * h)
+                ue = u_of(tau + h) if s < substeps - 1 else um
+                k1 = rhs(x, uk)
+                k2 = rhs(x + 0.5 * h * k1, um)
+                k3 = rhs(x + 0.5 * h * k2, um)
+                k4 = rhs(x + h * k3, ue)
+                x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+                nfev += 4
+            if not np.all(np.isfinite(x)) or np.any(np.abs(x) > bound):
+                return k, False, f"The state left the bound at t = {t[k + 1]:.6g}.", nfev
+            xs[k + 1] = x
+            if nfev > max_nfev:
+                return k + 1, False, f"Stopped after {max_nfev} right-hand-side evaluations.", nfev
+    return len(t) - 1, True, "The simulation reached the end of the time span.", nfev
+
+
+def simulate_discrete(
+    step: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    n_steps: int,
+    u: np.ndarray | None = None,
+    *,
+    bound: np.ndarray | float | None = None,
+    t: np.ndarray | None = None,
+) -> SimulationResult:
+    """Iterate ``x[k+1] = step(x[k], u[k])`` for ``n_steps`` samples, with the same guard."""
+    x0 = np.asarray(x0, dtype=np.float64).reshape(-1)
+    xs = np.full((n_steps, x0.shape[0]), np.nan)
+    xs[0] = x0
+    bound_arr = np.full(x0.shape, np.inf) if bound is None else np.broadcast_to(bound, x0.shape)
+    empty = np.zeros(0)
+    success, message, k_end = True, "The simulation reached the end of the time span.", n_steps
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(n_steps - 1):
+            nxt = step(xs[k], empty if u is None else u[k])
+            if not np.all(np.isfinite(nxt)) or np.any(np.abs(nxt) > bound_arr):
+                success, k_end = False, k + 1
+                message = f"The state left the bound |x| <= {np.asarray(bound_arr).tolist()} at step {k + 1}."
+                break
+            xs[k + 1] = nxt
+    tt = np.arange(n_steps, dtype=float) if t is None else np.asarray(t, dtype=float)
+    if not success:
+        warnings.warn(message, SimulationWarning, stacklevel=3)
+    return SimulationResult(
+        t=tt[:k_end],
+        x=xs[:k_end],
+        u=None if u is None else u[:k_end],
+        success=success,
+        message=message,
+        nfev=k_end - 1,
+    )
