@@ -100,7 +100,9 @@ class Term:
 
     def __post_init__(self) -> None:
         if self.kind not in _TERM_FUNCS:
-            raise ValueError(f"Unknown term kind {self.kind!r}; known kinds: {sorted(_TERM_FUNCS)}.")
+            raise ValueError(
+                f"Unknown term kind {self.kind!r}; known kinds: {sorted(_TERM_FUNCS)}."
+            )
         if not (isinstance(self.var, int | np.integer) and self.var >= 0):
             raise ValueError(f"Term.var must be a non-negative variable index, got {self.var!r}.")
         if not (np.isfinite(self.scale) and self.scale > 0):
@@ -363,9 +365,7 @@ class MonomialLibrary(ParamsMixin):
             raise ValueError(f"Expected {p} input names, got {len(names)}.")
         out = []
         for row in self.powers_:
-            parts = [
-                names[i] if e == 1 else f"{names[i]}^{e}" for i, e in enumerate(row) if e > 0
-            ]
+            parts = [names[i] if e == 1 else f"{names[i]}^{e}" for i, e in enumerate(row) if e > 0]
             out.append(" ".join(parts) if parts else "1")
         for name, _, term in self._extra:
             out.append(term.label(names) if term is not None else name)

@@ -188,7 +188,9 @@ class SavitzkyGolay(Differentiator):
         if w % 2 == 0 or w < 3:
             raise ValueError(f"SavitzkyGolay window must be odd and >= 3, got {w}.")
         if not 1 <= p < w:
-            raise ValueError(f"SavitzkyGolay polyorder must satisfy 1 <= polyorder < window, got {p}.")
+            raise ValueError(
+                f"SavitzkyGolay polyorder must satisfy 1 <= polyorder < window, got {p}."
+            )
         if x.shape[0] < w:
             raise DataError(f"Savitzky-Golay window {w} is longer than the {x.shape[0]} samples.")
         dx = savgol_filter(x, w, p, deriv=1, delta=h, axis=0, mode="interp")

@@ -267,8 +267,16 @@ class TaylorModel(ParamsMixin):
             if n_cols is not None and X.shape[1] != n_cols:
                 raise DataError(f"Experiment {k} has {X.shape[1]} states, expected {n_cols}.")
             n_cols = X.shape[1]
-            U = None if lists["u"][k] is None else as_2d(lists["u"][k], "u", allow_1d=True, names=i_names)
-            Y = None if lists["y"][k] is None else as_2d(lists["y"][k], "y", allow_1d=True, names=o_names)
+            U = (
+                None
+                if lists["u"][k] is None
+                else as_2d(lists["u"][k], "u", allow_1d=True, names=i_names)
+            )
+            Y = (
+                None
+                if lists["y"][k] is None
+                else as_2d(lists["y"][k], "y", allow_1d=True, names=o_names)
+            )
             XD = None
             if lists["x_dot"][k] is not None:
                 XD = as_2d(lists["x_dot"][k], "x_dot", allow_1d=X.shape[1] == 1, names=s_names)
@@ -284,7 +292,9 @@ class TaylorModel(ParamsMixin):
             mk = 0 if tr.u is None else tr.u.shape[1]
             qk = 0 if tr.y is None else tr.y.shape[1]
             if (mk, qk) != (m, q):
-                raise DataError(f"Experiment {k} has {mk} inputs and {qk} outputs, expected {m} and {q}.")
+                raise DataError(
+                    f"Experiment {k} has {mk} inputs and {qk} outputs, expected {m} and {q}."
+                )
         s_names = s_names or [f"x{i + 1}" for i in range(n)]
         i_names = i_names or [f"u{i + 1}" for i in range(m)]
         o_names = o_names or [f"y{i + 1}" for i in range(q)]
@@ -330,16 +340,19 @@ class TaylorModel(ParamsMixin):
 
     def predict(self, x: Any, u: Any = None) -> np.ndarray:
         """``f(x, u)`` at each sample: derivative estimates (N, n) (next states if discrete)."""
-        return self.library_.transform(self._z(x, u)) @ self.coef_.T
+        z = self._z(x, u)
+        return self.library_.transform(z) @ self.coef_.T
 
     def predict_output(self, x: Any, u: Any = None) -> np.ndarray:
         """``g(x, u)`` at each sample (N, q)."""
+        check_is_fitted(self)
         if self.coef_output_ is None:
             raise DataError("This model has no output equation; fit it with y=... first.")
-        return self.library_.transform(self._z(x, u)) @ self.coef_output_.T
+        z = self._z(x, u)
+        return self.library_.transform(z) @ self.coef_output_.T
 
     def score(self, x: Any, u: Any = None, x_dot: Any = None, t: Any = None) -> float:
-        """R^2 of ``predict`` against ``x_dot`` (or derivatives estimated from ``t``), averaged over states."""
+        """R^2 of ``predict`` against ``x_dot`` (or derivatives from ``t``), mean over states."""
         check_is_fitted(self)
         X = as_2d(x, "x")
         if self.time == "discrete":
@@ -398,7 +411,7 @@ class TaylorModel(ParamsMixin):
         t: Any,
         u: Any = None,
         *,
-        hold: str = "zoh",
+        hold: str = "cubic",
         method: str = "LSODA",
         rtol: float = 1e-6,
         atol: float | None = None,
@@ -416,8 +429,10 @@ class TaylorModel(ParamsMixin):
             Sample times (for a discrete model, only their count matters).
         u : array (K, m), callable ``u(t)``, or None
             Input samples or function.
-        hold : {"zoh", "linear"}
-            Input between samples: held (zero-order hold) or linearly interpolated.
+        hold : {"cubic", "linear", "zoh"}
+            Input between samples: a cubic spline through the samples
+            (default; smooth, so stiff models integrate quickly), straight
+            lines, or held (zero-order hold).
         method : str
             ``solve_ivp`` method (default ``"LSODA"``, which handles stiff
             models), or ``"rk4"`` (fixed step, ``substeps`` per sample).
@@ -450,11 +465,14 @@ class TaylorModel(ParamsMixin):
             u_arr = as_2d(u, "u", allow_1d=True)
             if u_arr.shape[0] != K:
                 raise DataError(
-                    f"Found input variables with inconsistent numbers of samples: [t: {K}, u: {u_arr.shape[0]}]."
+                    "Found input variables with inconsistent numbers of samples: "
+                    f"[t: {K}, u: {u_arr.shape[0]}]."
                 )
         if self.time == "discrete":
             step = lambda xk, uk: self.coef_ @ self._eval_one(np.concatenate([xk, uk]))  # noqa: E731
-            res = simulate_discrete(step, x0, K, u_arr, bound=bound, t=t_arr if t_arr.ndim else None)
+            res = simulate_discrete(
+                step, x0, K, u_arr, bound=bound, t=t_arr if t_arr.ndim else None
+            )
         else:
             t_arr = check_time(t_arr, K)
             rhs = lambda xk, uk: self.coef_ @ self._eval_one(np.concatenate([xk, uk]))  # noqa: E731
@@ -494,7 +512,11 @@ class TaylorModel(ParamsMixin):
         X = as_2d(x, "x", names=self.state_names_)
         if t is None:
             raise DataError("validate needs t (sample times or the sampling interval).")
-        tt = check_time(t, X.shape[0]) if self.time == "continuous" else np.arange(X.shape[0], dtype=float)
+        tt = (
+            check_time(t, X.shape[0])
+            if self.time == "continuous"
+            else np.arange(X.shape[0], dtype=float)
+        )
         U = None if u is None else as_2d(u, "u", allow_1d=True)
         if self.time == "continuous":
             if x_dot is None:
@@ -522,9 +544,7 @@ class TaylorModel(ParamsMixin):
         return ValidationReport(rows=rows, simulation=sim, n_samples=X.shape[0])
 
     # ------------------------------------------------------------------ output
-    def equations(
-        self, precision: int = 4, *, uncertainty: bool = False, tol: float = 0.0
-    ) -> str:
+    def equations(self, precision: int = 4, *, uncertainty: bool = False, tol: float = 0.0) -> str:
         """One readable line per state (and output), e.g. ``x1' = 1.0000 x2``.
 
         Parameters

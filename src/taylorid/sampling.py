@@ -116,7 +116,8 @@ def d_optimal(
     are optimal (it multiplies every determinant by the same factor) but keeps
     the arithmetic well scaled. More than ``max_candidates`` rows are first
     screened chunk by chunk (the best ``n_select`` of each chunk), and the
-    exchange runs on the union, so memory stays ``O(max_candidates x L)``.
+    exchange runs on the union, so memory stays ``O(max_candidates x L)``
+    (each chunk nominates ``max(n_select, 4 L)`` rows).
 
     Parameters
     ----------
@@ -151,23 +152,27 @@ def d_optimal(
     n_select = L if n_select is None else int(n_select)
     if n_select < L:
         raise DataError(
-            f"d_optimal needs at least as many samples as basis columns: n_select={n_select} < L={L}."
+            "d_optimal needs at least as many samples as basis columns: "
+            f"n_select={n_select} < L={L}."
         )
     if n_select > n_rows:
         raise DataError(f"Cannot select {n_select} samples from {n_rows} candidates.")
     norms = _column_norms(theta)
     if n_rows > max_candidates:
+        # Each chunk nominates its own D-optimal rows (more than needed, so that
+        # rows good only in combination with other chunks survive the screen).
+        n_keep = max(n_select, 4 * L)
         keep = []
         for s in range(0, n_rows, max_candidates):
             block = np.asarray(theta[s : s + max_candidates], dtype=np.float64) / norms
-            if block.shape[0] < n_select:
+            if block.shape[0] <= n_keep:
                 keep.append(s + np.arange(block.shape[0]))
                 continue
             try:
-                keep.append(s + _d_optimal_dense(block, n_select, None, tol, max_iter))
+                keep.append(s + _d_optimal_dense(block, n_keep, None, tol, max_iter))
             except SingularMatrixError:
                 # A chunk may be degenerate (a signal at rest); others carry the rank.
-                keep.append(s + _qr_pivots(block, min(n_select, block.shape[0])))
+                keep.append(s + _qr_pivots(block, min(n_keep, block.shape[0])))
         cand = np.unique(np.concatenate(keep))
         block = np.asarray(theta[cand], dtype=np.float64) / norms
         return np.sort(cand[_d_optimal_dense(block, n_select, seed, tol, max_iter)])

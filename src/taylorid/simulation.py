@@ -8,6 +8,7 @@ number of right-hand-side evaluations stop it with ``success=False``, a
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,7 +19,9 @@ from scipy.integrate import solve_ivp
 
 from .exceptions import DataError, SimulationWarning
 
-__all__ = ["SimulationResult", "input_function", "simulate_discrete", "simulate_ode"]
+HOLDS = ("zoh", "linear", "cubic")
+
+__all__ = ["HOLDS", "SimulationResult", "input_function", "simulate_discrete", "simulate_ode"]
 
 
 @dataclass
@@ -60,32 +63,42 @@ class SimulationResult:
 
 
 def input_function(
-    t: np.ndarray, u: np.ndarray | None, hold: str = "zoh"
+    t: np.ndarray, u: np.ndarray | None, hold: str = "cubic"
 ) -> Callable[[float], np.ndarray]:
-    """A function ``u(tau)`` from input samples: zero-order hold or linear interpolation."""
+    """A function ``u(tau)`` from input samples ``u`` (K, m) at times ``t``.
+
+    ``hold`` is ``"zoh"`` (constant between samples, as a DAC holds it),
+    ``"linear"`` (straight lines between samples) or ``"cubic"`` (a C^2 cubic
+    spline through the samples). The spline is the default for continuous
+    simulation: stiff integrators take far fewer steps on a smooth input
+    than on the kinks of linear interpolation (about 20x fewer on the robot).
+    """
     if u is None:
         empty = np.zeros(0)
         return lambda tau: empty
-    if hold not in ("zoh", "linear"):
-        raise ValueError(f"input hold must be 'zoh' or 'linear', got {hold!r}.")
+    if hold not in HOLDS:
+        raise ValueError(f"input hold must be one of {HOLDS}, got {hold!r}.")
     n = len(t)
+    if hold == "cubic" and n >= 4:
+        from scipy.interpolate import CubicSpline
 
+        spline = CubicSpline(t, u, axis=0, bc_type="not-a-knot", extrapolate=True)
+        return lambda tau: spline(min(max(tau, t[0]), t[-1]))
     if hold == "zoh":
 
         def u_of(tau: float) -> np.ndarray:
             k = int(np.searchsorted(t, tau, side="right")) - 1
             return u[min(max(k, 0), n - 1)]
 
-    else:
+        return u_of
+    slope = np.diff(u, axis=0) / np.diff(t)[:, None]
 
-        def u_of(tau: float) -> np.ndarray:
-            k = int(np.searchsorted(t, tau, side="right")) - 1
-            k = min(max(k, 0), n - 2)
-            w = (tau - t[k]) / (t[k + 1] - t[k])
-            w = min(max(w, 0.0), 1.0)
-            return (1.0 - w) * u[k] + w * u[k + 1]
+    def u_lin(tau: float) -> np.ndarray:
+        k = int(np.searchsorted(t, tau, side="right")) - 1
+        k = min(max(k, 0), n - 2)
+        return u[k] + slope[k] * (min(max(tau, t[0]), t[-1]) - t[k])
 
-    return u_of
+    return u_lin
 
 
 class _Budget(Exception):
@@ -98,7 +111,7 @@ def simulate_ode(
     t: np.ndarray,
     u: np.ndarray | Callable[[float], Any] | None = None,
     *,
-    hold: str = "zoh",
+    hold: str = "cubic",
     method: str = "LSODA",
     rtol: float = 1e-6,
     atol: float = 1e-9,
@@ -119,9 +132,11 @@ def simulate_ode(
         Strictly increasing sample times.
     u : array (K, m), callable or None
         Input samples (held or interpolated, see ``hold``) or ``u(tau)``.
-    hold : {"zoh", "linear"}
-        Zero-order hold (the input is constant between samples, as a DAC
-        holds it) or linear interpolation between samples.
+    hold : {"cubic", "linear", "zoh"}
+        How the input runs between samples, see `input_function`. With
+        ``"zoh"`` the span is integrated piece by piece between input changes,
+        which is exact for held inputs but slow for inputs that change at
+        every sample.
     method : str
         A `scipy.integrate.solve_ivp` method (``"LSODA"`` by default: it
         switches to a stiff method when needed), or ``"rk4"``: fixed-step
@@ -202,7 +217,9 @@ def simulate_ode(
                 )
             except _Budget:
                 success = False
-                message = f"Stopped after {max_nfev} right-hand-side evaluations near t = {t[a]:.6g}."
+                message = (
+                    f"Stopped after {max_nfev} right-hand-side evaluations near t = {t[a]:.6g}."
+                )
                 break
             got = sol.y.shape[1]
             xs[a : a + got] = sol.y.T
@@ -210,7 +227,9 @@ def simulate_ode(
             if sol.status == 1 or not np.all(np.isfinite(sol.y)):
                 t_stop = sol.t_events[0][0] if sol.t_events and len(sol.t_events[0]) else t[reached]
                 success = False
-                message = f"The state left the bound |x| <= {bound_arr.tolist()} at t = {t_stop:.6g}."
+                message = (
+                    f"The state left the bound |x| <= {bound_arr.tolist()} at t = {t_stop:.6g}."
+                )
                 break
             if sol.status < 0:
                 success, message = False, f"The integrator failed: {sol.message}"
@@ -233,12 +252,12 @@ def simulate_ode(
 
 def _segments(u: np.ndarray | None, hold: str, K: int) -> list[tuple[int, int]]:
     """Integration segments: the whole span, or runs of a held constant input."""
-    if u is None or hold == "linear":
+    if u is None or hold != "zoh":
         return [(0, K - 1)]
     change = np.flatnonzero(np.any(np.diff(u, axis=0) != 0, axis=1)) + 1
     bounds = [0, *change.tolist(), K - 1]
     segs = []
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+    for a, b in itertools.pairwise(bounds):
         if b > a:
             segs.append((a, b))
     return segs or [(0, K - 1)]
@@ -299,7 +318,8 @@ def simulate_discrete(
             nxt = step(xs[k], empty if u is None else u[k])
             if not np.all(np.isfinite(nxt)) or np.any(np.abs(nxt) > bound_arr):
                 success, k_end = False, k + 1
-                message = f"The state left the bound |x| <= {np.asarray(bound_arr).tolist()} at step {k + 1}."
+                limit = np.asarray(bound_arr).tolist()
+                message = f"The state left the bound |x| <= {limit} at step {k + 1}."
                 break
             xs[k + 1] = nxt
     tt = np.arange(n_steps, dtype=float) if t is None else np.asarray(t, dtype=float)

@@ -144,7 +144,9 @@ class ExactSolver(Solver):
                 f"The exact solver needs exactly L = {L} sample indices, got {idx.shape[0]}."
             )
         if idx.min() < 0 or idx.max() >= N:
-            raise DataError(f"selection indices must lie in [0, {N - 1}], got {idx.min()}..{idx.max()}.")
+            raise DataError(
+                f"selection indices must lie in [0, {N - 1}], got {idx.min()}..{idx.max()}."
+            )
         if np.unique(idx).shape[0] != L:
             raise DataError("selection contains repeated sample indices; A would be singular.")
         return idx
@@ -197,7 +199,9 @@ def tsqr_reduce(blocks: Iterable[np.ndarray], width: int) -> tuple[np.ndarray, i
     for block in blocks:
         n += block.shape[0]
         stacked = np.vstack([R, block]) if R.shape[0] else block
-        R = sla.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][: min(width, stacked.shape[0])]
+        R = sla.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][
+            : min(width, stacked.shape[0])
+        ]
     if R.shape[0] < width:
         R = np.vstack([R, np.zeros((width - R.shape[0], width))])
     return R, n
@@ -362,9 +366,7 @@ class STLSQ(Solver):
 
     name = "stlsq"
 
-    def __init__(
-        self, threshold: float = 0.01, alpha: float = 0.0, *, max_iter: int = 25
-    ) -> None:
+    def __init__(self, threshold: float = 0.01, alpha: float = 0.0, *, max_iter: int = 25) -> None:
         self.threshold = threshold
         self.alpha = alpha
         self.max_iter = max_iter
