@@ -205,6 +205,8 @@ class TaylorModel(ParamsMixin):
         theta = library.transform(Z)
         solver = LeastSquares() if self.solver is None else get_solver(self.solver)
         coef = solver.solve(theta, targets)
+        self.column_rms_ = np.sqrt(np.einsum("ij,ij->j", theta, theta) / theta.shape[0])
+        self.target_rms_ = np.sqrt(np.mean(targets**2, axis=0))
 
         self.library_ = library
         self.solver_ = solver
@@ -544,7 +546,14 @@ class TaylorModel(ParamsMixin):
         return ValidationReport(rows=rows, simulation=sim, n_samples=X.shape[0])
 
     # ------------------------------------------------------------------ output
-    def equations(self, precision: int = 4, *, uncertainty: bool = False, tol: float = 0.0) -> str:
+    def equations(
+        self,
+        precision: int = 4,
+        *,
+        uncertainty: bool = False,
+        tol: float = 0.0,
+        min_contribution: float = 0.0,
+    ) -> str:
         """One readable line per state (and output), e.g. ``x1' = 1.0000 x2``.
 
         Parameters
@@ -555,22 +564,30 @@ class TaylorModel(ParamsMixin):
             Show ``± standard error`` after each coefficient (least squares only).
         tol : float
             Hide terms whose coefficient has absolute value <= ``tol``.
+        min_contribution : float
+            Hide terms whose RMS contribution over the fitted data,
+            ``|c_j| rms(theta_j)``, is below this fraction of the RMS of the
+            equation's left-hand side (e.g. ``1e-3``: terms under 0.1 %).
         """
         check_is_fitted(self)
         lines = []
         lhs_state = (lambda s: f"{s}[k+1]") if self.time == "discrete" else (lambda s: f"{s}'")
-        blocks = [(self.coef_, self.coef_stderr_, [lhs_state(s) for s in self.state_names_])]
+        n = self.n_states_
+        blocks = [(self.coef_, self.coef_stderr_, [lhs_state(s) for s in self.state_names_], 0)]
         if self.coef_output_ is not None:
-            blocks.append((self.coef_output_, self.coef_output_stderr_, list(self.output_names_)))
+            blocks.append(
+                (self.coef_output_, self.coef_output_stderr_, list(self.output_names_), n)
+            )
         if uncertainty and self.coef_stderr_ is None:
             raise DataError(
                 "Standard errors need a least-squares fit with more samples than coefficients."
             )
-        for coef, se, lhs in blocks:
+        for coef, se, lhs, offset in blocks:
             for i, name in enumerate(lhs):
                 terms = []
+                floor = min_contribution * self.target_rms_[offset + i]
                 for j, c in enumerate(coef[i]):
-                    if c == 0 or abs(c) <= tol:
+                    if c == 0 or abs(c) <= tol or abs(c) * self.column_rms_[j] < floor:
                         continue
                     sign = "-" if c < 0 else "+"
                     body = _format_coef(c, precision)

@@ -79,6 +79,11 @@ class ExactSolver(Solver):
         For ``"random"`` (and the restart of ``"d_optimal"``).
     cond_limit : float
         Warn with `IllConditionedWarning` above this condition number.
+    allow_singular : bool
+        Solve a numerically singular ``A`` anyway (minimum-norm solution by
+        SVD) with a warning instead of raising `SingularMatrixError`; this is
+        what inverting ``A`` as the paper does amounts to, and the study uses
+        it to show the cost.
 
     Notes
     -----
@@ -109,12 +114,14 @@ class ExactSolver(Solver):
         spacing: int = 1,
         seed: int | None = None,
         cond_limit: float = 1e10,
+        allow_singular: bool = False,
     ) -> None:
         self.selection = selection
         self.start = start
         self.spacing = spacing
         self.seed = seed
         self.cond_limit = cond_limit
+        self.allow_singular = allow_singular
 
     def select(self, theta: np.ndarray) -> np.ndarray:
         """The ``L`` sample indices this solver uses on ``theta``."""
@@ -175,13 +182,19 @@ class ExactSolver(Solver):
             "log10_abs_det_scaled": float(logdet_s / _LOG10) if sign_s != 0 else float("-inf"),
             "cond": cond,
             "rank": rank,
+            "singular": rank < L,
         }
         if rank < L:
-            raise SingularMatrixError(
+            msg = (
                 f"The {L} x {L} matrix A of the selected samples is numerically singular "
                 f"(rank {rank} < {L}, log10|det A| = {log10_det:.1f}, cond = {cond:.3g}). "
                 f"Space the samples further apart (spacing), or use selection='d_optimal'."
             )
+            if not self.allow_singular:
+                raise SingularMatrixError(msg)
+            warnings.warn(msg, IllConditionedWarning, stacklevel=3)
+            coef_s = np.linalg.lstsq(As, targets[idx], rcond=L * np.finfo(float).eps)[0]
+            return coef_s / norms[:, None]
         _warn_cond(cond, self.cond_limit, f"The {L} x {L} matrix A of the selected samples")
         coef_s = sla.solve(As, targets[idx])
         return coef_s / norms[:, None]

@@ -335,7 +335,7 @@ class Experiment:
 
 
 def paper_test(
-    k: int, *, duration: float = 10.0, dt: float = 1e-3, amplitude: float = 0.5, seed: int = 0
+    k: int, *, duration: float = 10.0, dt: float = 1e-3, amplitude: float = 1.0, seed: int = 0
 ) -> Experiment:
     """The paper's three experiments as input records for the robot.
 
@@ -348,7 +348,7 @@ def paper_test(
     Examples
     --------
     >>> e = paper_test(2, duration=1.0)
-    >>> e.name, e.t.shape, bool(np.max(np.abs(e.u)) <= 0.5 + 1e-12)
+    >>> e.name, e.t.shape, bool(np.max(np.abs(e.u)) <= 1.0 + 1e-12)
     ('test2-multisine', (1001,), True)
     """
     t = np.round(np.arange(0.0, duration + dt / 2, dt), 12)
