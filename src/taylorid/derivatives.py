@@ -22,9 +22,12 @@ from .exceptions import DataError
 
 __all__ = [
     "Differentiator",
+    "AutoDifferentiator",
     "FiniteDifference",
+    "KalmanSmoother",
     "SavitzkyGolay",
     "SmoothingSpline",
+    "Whittaker",
     "get_differentiator",
     "list_differentiators",
     "register",
@@ -53,7 +56,7 @@ def get_differentiator(name: str | Differentiator | None, **params: Any) -> Diff
     FiniteDifference(order=4)
     """
     if name is None:
-        return FiniteDifference()
+        return AutoDifferentiator()
     if isinstance(name, Differentiator):
         return name
     try:
@@ -225,10 +228,233 @@ class SmoothingSpline(Differentiator):
         dx = np.empty_like(x)
         self.lam_ = []
         for j in range(x.shape[1]):
-            # Work in unit time and unit amplitude: GCV is then well scaled.
+            # Work in units of the median sample step and of the signal's spread:
+            # GCV's banded systems are then well scaled.
             scale = float(np.std(x[:, j])) or 1.0
-            tau = (t - t[0]) / (t[-1] - t[0])
+            h = float(np.median(np.diff(t)))
+            tau = (t - t[0]) / h
             spl = make_smoothing_spline(tau, x[:, j] / scale, lam=self.lam)
-            dx[:, j] = spl.derivative()(tau) * scale / (t[-1] - t[0])
+            dx[:, j] = spl.derivative()(tau) * scale / h
             self.lam_.append(getattr(spl, "lam", self.lam))
         return dx, np.ones(x.shape[0], dtype=bool)
+
+
+def _noise_sigma(y: np.ndarray, k: int = 3) -> np.ndarray:
+    """Robust noise level per column from k-th differences (MAD, Gaussian consistent).
+
+    For a signal sampled densely compared with its bandwidth, the k-th
+    difference is dominated by the noise, whose variance it multiplies by
+    ``C(2k, k)``.
+    """
+    import math
+
+    d = np.diff(y, n=k, axis=0)
+    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    return 1.4826 * mad / math.sqrt(math.comb(2 * k, k))
+
+
+def _whittaker_banded(n: int, order: int) -> np.ndarray:
+    """Upper banded form of ``D^T D`` for the ``order``-th difference matrix D (n-order x n)."""
+    from scipy import sparse
+
+    coeffs = np.diff(np.eye(order + 1), n=order, axis=0)[0]  # e.g. [-1, 3, -3, 1]
+    D = sparse.diags(
+        [np.full(n - order, c) for c in coeffs],
+        offsets=list(range(order + 1)),
+        shape=(n - order, n),
+    )
+    DtD = (D.T @ D).todia()
+    ab = np.zeros((order + 1, n))
+    for off, data in zip(DtD.offsets, DtD.data, strict=True):
+        if off >= 0:
+            ab[order - off, off:] = data[off:]
+    return ab
+
+
+@register("whittaker")
+class Whittaker(Differentiator):
+    """Whittaker-Henderson smoother (penalised differences), then central differences.
+
+    Minimises ``||y - z||^2 + lam ||D_d z||^2`` per state (Eilers 2003; with
+    ``order=2`` this is the smoother of an integrated random walk, i.e. a
+    discrete cubic smoothing spline and the RTS smoother of a constant-velocity
+    Kalman model), solved as one banded system in O(N). With ``lam=None``
+    the smoothing is chosen from the data by the discrepancy principle: the
+    noise level is estimated robustly from third differences, and ``lam`` is
+    the value whose residual has that variance. Needs uniform sampling.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 10.0, 2001)
+    >>> rng = np.random.default_rng(0)
+    >>> x = np.sin(t) + 0.01 * rng.standard_normal(t.size)
+    >>> dx, _ = Whittaker()(x, t)
+    >>> bool(np.sqrt(np.mean((dx - np.cos(t))[50:-50] ** 2)) < 0.03)
+    True
+    """
+
+    min_samples = 8
+
+    def __init__(self, lam: float | None = None, order: int = 3) -> None:
+        self.lam = lam
+        self.order = order
+
+    def _differentiate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.linalg import solveh_banded
+
+        h = _uniform_step(t, "The Whittaker smoother")
+        n = x.shape[0]
+        order = int(self.order)
+        if order not in (2, 3, 4):
+            raise ValueError(f"Whittaker order must be 2, 3 or 4, got {order}.")
+        P = _whittaker_banded(n, order)
+        sigma = _noise_sigma(x)
+
+        def smooth(y: np.ndarray, lam: float) -> np.ndarray:
+            ab = lam * P
+            ab[-1] += 1.0
+            return solveh_banded(ab, y, check_finite=False)
+
+        z = np.empty_like(x)
+        self.lam_ = []
+        for j in range(x.shape[1]):
+            y = x[:, j]
+            lam = self.lam
+            if lam is None:
+                target = sigma[j] ** 2
+                if not target > 1e-24 * max(float(np.var(y)), 1e-300):
+                    lam = 0.0  # noise-free: no smoothing
+                else:
+                    # log10 lam: the residual variance grows with lam; above 1e10 the
+                    # system I + lam D^T D is too ill-conditioned for Cholesky.
+                    lo, hi = -8.0, 10.0
+                    for _ in range(40):
+                        mid = 0.5 * (lo + hi)
+                        if np.mean((y - smooth(y, 10.0**mid)) ** 2) > target:
+                            hi = mid
+                        else:
+                            lo = mid
+                    lam = 10.0 ** (0.5 * (lo + hi))
+            z[:, j] = smooth(y, float(lam)) if lam > 0 else y
+            self.lam_.append(float(lam))
+        self.noise_sigma_ = sigma
+        return np.gradient(z, h, axis=0, edge_order=2), np.ones(n, dtype=bool)
+
+
+@register("kalman")
+class KalmanSmoother(Differentiator):
+    """Rauch-Tung-Striebel smoother of a constant-acceleration (white-jerk) model per state.
+
+    State ``[p, v, a]``, measurement ``p`` with variance ``r``; process noise
+    intensity ``q``. ``r`` defaults to the robust noise estimate of
+    `Whittaker`; ``q`` (if ``None``) is chosen by maximising the innovations
+    likelihood over a logarithmic grid, all grid values filtered at once.
+    Handles uneven sampling. The derivative is the smoothed ``v``.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 10.0, 1001)
+    >>> rng = np.random.default_rng(1)
+    >>> dx, _ = KalmanSmoother()(np.sin(t) + 0.01 * rng.standard_normal(t.size), t)
+    >>> bool(np.sqrt(np.mean((dx - np.cos(t))[50:-50] ** 2)) < 0.05)
+    True
+    """
+
+    min_samples = 8
+
+    def __init__(self, q: float | None = None, r: float | None = None) -> None:
+        self.q = q
+        self.r = r
+
+    def _differentiate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, m = x.shape
+        h = np.diff(t)
+        hm = float(np.median(h))
+        r = _noise_sigma(x) ** 2 if self.r is None else np.full(m, float(self.r))
+        r = np.maximum(r, 1e-20 * np.maximum(np.var(x, axis=0), 1e-300))
+        if self.q is None:
+            # scale of jerk: third differences over h^3; grid of 13 decades around it
+            q0 = np.var(np.diff(x, n=3, axis=0), axis=0) / hm**5 + 1e-300
+            grid = np.logspace(-6, 6, 13)
+            qs = q0[:, None] * grid[None, :]  # (m, G)
+            ll = self._filter(x, h, np.repeat(r[:, None], grid.size, 1), qs, loglik_only=True)
+            q = qs[np.arange(m), np.argmax(ll, axis=1)]
+        else:
+            q = np.full(m, float(self.q))
+        self.q_, self.r_ = q, r
+        v = self._filter(x, h, r[:, None], q[:, None], loglik_only=False)
+        return v, np.ones(n, dtype=bool)
+
+    @staticmethod
+    def _filter(
+        x: np.ndarray, h: np.ndarray, r: np.ndarray, q: np.ndarray, *, loglik_only: bool
+    ) -> np.ndarray:
+        n, m = x.shape
+        B = r.shape[1]
+        y = np.repeat(x[:, :, None], B, axis=2)  # (n, m, B)
+        s = np.zeros((m, B, 3))
+        s[..., 0] = y[0]
+        P = np.zeros((m, B, 3, 3))
+        hm = np.median(h)
+        # diffuse but finite prior on rate and acceleration, from the data's own differences
+        P[..., 0, 0] = r
+        P[..., 1, 1] = (100 * np.var(np.diff(x, axis=0), axis=0) / hm**2 + 1e-300)[:, None]
+        P[..., 2, 2] = (100 * np.var(np.diff(x, n=2, axis=0), axis=0) / hm**4 + 1e-300)[:, None]
+        ll = np.zeros((m, B))
+        keep_s, keep_P, keep_Pp, keep_F = [], [], [], []
+        if not loglik_only:
+            keep_s.append(s.copy())
+            keep_P.append(P.copy())
+        for k in range(1, n):
+            dt = h[k - 1]
+            F = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+            Qb = np.array(
+                [
+                    [dt**5 / 20, dt**4 / 8, dt**3 / 6],
+                    [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+                    [dt**3 / 6, dt**2 / 2, dt],
+                ]
+            )
+            sp = s @ F.T
+            Pp = F @ P @ F.T + q[..., None, None] * Qb
+            S = np.maximum(Pp[..., 0, 0] + r, 1e-300)
+            innov = y[k] - sp[..., 0]
+            K = Pp[..., :, 0] / S[..., None]
+            s = sp + K * innov[..., None]
+            P = Pp - K[..., :, None] * Pp[..., 0, None, :]
+            ll -= 0.5 * (np.log(S) + innov**2 / S)
+            if not loglik_only:
+                keep_s.append(s.copy())
+                keep_P.append(P.copy())
+                keep_Pp.append(Pp)
+                keep_F.append(F)
+        if loglik_only:
+            return ll
+        v = np.empty((n, m))
+        ss = keep_s[-1]
+        v[-1] = ss[..., 0, 1]
+        for k in range(n - 2, -1, -1):
+            F, Pp, Pk = keep_F[k], keep_Pp[k], keep_P[k]
+            C = Pk @ F.T @ np.linalg.inv(Pp)
+            ss = keep_s[k] + (C @ (ss - keep_s[k] @ F.T)[..., None])[..., 0]
+            v[k] = ss[..., 0, 1]
+        return v
+
+
+@register("auto")
+class AutoDifferentiator(Differentiator):
+    """The default: chooses an estimator and its smoothing from the data.
+
+    Uniformly sampled data use `Whittaker` with the smoothing chosen by the
+    discrepancy principle from the estimated noise level (no smoothing when
+    the data are noise-free); unevenly sampled data use `SmoothingSpline`
+    with GCV.
+    """
+
+    min_samples = 8
+
+    def _differentiate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dt = np.diff(t)
+        uniform = np.max(np.abs(dt - np.median(dt))) <= 1e-6 * np.median(dt)
+        self.chosen_ = Whittaker() if uniform else SmoothingSpline()
+        return self.chosen_(x, t)

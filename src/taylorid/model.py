@@ -67,8 +67,11 @@ class TaylorModel(ParamsMixin):
         `LeastSquares` (default), `ExactSolver` (the paper's square system),
         `Ridge`, `STLSQ`, or a registry name.
     differentiation : Differentiator or str, optional
-        How to estimate ``x'`` from ``x`` and ``t`` when ``x_dot`` is not given.
-        Default: second-order central differences (``"fd"``).
+        How to estimate ``x'`` from ``x`` and ``t`` when ``x_dot`` is not given:
+        a `taylorid.derivatives` estimator or its name (``"fd"``, ``"savgol"``,
+        ``"spline"``, ``"whittaker"``, ``"kalman"``). Default ``"auto"``: the
+        smoothing is chosen from the data's estimated noise level (none for
+        noise-free data).
     time : {"continuous", "discrete"}
         ``"discrete"`` regresses ``x[k+1]`` on the basis at ``k`` (a
         polynomial state-space map).
@@ -161,6 +164,16 @@ class TaylorModel(ParamsMixin):
         q = 0 if trajs[0].y is None else trajs[0].y.shape[1]
         self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
 
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)
+        library._fit_p(n + m)
+        L = library.n_output_features_
+        n_total = sum(tr.x.shape[0] for tr in trajs)
+        if n_total < L:
+            raise DataError(
+                f"Too few samples: {n_total} usable samples for L = {L} unknown coefficients "
+                f"per equation. At least {L} are needed (more for least squares); use fewer "
+                f"degrees or more data."
+            )
         differ = get_differentiator(diff_spec) if self.time == "continuous" else None
         Z_parts, T_parts, trimmed = [], [], 0
         for k, tr in enumerate(trajs):
@@ -193,9 +206,6 @@ class TaylorModel(ParamsMixin):
         Z = np.vstack(Z_parts)
         targets = np.vstack(T_parts)
 
-        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)
-        library._fit_p(n + m)
-        L = library.n_output_features_
         if Z.shape[0] < L:
             raise DataError(
                 f"Too few samples: {Z.shape[0]} usable samples for L = {L} unknown coefficients "

@@ -45,16 +45,16 @@ class StudyResult:
     def markdown(self) -> str:
         """The table as Markdown (NRMSE of f~_i per state, lower is better)."""
         head = (
-            "| configuration | test | Start | Sa | samples | log10\\|det A\\| | scaled | cond | rank "
-            "| NRMSE f1 | f2 | f3 | f4 | f5 | mean |\n"
+            "| configuration | test | Start | Sa | samples | log10\\|det A\\| | scaled "
+            "| cond | rank | NRMSE f1 | f2 | f3 | f4 | f5 | mean |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         )
         lines = [head]
         for r in self.rows:
             lines.append(
                 f"| {r['config']} | {r['test']} | {r['start']} | {r['spacing']} | {r['selection']} "
-                f"| {_fmt(r['log10_abs_det'])} | {_fmt(r['log10_abs_det_scaled'])} | {r['cond']:.3g} "
-                f"| {r['rank']} "
+                f"| {_fmt(r['log10_abs_det'])} | {_fmt(r['log10_abs_det_scaled'])} "
+                f"| {r['cond']:.3g} | {r['rank']} "
                 + " ".join(f"| {r[f'nrmse_f{i}']:.3g}" for i in range(1, 6))
                 + f" | {r['nrmse_mean']:.3g} |"
             )
@@ -67,8 +67,9 @@ class StudyResult:
             out.append(
                 f"noise {c['noise'] * 100:g} %: Spearman rho(log10|det A|, validation NRMSE) = "
                 f"{c['spearman_rho']:.3f} (p = {c['p_value']:.2g}) over {c['n_subsets']} random "
-                f"62-sample subsets ({c['n_singular']} numerically singular); best random subset NRMSE {c['best_random_nrmse']:.3g}, "
-                f"median {c['median_random_nrmse']:.3g}; d_optimal NRMSE {c['d_optimal_nrmse']:.3g} "
+                f"62-sample subsets ({c['n_singular']} numerically singular); best random "
+                f"subset NRMSE {c['best_random_nrmse']:.3g}, median "
+                f"{c['median_random_nrmse']:.3g}; d_optimal NRMSE {c['d_optimal_nrmse']:.3g} "
                 f"(log10|det A| {c['d_optimal_log10_det']:.1f} vs best random "
                 f"{c['max_random_log10_det']:.1f}); least squares NRMSE {c['lstsq_nrmse']:.3g}."
             )
@@ -124,7 +125,7 @@ def reproduce(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
 ) -> StudyResult:
-    """Run the study; write ``study.csv``, ``study.md``, ``correlation.json`` and figures to ``out``.
+    """Run the study; write ``study.csv``, ``study.md``, ``correlation.json``, figures to ``out``.
 
     Parameters
     ----------
