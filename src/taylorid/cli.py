@@ -85,6 +85,24 @@ def reproduce(
     typer.echo(f"\nwrote {len(result.files)} files to {out}")
 
 
+@app.command("noise-study")
+def noise_study_cmd(
+    duration: Annotated[float, typer.Option(help="Length of each experiment [s].")] = 10.0,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress messages.")] = False,
+) -> None:
+    """Derivative estimators and the integral form on noisy robot logs (1 % and 5 % noise).
+
+    Example: taylorid noise-study
+    """
+    from .study import noise_study
+
+    def progress(msg: str) -> None:
+        if not quiet and sys.stderr.isatty():
+            typer.echo(f"  {msg}", err=True)
+
+    typer.echo(noise_study(duration=duration, progress=progress).markdown())
+
+
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2."""
     try:

@@ -1,7 +1,8 @@
 """Derivative estimators: from sampled states to ``x'``.
 
 Each estimator is called as ``est(x, t)`` with ``x`` of shape (N, n) and a
-strictly increasing ``t`` of length N, and returns ``(x_dot, valid)``:
+strictly increasing ``t`` of length N, and returns ``(x_dot, valid)``
+(smoothing estimators also leave the smoothed states in ``x_smooth_``):
 ``x_dot`` has the shape of ``x`` and ``valid`` is a boolean mask of the rows
 it can serve. Rows it cannot serve (the ends of a centred stencil) are marked
 invalid and trimmed by the model, never silently filled with a wrong value.
@@ -21,8 +22,8 @@ from ._params import ParamsMixin
 from .exceptions import DataError
 
 __all__ = [
-    "Differentiator",
     "AutoDifferentiator",
+    "Differentiator",
     "FiniteDifference",
     "KalmanSmoother",
     "SavitzkyGolay",
@@ -96,6 +97,7 @@ class Differentiator(ParamsMixin):
         squeeze = x.ndim == 1
         if squeeze:
             x = x[:, None]
+        self.x_smooth_ = None
         if x.shape[0] < self.min_samples:
             raise DataError(
                 f"{type(self).__name__} needs at least {self.min_samples} samples, "
@@ -197,6 +199,7 @@ class SavitzkyGolay(Differentiator):
         if x.shape[0] < w:
             raise DataError(f"Savitzky-Golay window {w} is longer than the {x.shape[0]} samples.")
         dx = savgol_filter(x, w, p, deriv=1, delta=h, axis=0, mode="interp")
+        self.x_smooth_ = savgol_filter(x, w, p, deriv=0, axis=0, mode="interp")
         return dx, np.ones(x.shape[0], dtype=bool)
 
 
@@ -226,6 +229,7 @@ class SmoothingSpline(Differentiator):
         from scipy.interpolate import make_smoothing_spline
 
         dx = np.empty_like(x)
+        smooth = np.empty_like(x)
         self.lam_ = []
         for j in range(x.shape[1]):
             # Work in units of the median sample step and of the signal's spread:
@@ -235,7 +239,9 @@ class SmoothingSpline(Differentiator):
             tau = (t - t[0]) / h
             spl = make_smoothing_spline(tau, x[:, j] / scale, lam=self.lam)
             dx[:, j] = spl.derivative()(tau) * scale / h
+            smooth[:, j] = spl(tau) * scale
             self.lam_.append(getattr(spl, "lam", self.lam))
+        self.x_smooth_ = smooth
         return dx, np.ones(x.shape[0], dtype=bool)
 
 
@@ -279,9 +285,12 @@ class Whittaker(Differentiator):
     ``order=2`` this is the smoother of an integrated random walk, i.e. a
     discrete cubic smoothing spline and the RTS smoother of a constant-velocity
     Kalman model), solved as one banded system in O(N). With ``lam=None``
-    the smoothing is chosen from the data by the discrepancy principle: the
-    noise level is estimated robustly from third differences, and ``lam`` is
-    the value whose residual has that variance. Needs uniform sampling.
+    the smoothing is chosen from the data: the noise level ``sigma`` is
+    estimated robustly from third differences, then ``lam`` minimises Stein's
+    unbiased risk estimate ``||y - z||^2 + 2 sigma^2 trace(H)`` (``rule="sure"``,
+    with ``trace(H)`` from the smoother's frequency response), or makes the
+    residual variance equal ``sigma^2`` (``rule="discrepancy"``, smoother).
+    Needs uniform sampling.
 
     Examples
     --------
@@ -295,9 +304,10 @@ class Whittaker(Differentiator):
 
     min_samples = 8
 
-    def __init__(self, lam: float | None = None, order: int = 3) -> None:
+    def __init__(self, lam: float | None = None, order: int = 3, rule: str = "sure") -> None:
         self.lam = lam
         self.order = order
+        self.rule = rule
 
     def _differentiate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from scipy.linalg import solveh_banded
@@ -315,6 +325,19 @@ class Whittaker(Differentiator):
             ab[-1] += 1.0
             return solveh_banded(ab, y, check_finite=False)
 
+        # Away from the ends the smoother is a stationary filter with frequency
+        # response 1 / (1 + lam (2 sin(w/2))^(2 order)); its diagonal, and so
+        # trace(H) / N, is the mean of that response over the band.
+        omega = np.linspace(0.0, np.pi, 4097)
+        dpow = (2.0 * np.sin(omega / 2.0)) ** (2 * order)
+
+        def trace_fraction(lam: float) -> float:
+            resp = 1.0 / (1.0 + lam * dpow)
+            return float(np.mean(0.5 * (resp[1:] + resp[:-1])))
+
+        if self.rule not in ("sure", "discrepancy"):
+            raise ValueError(f"Whittaker rule must be 'sure' or 'discrepancy', got {self.rule!r}.")
+
         z = np.empty_like(x)
         self.lam_ = []
         for j in range(x.shape[1]):
@@ -324,6 +347,30 @@ class Whittaker(Differentiator):
                 target = sigma[j] ** 2
                 if not target > 1e-24 * max(float(np.var(y)), 1e-300):
                     lam = 0.0  # noise-free: no smoothing
+                elif self.rule == "sure":
+                    # Stein's unbiased risk: ||y - z||^2 + 2 sigma^2 trace(H), minimised
+                    # over log10 lam on a grid, then refined by golden section.
+                    def risk(e: float, y: np.ndarray = y, s2: float = target) -> float:
+                        r = y - smooth(y, 10.0**e)
+                        return float(r @ r) + 2.0 * s2 * n * trace_fraction(10.0**e)
+
+                    grid = np.arange(-6.0, 10.01, 1.0)
+                    vals = [risk(e) for e in grid]
+                    i = int(np.argmin(vals))
+                    a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+                    g = (np.sqrt(5.0) - 1.0) / 2.0
+                    c, d = b - g * (b - a), a + g * (b - a)
+                    fc, fd = risk(c), risk(d)
+                    for _ in range(25):
+                        if fc < fd:
+                            b, d, fd = d, c, fc
+                            c = b - g * (b - a)
+                            fc = risk(c)
+                        else:
+                            a, c, fc = c, d, fd
+                            d = a + g * (b - a)
+                            fd = risk(d)
+                    lam = 10.0 ** (0.5 * (a + b))
                 else:
                     # log10 lam: the residual variance grows with lam; above 1e10 the
                     # system I + lam D^T D is too ill-conditioned for Cholesky.
@@ -338,6 +385,7 @@ class Whittaker(Differentiator):
             z[:, j] = smooth(y, float(lam)) if lam > 0 else y
             self.lam_.append(float(lam))
         self.noise_sigma_ = sigma
+        self.x_smooth_ = z
         return np.gradient(z, h, axis=0, edge_order=2), np.ones(n, dtype=bool)
 
 
@@ -382,13 +430,14 @@ class KalmanSmoother(Differentiator):
         else:
             q = np.full(m, float(self.q))
         self.q_, self.r_ = q, r
-        v = self._filter(x, h, r[:, None], q[:, None], loglik_only=False)
+        p, v = self._filter(x, h, r[:, None], q[:, None], loglik_only=False)
+        self.x_smooth_ = p
         return v, np.ones(n, dtype=bool)
 
     @staticmethod
     def _filter(
         x: np.ndarray, h: np.ndarray, r: np.ndarray, q: np.ndarray, *, loglik_only: bool
-    ) -> np.ndarray:
+    ) -> Any:
         n, m = x.shape
         B = r.shape[1]
         y = np.repeat(x[:, :, None], B, axis=2)  # (n, m, B)
@@ -431,14 +480,17 @@ class KalmanSmoother(Differentiator):
         if loglik_only:
             return ll
         v = np.empty((n, m))
+        pos = np.empty((n, m))
         ss = keep_s[-1]
         v[-1] = ss[..., 0, 1]
+        pos[-1] = ss[..., 0, 0]
         for k in range(n - 2, -1, -1):
             F, Pp, Pk = keep_F[k], keep_Pp[k], keep_P[k]
             C = Pk @ F.T @ np.linalg.inv(Pp)
             ss = keep_s[k] + (C @ (ss - keep_s[k] @ F.T)[..., None])[..., 0]
             v[k] = ss[..., 0, 1]
-        return v
+            pos[k] = ss[..., 0, 0]
+        return pos, v
 
 
 @register("auto")
@@ -457,4 +509,6 @@ class AutoDifferentiator(Differentiator):
         dt = np.diff(t)
         uniform = np.max(np.abs(dt - np.median(dt))) <= 1e-6 * np.median(dt)
         self.chosen_ = Whittaker() if uniform else SmoothingSpline()
-        return self.chosen_(x, t)
+        out = self.chosen_(x, t)
+        self.x_smooth_ = self.chosen_.x_smooth_
+        return out

@@ -40,6 +40,28 @@ def _format_coef(c: float, precision: int) -> str:
     return f"{a:.{precision}e}"
 
 
+def _window_integrals(
+    theta: np.ndarray, x: np.ndarray, t: np.ndarray, window: int, quadrature: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Regressors ``int_{t_j}^{t_j+w} theta dt`` and targets ``x(t_j+w) - x(t_j)``, all j."""
+    w = int(window)
+    if w < 1:
+        raise ValueError(f"window must be at least 1 sample, got {window!r}.")
+    if x.shape[0] <= w:
+        raise DataError(f"The integral window ({w} samples) is longer than the experiment.")
+    if quadrature == "trapezoid":
+        from scipy.integrate import cumulative_trapezoid
+
+        C = cumulative_trapezoid(theta, t, axis=0, initial=0.0)
+    elif quadrature == "simpson":
+        from scipy.integrate import cumulative_simpson
+
+        C = cumulative_simpson(theta, x=t, axis=0, initial=0.0)
+    else:
+        raise ValueError(f"quadrature must be 'trapezoid' or 'simpson', got {quadrature!r}.")
+    return C[w:] - C[:-w], x[w:] - x[:-w]
+
+
 @dataclass
 class _Trajectory:
     x: np.ndarray
@@ -75,6 +97,20 @@ class TaylorModel(ParamsMixin):
     time : {"continuous", "discrete"}
         ``"discrete"`` regresses ``x[k+1]`` on the basis at ``k`` (a
         polynomial state-space map).
+    formulation : {"derivative", "integral"}
+        ``"integral"`` (weak form) avoids differentiating: it regresses
+        ``x(t_j + w h) - x(t_j)`` on the integral of the basis over the same
+        window, which is far more robust to measurement noise.
+    window : int
+        Window length in samples for the integral formulation.
+    quadrature : {"trapezoid", "simpson"}
+        Quadrature of the basis over each window.
+    smooth_states : bool, default True
+        When derivatives are estimated by a smoothing estimator, evaluate the
+        basis on its smoothed states too (fewer errors in the regressors).
+    keep_terms, drop_terms : "odd", "even" or list of str, optional
+        Symmetry constraints: keep only monomials of odd (or even) total
+        degree, or keep/drop the named terms (names as in ``feature_names_``).
 
     Attributes
     ----------
@@ -110,6 +146,12 @@ class TaylorModel(ParamsMixin):
         solver: Solver | str | None = None,
         differentiation: Differentiator | str | None = None,
         time: str = "continuous",
+        formulation: str = "derivative",
+        window: int = 20,
+        quadrature: str = "trapezoid",
+        keep_terms: Any = None,
+        drop_terms: Any = None,
+        smooth_states: bool = True,
     ) -> None:
         self.degrees = degrees
         self.include_bias = include_bias
@@ -117,6 +159,12 @@ class TaylorModel(ParamsMixin):
         self.solver = solver
         self.differentiation = differentiation
         self.time = time
+        self.formulation = formulation
+        self.window = window
+        self.quadrature = quadrature
+        self.keep_terms = keep_terms
+        self.drop_terms = drop_terms
+        self.smooth_states = smooth_states
 
     # ----------------------------------------------------------------- fitting
     def fit(
@@ -164,9 +212,17 @@ class TaylorModel(ParamsMixin):
         q = 0 if trajs[0].y is None else trajs[0].y.shape[1]
         self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
 
+        if self.formulation not in ("derivative", "integral"):
+            raise ValueError(
+                f"formulation must be 'derivative' or 'integral', got {self.formulation!r}."
+            )
+        if self.formulation == "integral" and self.time == "discrete":
+            raise ValueError("The integral formulation is for continuous-time models.")
         library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)
         library._fit_p(n + m)
-        L = library.n_output_features_
+        all_names = library.get_feature_names(self.state_names_ + self.input_names_)
+        support = self._support(library, all_names)
+        L = int(support.sum())
         n_total = sum(tr.x.shape[0] for tr in trajs)
         if n_total < L:
             raise DataError(
@@ -174,71 +230,135 @@ class TaylorModel(ParamsMixin):
                 f"per equation. At least {L} are needed (more for least squares); use fewer "
                 f"degrees or more data."
             )
+        self.library_, self.support_ = library, support
         differ = get_differentiator(diff_spec) if self.time == "continuous" else None
-        Z_parts, T_parts, trimmed = [], [], 0
+        reg_parts, tgt_parts, samp_parts, y_parts, trimmed = [], [], [], [], 0
         for k, tr in enumerate(trajs):
+            z = tr.x if tr.u is None else np.hstack([tr.x, tr.u])
+            where = f" (experiment {k})" if len(trajs) > 1 else ""
             if self.time == "discrete":
-                rows = slice(0, tr.x.shape[0] - 1)
-                target = tr.x[1:]
-                keep = np.ones(tr.x.shape[0] - 1, dtype=bool)
+                theta = self._theta(z[:-1])
+                reg, tgt, ysamp = theta, tr.x[1:], None if tr.y is None else tr.y[:-1]
+            elif self.formulation == "integral":
+                if tr.t is None:
+                    raise DataError(f"The integral formulation needs t{where}.")
+                theta = self._theta(z)
+                reg, tgt = _window_integrals(theta, tr.x, tr.t, self.window, self.quadrature)
+                ysamp = tr.y
             else:
-                rows = slice(None)
                 if tr.x_dot is not None:
-                    target = tr.x_dot
-                    keep = np.ones(tr.x.shape[0], dtype=bool)
+                    target, keep = tr.x_dot, np.ones(tr.x.shape[0], dtype=bool)
                 elif tr.t is not None:
                     target, keep = differ(tr.x, tr.t)
+                    smoothed = getattr(differ, "x_smooth_", None)
+                    if self.smooth_states and smoothed is not None:
+                        # the regressors get the same smoothing as the derivatives
+                        z = smoothed if tr.u is None else np.hstack([smoothed, tr.u])
                 else:
-                    where = f" (experiment {k})" if len(trajs) > 1 else ""
                     raise DataError(
                         f"Pass x_dot (measured derivatives) or t (sample times or the sampling "
                         f"interval) so that derivatives can be estimated{where}."
                     )
-            zx = tr.x[rows]
-            parts = [zx] if tr.u is None else [zx, tr.u[rows]]
-            z = np.hstack(parts)[keep]
-            tgt = target[keep]
-            if tr.y is not None:
-                tgt = np.hstack([tgt, tr.y[rows][keep]])
-            trimmed += int((~keep).sum())
-            Z_parts.append(z)
-            T_parts.append(tgt)
-        Z = np.vstack(Z_parts)
-        targets = np.vstack(T_parts)
-
-        if Z.shape[0] < L:
+                theta = self._theta(z[keep])
+                reg, tgt = theta, target[keep]
+                ysamp = None if tr.y is None else tr.y[keep]
+                trimmed += int((~keep).sum())
+            reg_parts.append(reg)
+            tgt_parts.append(tgt)
+            samp_parts.append(theta)
+            if ysamp is not None:
+                y_parts.append(ysamp)
+        R = np.vstack(reg_parts)
+        T = np.vstack(tgt_parts)
+        if R.shape[0] < L:
             raise DataError(
-                f"Too few samples: {Z.shape[0]} usable samples for L = {L} unknown coefficients "
+                f"Too few samples: {R.shape[0]} usable samples for L = {L} unknown coefficients "
                 f"per equation. At least {L} are needed (more for least squares); use fewer "
                 f"degrees or more data."
             )
-        theta = library.transform(Z)
+        Theta_s = R if self.formulation == "derivative" else np.vstack(samp_parts)
+        Y = np.vstack(y_parts) if q else None
         solver = LeastSquares() if self.solver is None else get_solver(self.solver)
-        coef = solver.solve(theta, targets)
-        self.column_rms_ = np.sqrt(np.einsum("ij,ij->j", theta, theta) / theta.shape[0])
-        self.target_rms_ = np.sqrt(np.mean(targets**2, axis=0))
+        if q and self.formulation == "derivative":
+            coef = solver.solve(R, np.hstack([T, Y]))
+            diag = dict(solver.diagnostics_)
+            cov = diag.pop("_cov_unit", None)
+            se = self._stderr(diag, cov)
+            coef_x, coef_y = coef[:, :n], coef[:, n:]
+            se_x, se_y = (None, None) if se is None else (se[:n], se[n:])
+        else:
+            coef_x = solver.solve(R, T)
+            diag = dict(solver.diagnostics_)
+            se_x = self._stderr(diag, diag.pop("_cov_unit", None))
+            coef_y, se_y = None, None
+            if q:
+                out_solver = type(solver)(**solver.get_params(deep=False))
+                coef_y = out_solver.solve(Theta_s, Y)
+                odiag = dict(out_solver.diagnostics_)
+                se_y = self._stderr(odiag, odiag.pop("_cov_unit", None))
+                diag["output"] = odiag
 
-        self.library_ = library
         self.solver_ = solver
         self.differentiation_ = differ
-        self.powers_ = library.powers_
-        self.feature_names_ = library.get_feature_names(self.state_names_ + self.input_names_)
-        self.coef_ = np.ascontiguousarray(coef[:, :n].T)
-        self.coef_output_ = np.ascontiguousarray(coef[:, n:].T) if q else None
-        diag = dict(solver.diagnostics_)
-        cov_unit = diag.pop("_cov_unit", None)
+        self.powers_ = library.powers_[support[: library.powers_.shape[0]]]
+        self.feature_names_ = [nm for nm, keep in zip(all_names, support, strict=True) if keep]
+        self.coef_ = np.ascontiguousarray(coef_x.T)
+        self.coef_output_ = None if coef_y is None else np.ascontiguousarray(coef_y.T)
+        self.coef_stderr_ = None if se_x is None else se_x
+        self.coef_output_stderr_ = se_y
         diag.update(
             n_trajectories=len(trajs),
             n_samples_trimmed=trimmed,
             n_states=n,
             n_inputs=m,
             n_outputs=q,
+            formulation=self.formulation,
         )
         self.diagnostics_ = diag
-        self.coef_stderr_, self.coef_output_stderr_ = self._stderr(diag, cov_unit, n, q)
+        # term contributions for equations(min_contribution=...): basis RMS on the samples
+        self.column_rms_ = np.sqrt(np.einsum("ij,ij->j", Theta_s, Theta_s) / Theta_s.shape[0])
+        fitted = Theta_s @ self.coef_.T
+        if self.coef_output_ is not None:
+            fitted = np.hstack([fitted, Theta_s @ self.coef_output_.T])
+        self.target_rms_ = np.sqrt(np.mean(fitted**2, axis=0))
         self.n_features_in_ = n + m
         self.state_scale_ = np.max(np.abs(np.vstack([tr.x for tr in trajs])), axis=0)
         return self
+
+    def _support(self, library: MonomialLibrary, names: list[str]) -> np.ndarray:
+        """Boolean mask of the basis columns kept by ``keep_terms`` / ``drop_terms``."""
+        L = len(names)
+        n_mono = library.powers_.shape[0]
+        degree = np.concatenate([library.powers_.sum(axis=1), np.full(L - n_mono, -1)])
+
+        def pick(spec: Any, what: str) -> np.ndarray:
+            if isinstance(spec, str) and spec in ("odd", "even"):
+                return (degree % 2 == (1 if spec == "odd" else 0)) & (degree >= 0)
+            if isinstance(spec, str):
+                spec = [spec]
+            mask = np.zeros(L, dtype=bool)
+            for term in spec:
+                if term not in names:
+                    raise ValueError(
+                        f"{what} names a term {term!r} that is not in the basis; terms are "
+                        f"named like {names[: min(4, L)]}."
+                    )
+                mask[names.index(term)] = True
+            return mask
+
+        support = np.ones(L, dtype=bool)
+        if self.keep_terms is not None:
+            support = pick(self.keep_terms, "keep_terms")
+            support[degree < 0] |= self.keep_terms in ("odd", "even")  # extra terms stay
+        if self.drop_terms is not None:
+            support &= ~pick(self.drop_terms, "drop_terms")
+        if not support.any():
+            raise ValueError("keep_terms/drop_terms leave no basis term.")
+        return support
+
+    def _theta(self, z: np.ndarray) -> np.ndarray:
+        theta = self.library_.transform(z)
+        return theta if self.support_.all() else theta[:, self.support_]
 
     def _collect(
         self,
@@ -319,18 +439,16 @@ class TaylorModel(ParamsMixin):
         return trajs, (s_names, i_names, o_names)
 
     @staticmethod
-    def _stderr(
-        diag: dict[str, Any], cov_unit: np.ndarray | None, n: int, q: int
-    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def _stderr(diag: dict[str, Any], cov_unit: np.ndarray | None) -> np.ndarray | None:
+        """Standard errors (n_targets, L) from a least-squares solve, or None."""
         if cov_unit is None:
-            return None, None
+            return None
         dof = diag["n_samples"] - diag["rank"]
         if dof <= 0:
-            return None, None
+            return None
         sigma2 = np.asarray(diag["residual_norm"]) ** 2 / dof
         se = np.sqrt(np.outer(sigma2, np.clip(np.diag(cov_unit), 0, None)))
-        se = se / np.asarray(diag["column_scale"])[None, :]
-        return se[:n], (se[n:] if q else None)
+        return se / np.asarray(diag["column_scale"])[None, :]
 
     # -------------------------------------------------------------- evaluation
     def _z(self, x: Any, u: Any) -> np.ndarray:
@@ -352,16 +470,14 @@ class TaylorModel(ParamsMixin):
 
     def predict(self, x: Any, u: Any = None) -> np.ndarray:
         """``f(x, u)`` at each sample: derivative estimates (N, n) (next states if discrete)."""
-        z = self._z(x, u)
-        return self.library_.transform(z) @ self.coef_.T
+        return self._theta(self._z(x, u)) @ self.coef_.T
 
     def predict_output(self, x: Any, u: Any = None) -> np.ndarray:
         """``g(x, u)`` at each sample (N, q)."""
         check_is_fitted(self)
         if self.coef_output_ is None:
             raise DataError("This model has no output equation; fit it with y=... first.")
-        z = self._z(x, u)
-        return self.library_.transform(z) @ self.coef_output_.T
+        return self._theta(self._z(x, u)) @ self.coef_output_.T
 
     def score(self, x: Any, u: Any = None, x_dot: Any = None, t: Any = None) -> float:
         """R^2 of ``predict`` against ``x_dot`` (or derivatives from ``t``), mean over states."""
@@ -387,10 +503,10 @@ class TaylorModel(ParamsMixin):
         if lib._extra:
             extra = [float(np.asarray(fn(z[None, :])).reshape(-1)[0]) for _, fn, _ in lib._extra]
             row = np.concatenate([row, extra])
-        return row
+        return row if self.support_.all() else row[self.support_]
 
     def _jac_one(self, z: np.ndarray) -> np.ndarray:
-        dtheta = self.library_.jacobian(z[None, :])[0]  # (L, p)
+        dtheta = self.library_.jacobian(z[None, :])[0][self.support_]  # (L, p)
         return self.coef_ @ dtheta[:, : self.n_states_]
 
     def f(self, t: float, x: Any, u: Any = None, params: Any = None) -> np.ndarray:
@@ -519,8 +635,33 @@ class TaylorModel(ParamsMixin):
         """One-step (derivative) and free-run figures per state on a validation trajectory.
 
         NRMSE is normalised by the standard deviation of the measured signal.
+        Several experiments (lists) give one row per state and experiment,
+        each simulated from its own initial state.
         """
         check_is_fitted(self)
+        if isinstance(x, list | tuple):
+            n_exp = len(x)
+
+            def nth(v: Any, k: int) -> Any:
+                if v is None or (not isinstance(v, list | tuple) and np.ndim(v) == 0):
+                    return v
+                if not isinstance(v, list | tuple) or len(v) != n_exp:
+                    raise DataError(
+                        f"x is a list of {n_exp} experiments; pass lists for u, t, x_dot too."
+                    )
+                return v[k]
+
+            reports = [
+                self.validate(x[k], nth(u, k), nth(t, k), nth(x_dot, k), **simulate_kwargs)
+                for k in range(n_exp)
+            ]
+            rows = [dict(r, experiment=k) for k, rep in enumerate(reports) for r in rep.rows]
+            return ValidationReport(
+                rows=rows,
+                simulation=reports[0].simulation,
+                n_samples=sum(r.n_samples for r in reports),
+                simulations=[r.simulation for r in reports],
+            )
         X = as_2d(x, "x", names=self.state_names_)
         if t is None:
             raise DataError("validate needs t (sample times or the sampling interval).")
@@ -646,15 +787,19 @@ class ValidationReport:
     rows: list[dict[str, Any]]
     simulation: SimulationResult
     n_samples: int
+    simulations: list[SimulationResult] | None = None
 
     def __str__(self) -> str:
+        multi = any("experiment" in r for r in self.rows)
         head = f"{'state':>8} {'one-step NRMSE':>15} {'free-run NRMSE':>15} {'fit %':>8}"
-        lines = [head]
+        lines = [("experiment " if multi else "") + head]
         for r in self.rows:
             lines.append(
-                f"{r['state']:>8} {r['one_step_nrmse']:>15.4g} {r['free_run_nrmse']:>15.4g} "
+                (f"{r['experiment']:>10} " if multi else "")
+                + f"{r['state']:>8} {r['one_step_nrmse']:>15.4g} {r['free_run_nrmse']:>15.4g} "
                 f"{r['free_run_fit_percent']:>8.2f}"
             )
-        if not self.simulation.success:
-            lines.append(f"free run stopped early: {self.simulation.message}")
+        for sim in self.simulations or [self.simulation]:
+            if not sim.success:
+                lines.append(f"free run stopped early: {sim.message}")
         return "\n".join(lines)

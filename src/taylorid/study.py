@@ -29,7 +29,7 @@ from .model import TaylorModel
 from .solvers import ExactSolver, LeastSquares
 from .systems import FlexibleJointRobot, SimulatedData, paper_test
 
-__all__ = ["StudyResult", "reproduce"]
+__all__ = ["NoiseStudyResult", "StudyResult", "noise_study", "reproduce"]
 
 DEGREES = (1, 3)
 
@@ -341,3 +341,116 @@ def _write(
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name).strip("_").lower()
+
+
+# --------------------------------------------------------------------------------------
+# From noisy logs: derivative estimators and the integral form, side by side.
+
+NOISE_ESTIMATORS: tuple[str, ...] = (
+    "fd",
+    "fd4",
+    "savgol",
+    "spline",
+    "kalman",
+    "whittaker",
+    "integral",
+    "integral-simpson",
+)
+
+
+@dataclass
+class NoiseStudyResult:
+    """Rows ``{estimator, noise, deriv_nrmse_*, one_step_nrmse_*, free_run_nrmse_th1, ...}``."""
+
+    rows: list[dict[str, Any]]
+
+    def markdown(self) -> str:
+        head = (
+            "| noise | estimator | derivative NRMSE th1' | th1_dot' | th2' | th2_dot' "
+            "| one-step NRMSE f1 | f2 | f3 | f4 | free-run NRMSE th1 |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|"
+        )
+        lines = [head]
+        for r in self.rows:
+            d = " | ".join(
+                "–" if np.isnan(r[f"deriv_nrmse_{i}"]) else f"{r[f'deriv_nrmse_{i}']:.3g}"
+                for i in range(1, 5)
+            )
+            o = " | ".join(f"{r[f'one_step_nrmse_{i}']:.3g}" for i in range(1, 5))
+            fr = f"{r['free_run_nrmse_th1']:.3g}" + ("" if r["free_run_success"] else " (stopped)")
+            lines.append(f"| {r['noise'] * 100:g} % | {r['estimator']} | {d} | {o} | {fr} |")
+        return "\n".join(lines)
+
+
+def _estimator_model(name: str) -> TaylorModel:
+    from .derivatives import FiniteDifference, SavitzkyGolay, get_differentiator
+
+    if name == "integral":
+        return TaylorModel(formulation="integral", window=20)
+    if name == "integral-simpson":
+        return TaylorModel(formulation="integral", window=20, quadrature="simpson")
+    if name == "fd4":
+        return TaylorModel(differentiation=FiniteDifference(order=4))
+    if name == "savgol":
+        return TaylorModel(differentiation=SavitzkyGolay(window=21, polyorder=3))
+    return TaylorModel(differentiation=get_differentiator(name))
+
+
+def noise_study(
+    *,
+    noise_levels: tuple[float, ...] = (0.01, 0.05),
+    estimators: tuple[str, ...] = NOISE_ESTIMATORS,
+    duration: float = 10.0,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> NoiseStudyResult:
+    """Fit the robot from noisy logs of Test 3 and validate on Test 2, per estimator.
+
+    Gaussian noise of ``noise * std`` is added to every measured state
+    (fitting and validation logs alike). The model is the mechanical part,
+    states ``[th1, th1', th2, th2']`` with the measured current ``Ia`` as its
+    input: with the rig's 0.18 mH armature, ``-R/La`` = -14,400 rad/s, so
+    ``Ia'`` cannot be estimated from 1 kHz noisy samples by any estimator
+    (NRMSE about 1 for all of them), and a five-state model fitted to it is
+    unstable in free run. The free run is driven by the noisy validation
+    current and scored on the true ``th1`` over the whole validation record.
+    """
+    say = progress or (lambda msg: None)
+    robot = FlexibleJointRobot()
+    fe, ve = paper_test(3, duration=duration, seed=seed), paper_test(2, duration=duration)
+    fit, val = robot.simulate(fe.t, fe.u), robot.simulate(ve.t, ve.u)
+    rows = []
+    for noise in noise_levels:
+        rng = np.random.default_rng(seed + 10)
+        xn = fit.x + noise * fit.x.std(axis=0) * rng.standard_normal(fit.x.shape)
+        vn = val.x + noise * val.x.std(axis=0) * rng.standard_normal(val.x.shape)
+        for name in estimators:
+            say(f"noise {noise:g}: {name}")
+            model = _estimator_model(name)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                model.fit(
+                    xn[:, :4],
+                    xn[:, 4:5],
+                    t=fit.t,
+                    state_names=["th1", "th1_dot", "th2", "th2_dot"],
+                    input_names=["Ia"],
+                )
+                deriv = np.full(4, np.nan)
+                if not name.startswith("integral"):
+                    est = model.differentiation_
+                    d, valid = est(xn[:, :4], fit.t)
+                    deriv = metrics.nrmse(fit.x_dot[valid, :4], d[valid])
+                one = metrics.nrmse(val.x_dot[:, :4], model.predict(val.x[:, :4], val.x[:, 4:5]))
+                sim = model.simulate(val.x[0, :4], val.t, vn[:, 4:5])
+            k = len(sim.t)
+            free = float(metrics.nrmse(val.x[:k, 0], sim.x[:, 0])[0]) if k > 10 else float("inf")
+            row: dict[str, Any] = {"estimator": name, "noise": noise}
+            for i in range(4):
+                row[f"deriv_nrmse_{i + 1}"] = float(deriv[i])
+                row[f"one_step_nrmse_{i + 1}"] = float(one[i])
+            row["free_run_nrmse_th1"] = free if sim.success else max(free, 1.0)
+            row["free_run_success"] = bool(sim.success)
+            row["free_run_seconds"] = float(sim.t[-1] - sim.t[0])
+            rows.append(row)
+    return NoiseStudyResult(rows)
