@@ -49,7 +49,7 @@ def test_demo_through_a_real_subprocess(tmp_path):
     assert "Validation on test2-multisine" in proc.stdout
     assert (out / "demo.png").stat().st_size > 10_000
     data = np.genfromtxt(out / "robot_test3.csv", delimiter=",", names=True)
-    assert data.shape == (10001,) and "Ia_dot" in data.dtype.names
+    assert data.shape == (10001,) and "d_Ia" in data.dtype.names
     # the true-term table: every identified true coefficient within 1 %
     rel = [
         float(line.split()[-1])

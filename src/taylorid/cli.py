@@ -1,11 +1,20 @@
-"""The ``taylorid`` command line."""
+"""The ``taylorid`` command line.
+
+User errors (bad data, bad options, unreadable files) print one line on
+standard error and exit with status 2; no traceback.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from . import __version__
@@ -23,6 +32,36 @@ app = typer.Typer(
 USER_ERRORS = (DataError, ModelFileError, ValueError, FileNotFoundError, ImportError, MemoryError)
 
 
+class _State:
+    quiet = False
+
+
+def _say(msg: str) -> None:
+    if not _State.quiet and sys.stderr.isatty():
+        typer.echo(msg, err=True)
+
+
+@contextlib.contextmanager
+def _status(msg: str) -> Iterator[None]:
+    """A rich spinner on a terminal's standard error; silent otherwise or with --quiet."""
+    if _State.quiet or not sys.stderr.isatty():
+        yield
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status(msg):
+        yield
+
+
+def _progress_callback() -> Any:
+    if _State.quiet or not sys.stderr.isatty():
+        return None
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    return lambda msg: console.print(f"  [dim]{msg}[/dim]")
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"taylorid {__version__}")
@@ -34,10 +73,533 @@ def _main(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
     ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress output on standard error.")
+    ] = False,
 ) -> None:
     """taylorid: multivariable Taylor-series identification with D-optimal samples."""
+    _State.quiet = quiet
 
 
+def _split(values: list[str] | None) -> list[str]:
+    out: list[str] = []
+    for v in values or []:
+        out += [p.strip() for p in v.split(",") if p.strip()]
+    return out
+
+
+def _degrees(text: str) -> tuple[int, ...]:
+    try:
+        degs = tuple(int(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ValueError(
+            f"--degrees takes integers separated by commas, e.g. 1,3; got {text!r}."
+        ) from None
+    if not degs:
+        raise ValueError("--degrees needs at least one degree, e.g. 1,3.")
+    return degs
+
+
+def _terms(specs: list[str], names: list[str]) -> list[Any]:
+    from .basis import Term
+
+    out = []
+    for spec in specs:
+        parts = spec.split(":")
+        if len(parts) not in (2, 3):
+            raise ValueError(
+                f"--term takes KIND:VARIABLE[:SCALE], e.g. tanh:x2:0.01; got {spec!r}."
+            )
+        kind, var = parts[0], parts[1]
+        if var in names:
+            idx = names.index(var)
+        elif var.isdigit():
+            idx = int(var)
+        else:
+            raise ValueError(
+                f"--term {spec!r}: no state or input named {var!r}; names are {names}."
+            )
+        scale = float(parts[2]) if len(parts) == 3 else 1.0
+        out.append(Term(kind, idx, scale))
+    return out
+
+
+def _emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
+    if as_json:
+        from .io import _jsonable
+
+        typer.echo(json.dumps(_jsonable(payload), indent=1))
+    else:
+        typer.echo(text)
+
+
+def _load_columns(
+    data: Path, model: Any, states: list[str], inputs: list[str], time: str | None
+) -> tuple[Any, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    from .io import read_table
+
+    tab = read_table(data)
+    prov = getattr(model, "provenance_", {}).get("columns", {})
+    states = states or prov.get("states") or model.state_names_
+    inputs = inputs or prov.get("inputs") or model.input_names_
+    time = time if time is not None else prov.get("time")
+    x, _ = tab.columns(states)
+    if len(states) != model.n_states_:
+        raise DataError(
+            f"the model has {model.n_states_} states; {len(states)} --state columns given."
+        )
+    u = None
+    if model.n_inputs_:
+        if len(inputs) != model.n_inputs_:
+            raise DataError(
+                f"the model has {model.n_inputs_} inputs; {len(inputs)} --input columns given."
+            )
+        u, _ = tab.columns(inputs)
+    t = None
+    if time is not None:
+        t = tab.columns([time])[0][:, 0]
+    return tab, x, u, t
+
+
+# --------------------------------------------------------------------------- fit
+@app.command()
+def fit(
+    data: Annotated[Path, typer.Argument(help="Data file: .csv .tsv .txt .parquet .mat .npz")],
+    state: Annotated[
+        list[str],
+        typer.Option(
+            "--state", "-x", help="State column (name or 0-based index); repeat or comma-separate."
+        ),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
+    input: Annotated[
+        list[str] | None, typer.Option("--input", "-u", help="Input column(s).")
+    ] = None,
+    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    dt: Annotated[
+        float | None, typer.Option(help="Sampling interval, if there is no time column.")
+    ] = None,
+    output: Annotated[
+        list[str] | None, typer.Option("--output", "-y", help="Output column(s) for y = g(x, u).")
+    ] = None,
+    state_dot: Annotated[
+        list[str] | None,
+        typer.Option("--state-dot", help="Measured derivative columns (skips estimation)."),
+    ] = None,
+    degrees: Annotated[str, typer.Option(help="Degrees of the Taylor basis, e.g. 1,3.")] = "1,3",
+    bias: Annotated[bool, typer.Option("--bias", help="Include the constant term.")] = False,
+    term: Annotated[
+        list[str] | None,
+        typer.Option("--term", help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01."),
+    ] = None,
+    derivative: Annotated[
+        str, typer.Option(help="Derivative estimator: auto, fd, savgol, spline, whittaker, kalman.")
+    ] = "auto",
+    integral: Annotated[
+        bool, typer.Option("--integral", help="Integral (weak) form instead of derivatives.")
+    ] = False,
+    window: Annotated[int, typer.Option(help="Window of the integral form [samples].")] = 20,
+    discrete: Annotated[
+        bool, typer.Option("--discrete", help="Discrete-time model x[k+1] = f(x[k], u[k]).")
+    ] = False,
+    solver: Annotated[str, typer.Option(help="lstsq, exact, ridge or stlsq.")] = "lstsq",
+    alpha: Annotated[float, typer.Option(help="Ridge / STLSQ regularisation.")] = 0.0,
+    threshold: Annotated[float, typer.Option(help="STLSQ relative threshold.")] = 0.01,
+    select: Annotated[
+        str, typer.Option(help="Samples for --solver exact: dopt, contiguous, random.")
+    ] = "dopt",
+    start: Annotated[int, typer.Option(help="First sample (0-based) for --select contiguous.")] = 0,
+    spacing: Annotated[int, typer.Option(help="Sample spacing for --select contiguous.")] = 1,
+    seed: Annotated[int | None, typer.Option(help="Seed for --select random.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Fit a model to a data file, save it, print its equations and diagnostics.
+
+    Example: taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
+    """
+    from . import solvers as S
+    from .io import file_sha256, read_table
+    from .model import TaylorModel
+
+    tab = read_table(data)
+    s_cols, i_cols, o_cols = _split(state), _split(input), _split(output)
+    x, s_names = tab.columns(s_cols)
+    u, i_names = tab.columns(i_cols) if i_cols else (None, [])
+    y, o_names = tab.columns(o_cols) if o_cols else (None, [])
+    xd = tab.columns(_split(state_dot))[0] if state_dot else None
+    if time is not None and dt is not None:
+        raise ValueError("give --time or --dt, not both.")
+    t: Any = tab.columns([time])[0][:, 0] if time is not None else dt
+    if t is None and xd is None and not discrete:
+        raise ValueError(
+            "give --time COL or --dt SECONDS (or --state-dot columns) "
+            "so that derivatives can be estimated."
+        )
+    sel = {"dopt": "d_optimal", "contiguous": "contiguous", "random": "random"}.get(select)
+    if sel is None:
+        raise ValueError(f"--select must be dopt, contiguous or random; got {select!r}.")
+    if solver == "exact":
+        solv: Any = S.ExactSolver(selection=sel, start=start, spacing=spacing, seed=seed)
+    elif solver == "ridge":
+        solv = S.Ridge(alpha=alpha or 1e-6)
+    elif solver == "stlsq":
+        solv = S.STLSQ(threshold=threshold, alpha=alpha)
+    elif solver == "lstsq":
+        solv = S.LeastSquares()
+    else:
+        raise ValueError(f"--solver must be lstsq, exact, ridge or stlsq; got {solver!r}.")
+    model = TaylorModel(
+        degrees=_degrees(degrees),
+        include_bias=bias,
+        extra_terms=_terms(term or [], s_names + i_names) or None,
+        solver=solv,
+        differentiation=derivative,
+        time="discrete" if discrete else "continuous",
+        formulation="integral" if integral else "derivative",
+        window=window,
+    )
+    with warnings.catch_warnings(record=True) as caught, _status(f"fitting {len(x)} samples"):
+        warnings.simplefilter("always")
+        model.fit(
+            x, u, x_dot=xd, t=t, y=y, state_names=s_names, input_names=i_names, output_names=o_names
+        )
+    for w in caught:
+        typer.echo(f"warning: {w.message}", err=True)
+    provenance = {
+        "data_file": data.name,
+        "data_sha256": file_sha256(data),
+        "columns": {"states": s_names, "inputs": i_names, "outputs": o_names, "time": time},
+        "options": {
+            k: v
+            for k, v in locals().items()
+            if k
+            in (
+                "degrees",
+                "bias",
+                "term",
+                "derivative",
+                "integral",
+                "window",
+                "discrete",
+                "solver",
+                "alpha",
+                "threshold",
+                "select",
+                "start",
+                "spacing",
+                "seed",
+                "dt",
+            )
+        },
+        "taylorid_version": __version__,
+    }
+    model.save(out, provenance=provenance)
+    d = model.diagnostics_
+    text = (
+        model.equations(precision=4, min_contribution=1e-3)
+        + "\n\n"
+        + (
+            f"{d['method']}: {d['n_samples']} samples, {d['n_features']} terms per equation, "
+            f"rank {d['rank']}, cond {d['cond']:.3g}"
+            + (f", log10|det A| {d['log10_abs_det']:.1f}" if "log10_abs_det" in d else "")
+            + f"\nwrote {out}"
+        )
+    )
+    _emit(
+        {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d},
+        as_json,
+        text,
+    )
+
+
+# ----------------------------------------------------------------------- predict
+@app.command()
+def predict(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Data file with the state and input columns.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
+    ] = None,
+    state: Annotated[
+        list[str] | None,
+        typer.Option("--state", "-x", help="State columns, if not named as in the model."),
+    ] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+) -> None:
+    """Evaluate f(x, u) (and g(x, u)) at every sample of a data file.
+
+    Example: taylorid predict model.json robot.csv -o derivatives.csv
+    """
+    from .model import TaylorModel
+
+    model = TaylorModel.load(model_file)
+    _, x, u, _ = _load_columns(data, model, _split(state), _split(input), None)
+    pred = model.predict(x, u)
+    suffix = "[k+1]" if model.time == "discrete" else "_dot"
+    cols = [pred]
+    names = [f"{s}{suffix}" for s in model.state_names_]
+    if model.coef_output_ is not None:
+        cols.append(model.predict_output(x, u))
+        names += [f"{s}_pred" for s in model.output_names_]
+    _write_csv(out, names, np.hstack(cols))
+
+
+def _write_csv(out: Path | None, names: list[str], data: np.ndarray) -> None:
+    from .io import atomic_write_text
+
+    lines = [",".join(names)] + [",".join(repr(float(v)) for v in row) for row in data]
+    text = "\n".join(lines) + "\n"
+    if out is None:
+        typer.echo(text, nl=False)
+    else:
+        atomic_write_text(out, text)
+        _say(f"wrote {out} ({data.shape[0]} rows)")
+
+
+# ---------------------------------------------------------------------- simulate
+@app.command()
+def simulate(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Data file with the time and input columns.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
+    ] = None,
+    x0: Annotated[
+        str | None,
+        typer.Option(help="Initial state, comma-separated (default: the data's first row)."),
+    ] = None,
+    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+    hold: Annotated[
+        str, typer.Option(help="Input between samples: cubic, linear or zoh.")
+    ] = "cubic",
+) -> None:
+    """Free-run simulation driven by a data file's inputs.
+
+    Exits with status 1 when the model diverges (what was simulated is still written).
+    Example: taylorid simulate model.json robot_test2.csv -o sim.csv
+    """
+    from .io import read_table
+    from .model import TaylorModel
+
+    model = TaylorModel.load(model_file)
+    tab = read_table(data)
+    prov = getattr(model, "provenance_", {}).get("columns", {})
+    time = time if time is not None else prov.get("time")
+    if time is None:
+        raise DataError("give --time COL: the time column of the data.")
+    t = tab.columns([time])[0][:, 0]
+    u = None
+    if model.n_inputs_:
+        cols = _split(input) or prov.get("inputs") or model.input_names_
+        u = tab.columns(cols)[0]
+    if x0 is not None:
+        try:
+            x_init = np.array([float(v) for v in x0.split(",")])
+        except ValueError:
+            raise ValueError(f"--x0 takes numbers separated by commas; got {x0!r}.") from None
+    else:
+        cols = prov.get("states") or model.state_names_
+        x_init = tab.columns(cols)[0][0]
+    with warnings.catch_warnings(record=True) as caught, _status("simulating"):
+        warnings.simplefilter("always")
+        res = model.simulate(x_init, t, u, hold=hold)
+    names = [time, *model.state_names_] + [f"{s}_sim" for s in model.output_names_]
+    cols = [res.t[:, None], res.x] + ([res.y] if res.y is not None else [])
+    _write_csv(out, names, np.hstack(cols))
+    if not res.success:
+        typer.echo(
+            f"error: simulation stopped early: {res.message} "
+            f"({len(res.t)} of {len(t)} samples written)",
+            err=True,
+        )
+        raise typer.Exit(1)
+    _ = caught
+
+
+# ---------------------------------------------------------------------- validate
+@app.command()
+def validate(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Validation data file.")],
+    plot: Annotated[
+        Path | None, typer.Option(help="PNG of measured against simulated states.")
+    ] = None,
+    report: Annotated[Path | None, typer.Option(help="Self-contained HTML report.")] = None,
+    state: Annotated[list[str] | None, typer.Option("--state", "-x", help="State columns.")] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """One-step and free-run validation figures on a data file.
+
+    Example: taylorid validate model.json robot_test2.csv --report report.html
+    """
+    from .model import TaylorModel
+
+    model = TaylorModel.load(model_file)
+    _, x, u, t = _load_columns(data, model, _split(state), _split(input), time)
+    if t is None:
+        raise DataError("give --time COL: the time column of the data.")
+    with warnings.catch_warnings(record=True), _status("validating"):
+        warnings.simplefilter("always")
+        rep = model.validate(x, u, t)
+    if plot is not None:
+        from ._optional import pyplot
+        from .report import validation_figure
+
+        fig = validation_figure(model, t, x, rep.simulation)
+        fig.savefig(plot, dpi=90)
+        pyplot().close(fig)
+    if report is not None:
+        from .report import write_report
+
+        write_report(
+            report, model, t, x, u, rep, title=f"taylorid: {model_file.name} on {data.name}"
+        )
+    payload = {
+        "rows": rep.rows,
+        "success": rep.simulation.success,
+        "message": rep.simulation.message,
+    }
+    _emit(payload, as_json, str(rep))
+
+
+# --------------------------------------------------------------------- equations
+@app.command()
+def equations(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    format: Annotated[str, typer.Option("--format", "-f", help="text, latex or python.")] = "text",
+    precision: Annotated[int, typer.Option(help="Digits after the decimal point.")] = 4,
+    min_contribution: Annotated[
+        float, typer.Option(help="Hide terms below this fraction of an equation's RMS.")
+    ] = 0.0,
+) -> None:
+    """Print a model's equations as text, LaTeX, or a Python function.
+
+    Example: taylorid equations model.json --format latex
+    """
+    from .model import TaylorModel
+
+    model = TaylorModel.load(model_file)
+    if format == "text":
+        typer.echo(model.equations(precision=precision, min_contribution=min_contribution))
+    elif format in ("latex", "python"):
+        typer.echo(_export(model, format, precision, min_contribution))
+    else:
+        raise ValueError(f"--format must be text, latex or python; got {format!r}.")
+
+
+def _export(model: Any, kind: str, precision: int, min_contribution: float = 0.0) -> str:
+    names = model.state_names_ + model.input_names_
+    lib = model.library_
+    rows = [r for r, keep in zip(lib.powers_, model.support_, strict=False) if keep]
+    terms = [
+        t
+        for t, keep in zip(lib.terms_, model.support_[lib.powers_.shape[0] :], strict=True)
+        if keep
+    ]
+    if any(t is None for t in terms):
+        raise ValueError("cannot export an unregistered extra term.")
+
+    def mono(r: np.ndarray) -> str:
+        if kind == "python":
+            parts = [f"z[{i}]" + (f"**{e}" if e > 1 else "") for i, e in enumerate(r) if e]
+            return "*".join(parts) or "1.0"
+        parts = []
+        for i, e in enumerate(r):
+            if e:
+                nm = "\\mathrm{" + names[i].replace("_", "\\_") + "}"
+                parts.append(nm + (f"^{{{e}}}" if e > 1 else ""))
+        return " ".join(parts) or "1"
+
+    def extra(tm: Any) -> str:
+        v = (
+            f"z[{tm.var}]"
+            if kind == "python"
+            else "\\mathrm{" + names[tm.var].replace("_", "\\_") + "}"
+        )
+        if kind == "python":
+            return {
+                "sign": f"np.sign({v})",
+                "abs": f"np.abs({v})",
+                "abs_times": f"{v}*np.abs({v})",
+                "tanh": f"np.tanh({v}/{tm.scale!r})",
+                "sin": f"np.sin({v}/{tm.scale!r})",
+                "cos": f"np.cos({v}/{tm.scale!r})",
+            }[tm.kind]
+        return tm.label([names[i].replace("_", "\\_") for i in range(len(names))])
+
+    feats = [mono(r) for r in rows] + [extra(tm) for tm in terms]
+    n = model.n_states_
+
+    def shown(coef: np.ndarray, row: int) -> np.ndarray:
+        floor = min_contribution * model.target_rms_[row]
+        return (coef != 0) & (np.abs(coef) * model.column_rms_ >= floor)
+
+    blocks = [(model.coef_, list(model.state_names_), True, 0)]
+    if model.coef_output_ is not None:
+        blocks.append((model.coef_output_, model.output_names_, False, n))
+    if kind == "python":
+        lines = [
+            "import numpy as np",
+            "",
+            "",
+            "def f(t, x, u):",
+            f'    """{"x[k+1]" if model.time == "discrete" else "dx/dt"} of the taylorid model."""',
+            f"    # x = {model.state_names_}, u = {model.input_names_}",
+            "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
+            "    return np.array([",
+        ]
+
+        def py_expr(coef: np.ndarray, row: int) -> str:
+            keep = shown(coef, row)
+            parts = [
+                f"({float(c)!r})*{ft}" for c, ft, k in zip(coef, feats, keep, strict=True) if k
+            ]
+            return " + ".join(parts) or "0.0"
+
+        for i in range(model.n_states_):
+            lines.append(f"        {py_expr(model.coef_[i], i)},  # {model.state_names_[i]}")
+        lines.append("    ])")
+        if model.coef_output_ is not None:
+            lines += [
+                "",
+                "",
+                "def g(t, x, u):",
+                "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
+                "    return np.array([",
+            ]
+            for i in range(model.n_outputs_):
+                expr = py_expr(model.coef_output_[i], n + i)
+                lines.append(f"        {expr},  # {model.output_names_[i]}")
+            lines.append("    ])")
+        return "\n".join(lines)
+    out = ["\\begin{aligned}"]
+    for coef, lhs_names, is_state, offset in blocks:
+        for i, nm in enumerate(lhs_names):
+            keep = shown(coef[i], offset + i)
+            base = "\\mathrm{" + nm.replace("_", "\\_") + "}"
+            lhs = (
+                (base + "[k+1]" if model.time == "discrete" else "\\dot{" + base + "}")
+                if is_state
+                else base
+            )
+            terms_tex = []
+            for c, ft, k in zip(coef[i], feats, keep, strict=True):
+                if not k:
+                    continue
+                mag = f"{abs(c):.{precision}g}"
+                terms_tex.append(
+                    ("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}")
+                )
+            rhs = " ".join(terms_tex).lstrip("+ ") if terms_tex else "0"
+            out.append(f"{lhs} &= {rhs} \\\\")
+    out.append("\\end{aligned}")
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------- paper, demo
 @app.command()
 def demo(
     out: Annotated[
@@ -64,7 +626,6 @@ def reproduce(
     ] = 200,
     duration: Annotated[float, typer.Option(help="Length of each experiment [s].")] = 10.0,
     no_figures: Annotated[bool, typer.Option("--no-figures", help="Skip the figures.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress messages.")] = False,
 ) -> None:
     """Reproduce the paper's sample-selection study (Section 4) and test its conclusion.
 
@@ -72,12 +633,12 @@ def reproduce(
     """
     from .study import reproduce as run
 
-    def progress(msg: str) -> None:
-        if not quiet and sys.stderr.isatty():
-            typer.echo(f"  {msg}", err=True)
-
     result = run(
-        out, n_random=n_random, duration=duration, figures=not no_figures, progress=progress
+        out,
+        n_random=n_random,
+        duration=duration,
+        figures=not no_figures,
+        progress=_progress_callback(),
     )
     typer.echo(result.markdown())
     typer.echo("")
@@ -88,7 +649,6 @@ def reproduce(
 @app.command("noise-study")
 def noise_study_cmd(
     duration: Annotated[float, typer.Option(help="Length of each experiment [s].")] = 10.0,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress messages.")] = False,
 ) -> None:
     """Derivative estimators and the integral form on noisy robot logs (1 % and 5 % noise).
 
@@ -96,11 +656,7 @@ def noise_study_cmd(
     """
     from .study import noise_study
 
-    def progress(msg: str) -> None:
-        if not quiet and sys.stderr.isatty():
-            typer.echo(f"  {msg}", err=True)
-
-    typer.echo(noise_study(duration=duration, progress=progress).markdown())
+    typer.echo(noise_study(duration=duration, progress=_progress_callback()).markdown())
 
 
 def main() -> None:
@@ -113,7 +669,8 @@ def main() -> None:
         typer.echo("Aborted.", err=True)
         sys.exit(130)
     except USER_ERRORS as exc:
-        typer.echo(f"error: {exc}", err=True)
+        msg = " ".join(str(exc).split())
+        typer.echo(f"error: {msg}", err=True)
         sys.exit(2)
     except Exception as exc:
         # Usage errors (bad option, missing argument) carry their own message and

@@ -73,16 +73,10 @@ def run_demo(
             path = out / f"robot_{exp.name.split('-')[0]}.csv"
             with open(path, "w", newline="") as fh:
                 w = csv.writer(fh)
-                w.writerow(["t", *names, "Vm", *[f"{n}_dot" for n in names]])
+                w.writerow(["t", *names, "Vm", *[f"d_{n}" for n in names]])
                 for k in range(len(data.t)):
-                    w.writerow(
-                        [
-                            f"{data.t[k]:.6g}",
-                            *map(repr, data.x[k]),
-                            repr(data.u[k, 0]),
-                            *map(repr, data.x_dot[k]),
-                        ]
-                    )
+                    row = [*data.x[k], data.u[k, 0], *data.x_dot[k]]
+                    w.writerow([f"{data.t[k]:.6g}", *(repr(float(v)) for v in row)])
             files.append(path)
         if figure:
             try:

@@ -756,6 +756,19 @@ class TaylorModel(ParamsMixin):
                 lines.append(f"{name} = {rhs}")
         return "\n".join(lines)
 
+    def save(self, path: Any, *, provenance: dict[str, Any] | None = None) -> None:
+        """Write the fitted model to a versioned JSON file, atomically (`taylorid.io`)."""
+        from .io import save_model
+
+        save_model(self, path, provenance=provenance)
+
+    @classmethod
+    def load(cls, path: Any) -> TaylorModel:
+        """Read a model file; it is validated, and nothing in it is executed."""
+        from .io import load_model
+
+        return load_model(path)
+
     def coefficient_table(self) -> list[dict[str, Any]]:
         """Rows ``{equation, term, coef, stderr, ci95_low, ci95_high}`` of every coefficient."""
         check_is_fitted(self)

@@ -1,0 +1,134 @@
+"""Self-contained HTML validation reports (figures embedded as PNG data URIs)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io as _io
+from typing import Any
+
+import numpy as np
+
+__all__ = ["validation_figure", "write_report"]
+
+
+def _png(fig: Any) -> str:
+    buf = _io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any:
+    """Measured against simulated states, one panel per state."""
+    from ._optional import pyplot
+
+    plt = pyplot()
+    n = x.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n + 0.6), sharex=True, squeeze=False)
+    for i, ax in enumerate(axes[:, 0]):
+        ax.plot(t, x[:, i], "k", lw=1.0, label="measured")
+        ax.plot(sim.t, sim.x[:, i], "r--", lw=1.0, label="simulated (free run)")
+        ax.set_ylabel(model.state_names_[i])
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("t")
+    fig.tight_layout()
+    return fig
+
+
+def write_report(
+    path: Any,
+    model: Any,
+    t: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray | None,
+    report: Any,
+    *,
+    title: str = "taylorid validation report",
+) -> None:
+    """One HTML page: free run, derivative fit, residual histograms, coefficients, diagnostics."""
+    from ._optional import pyplot
+    from .io import atomic_write_text
+
+    plt = pyplot()
+    figs = []
+    sim = report.simulation
+    fig = validation_figure(model, t, x, sim)
+    figs.append(("Measured and simulated states (free run)", _png(fig)))
+    plt.close(fig)
+    if model.time == "continuous":
+        xd, valid = model.differentiation_(x, t)
+        pred = model.predict(x, u)
+        n = x.shape[1]
+        fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.6), squeeze=False)
+        for i in range(n):
+            ax = axes[i, 0]
+            ax.plot(t[valid], xd[valid, i], "k", lw=0.8, label="estimated from data")
+            ax.plot(t[valid], pred[valid, i], "r--", lw=0.8, label="model f(x, u)")
+            ax.set_ylabel(f"{model.state_names_[i]}'")
+            res = xd[valid, i] - pred[valid, i]
+            axes[i, 1].hist(res, bins=60, color="0.4")
+            axes[i, 1].set_ylabel("count")
+            axes[i, 1].set_xlabel(f"residual of {model.state_names_[i]}'")
+        axes[0, 0].legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        figs.append(("Derivative fit (one step) and residual histograms", _png(fig)))
+        plt.close(fig)
+    rows = "".join(
+        f"<tr><td>{html.escape(r['state'])}</td><td>{r['one_step_nrmse']:.4g}</td>"
+        f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_rmse']:.4g}</td>"
+        f"<td>{r['free_run_fit_percent']:.2f}</td></tr>"
+        for r in report.rows
+    )
+    coef_rows = "".join(
+        f"<tr><td>{html.escape(c['equation'])}</td><td>{html.escape(c['term'])}</td>"
+        f"<td>{c['coef']:.6g}</td><td>{c['stderr']:.3g}</td>"
+        f"<td>[{c['ci95_low']:.6g}, {c['ci95_high']:.6g}]</td></tr>"
+        for c in model.coefficient_table()
+        if c["coef"] != 0
+    )
+    diag = "".join(
+        f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(_short(v))}</td></tr>"
+        for k, v in model.diagnostics_.items()
+    )
+    eqs = html.escape(model.equations(precision=4, min_contribution=1e-3))
+    imgs = "".join(
+        f"<h2>{html.escape(cap)}</h2>"
+        f"<img alt='{html.escape(cap)}' src='data:image/png;base64,{b64}'>"
+        for cap, b64 in figs
+    )
+    status = (
+        ""
+        if sim.success
+        else f"<p class='warn'>Free run stopped early: {html.escape(sim.message)}</p>"
+    )
+    page = f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}
+.warn{{color:#a00}} pre{{white-space:pre-wrap}}</style></head><body>
+<h1>{html.escape(title)}</h1>
+<p>NRMSE is the RMSE divided by the standard deviation of the measured signal;
+fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).</p>
+{status}
+<h2>Validation</h2><table><tr><th>state</th><th>one-step NRMSE</th><th>free-run NRMSE</th>
+<th>free-run RMSE</th><th>fit %</th></tr>{rows}</table>
+{imgs}
+<h2>Equations (terms contributing at least 0.1 %)</h2><pre>{eqs}</pre>
+<h2>Coefficients with 95 % confidence intervals</h2>
+<table><tr><th>equation</th><th>term</th><th>coefficient</th><th>std. error</th>
+<th>95 % CI</th></tr>
+{coef_rows}</table>
+<h2>Diagnostics</h2><table>{diag}</table>
+</body></html>
+"""
+    atomic_write_text(path, page)
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, np.ndarray):
+        if v.size > 8:
+            return f"array{v.shape}: min {np.min(v):.4g}, max {np.max(v):.4g}"
+        return np.array2string(v, precision=4)
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
