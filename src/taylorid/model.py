@@ -40,6 +40,10 @@ def _format_coef(c: float, precision: int) -> str:
     return f"{a:.{precision}e}"
 
 
+def _is_dask(a: Any) -> bool:
+    return type(a).__module__.split(".")[0] == "dask"
+
+
 def _window_integrals(
     theta: np.ndarray, x: np.ndarray, t: np.ndarray, window: int, quadrature: str
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -179,6 +183,7 @@ class TaylorModel(ParamsMixin):
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
         differentiation: Any = "__default__",
+        chunk_size: int | None = None,
     ) -> TaylorModel:
         """Fit the coefficients.
 
@@ -199,9 +204,27 @@ class TaylorModel(ParamsMixin):
         differentiation : optional
             Overrides the ``differentiation`` parameter for this call (``None``
             forces the default estimator).
+        chunk_size : int, optional
+            Rows per block of the least-squares passes (default 65,536). The
+            basis is built block by block and never held whole, so memory is
+            ``O(chunk_size x L)`` beyond the data.
+
+        Dask arrays (or dask dataframes) for ``x``, ``u``, ``x_dot``, ``y`` are
+        reduced block by block on the active Dask scheduler; see `fit_dask`.
 
         Several experiments are passed as lists; their ends are never joined.
         """
+        if _is_dask(x):
+            return self.fit_dask(
+                x,
+                u,
+                x_dot=x_dot,
+                t=t,
+                y=y,
+                state_names=state_names,
+                input_names=input_names,
+                output_names=output_names,
+            )
         if self.time not in ("continuous", "discrete"):
             raise ValueError(f"time must be 'continuous' or 'discrete', got {self.time!r}.")
         diff_spec = self.differentiation if differentiation == "__default__" else differentiation
@@ -232,71 +255,108 @@ class TaylorModel(ParamsMixin):
             )
         self.library_, self.support_ = library, support
         differ = get_differentiator(diff_spec) if self.time == "continuous" else None
-        reg_parts, tgt_parts, samp_parts, y_parts, trimmed = [], [], [], [], 0
+        solver = LeastSquares() if self.solver is None else get_solver(self.solver)
+        if chunk_size is not None and isinstance(solver, LeastSquares):
+            solver = type(solver)(
+                **{**solver.get_params(deep=False), "chunk_size": int(chunk_size)}
+            )
+        stream = isinstance(solver, LeastSquares) and self.formulation == "derivative"
+        pieces, trimmed = [], 0  # (states, inputs, targets, outputs, rows kept)
         for k, tr in enumerate(trajs):
-            z = tr.x if tr.u is None else np.hstack([tr.x, tr.u])
             where = f" (experiment {k})" if len(trajs) > 1 else ""
+            xs, us = tr.x, tr.u
             if self.time == "discrete":
-                theta = self._theta(z[:-1])
-                reg, tgt, ysamp = theta, tr.x[1:], None if tr.y is None else tr.y[:-1]
+                keep = np.ones(tr.x.shape[0] - 1, dtype=bool)
+                xs, us = tr.x[:-1], None if tr.u is None else tr.u[:-1]
+                tgt, ys = tr.x[1:], None if tr.y is None else tr.y[:-1]
             elif self.formulation == "integral":
                 if tr.t is None:
                     raise DataError(f"The integral formulation needs t{where}.")
-                theta = self._theta(z)
-                reg, tgt = _window_integrals(theta, tr.x, tr.t, self.window, self.quadrature)
-                ysamp = tr.y
+                pieces.append((xs, us, None, tr.y, None, tr.t))
+                continue
             else:
                 if tr.x_dot is not None:
-                    target, keep = tr.x_dot, np.ones(tr.x.shape[0], dtype=bool)
+                    tgt, keep = tr.x_dot, np.ones(tr.x.shape[0], dtype=bool)
                 elif tr.t is not None:
-                    target, keep = differ(tr.x, tr.t)
+                    tgt, keep = differ(tr.x, tr.t)
                     smoothed = getattr(differ, "x_smooth_", None)
                     if self.smooth_states and smoothed is not None:
-                        # the regressors get the same smoothing as the derivatives
-                        z = smoothed if tr.u is None else np.hstack([smoothed, tr.u])
+                        xs = smoothed  # the regressors get the same smoothing as the derivatives
                 else:
                     raise DataError(
                         f"Pass x_dot (measured derivatives) or t (sample times or the sampling "
                         f"interval) so that derivatives can be estimated{where}."
                     )
-                theta = self._theta(z[keep])
-                reg, tgt = theta, target[keep]
-                ysamp = None if tr.y is None else tr.y[keep]
+                ys = tr.y
                 trimmed += int((~keep).sum())
-            reg_parts.append(reg)
-            tgt_parts.append(tgt)
-            samp_parts.append(theta)
-            if ysamp is not None:
-                y_parts.append(ysamp)
-        R = np.vstack(reg_parts)
-        T = np.vstack(tgt_parts)
-        if R.shape[0] < L:
+            pieces.append((xs, us, tgt, ys, None if keep.all() else keep, None))
+        n_rows = sum(
+            p[0].shape[0] - (0 if p[2] is not None else self.window)
+            if p[4] is None
+            else int(p[4].sum())
+            for p in pieces
+        )
+        if n_rows < L:
             raise DataError(
-                f"Too few samples: {R.shape[0]} usable samples for L = {L} unknown coefficients "
+                f"Too few samples: {n_rows} usable samples for L = {L} unknown coefficients "
                 f"per equation. At least {L} are needed (more for least squares); use fewer "
                 f"degrees or more data."
             )
-        Theta_s = R if self.formulation == "derivative" else np.vstack(samp_parts)
-        Y = np.vstack(y_parts) if q else None
-        solver = LeastSquares() if self.solver is None else get_solver(self.solver)
-        if q and self.formulation == "derivative":
-            coef = solver.solve(R, np.hstack([T, Y]))
+        Theta_s = None
+        if stream:
+            source = self._block_source(pieces, L, n + q, int(solver.chunk_size))
+            coef = solver.solve_source(source, L)
             diag = dict(solver.diagnostics_)
-            cov = diag.pop("_cov_unit", None)
-            se = self._stderr(diag, cov)
-            coef_x, coef_y = coef[:, :n], coef[:, n:]
-            se_x, se_y = (None, None) if se is None else (se[:n], se[n:])
+            se = self._stderr(diag, diag.pop("_cov_unit", None))
+            coef_x, coef_y = coef[:, :n], (coef[:, n:] if q else None)
+            se_x, se_y = (None, None) if se is None else (se[:n], se[n:] if q else None)
+            self.column_rms_ = np.asarray(diag["column_scale"])
+            self.target_rms_ = np.asarray(diag.pop("_target_rms"))
         else:
-            coef_x = solver.solve(R, T)
-            diag = dict(solver.diagnostics_)
-            se_x = self._stderr(diag, diag.pop("_cov_unit", None))
-            coef_y, se_y = None, None
-            if q:
-                out_solver = type(solver)(**solver.get_params(deep=False))
-                coef_y = out_solver.solve(Theta_s, Y)
-                odiag = dict(out_solver.diagnostics_)
-                se_y = self._stderr(odiag, odiag.pop("_cov_unit", None))
-                diag["output"] = odiag
+            thetas, regs, tgts, outs = [], [], [], []
+            for xs, us, tgt, ys, keep, tt in pieces:
+                z = xs if us is None else np.hstack([xs, us])
+                if keep is not None:
+                    z = z[keep]
+                theta = self._theta(z)
+                if tt is not None:  # integral formulation
+                    reg, tgt = _window_integrals(theta, xs, tt, self.window, self.quadrature)
+                else:
+                    reg, tgt = theta, tgt if keep is None else tgt[keep]
+                    ys = ys if ys is None or keep is None else ys[keep]
+                thetas.append(theta)
+                regs.append(reg)
+                tgts.append(tgt)
+                if ys is not None:
+                    outs.append(ys)
+            R, T = np.vstack(regs), np.vstack(tgts)
+            Theta_s = np.vstack(thetas)
+            Y = np.vstack(outs) if q else None
+            if q and self.formulation == "derivative":
+                coef = solver.solve(R, np.hstack([T, Y]))
+                diag = dict(solver.diagnostics_)
+                se = self._stderr(diag, diag.pop("_cov_unit", None))
+                coef_x, coef_y = coef[:, :n], coef[:, n:]
+                se_x, se_y = (None, None) if se is None else (se[:n], se[n:])
+            else:
+                coef_x = solver.solve(R, T)
+                diag = dict(solver.diagnostics_)
+                se_x = self._stderr(diag, diag.pop("_cov_unit", None))
+                coef_y, se_y = None, None
+                if q:
+                    out_solver = type(solver)(**solver.get_params(deep=False))
+                    coef_y = out_solver.solve(Theta_s, Y)
+                    odiag = dict(out_solver.diagnostics_)
+                    se_y = self._stderr(odiag, odiag.pop("_cov_unit", None))
+                    diag["output"] = odiag
+            self.column_rms_ = np.sqrt(np.einsum("ij,ij->j", Theta_s, Theta_s) / Theta_s.shape[0])
+            if self.formulation == "integral":
+                fitted = Theta_s @ coef_x
+                if coef_y is not None:
+                    fitted = np.hstack([fitted, Theta_s @ coef_y])
+            else:
+                fitted = np.hstack([T, Y]) if q else T
+            self.target_rms_ = np.sqrt(np.mean(fitted**2, axis=0))
 
         self.solver_ = solver
         self.differentiation_ = differ
@@ -315,15 +375,156 @@ class TaylorModel(ParamsMixin):
             formulation=self.formulation,
         )
         self.diagnostics_ = diag
-        # term contributions for equations(min_contribution=...): basis RMS on the samples
-        self.column_rms_ = np.sqrt(np.einsum("ij,ij->j", Theta_s, Theta_s) / Theta_s.shape[0])
-        fitted = Theta_s @ self.coef_.T
-        if self.coef_output_ is not None:
-            fitted = np.hstack([fitted, Theta_s @ self.coef_output_.T])
-        self.target_rms_ = np.sqrt(np.mean(fitted**2, axis=0))
         self.n_features_in_ = n + m
         self.state_scale_ = np.max(np.abs(np.vstack([tr.x for tr in trajs])), axis=0)
         return self
+
+    def fit_dask(
+        self,
+        x: Any,
+        u: Any = None,
+        x_dot: Any = None,
+        t: Any = None,
+        y: Any = None,
+        *,
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> TaylorModel:
+        """Fit from Dask arrays or dataframes, reducing per-block factors as a tree.
+
+        Each row chunk of ``x`` (with the matching rows of ``u``, ``x_dot``,
+        ``y``) builds its own basis block on a worker; the Gram matrices (or,
+        for ill-conditioned data, the QR triangles) are combined pairwise on
+        whatever Dask scheduler is active: threads, processes, or a
+        ``dask.distributed`` cluster. Least squares only. Derivatives are
+        ``x_dot``, or central differences from a scalar sampling interval
+        ``t`` (``dask.array.gradient``), or ``time="discrete"``.
+        """
+        from ._optional import require
+
+        da = require("dask.array")
+        from .streaming import DaskSource
+
+        def arr(a: Any) -> Any:
+            if a is None:
+                return None
+            if hasattr(a, "to_dask_array"):
+                a = a.to_dask_array(lengths=True)
+            a = da.asarray(a).astype(np.float64)
+            return a[:, None] if a.ndim == 1 else a
+
+        names_from = column_names
+        X, U, XD, Y = arr(x), arr(u), arr(x_dot), arr(y)
+        if self.formulation != "derivative":
+            raise ValueError("fit_dask supports formulation='derivative' only.")
+        solver = LeastSquares() if self.solver is None else get_solver(self.solver)
+        if not isinstance(solver, LeastSquares):
+            raise ValueError("fit_dask supports the LeastSquares solver only.")
+        n, m = X.shape[1], 0 if U is None else U.shape[1]
+        q = 0 if Y is None else Y.shape[1]
+        if self.time == "discrete":
+            T = X[1:]
+            X, U, Y = X[:-1], None if U is None else U[:-1], None if Y is None else Y[:-1]
+        elif XD is not None:
+            T = XD
+        elif t is not None and np.ndim(t) == 0:
+            T = da.gradient(X, float(t), axis=0)
+        else:
+            raise DataError(
+                "Dask fits need x_dot, a scalar sampling interval t, or time='discrete'."
+            )
+        parts = [X] + ([U] if U is not None else []) + [T] + ([Y] if Y is not None else [])
+        chunks = X.chunks[0]
+        parts = [p.rechunk({0: chunks, 1: -1}) for p in parts]
+        s_names = (
+            list(state_names) if state_names else (names_from(x) or [f"x{i + 1}" for i in range(n)])
+        )
+        i_names = (
+            list(input_names) if input_names else (names_from(u) or [f"u{i + 1}" for i in range(m)])
+        )
+        o_names = (
+            list(output_names)
+            if output_names
+            else (names_from(y) or [f"y{i + 1}" for i in range(q)])
+        )
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)._fit_p(n + m)
+        all_names = library.get_feature_names(s_names + i_names)
+        support = self._support(library, all_names)
+        self.library_, self.support_ = library, support
+        L = int(support.sum())
+        p_z = n + m
+
+        def build(*blocks: np.ndarray) -> np.ndarray:
+            z = np.hstack(blocks[: 1 + (m > 0)])
+            theta = library.transform(z)
+            if not support.all():
+                theta = theta[:, support]
+            return np.hstack([theta, *blocks[1 + (m > 0) :]])
+
+        import dask
+
+        delayed_parts = [p.to_delayed().ravel() for p in parts]
+        blocks = [dask.delayed(build)(*bs) for bs in zip(*delayed_parts, strict=True)]
+        source = DaskSource(blocks, L + n + q)
+        coef = solver.solve_source(source, L)
+        diag = dict(solver.diagnostics_)
+        se = self._stderr(diag, diag.pop("_cov_unit", None))
+        self.state_names_, self.input_names_, self.output_names_ = s_names, i_names, o_names
+        self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
+        self.solver_ = solver
+        self.differentiation_ = get_differentiator("fd") if self.time == "continuous" else None
+        self.powers_ = library.powers_[support[: library.powers_.shape[0]]]
+        self.feature_names_ = [nm for nm, k in zip(all_names, support, strict=True) if k]
+        self.coef_ = np.ascontiguousarray(coef[:, :n].T)
+        self.coef_output_ = np.ascontiguousarray(coef[:, n:].T) if q else None
+        self.coef_stderr_ = None if se is None else se[:n]
+        self.coef_output_stderr_ = None if se is None or not q else se[n:]
+        self.column_rms_ = np.asarray(diag["column_scale"])
+        self.target_rms_ = np.asarray(diag.pop("_target_rms"))
+        diag.update(
+            n_trajectories=1,
+            n_samples_trimmed=0,
+            n_states=n,
+            n_inputs=m,
+            n_outputs=q,
+            formulation=self.formulation,
+            n_blocks=len(blocks),
+        )
+        self.diagnostics_ = diag
+        self.n_features_in_ = p_z
+        self.state_scale_ = np.asarray(da.max(da.abs(X), axis=0).compute())
+        return self
+
+    def _block_source(self, pieces: list[Any], L: int, n_targets: int, chunk: int) -> Any:
+        """Row blocks ``[theta | targets]`` built on demand, never the whole basis at once."""
+        from .streaming import SerialSource
+
+        width = L + n_targets
+
+        def make(xs: Any, us: Any, tgt: Any, ys: Any, keep: Any, a: int, b: int) -> np.ndarray:
+            xb = xs[a:b]
+            zb = xb if us is None else np.hstack([xb, us[a:b]])
+            cols = [tgt[a:b]] + ([] if ys is None else [ys[a:b]])
+            if keep is not None:
+                kb = keep[a:b]
+                zb, cols = zb[kb], [c[kb] for c in cols]
+            M = np.empty((zb.shape[0], width))
+            if self.support_.all():
+                self.library_.transform(zb, out=M[:, :L])
+            else:
+                M[:, :L] = self._theta(zb)
+            M[:, L:] = np.hstack(cols) if len(cols) > 1 else cols[0]
+            return M
+
+        def factory() -> Any:
+            for xs, us, tgt, ys, keep, _ in pieces:
+                for a in range(0, xs.shape[0], chunk):
+                    yield lambda a=a, xs=xs, us=us, tgt=tgt, ys=ys, keep=keep: make(
+                        xs, us, tgt, ys, keep, a, a + chunk
+                    )
+
+        return SerialSource(factory, width)
 
     def _support(self, library: MonomialLibrary, names: list[str]) -> np.ndarray:
         """Boolean mask of the basis columns kept by ``keep_terms`` / ``drop_terms``."""

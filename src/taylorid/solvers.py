@@ -221,7 +221,7 @@ def tsqr_reduce(blocks: Iterable[np.ndarray], width: int) -> tuple[np.ndarray, i
 
 
 def _solve_triangular_factor(
-    R_aug: np.ndarray, L: int, n_samples: int, cond_limit: float, what: str
+    R_aug: np.ndarray, L: int, n_samples: int, cond_limit: float, what: str, warn: bool = True
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Least-squares solution and statistics from the factor of ``[Theta_s | B]``."""
     R = R_aug[:L, :L]
@@ -245,6 +245,8 @@ def _solve_triangular_factor(
         "residual_norm": resid,
         "_cov_unit": cov_unit,
     }
+    if not warn:
+        return coef_s, diag
     if rank < L:
         warnings.warn(
             f"{what} is rank deficient (rank {rank} < {L} columns); the minimum-norm "
@@ -258,55 +260,80 @@ def _solve_triangular_factor(
 
 
 class LeastSquares(Solver):
-    """Least squares over all samples: column-scaled Householder QR, then an SVD of ``R``.
-
-    ``diagnostics_`` adds ``residual_norm`` (per target), ``singular_values``
-    (of the scaled basis), and the unit covariance used for standard errors.
+    """Least squares over all samples, column-scaled, with rank and condition reported.
 
     Parameters
     ----------
+    method : {"auto", "qr", "normal"}
+        ``"auto"`` (default): normal equations from one BLAS ``syrk`` pass when
+        the column-scaled basis is well conditioned (cond <= 1e3), refined by
+        one corrected semi-normal pass up to cond 1e7, and blockwise Householder
+        QR (TSQR) beyond, so speed never costs accuracy (see
+        `taylorid.streaming`). ``"qr"`` always uses TSQR; ``"normal"`` never
+        refines.
     cond_limit : float
         Warn with `IllConditionedWarning` above this condition number.
     chunk_size : int
-        Rows per block of the QR reduction (memory is one block).
+        Rows per block (memory is one block per thread).
+
+    Notes
+    -----
+    ``diagnostics_`` adds ``path`` (which of the three was taken),
+    ``residual_norm`` (per target), ``singular_values`` (of the scaled
+    basis) and the unit covariance used for standard errors.
 
     Examples
     --------
     >>> rng = np.random.default_rng(0)
     >>> theta = rng.standard_normal((1000, 3)) * [1.0, 1e3, 1e-3]
-    >>> coef = LeastSquares().solve(theta, theta @ np.array([1.0, -2.0, 0.5]))
-    >>> np.allclose(coef.ravel(), [1.0, -2.0, 0.5], rtol=1e-10)
-    True
+    >>> s = LeastSquares()
+    >>> coef = s.solve(theta, theta @ np.array([1.0, -2.0, 0.5]))
+    >>> np.allclose(coef.ravel(), [1.0, -2.0, 0.5], rtol=1e-10), s.diagnostics_["path"]
+    (True, 'normal')
     """
 
     name = "lstsq"
 
-    def __init__(self, *, cond_limit: float = 1e10, chunk_size: int = 65_536) -> None:
+    def __init__(
+        self, *, method: str = "auto", cond_limit: float = 1e10, chunk_size: int = 65_536
+    ) -> None:
+        self.method = method
         self.cond_limit = cond_limit
         self.chunk_size = chunk_size
 
     def solve(self, theta: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Minimise ``||theta @ coef - targets||`` column by column."""
+        from .streaming import array_source
+
         targets = _check_targets(theta, targets)
         N, L = theta.shape
         if N < L:
             raise DataError(
                 f"Least squares needs at least L = {L} samples (one per basis column), got {N}."
             )
-        scale = _column_scale(theta)
-        width = L + targets.shape[1]
-        cs = int(self.chunk_size)
+        return self.solve_source(array_source(theta, targets, int(self.chunk_size)), L)
 
-        def blocks() -> Iterable[np.ndarray]:
-            for s in range(0, N, cs):
-                yield np.hstack([theta[s : s + cs] / scale, targets[s : s + cs]])
+    def solve_source(self, source: Any, L: int) -> np.ndarray:
+        """Solve over a `taylorid.streaming.BlockSource` of ``[theta | targets]`` blocks."""
+        from .streaming import solve_blocks
 
-        R_aug, _ = tsqr_reduce(blocks(), width)
-        coef_s, diag = _solve_triangular_factor(R_aug, L, N, self.cond_limit, "The basis")
+        coef_s, diag, scale = solve_blocks(source, L, method=self.method)
         diag["method"] = "lstsq"
-        diag["column_scale"] = scale
+        self._check(diag, L)
         self.diagnostics_ = diag
         return coef_s / scale[:, None]
+
+    def _check(self, diag: dict[str, Any], L: int) -> None:
+        if diag["rank"] < L:
+            warnings.warn(
+                f"The basis is rank deficient (rank {diag['rank']} < {L} columns); the "
+                f"minimum-norm solution is returned and some coefficients are not "
+                f"determined by the data.",
+                IllConditionedWarning,
+                stacklevel=4,
+            )
+        else:
+            _warn_cond(diag["cond"], self.cond_limit, "The basis")
 
 
 class Ridge(Solver):

@@ -1,0 +1,241 @@
+"""Least squares over row blocks that are never held all at once: serial, threaded, or Dask.
+
+A block is ``M = [Theta | B]``, the basis of some rows next to their
+targets. Every pass is a map over blocks and an associative reduce, so the
+same code runs over a loop, a thread pool, or a tree of Dask tasks on
+whatever scheduler is active (threads, processes, a ``dask.distributed``
+cluster).
+
+The solve (`solve_blocks`):
+
+1. one pass accumulates the Gram matrix ``M^T M`` (BLAS ``syrk``: the
+   hardware floor for this problem). The column norms come from its diagonal;
+   the condition number of the column-scaled basis from its eigenvalues.
+2. ``cond <= 1e3``: the Cholesky solution of the normal equations is as
+   accurate as QR (error ~ cond^2 eps <= 1e-10) and is returned.
+3. ``1e3 < cond <= 1e7``: one more pass refines it by corrected semi-normal
+   equations (``r = b - Theta x``, ``dx = (R^T R)^{-1} Theta^T r``), which
+   restores QR accuracy while ``cond^2 eps`` stays below 1.
+4. ``cond > 1e7`` (or ``method="qr"``): a TSQR pass, Householder QR of each
+   scaled block and of stacked pairs of triangles, as stable as QR of the
+   whole matrix.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg.blas import dsyrk
+
+__all__ = ["BlockSource", "DaskSource", "SerialSource", "solve_blocks"]
+
+T = TypeVar("T")
+
+#: Thresholds on cond(scaled basis) for the normal-equation fast path.
+COND_DIRECT = 1e3
+COND_REFINE = 1e7
+
+
+class BlockSource:
+    """Row blocks of ``[Theta | B]`` that can be mapped and reduced, possibly several times."""
+
+    n_columns: int
+
+    def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
+        raise NotImplementedError
+
+
+class SerialSource(BlockSource):
+    """Blocks from a re-callable factory, built and mapped by a small thread pool.
+
+    ``factory()`` returns an iterator of zero-argument callables, each of which
+    builds one block; building (the basis evaluation) and mapping both run in
+    the pool. NumPy and BLAS release the GIL, so two threads use both cores,
+    and at most ``2 * threads`` blocks are alive at once.
+    """
+
+    def __init__(
+        self,
+        factory: Callable[[], Iterator[Callable[[], np.ndarray]]],
+        n_columns: int,
+        threads: int | None = None,
+    ) -> None:
+        self.factory = factory
+        self.n_columns = n_columns
+        self.threads = threads if threads is not None else min(2, os.cpu_count() or 1)
+
+    def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
+        acc: Any = None
+        if self.threads <= 1:
+            for make in self.factory():
+                r = fn(make())
+                acc = r if acc is None else combine(acc, r)
+            return acc
+        with ThreadPoolExecutor(self.threads) as pool:
+            pending = []
+            for make in self.factory():
+                pending.append(pool.submit(lambda mk=make: fn(mk())))
+                if len(pending) >= 2 * self.threads:
+                    r = pending.pop(0).result()
+                    acc = r if acc is None else combine(acc, r)
+            for fut in pending:
+                r = fut.result()
+                acc = r if acc is None else combine(acc, r)
+        return acc
+
+
+class DaskSource(BlockSource):
+    """Blocks as Dask delayed objects, reduced as a binary tree on the active scheduler."""
+
+    def __init__(self, delayed_blocks: list[Any], n_columns: int) -> None:
+        self.blocks = delayed_blocks
+        self.n_columns = n_columns
+
+    def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
+        import dask
+
+        level = [dask.delayed(fn)(b) for b in self.blocks]
+        comb = dask.delayed(combine)
+        while len(level) > 1:
+            nxt = [comb(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
+            if len(level) % 2:
+                nxt.append(level[-1])
+            level = nxt
+        return dask.compute(level[0])[0]
+
+
+def array_source(theta: np.ndarray, targets: np.ndarray, chunk: int) -> SerialSource:
+    """Blocks of in-memory arrays."""
+    n = theta.shape[0]
+
+    def factory() -> Iterator[Callable[[], np.ndarray]]:
+        for s in range(0, n, chunk):
+            yield lambda s=s: np.hstack([theta[s : s + chunk], targets[s : s + chunk]])
+
+    return SerialSource(factory, theta.shape[1] + targets.shape[1])
+
+
+def _gram(M: np.ndarray) -> tuple[np.ndarray, int]:
+    M = np.asarray(M, dtype=np.float64)
+    # M is C-ordered (N x k), so M.T is a Fortran-ordered k x N view: syrk computes
+    # M.T @ M (upper triangle) without a copy.
+    G = dsyrk(1.0, M.T, trans=0, lower=0)
+    return G, M.shape[0]
+
+
+def _add(a: tuple[np.ndarray, int], b: tuple[np.ndarray, int]) -> tuple[np.ndarray, int]:
+    return a[0] + b[0], a[1] + b[1]
+
+
+def _qr_r(M: np.ndarray) -> np.ndarray:
+    R = sla.qr(M, mode="r", overwrite_a=False, check_finite=False)[0]
+    k = M.shape[1]
+    if R.shape[0] < k:
+        R = np.vstack([R, np.zeros((k - R.shape[0], k))])
+    return R[:k]
+
+
+def _stack_r(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return _qr_r(np.vstack([a, b]))
+
+
+def solve_blocks(
+    source: BlockSource,
+    L: int,
+    *,
+    method: str = "auto",
+) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
+    """Least squares ``Theta c = B`` over a block source.
+
+    Returns ``(coef_scaled, diagnostics, column_scale)``: the coefficients of
+    the unit-RMS columns (divide by ``column_scale`` for the original ones).
+    ``diagnostics`` holds ``n_samples``, ``rank``, ``cond``,
+    ``singular_values``, ``residual_norm``, ``path`` ("normal",
+    "normal+refine" or "tsqr") and the unit covariance ``_cov_unit``.
+    """
+    if method not in ("auto", "qr", "normal"):
+        raise ValueError(f"LeastSquares method must be 'auto', 'qr' or 'normal', got {method!r}.")
+    k = source.n_columns
+    G, n = source.reduce(_gram, _add)
+    G = np.triu(G) + np.triu(G, 1).T
+    if n < L:
+        from .exceptions import DataError
+
+        raise DataError(f"Least squares needs at least L = {L} samples, got {n}.")
+    norms = np.sqrt(np.maximum(np.diag(G)[:L], 0.0))
+    norms[norms == 0] = 1.0
+    scale = norms / np.sqrt(n)  # unit RMS
+    D = np.concatenate([1.0 / scale, np.ones(k - L)])
+    Gs = G * D[:, None] * D[None, :]
+    A = Gs[:L, :L]
+    evals = np.linalg.eigvalsh(A)
+    lam_max = max(float(evals[-1]), 0.0)
+    lam_min = max(float(evals[0]), 0.0)
+    cond = float(np.sqrt(lam_max / lam_min)) if lam_min > 0 else float("inf")
+    path = "normal"
+    use_qr = method == "qr" or (method == "auto" and not cond <= COND_REFINE)
+    if not use_qr:
+        try:
+            C = sla.cho_factor(A, lower=False, check_finite=False)
+        except np.linalg.LinAlgError:
+            if method == "normal":
+                from .exceptions import SingularMatrixError
+
+                raise SingularMatrixError(
+                    f"The normal equations are not positive definite (cond of the scaled basis "
+                    f"{cond:.3g}; squared in the normal equations). Use method='auto' or 'qr'."
+                ) from None
+            use_qr = True
+    if use_qr:
+        path = "tsqr"
+        R_aug = source.reduce(lambda M: _qr_r(np.asarray(M, dtype=np.float64) * D), _stack_r)
+        from .solvers import _solve_triangular_factor
+
+        coef_s, diag = _solve_triangular_factor(R_aug, L, n, np.inf, "The basis", warn=False)
+        diag["path"] = path
+        diag["column_scale"] = scale
+        diag["_target_rms"] = np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n)
+        return coef_s, diag, scale
+    Btb = Gs[:L, L:]
+    coef_s = sla.cho_solve(C, Btb, check_finite=False)
+    if method == "auto" and cond > COND_DIRECT:
+        path = "normal+refine"
+        x0 = coef_s
+
+        def correction(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            Ms = np.asarray(M, dtype=np.float64) * D
+            r = Ms[:, L:] - Ms[:, :L] @ x0
+            return Ms[:, :L].T @ r, np.einsum("ij,ij->j", r, r)
+
+        atr, rr = source.reduce(correction, lambda a, b: (a[0] + b[0], a[1] + b[1]))
+        coef_s = x0 + sla.cho_solve(C, atr, check_finite=False)
+        resid2 = rr - np.einsum("ij,ij->j", atr, coef_s - x0)  # ||r - Theta dx||^2, first order
+    else:
+        # ||b - Theta c||^2 = b^T b - c^T Theta^T b at the normal-equations solution
+        resid2 = np.diag(Gs[L:, L:]) - np.einsum("ij,ij->j", Btb, coef_s)
+    s = np.sqrt(np.maximum(evals[::-1], 0.0))
+    cov_unit = sla.cho_solve(C, np.eye(L), check_finite=False)
+    diag = {
+        "n_samples": int(n),
+        "n_features": L,
+        "rank": int(np.sum(s > s[0] * max(n, L) * np.finfo(float).eps)) if s[0] > 0 else 0,
+        "cond": cond,
+        "singular_values": s,
+        "residual_norm": np.sqrt(np.maximum(resid2, 0.0)),
+        "path": path,
+        "column_scale": scale,
+        "_cov_unit": cov_unit,
+        "_target_rms": np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n),
+    }
+    return coef_s, diag, scale
+
+
+def iter_chunks(n: int, chunk: int) -> Iterable[tuple[int, int]]:
+    """``(start, stop)`` pairs covering ``range(n)``."""
+    for s in range(0, n, chunk):
+        yield s, min(s + chunk, n)
