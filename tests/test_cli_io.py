@@ -53,7 +53,7 @@ def logs(tmp_path_factory):
 
 
 def test_fit_save_load_predict_gives_identical_numbers(logs, tmp_path):
-    d, fit_csv, val_csv, rows, names = logs
+    _d, fit_csv, val_csv, _rows, _names = logs
     model_file = tmp_path / "m.json"
     proc = run(
         "fit",
@@ -106,7 +106,7 @@ def test_fit_save_load_predict_gives_identical_numbers(logs, tmp_path):
 
 
 def test_simulate_validate_equations(logs, tmp_path):
-    d, fit_csv, val_csv, rows, names = logs
+    _d, fit_csv, val_csv, rows, _names = logs
     m = tmp_path / "m.json"
     run("fit", fit_csv, "-x", "pos", "-x", "vel", "-u", "force", "-t", "time", "-o", m, check=0)
     sim_csv = tmp_path / "sim.csv"
@@ -206,7 +206,7 @@ def test_simulate_validate_equations(logs, tmp_path):
     ],
 )
 def test_user_errors_exit_2_with_one_line(logs, tmp_path, args, needle):
-    d, fit_csv, val_csv, rows, names = logs
+    _d, fit_csv, _val_csv, _rows, _names = logs
     bad = tmp_path / "bad.csv"
     lines = fit_csv.read_text().splitlines()
     lines[3] = lines[3].split(",")[0] + ",0.1,oops,0.0,0.0"
