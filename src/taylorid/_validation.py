@@ -66,7 +66,16 @@ def as_2d(
 
 
 def check_finite(arr: np.ndarray, name: str, names: Sequence[str] | None = None) -> None:
-    """Raise a `DataError` naming the first non-finite value's column and row."""
+    """Raise a `DataError` naming the first non-finite value's column and row.
+
+    Checks in row blocks, so no full-size boolean temporary is made.
+    """
+    step = 1 << 16
+    for s in range(0, arr.shape[0], step):
+        if not np.isfinite(arr[s : s + step]).all():
+            break
+    else:
+        return
     bad = ~np.isfinite(arr)
     if bad.any():
         rows, cols = np.nonzero(bad)

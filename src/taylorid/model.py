@@ -40,6 +40,15 @@ def _format_coef(c: float, precision: int) -> str:
     return f"{a:.{precision}e}"
 
 
+def _abs_max(arrays: Sequence[np.ndarray], step: int = 1 << 16) -> np.ndarray:
+    """Column-wise max |a| over several arrays, in row blocks (no full-size temporaries)."""
+    out = np.zeros(arrays[0].shape[1])
+    for a in arrays:
+        for s in range(0, a.shape[0], step):
+            np.maximum(out, np.max(np.abs(a[s : s + step]), axis=0), out=out)
+    return out
+
+
 def _is_dask(a: Any) -> bool:
     return type(a).__module__.split(".")[0] == "dask"
 
@@ -376,7 +385,7 @@ class TaylorModel(ParamsMixin):
         )
         self.diagnostics_ = diag
         self.n_features_in_ = n + m
-        self.state_scale_ = np.max(np.abs(np.vstack([tr.x for tr in trajs])), axis=0)
+        self.state_scale_ = _abs_max([tr.x for tr in trajs])
         return self
 
     def fit_dask(

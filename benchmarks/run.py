@@ -1,0 +1,273 @@
+"""Benchmarks: basis evaluation; fit time and peak memory against NumPy, the floor and PySINDy.
+
+Run with ``make bench`` (or ``python benchmarks/run.py [--sizes 1e4,1e5,1e6,1e7]``).
+Every fit is measured in a fresh subprocess, so its peak RSS is its own; the
+figure reported is the peak RSS *beyond* the input data (RSS after the data
+are in memory is subtracted). Ratios are against baselines measured in the
+same run: the "floor" is building the basis block by block plus its Gram
+product (BLAS syrk), the least any normal-equation method can do; NumPy
+``lstsq`` on the materialised basis is the plain approach.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+P, DEGREES, N_TARGETS = 6, (1, 3), 5
+CHUNK = 65_536
+
+
+def _status_mb(key: str) -> float | None:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak() -> float:
+    """Reset the peak-RSS mark (Linux clear_refs) and return the current RSS in MB."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
+    cur = _status_mb("VmRSS")
+    return _rss_mb() if cur is None else cur
+
+
+def _rss_mb() -> float:
+    """Peak RSS of this process in MB (VmHWM: unlike ru_maxrss it is not inherited over exec)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _make_data(n: int, folder: Path | None = None):
+    from taylorid import MonomialLibrary
+
+    rng = np.random.default_rng(0)
+    z = rng.uniform(-1, 1, (n, P))
+    lib = MonomialLibrary(DEGREES).fit(z[:1])
+    coef = rng.standard_normal((N_TARGETS, lib.n_output_features_))
+    xd = np.empty((n, N_TARGETS))
+    for s in range(0, n, CHUNK):
+        xd[s : s + CHUNK] = lib.transform(z[s : s + CHUNK]) @ coef.T
+    xd += 1e-3 * rng.standard_normal(xd.shape)
+    x, u = np.ascontiguousarray(z[:, :5]), np.ascontiguousarray(z[:, 5:])
+    return x, u, xd
+
+
+def _one(method: str, n: int, ref_file: str | None) -> dict:
+    from scipy.linalg.blas import dsyrk
+
+    import taylorid as ti
+
+    if method == "stream-memmap":
+        folder = Path(tempfile.mkdtemp())
+        x, u, xd = _make_data(n)
+        for name, a in (("x", x), ("u", u), ("xd", xd)):
+            np.save(folder / f"{name}.npy", a)
+        del x, u, xd
+        x, u, xd = (np.load(folder / f"{k}.npy", mmap_mode="r") for k in ("x", "u", "xd"))
+    else:
+        x, u, xd = _make_data(n)
+    base = _reset_peak()
+    t0 = time.perf_counter()
+    coef = None
+    if method == "floor":
+        lib = ti.MonomialLibrary(DEGREES).fit(np.zeros((1, P)))
+        L = lib.n_output_features_
+        G = np.zeros((L + N_TARGETS, L + N_TARGETS), order="F")
+        M = np.empty((CHUNK, L + N_TARGETS))
+        for s in range(0, n, CHUNK):
+            b = min(CHUNK, n - s)
+            lib.transform(np.hstack([x[s : s + b], u[s : s + b]]), out=M[:b, :L])
+            M[:b, L:] = xd[s : s + b]
+            G = dsyrk(1.0, M[:b].T, beta=1.0, c=G, trans=0, overwrite_c=1)
+    elif method in ("taylorid", "stream-memmap"):
+        m = ti.TaylorModel(degrees=DEGREES).fit(x, u, x_dot=xd)
+        coef = m.coef_
+    elif method == "dask":
+        import dask.array as da
+
+        chunks = max(CHUNK, n // 64)
+        m = ti.TaylorModel(degrees=DEGREES).fit(
+            da.from_array(x, chunks=chunks),
+            da.from_array(u, chunks=chunks),
+            x_dot=da.from_array(xd, chunks=chunks),
+        )
+        coef = m.coef_
+    elif method == "numpy-lstsq":
+        theta = ti.MonomialLibrary(DEGREES).fit_transform(np.hstack([x, u]))
+        coef = np.linalg.lstsq(theta, xd, rcond=None)[0].T
+    elif method == "pysindy":
+        import pysindy as ps
+
+        model = ps.SINDy(
+            feature_library=ps.PolynomialLibrary(degree=3, include_bias=False),
+            optimizer=ps.STLSQ(threshold=0.0, alpha=0.0),
+        )
+        model.fit(x, u=u, x_dot=xd, t=1.0)
+    else:
+        raise SystemExit(f"unknown method {method}")
+    seconds = time.perf_counter() - t0
+    out = {
+        "method": method,
+        "n": n,
+        "seconds": seconds,
+        "peak_extra_mb": max(_rss_mb() - base, 0.0),
+    }
+    if coef is not None and ref_file and os.path.exists(ref_file):
+        ref = np.load(ref_file)
+        out["rel_diff_vs_lstsq"] = float(np.max(np.abs(coef - ref)) / np.max(np.abs(ref)))
+    if method == "numpy-lstsq" and ref_file:
+        np.save(ref_file, coef)
+    return out
+
+
+def _run_sub(method: str, n: int, ref_file: str, timeout: float) -> dict:
+    cmd = [sys.executable, __file__, "--one", method, str(n), ref_file]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"method": method, "n": n, "skipped": f"over {timeout:.0f} s"}
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+        return {"method": method, "n": n, "skipped": last[:80]}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def basis_speed(n: int = 1_000_000) -> dict:
+    import taylorid as ti
+
+    rng = np.random.default_rng(0)
+    z = rng.uniform(-1, 1, (n, P))
+    lib = ti.MonomialLibrary(DEGREES).fit(z[:1])
+    L = lib.n_output_features_
+    out = np.empty((n, L))
+    a, b = rng.standard_normal((n, L)), rng.standard_normal((n, L))
+    best_basis = best_mul = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        lib.transform(z, out=out)
+        best_basis = min(best_basis, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        np.multiply(a, b, out=out)
+        best_mul = min(best_mul, time.perf_counter() - t0)
+    gb = n * L * 8 / 1e9
+    return {
+        "n": n,
+        "L": L,
+        "basis_s": best_basis,
+        "basis_samples_per_s": n / best_basis,
+        "basis_gb_per_s": gb / best_basis,
+        "multiply_s": best_mul,
+        "multiply_gb_per_s": gb / best_mul,
+        "ratio_basis_over_multiply": best_basis / best_mul,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sizes", default="1e4,1e5,1e6,1e7")
+    ap.add_argument("--one", nargs=3, metavar=("METHOD", "N", "REF"), help=argparse.SUPPRESS)
+    ap.add_argument("--json", action="store_true", help="Print the results as JSON too.")
+    args = ap.parse_args()
+    if args.one:
+        print(json.dumps(_one(args.one[0], int(args.one[1]), args.one[2])))
+        return
+    sizes = [int(float(s)) for s in args.sizes.split(",")]
+    try:
+        import pysindy  # noqa: F401
+
+        have_sindy = True
+    except ImportError:
+        have_sindy = False
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, "
+        f"NumPy {np.__version__}"
+    )
+    bs = basis_speed()
+    print(
+        f"\nbasis evaluation, 6 variables, degrees (1, 3), L = {bs['L']}, N = {bs['n']:.0e}: "
+        f"{bs['basis_s']:.3f} s = {bs['basis_samples_per_s'] / 1e6:.1f} M samples/s, "
+        f"{bs['basis_gb_per_s']:.2f} GB/s written; NumPy multiply of the same output size "
+        f"{bs['multiply_s']:.3f} s ({bs['multiply_gb_per_s']:.2f} GB/s); "
+        f"ratio basis/multiply = {bs['ratio_basis_over_multiply']:.2f}"
+    )
+    methods = ["floor", "taylorid", "stream-memmap", "dask", "numpy-lstsq"] + (
+        ["pysindy"] if have_sindy else []
+    )
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            ref = os.path.join(tmp, f"ref_{n}.npy")
+            for method in ["numpy-lstsq"] + [m for m in methods if m != "numpy-lstsq"]:
+                if method == "numpy-lstsq" and n > 2_000_000:
+                    results.append(
+                        {"method": method, "n": n, "skipped": "materialised basis > 5 GB"}
+                    )
+                    continue
+                if method == "pysindy" and n > 1_000_000:
+                    results.append({"method": method, "n": n, "skipped": "about 10 min and 33 GB"})
+                    continue
+                results.append(_run_sub(method, n, ref, timeout=240))
+    print(
+        "\nfit: 6 variables, degrees (1, 3), 5 targets; seconds, peak RSS beyond the input, ratios"
+    )
+    head = (
+        f"{'N':>9} {'method':<14} {'seconds':>9} {'extra MB':>9} {'x floor':>8} "
+        f"{'lstsq/this':>10} {'sindy/this':>10} {'vs lstsq':>9}"
+    )
+    print(head)
+    by = {(r["method"], r["n"]): r for r in results}
+    for n in sizes:
+        floor = by.get(("floor", n), {}).get("seconds")
+        lst = by.get(("numpy-lstsq", n), {}).get("seconds")
+        sindy = by.get(("pysindy", n), {}).get("seconds")
+        for method in methods:
+            r = by.get((method, n))
+            if r is None:
+                continue
+            if "skipped" in r:
+                print(f"{n:>9.0e} {method:<14} skipped: {r['skipped']}")
+                continue
+            s = r["seconds"]
+            fl = f"{s / floor:8.2f}" if floor else f"{'':>8}"
+            ls = f"{lst / s:10.1f}" if lst else f"{'':>10}"
+            sd = f"{sindy / s:10.1f}" if sindy else f"{'':>10}"
+            acc = f"{r['rel_diff_vs_lstsq']:9.1e}" if "rel_diff_vs_lstsq" in r else f"{'':>9}"
+            print(f"{n:>9.0e} {method:<14} {s:9.3f} {r['peak_extra_mb']:9.0f} {fl} {ls} {sd} {acc}")
+    if not have_sindy:
+        print("\n(PySINDy not installed: pip install 'taylorid[bench]' to include it)")
+    print(
+        "\nPySINDy uses PolynomialLibrary(degree=3): 83 columns "
+        "(it cannot express degrees 1 and 3 only)."
+    )
+    if args.json:
+        print(json.dumps({"basis": bs, "fits": results}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
