@@ -659,6 +659,34 @@ def noise_study_cmd(
     typer.echo(noise_study(duration=duration, progress=_progress_callback()).markdown())
 
 
+@app.command()
+def benchmark(
+    name: Annotated[str, typer.Argument(help="silverbox, emps, daisy_robot_arm or bouc_wen.")],
+    data: Annotated[Path, typer.Option("--data", help="Folder holding the benchmark's own files.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the figure.")] = None,
+    no_refine: Annotated[
+        bool, typer.Option("--no-refine", help="Equation-error fit only.")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Fit a real benchmark by its protocol and print its own metric for every test set.
+
+    Example: taylorid benchmark silverbox --data path/to/silverbox --out results
+    """
+    from .recipes import run_benchmark
+
+    with _status(f"fitting {name}"):
+        res = run_benchmark(name, data, refine=not no_refine, out=out)
+    payload = {
+        "benchmark": name,
+        "metric": res.metric,
+        "scores": res.scores,
+        "published": res.published,
+    }
+    text = res.table() + (f"\nwrote {out / ('benchmark_' + name + '.png')}" if out else "")
+    _emit(payload, as_json, text)
+
+
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2."""
     try:

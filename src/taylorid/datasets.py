@@ -1,0 +1,259 @@
+"""Loaders for public nonlinear system-identification benchmarks, from the user's own copy.
+
+Each loader reads the benchmark's original files from a folder the caller
+gives (nothing is downloaded, and no location is assumed) and returns the
+estimation and test records as the benchmark's protocol defines them, with
+the sampling time, units and the protocol's metric.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .exceptions import DataError
+
+__all__ = ["BENCHMARKS", "Benchmark", "Record", "load_benchmark"]
+
+
+@dataclass
+class Record:
+    """One experiment: input ``u`` (N, m) and output ``y`` (N,), sampled every ``ts``."""
+
+    u: np.ndarray
+    y: np.ndarray
+    ts: float
+    name: str
+
+    @property
+    def t(self) -> np.ndarray:
+        return np.arange(len(self.y)) * self.ts
+
+
+@dataclass
+class Benchmark:
+    """A benchmark's records and protocol."""
+
+    name: str
+    train: list[Record]
+    tests: dict[str, Record]
+    ts: float
+    units: dict[str, str]
+    init_window: int
+    metric: str
+    scale: float  # factor that turns an RMSE in the data's unit into the metric's unit
+    published: dict[str, Any] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def score(self, y: np.ndarray, y_sim: np.ndarray) -> float:
+        """The protocol's metric: ``scale * RMSE(y[w:], y_sim[w:])`` after the init window."""
+        w = self.init_window
+        k = min(len(y), len(y_sim))
+        if k <= w or not np.all(np.isfinite(y_sim[w:k])):
+            return float("inf")
+        with np.errstate(over="ignore"):
+            return float(self.scale * np.sqrt(np.mean((y[w:k] - y_sim[w:k]) ** 2)))
+
+
+def _need(folder: Path, *names: str) -> list[Path]:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"benchmark folder not found: {folder}")
+    paths = [folder / n for n in names]
+    missing = [p.name for p in paths if not p.exists()]
+    if missing:
+        raise DataError(f"{folder} lacks the benchmark file(s): {', '.join(missing)}.")
+    return paths
+
+
+def _mat(path: Path) -> dict[str, np.ndarray]:
+    import scipy.io
+
+    return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+
+
+def load_silverbox(folder: str | Path) -> Benchmark:
+    """Silverbox (electronic Duffing oscillator), split as the ``nonlinear_benchmarks`` loader does.
+
+    ``SNLS80mV.mat``: ``V1`` input, ``V2`` output [V], fs = 1e7/2^14 Hz. Test
+    sets ``arrow_full = [100:40575]``, ``arrow_no_extrapolation`` (its first
+    32,000), ``multisine`` (last 25 % of ``[40650:127400]``); estimation: the
+    first 75 % of that block. Init window 50 samples; metric RMSE in mV.
+    """
+    (path,) = _need(Path(folder), "SNLS80mV.mat")
+    m = _mat(path)
+    u, y = m["V1"].reshape(-1).astype(float), m["V2"].reshape(-1).astype(float)
+    ts = 2.0**14 / 1e7
+
+    def rec(a: int, b: int, name: str) -> Record:
+        return Record(u[a:b, None], y[a:b], ts, name)
+
+    ms_a, ms_b = 40650, 127400
+    split = ms_a + int(0.75 * (ms_b - ms_a))
+    arrow = rec(100, 40575, "arrow_full")
+    return Benchmark(
+        name="silverbox",
+        train=[rec(ms_a, split, "multisine_estimation")],
+        tests={
+            "multisine": rec(split, ms_b, "multisine"),
+            "arrow_full": arrow,
+            "arrow_no_extrapolation": Record(
+                arrow.u[:32000], arrow.y[:32000], ts, "arrow_no_extrapolation"
+            ),
+        },
+        ts=ts,
+        units={"u": "V", "y": "V"},
+        init_window=50,
+        metric="RMSE [mV]",
+        scale=1000.0,
+        published={
+            "PNLSS (Paduart et al. 2010)": {"arrow_full": 0.26},
+            "SUBNET (Beintema et al. 2021)": {
+                "multisine": 0.36,
+                "arrow_full": 1.4,
+                "arrow_no_extrapolation": 0.32,
+            },
+            "GP-NARX baseline (Champneys et al. 2024)": {
+                "multisine": 0.301,
+                "arrow_full": 0.60,
+                "arrow_no_extrapolation": 0.259,
+            },
+            "polynomial NARX baseline (Champneys et al. 2024)": {
+                "multisine": 0.640,
+                "arrow_full": 2.25,
+                "arrow_no_extrapolation": 0.571,
+            },
+            "linear state space (Champneys et al. 2024)": {
+                "multisine": 6.96,
+                "arrow_full": 14.4,
+                "arrow_no_extrapolation": 6.58,
+            },
+        },
+    )
+
+
+def load_emps(folder: str | Path) -> Benchmark:
+    """EMPS (prismatic axis with friction): estimate on DATA_EMPS, test on DATA_EMPS_PULSES.
+
+    Input ``vir`` [V] (force = ``gtau * vir``), output ``qm`` [m], Ts = 1 ms.
+    Init window 20 samples; metric RMSE in mm of the free-run simulation.
+    """
+    est, test = _need(Path(folder), "DATA_EMPS.mat", "DATA_EMPS_PULSES.mat")
+    a, b = _mat(est), _mat(test)
+    t = a["t"].reshape(-1)
+    ts = float(t[1] - t[0])
+
+    def rec(m: dict[str, np.ndarray], name: str) -> Record:
+        return Record(
+            m["vir"].reshape(-1, 1).astype(float), m["qm"].reshape(-1).astype(float), ts, name
+        )
+
+    return Benchmark(
+        name="emps",
+        train=[rec(a, "estimation")],
+        tests={"pulses": rec(b, "pulses")},
+        ts=ts,
+        units={"u": "V", "y": "m"},
+        init_window=20,
+        metric="RMSE [mm]",
+        scale=1000.0,
+        published={
+            "dynoNet (Forgione & Piga 2021)": {"pulses": 2.64},
+            "CT SUBNET (Beintema et al. 2023)": {"pulses": 4.61},
+            "polynomial NARX baseline (Champneys et al. 2024)": {"pulses": 5.17},
+            "linear state space (Champneys et al. 2024)": {"pulses": 5.53},
+        },
+        info={"gtau": float(np.asarray(a.get("gtau", 35.15065)).reshape(-1)[0])},
+    )
+
+
+def load_daisy_robot_arm(folder: str | Path) -> Benchmark:
+    """DaISy 96-009 flexible robot arm: column 1 input (torque), column 2 output (acceleration).
+
+    No sampling time is given (Ts = 1, normalised). Common practice: estimate on
+    the first 512 samples, validate on the last 512. No ranked published score.
+    """
+    (path,) = _need(Path(folder), "robot_arm.dat")
+    data = np.loadtxt(path)
+    if data.ndim != 2 or data.shape[1] < 2:
+        raise DataError(f"{path.name}: expected two columns (input, output).")
+    u, y = data[:, :1], data[:, 1]
+    return Benchmark(
+        name="daisy_robot_arm",
+        train=[Record(u[:512], y[:512], 1.0, "first_512")],
+        tests={"last_512": Record(u[512:], y[512:], 1.0, "last_512")},
+        ts=1.0,
+        units={"u": "(not given)", "y": "(not given)"},
+        init_window=10,
+        metric="RMSE [output units]",
+        scale=1.0,
+    )
+
+
+def load_bouc_wen(folder: str | Path) -> Benchmark:
+    """Bouc-Wen hysteretic oscillator (synthetic): train on ``train_multisine.csv``.
+
+    Tests ``uval/yval_multisine.mat`` and ``uval/yval_sinesweep.mat``; fs = 750 Hz;
+    input force [N], output displacement [m]; metric RMSE in m (simulation).
+    """
+    folder = Path(folder)
+    tr, um, ym, us, ys = _need(
+        folder,
+        "train_multisine.csv",
+        "uval_multisine.mat",
+        "yval_multisine.mat",
+        "uval_sinesweep.mat",
+        "yval_sinesweep.mat",
+    )
+    from .io import read_table
+
+    tab = read_table(tr)
+    uu, _ = tab.columns(["u_N"])
+    yy = tab.columns(["y_m"])[0][:, 0]
+    ts = 1.0 / 750.0
+
+    def mat_vec(p: Path) -> np.ndarray:
+        (v,) = _mat(p).values()
+        return np.asarray(v, dtype=float).reshape(-1)
+
+    return Benchmark(
+        name="bouc_wen",
+        train=[Record(uu, yy, ts, "train_multisine")],
+        tests={
+            "multisine": Record(mat_vec(um)[:, None], mat_vec(ym), ts, "multisine"),
+            "sinesweep": Record(mat_vec(us)[:, None], mat_vec(ys), ts, "sinesweep"),
+        },
+        ts=ts,
+        units={"u": "N", "y": "m"},
+        init_window=0,
+        metric="RMSE [m]",
+        scale=1.0,
+        published={
+            "decoupled PNLSS (Esfahani et al. 2017)": {"multisine": 1.87e-5},
+            "dynoNet (Forgione & Piga 2021)": {"multisine": 4.52e-5},
+            "NFIR (Belz et al. 2017)": {"multisine": 16.3e-5},
+        },
+        info={"synthetic": True},
+    )
+
+
+BENCHMARKS = {
+    "silverbox": load_silverbox,
+    "emps": load_emps,
+    "daisy_robot_arm": load_daisy_robot_arm,
+    "bouc_wen": load_bouc_wen,
+}
+
+
+def load_benchmark(name: str, folder: str | Path) -> Benchmark:
+    """Load a benchmark by name from the folder that holds its files."""
+    try:
+        loader = BENCHMARKS[name]
+    except KeyError:
+        raise ValueError(
+            f"Unknown benchmark {name!r}; choose one of {sorted(BENCHMARKS)}."
+        ) from None
+    return loader(folder)

@@ -1,0 +1,129 @@
+"""Real benchmark data (../shared/data): loaders, recipes and measured figures.
+
+Thresholds are the figures measured with ``taylorid benchmark NAME`` plus a
+margin, so a regression fails. Published figures are in each SOURCE.md.
+"""
+
+import numpy as np
+import pytest
+
+from taylorid import DataError
+from taylorid.datasets import load_benchmark
+from taylorid.recipes import run_benchmark
+
+
+def test_silverbox_loader_follows_the_protocol(shared_data):
+    b = load_benchmark("silverbox", shared_data / "silverbox")
+    assert len(b.train[0].y) == 65062 and len(b.tests["multisine"].y) == 21688
+    assert (
+        len(b.tests["arrow_full"].y) == 40475 and len(b.tests["arrow_no_extrapolation"].y) == 32000
+    )
+    assert b.ts == pytest.approx(1.6384e-3) and b.init_window == 50
+    assert b.score(b.tests["multisine"].y, 0 * b.tests["multisine"].y) == pytest.approx(
+        1000 * np.sqrt(np.mean(b.tests["multisine"].y[50:] ** 2))
+    )
+
+
+@pytest.mark.parametrize(
+    ("name", "train", "tests"),
+    [
+        ("emps", [24841], {"pulses": 24841}),
+        ("daisy_robot_arm", [512], {"last_512": 512}),
+        ("bouc_wen", [40960], {"multisine": 8192, "sinesweep": 153000}),
+    ],
+)
+def test_other_loaders(shared_data, name, train, tests):
+    b = load_benchmark(name, shared_data / name)
+    assert [len(r.y) for r in b.train] == train
+    assert {k: len(v.y) for k, v in b.tests.items()} == tests
+    assert all(r.u.ndim == 2 for r in [*b.train, *b.tests.values()])
+
+
+def test_loader_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="benchmark folder not found"):
+        load_benchmark("silverbox", tmp_path / "nowhere")
+    with pytest.raises(DataError, match=r"lacks the benchmark file\(s\): SNLS80mV.mat"):
+        load_benchmark("silverbox", tmp_path)
+    with pytest.raises(ValueError, match="Unknown benchmark 'wh'"):
+        load_benchmark("wh", tmp_path)
+
+
+@pytest.fixture(scope="module")
+def results(shared_data):
+    return {
+        n: run_benchmark(n, shared_data / n)
+        for n in ("silverbox", "emps", "daisy_robot_arm", "bouc_wen")
+    }
+
+
+def _ours(res):
+    return next(iter(res.scores.values()))
+
+
+def test_silverbox_measured_figures(results):
+    res = results["silverbox"]
+    ours, linear = _ours(res), res.scores["taylorid linear (degree 1 only)"]
+    # measured: 1.04 / 1.13 / 0.85 mV; linear 7.05 / 14.1 / 6.64 mV
+    assert (
+        ours["multisine"] < 1.2
+        and ours["arrow_full"] < 1.3
+        and ours["arrow_no_extrapolation"] < 1.0
+    )
+    assert ours["arrow_full"] < 2.25  # beats the polynomial NARX baseline on the arrow
+    assert 6.0 < linear["multisine"] < 8.0  # our linear model matches the published LTI figure
+    assert all(ours[k] < 0.2 * linear[k] for k in ours)
+
+
+def test_emps_measured_figures(results):
+    res = results["emps"]
+    ours, linear = _ours(res), res.scores["taylorid linear (degree 1 only)"]
+    assert ours["pulses"] < 6.2  # measured 5.77 mm
+    assert ours["pulses"] < linear["pulses"]  # the Coulomb term pays off
+    model = next(iter(res.models.values()))
+    # the friction model's physical parameters: M q'' = gtau u - Fv q' - Fc tanh(q'/eps) - offset
+    names = model.feature_names_
+    b_u = model.coef_[1, names.index("u")]
+    M = 35.15065 / b_u
+    assert 85 < M < 105  # reference IDIM-LS: 95.1 kg
+    Fc = -model.coef_[1, names.index("tanh(q_dot/0.002)")] * M
+    assert 15 < Fc < 30  # reference: 20.4 N
+
+
+def test_daisy_and_bouc_wen_measured_figures(results):
+    assert _ours(results["daisy_robot_arm"])["last_512"] < 0.065  # measured 0.0565 (std 0.275)
+    bw = _ours(results["bouc_wen"])
+    assert bw["multisine"] < 1.8e-4 and bw["sinesweep"] < 1.7e-4  # measured 1.57e-4, 1.50e-4
+
+
+def test_benchmark_command(shared_data, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taylorid.cli",
+            "benchmark",
+            "daisy_robot_arm",
+            "--data",
+            str(shared_data / "daisy_robot_arm"),
+            "--out",
+            str(tmp_path),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    payload = json.loads(proc.stdout.split("\nwrote")[0])
+    assert payload["metric"] == "RMSE [output units]"
+    assert (tmp_path / "benchmark_daisy_robot_arm.png").stat().st_size > 5000
+    bad = subprocess.run(
+        [sys.executable, "-m", "taylorid.cli", "benchmark", "silverbox", "--data", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "lacks the benchmark file" in bad.stderr
