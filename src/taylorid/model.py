@@ -40,6 +40,14 @@ def _format_coef(c: float, precision: int) -> str:
     return f"{a:.{precision}e}"
 
 
+def _too_few(n_rows: int, L: int) -> DataError:
+    return DataError(
+        f"Too few samples: {n_rows} usable samples for L = {L} unknown coefficients per "
+        f"equation. At least {L} are needed (more for least squares); use fewer degrees or "
+        f"more data."
+    )
+
+
 def _abs_max(arrays: Sequence[np.ndarray], step: int = 1 << 16) -> np.ndarray:
     """Column-wise max |a| over several arrays, in row blocks (no full-size temporaries)."""
     out = np.zeros(arrays[0].shape[1])
@@ -257,11 +265,7 @@ class TaylorModel(ParamsMixin):
         L = int(support.sum())
         n_total = sum(tr.x.shape[0] for tr in trajs)
         if n_total < L:
-            raise DataError(
-                f"Too few samples: {n_total} usable samples for L = {L} unknown coefficients "
-                f"per equation. At least {L} are needed (more for least squares); use fewer "
-                f"degrees or more data."
-            )
+            raise _too_few(n_total, L)
         self.library_, self.support_ = library, support
         differ = get_differentiator(diff_spec) if self.time == "continuous" else None
         solver = LeastSquares() if self.solver is None else get_solver(self.solver)
@@ -306,11 +310,7 @@ class TaylorModel(ParamsMixin):
             for p in pieces
         )
         if n_rows < L:
-            raise DataError(
-                f"Too few samples: {n_rows} usable samples for L = {L} unknown coefficients "
-                f"per equation. At least {L} are needed (more for least squares); use fewer "
-                f"degrees or more data."
-            )
+            raise _too_few(n_rows, L)
         Theta_s = None
         if stream:
             source = self._block_source(pieces, L, n + q, int(solver.chunk_size))
@@ -367,26 +367,40 @@ class TaylorModel(ParamsMixin):
                 fitted = np.hstack([T, Y]) if q else T
             self.target_rms_ = np.sqrt(np.mean(fitted**2, axis=0))
 
+        self._set_fitted(solver, differ, all_names, coef_x, coef_y, se_x, se_y, diag)
+        diag.update(n_trajectories=len(trajs), n_samples_trimmed=trimmed)
+        self.state_scale_ = _abs_max([tr.x for tr in trajs])
+        return self
+
+    def _set_fitted(
+        self,
+        solver: Solver,
+        differ: Differentiator | None,
+        all_names: list[str],
+        coef_x: np.ndarray,
+        coef_y: np.ndarray | None,
+        se_x: np.ndarray | None,
+        se_y: np.ndarray | None,
+        diag: dict[str, Any],
+    ) -> None:
+        """The fitted attributes shared by `fit` and `fit_dask` (library_, support_ set)."""
+        lib, support = self.library_, self.support_
         self.solver_ = solver
         self.differentiation_ = differ
-        self.powers_ = library.powers_[support[: library.powers_.shape[0]]]
+        self.powers_ = lib.powers_[support[: lib.powers_.shape[0]]]
         self.feature_names_ = [nm for nm, keep in zip(all_names, support, strict=True) if keep]
         self.coef_ = np.ascontiguousarray(coef_x.T)
         self.coef_output_ = None if coef_y is None else np.ascontiguousarray(coef_y.T)
-        self.coef_stderr_ = None if se_x is None else se_x
+        self.coef_stderr_ = se_x
         self.coef_output_stderr_ = se_y
         diag.update(
-            n_trajectories=len(trajs),
-            n_samples_trimmed=trimmed,
-            n_states=n,
-            n_inputs=m,
-            n_outputs=q,
+            n_states=self.n_states_,
+            n_inputs=self.n_inputs_,
+            n_outputs=self.n_outputs_,
             formulation=self.formulation,
         )
         self.diagnostics_ = diag
-        self.n_features_in_ = n + m
-        self.state_scale_ = _abs_max([tr.x for tr in trajs])
-        return self
+        self.n_features_in_ = self.n_states_ + self.n_inputs_
 
     def fit_dask(
         self,
@@ -462,7 +476,6 @@ class TaylorModel(ParamsMixin):
         support = self._support(library, all_names)
         self.library_, self.support_ = library, support
         L = int(support.sum())
-        p_z = n + m
 
         def build(*blocks: np.ndarray) -> np.ndarray:
             z = np.hstack(blocks[: 1 + (m > 0)])
@@ -481,27 +494,19 @@ class TaylorModel(ParamsMixin):
         se = self._stderr(diag, diag.pop("_cov_unit", None))
         self.state_names_, self.input_names_, self.output_names_ = s_names, i_names, o_names
         self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
-        self.solver_ = solver
-        self.differentiation_ = get_differentiator("fd") if self.time == "continuous" else None
-        self.powers_ = library.powers_[support[: library.powers_.shape[0]]]
-        self.feature_names_ = [nm for nm, k in zip(all_names, support, strict=True) if k]
-        self.coef_ = np.ascontiguousarray(coef[:, :n].T)
-        self.coef_output_ = np.ascontiguousarray(coef[:, n:].T) if q else None
-        self.coef_stderr_ = None if se is None else se[:n]
-        self.coef_output_stderr_ = None if se is None or not q else se[n:]
         self.column_rms_ = np.asarray(diag["column_scale"])
         self.target_rms_ = np.asarray(diag.pop("_target_rms"))
-        diag.update(
-            n_trajectories=1,
-            n_samples_trimmed=0,
-            n_states=n,
-            n_inputs=m,
-            n_outputs=q,
-            formulation=self.formulation,
-            n_blocks=len(blocks),
+        self._set_fitted(
+            solver,
+            get_differentiator("fd") if self.time == "continuous" else None,
+            all_names,
+            coef[:, :n],
+            coef[:, n:] if q else None,
+            None if se is None else se[:n],
+            None if se is None or not q else se[n:],
+            diag,
         )
-        self.diagnostics_ = diag
-        self.n_features_in_ = p_z
+        diag.update(n_trajectories=1, n_samples_trimmed=0, n_blocks=len(blocks))
         self.state_scale_ = np.asarray(da.max(da.abs(X), axis=0).compute())
         return self
 
