@@ -356,3 +356,38 @@ def test_typer_runner_version_and_help():
     ):
         r = runner.invoke(app, [cmd, "--help"])
         assert r.exit_code == 0 and "Example: taylorid" in r.output, cmd
+
+
+def test_cli_streams_parquet_logs(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    t = np.linspace(0, 30, 6001)
+    sim = Duffing().simulate(t, np.sin(0.7 * t) + 0.5 * np.sin(2.3 * t), x0=[0.5, 0.0])
+    cols = {
+        "t": t,
+        "p": sim.x[:, 0],
+        "v": sim.x[:, 1],
+        "f": sim.u[:, 0],
+        "dp": sim.x_dot[:, 0],
+        "dv": sim.x_dot[:, 1],
+    }
+    pq.write_table(pa.table(cols), tmp_path / "log.parquet", row_group_size=1000)
+    proc = run(
+        "fit",
+        tmp_path / "log.parquet",
+        "-x",
+        "p,v",
+        "-u",
+        "f",
+        "--state-dot",
+        "dp,dv",
+        "-t",
+        "t",
+        "-o",
+        tmp_path / "m.json",
+        check=0,
+    )
+    assert "streamed" in proc.stdout
+    m = load_model(tmp_path / "m.json")
+    np.testing.assert_allclose(m.coef_, Duffing().taylor_coefficients(), atol=1e-8)

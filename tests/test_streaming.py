@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 import taylorid.basis as basis_mod
-from taylorid import LeastSquares, MonomialLibrary, SingularMatrixError, TaylorModel, sampling
+from taylorid import (
+    DataError,
+    LeastSquares,
+    MonomialLibrary,
+    SingularMatrixError,
+    TaylorModel,
+    sampling,
+)
 
 
 @pytest.fixture(scope="module")
@@ -123,3 +130,41 @@ def test_d_optimal_on_a_million_candidates_in_bounded_memory():
         sampling.log10_abs_det(theta, idx)
         > sampling.log10_abs_det(theta, sampling.random(len(theta), theta.shape[1], seed=0)) + 5
     )
+
+
+def test_fit_stream_from_parquet_row_groups(data, tmp_path):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    from taylorid.io import parquet_chunks
+
+    x, u, xd, _ = data
+    cols = (
+        {f"x{i}": x[:, i] for i in range(5)}
+        | {"u": u[:, 0]}
+        | {f"d{i}": xd[:, i] for i in range(5)}
+    )
+    pq.write_table(pa.table(cols), tmp_path / "log.parquet", row_group_size=10_000)
+    chunks = parquet_chunks(
+        tmp_path / "log.parquet",
+        [f"x{i}" for i in range(5)],
+        ["u"],
+        [f"d{i}" for i in range(5)],
+        batch_rows=10_000,
+    )
+    calls = []
+
+    def counted():
+        calls.append(1)
+        return chunks()
+
+    streamed = TaylorModel().fit_stream(
+        counted, state_names=[f"x{i}" for i in range(5)], input_names=["u"]
+    )
+    ref = TaylorModel().fit(
+        x, u, x_dot=xd, state_names=[f"x{i}" for i in range(5)], input_names=["u"]
+    )
+    np.testing.assert_allclose(streamed.coef_, ref.coef_, rtol=1e-10, atol=1e-12)
+    assert streamed.feature_names_ == ref.feature_names_ and len(calls) >= 2
+    with pytest.raises(DataError, match="has no column 'nope'"):
+        parquet_chunks(tmp_path / "log.parquet", ["nope"])

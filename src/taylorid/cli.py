@@ -218,11 +218,47 @@ def fit(
     Example: taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
     """
     from . import solvers as S
-    from .io import file_sha256, read_table
+    from .io import file_sha256, parquet_chunks, read_table
     from .model import TaylorModel
 
-    tab = read_table(data)
     s_cols, i_cols, o_cols = _split(state), _split(input), _split(output)
+    if (
+        data.suffix.lower() == ".parquet"
+        and state_dot
+        and solver == "lstsq"
+        and not (term or discrete or integral)
+    ):
+        # Large logs: stream the row groups through the solver, never load the file whole.
+        model = TaylorModel(degrees=_degrees(degrees), include_bias=bias)
+        with _status(f"streaming {data.name}"):
+            model.fit_stream(
+                parquet_chunks(data, s_cols, i_cols, _split(state_dot), o_cols),
+                state_names=s_cols,
+                input_names=i_cols,
+                output_names=o_cols,
+            )
+        model.save(
+            out,
+            provenance={
+                "data_file": data.name,
+                "data_sha256": file_sha256(data),
+                "columns": {"states": s_cols, "inputs": i_cols, "outputs": o_cols, "time": time},
+                "options": {"degrees": degrees, "bias": bias, "streamed": True},
+                "taylorid_version": __version__,
+            },
+        )
+        d = model.diagnostics_
+        text = model.equations(precision=4, min_contribution=1e-3) + (
+            f"\n\nlstsq ({d['path']}, streamed): {d['n_samples']} samples, rank {d['rank']}, "
+            f"cond {d['cond']:.3g}\nwrote {out}"
+        )
+        _emit(
+            {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d},
+            as_json,
+            text,
+        )
+        return
+    tab = read_table(data)
     x, s_names = tab.columns(s_cols)
     u, i_names = tab.columns(i_cols) if i_cols else (None, [])
     y, o_names = tab.columns(o_cols) if o_cols else (None, [])

@@ -36,6 +36,7 @@ __all__ = [
     "atomic_write_text",
     "file_sha256",
     "load_model",
+    "parquet_chunks",
     "read_table",
     "save_model",
 ]
@@ -277,6 +278,55 @@ def _read_npz(path: Path) -> Table:
     except ValueError as exc:
         raise DataError(f"{path.name}: {exc}") from None
     return _vector_columns(path, items)
+
+
+def parquet_chunks(
+    path: str | Path,
+    states: Sequence[str],
+    inputs: Sequence[str] = (),
+    derivatives: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+    *,
+    batch_rows: int = 65_536,
+) -> Any:
+    """A re-startable chunk source for `TaylorModel.fit_stream` over a Parquet file.
+
+    Each call of the returned function re-opens the file and yields
+    ``(x, u, x_dot, y)`` from its record batches (row groups), reading only the
+    named columns.
+    """
+    from ._optional import require
+
+    pq = require("pyarrow.parquet")
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"data file not found: {path}")
+    cols = [*states, *inputs, *derivatives, *outputs]
+    have = pq.ParquetFile(path).schema_arrow.names
+    missing = [c for c in cols if c not in have]
+    if missing:
+        raise DataError(
+            f"{path.name} has no column {missing[0]!r}; its columns are: {', '.join(have)}."
+        )
+
+    def chunks() -> Any:
+        pf = pq.ParquetFile(path)
+        for batch in pf.iter_batches(batch_size=batch_rows, columns=cols):
+            arr = np.column_stack([batch.column(c).to_numpy(zero_copy_only=False) for c in cols])
+            arr = arr.astype(np.float64, copy=False)
+            a, b, c = (
+                len(states),
+                len(states) + len(inputs),
+                len(states) + len(inputs) + len(derivatives),
+            )
+            yield (
+                arr[:, :a],
+                arr[:, a:b] if inputs else None,
+                arr[:, b:c],
+                arr[:, c:] if outputs else None,
+            )
+
+    return chunks
 
 
 def file_sha256(path: str | Path) -> str:

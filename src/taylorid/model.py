@@ -510,6 +510,89 @@ class TaylorModel(ParamsMixin):
         self.state_scale_ = np.asarray(da.max(da.abs(X), axis=0).compute())
         return self
 
+    def fit_stream(
+        self,
+        chunks: Any,
+        *,
+        state_names: Sequence[str] | None = None,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> TaylorModel:
+        """Fit from chunks that are read on demand and never held together.
+
+        Parameters
+        ----------
+        chunks : callable
+            ``chunks()`` returns an iterator of ``(x, u, x_dot)`` or
+            ``(x, u, x_dot, y)`` row blocks (``u``/``y`` may be None). It is
+            called once per least-squares pass (one to three passes), so it
+            must be re-startable: re-open the file, re-read the row groups.
+            `parquet_chunks` makes such a callable from a Parquet file.
+
+        Continuous time with measured or precomputed derivatives, least
+        squares only; memory is one block per thread.
+        """
+        from .streaming import SerialSource
+
+        if not callable(chunks):
+            raise ValueError("chunks must be a callable that returns an iterator of row blocks.")
+        first = next(iter(chunks()), None)
+        if first is None:
+            raise DataError("chunks() produced no data.")
+        x0 = np.asarray(first[0], dtype=float)
+        u0 = None if first[1] is None else np.asarray(first[1], dtype=float).reshape(len(x0), -1)
+        y0 = None if len(first) < 4 or first[3] is None else np.asarray(first[3], dtype=float)
+        n, m = x0.shape[1], 0 if u0 is None else u0.shape[1]
+        q = 0 if y0 is None else y0.reshape(len(x0), -1).shape[1]
+        s_names = list(state_names or [f"x{i + 1}" for i in range(n)])
+        i_names = list(input_names or [f"u{i + 1}" for i in range(m)])
+        o_names = list(output_names or [f"y{i + 1}" for i in range(q)])
+        self.state_names_, self.input_names_, self.output_names_ = s_names, i_names, o_names
+        self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)._fit_p(n + m)
+        all_names = library.get_feature_names(s_names + i_names)
+        self.library_, self.support_ = library, self._support(library, all_names)
+        L = int(self.support_.sum())
+        solver = LeastSquares() if self.solver is None else get_solver(self.solver)
+        if not isinstance(solver, LeastSquares):
+            raise ValueError("fit_stream supports the LeastSquares solver only.")
+        scale = np.zeros(n)
+
+        def block(ch: Any) -> np.ndarray:
+            xb = as_2d(ch[0], "x", names=s_names)
+            ub = None if ch[1] is None else as_2d(ch[1], "u", allow_1d=True, names=i_names)
+            xd = as_2d(ch[2], "x_dot", allow_1d=n == 1, names=s_names)
+            cols = [xd]
+            if q:
+                cols.append(as_2d(ch[3], "y", allow_1d=True, names=o_names))
+            check_consistent_length(x=xb, u=ub, x_dot=xd)
+            np.maximum(scale, np.max(np.abs(xb), axis=0), out=scale)
+            zb = xb if ub is None else np.hstack([xb, ub])
+            return np.hstack([self._theta(zb), *cols])
+
+        def factory() -> Any:
+            for ch in chunks():
+                yield lambda ch=ch: block(ch)
+
+        coef = solver.solve_source(SerialSource(factory, L + n + q), L)
+        diag = dict(solver.diagnostics_)
+        se = self._stderr(diag, diag.pop("_cov_unit", None))
+        self.column_rms_ = np.asarray(diag["column_scale"])
+        self.target_rms_ = np.asarray(diag.pop("_target_rms"))
+        self._set_fitted(
+            solver,
+            get_differentiator("fd"),
+            all_names,
+            coef[:, :n],
+            coef[:, n:] if q else None,
+            None if se is None else se[:n],
+            None if se is None or not q else se[n:],
+            diag,
+        )
+        diag.update(n_trajectories=1, n_samples_trimmed=0)
+        self.state_scale_ = scale.copy()
+        return self
+
     def _block_source(self, pieces: list[Any], L: int, n_targets: int, chunk: int) -> Any:
         """Row blocks ``[theta | targets]`` built on demand, never the whole basis at once."""
         from .streaming import SerialSource
