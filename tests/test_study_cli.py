@@ -67,3 +67,19 @@ def test_user_error_is_one_line_exit_2(tmp_path):
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
+
+
+def test_reproduce_reports_progress(tmp_path):
+    calls = []
+    reproduce(
+        None,
+        duration=1.0,
+        n_random=5,
+        spacings=(1,),
+        figures=False,
+        progress=lambda msg, done, total: calls.append((msg, done, total)),
+    )
+    dones = [d for _, d, _ in calls]
+    assert dones == sorted(dones) and dones[0] == 0
+    assert all(d < t for _, d, t in calls)
+    assert calls[-1][0] == "done" and calls[-1][1] == calls[-1][2] - 1

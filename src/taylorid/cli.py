@@ -53,13 +53,32 @@ def _status(msg: str) -> Iterator[None]:
         yield
 
 
-def _progress_callback() -> Any:
-    if _State.quiet or not sys.stderr.isatty():
-        return None
-    from rich.console import Console
+@contextlib.contextmanager
+def _progress_bar(title: str) -> Iterator[Any]:
+    """A rich progress bar on a terminal's standard error: ``cb(message, done, total)``.
 
-    console = Console(stderr=True)
-    return lambda msg: console.print(f"  [dim]{msg}[/dim]")
+    Yields None (no output at all) with --quiet or when standard error is not a terminal.
+    """
+    if _State.quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(title, total=None)
+
+        def update(msg: str, done: int, total: int) -> None:
+            bar.update(task, description=msg, completed=done, total=total)
+
+        yield update
 
 
 def _version(value: bool) -> None:
@@ -669,13 +688,10 @@ def reproduce(
     """
     from .study import reproduce as run
 
-    result = run(
-        out,
-        n_random=n_random,
-        duration=duration,
-        figures=not no_figures,
-        progress=_progress_callback(),
-    )
+    with _progress_bar("reproducing the paper's study") as bar:
+        result = run(
+            out, n_random=n_random, duration=duration, figures=not no_figures, progress=bar
+        )
     typer.echo(result.markdown())
     typer.echo("")
     typer.echo(result.summary())
@@ -692,7 +708,9 @@ def noise_study_cmd(
     """
     from .study import noise_study
 
-    typer.echo(noise_study(duration=duration, progress=_progress_callback()).markdown())
+    with _progress_bar("noise study") as bar:
+        result = noise_study(duration=duration, progress=bar)
+    typer.echo(result.markdown())
 
 
 @app.command()

@@ -141,9 +141,19 @@ def reproduce(
         Sample spacings (the paper's Sa) to compare.
     figures : bool
         Write one figure per configuration (needs matplotlib).
+    progress : callable, optional
+        Called as ``progress(message, done, total)`` before each step.
     """
-    say = progress or (lambda msg: None)
     robot = FlexibleJointRobot()
+    n_configs = 14 + len(spacings)
+    n_figures = n_configs if figures and out is not None else 0
+    steps = {"done": 0, "total": 1 + n_configs + len(noise_levels) + n_figures + 1}
+
+    def say(msg: str) -> None:
+        if progress is not None:
+            progress(msg, steps["done"], steps["total"])
+        steps["done"] += 1
+
     say("simulating the three paper tests and the validation chirp")
     data = {}
     for k in (1, 2, 3):
@@ -210,11 +220,13 @@ def reproduce(
         rows.append(row)
         models[name] = model
 
-    say(f"rank correlation over {n_random} random subsets")
-    correlation = _rank_correlation(data[3], val, n_random, noise_levels, seed)
+    # configurations skipped for lack of samples have no figure
+    steps["total"] = steps["done"] + len(noise_levels) + (len(models) if n_figures else 0) + 1
+    correlation = _rank_correlation(data[3], val, n_random, noise_levels, seed, say)
     result = StudyResult(rows=rows, correlation=correlation)
     if out is not None:
         result.files = _write(Path(out), result, models, val, figures, say)
+    say("done")
     return result
 
 
@@ -243,6 +255,7 @@ def _rank_correlation(
     n_random: int,
     noise_levels: tuple[float, ...],
     seed: int,
+    say: Callable[[str], None] = lambda msg: None,
 ) -> dict[str, Any]:
     from scipy.stats import spearmanr
 
@@ -253,6 +266,7 @@ def _rank_correlation(
     rng = np.random.default_rng(seed + 1)
     subsets = [np.sort(rng.choice(n, 62, replace=False)) for _ in range(n_random)]
     for noise in noise_levels:
+        say(f"rank correlation, {n_random} random subsets, noise {noise * 100:g} %")
         x, xd = _noisy_copy(fit_data, noise, seed + 2)
         theta = MonomialLibrary(DEGREES).fit_transform(np.hstack([x, fit_data.u]))
         dets, errs, n_singular = [], [], 0
@@ -415,7 +429,7 @@ def noise_study(
     unstable in free run. The free run is driven by the noisy validation
     current and scored on the true ``th1`` over the whole validation record.
     """
-    say = progress or (lambda msg: None)
+    total, done = len(noise_levels) * len(estimators), 0
     robot = FlexibleJointRobot()
     fe, ve = paper_test(3, duration=duration, seed=seed), paper_test(2, duration=duration)
     fit, val = robot.simulate(fe.t, fe.u), robot.simulate(ve.t, ve.u)
@@ -425,7 +439,9 @@ def noise_study(
         xn = fit.x + noise * fit.x.std(axis=0) * rng.standard_normal(fit.x.shape)
         vn = val.x + noise * val.x.std(axis=0) * rng.standard_normal(val.x.shape)
         for name in estimators:
-            say(f"noise {noise:g}: {name}")
+            if progress is not None:
+                progress(f"noise {noise * 100:g} %: {name}", done, total)
+            done += 1
             model = _estimator_model(name)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
