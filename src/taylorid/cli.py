@@ -237,7 +237,7 @@ def fit(
     Example: taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
     """
     from . import solvers as S
-    from .io import file_sha256, parquet_chunks, read_table
+    from .io import parquet_chunks, read_table
     from .model import TaylorModel
 
     s_cols, i_cols, o_cols = _split(state), _split(input), _split(output)
@@ -256,26 +256,10 @@ def fit(
                 input_names=i_cols,
                 output_names=o_cols,
             )
-        model.save(
-            out,
-            provenance={
-                "data_file": data.name,
-                "data_sha256": file_sha256(data),
-                "columns": {"states": s_cols, "inputs": i_cols, "outputs": o_cols, "time": time},
-                "options": {"degrees": degrees, "bias": bias, "streamed": True},
-                "taylorid_version": __version__,
-            },
-        )
-        d = model.diagnostics_
-        text = model.equations(precision=4, min_contribution=1e-3) + (
-            f"\n\nlstsq ({d['path']}, streamed): {d['n_samples']} samples, rank {d['rank']}, "
-            f"cond {d['cond']:.3g}\nwrote {out}"
-        )
-        _emit(
-            {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d},
-            as_json,
-            text,
-        )
+        options = {"degrees": degrees, "bias": bias, "streamed": True}
+        columns = {"states": s_cols, "inputs": i_cols, "outputs": o_cols, "time": time}
+        label = f"lstsq ({model.diagnostics_['path']}, streamed)"
+        _save_and_report(model, out, data, columns, options, as_json, label)
         return
     tab = read_table(data)
     x, s_names = tab.columns(s_cols)
@@ -320,32 +304,44 @@ def fit(
         )
     for w in caught:
         typer.echo(f"warning: {w.message}", err=True)
+    options = {
+        "degrees": degrees,
+        "bias": bias,
+        "term": term,
+        "derivative": derivative,
+        "integral": integral,
+        "window": window,
+        "discrete": discrete,
+        "solver": solver,
+        "alpha": alpha,
+        "threshold": threshold,
+        "select": select,
+        "start": start,
+        "spacing": spacing,
+        "seed": seed,
+        "dt": dt,
+    }
+    columns = {"states": s_names, "inputs": i_names, "outputs": o_names, "time": time}
+    _save_and_report(model, out, data, columns, options, as_json, model.diagnostics_["method"])
+
+
+def _save_and_report(
+    model: Any,
+    out: Path,
+    data: Path,
+    columns: dict[str, Any],
+    options: dict[str, Any],
+    as_json: bool,
+    label: str,
+) -> None:
+    """Save a fitted model with its provenance; print its equations and diagnostics."""
+    from .io import file_sha256
+
     provenance = {
         "data_file": data.name,
         "data_sha256": file_sha256(data),
-        "columns": {"states": s_names, "inputs": i_names, "outputs": o_names, "time": time},
-        "options": {
-            k: v
-            for k, v in locals().items()
-            if k
-            in (
-                "degrees",
-                "bias",
-                "term",
-                "derivative",
-                "integral",
-                "window",
-                "discrete",
-                "solver",
-                "alpha",
-                "threshold",
-                "select",
-                "start",
-                "spacing",
-                "seed",
-                "dt",
-            )
-        },
+        "columns": columns,
+        "options": options,
         "taylorid_version": __version__,
     }
     model.save(out, provenance=provenance)
@@ -353,18 +349,13 @@ def fit(
     text = (
         model.equations(precision=4, min_contribution=1e-3)
         + "\n\n"
-        + (
-            f"{d['method']}: {d['n_samples']} samples, {d['n_features']} terms per equation, "
-            f"rank {d['rank']}, cond {d['cond']:.3g}"
-            + (f", log10|det A| {d['log10_abs_det']:.1f}" if "log10_abs_det" in d else "")
-            + f"\nwrote {out}"
-        )
+        + f"{label}: {d['n_samples']} samples, {d['n_features']} terms per equation, "
+        f"rank {d['rank']}, cond {d['cond']:.3g}"
+        + (f", log10|det A| {d['log10_abs_det']:.1f}" if "log10_abs_det" in d else "")
+        + f"\nwrote {out}"
     )
-    _emit(
-        {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d},
-        as_json,
-        text,
-    )
+    payload = {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d}
+    _emit(payload, as_json, text)
 
 
 # ----------------------------------------------------------------------- predict

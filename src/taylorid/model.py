@@ -311,7 +311,6 @@ class TaylorModel(ParamsMixin):
         )
         if n_rows < L:
             raise _too_few(n_rows, L)
-        Theta_s = None
         if stream:
             source = self._block_source(pieces, L, n + q, int(solver.chunk_size))
             coef = solver.solve_source(source, L)
@@ -795,13 +794,17 @@ class TaylorModel(ParamsMixin):
         return float(np.mean(metrics.r2(x_dot[valid], pred[valid])))
 
     # ------------------------------------------------------------- callables
-    def _eval_one(self, z: np.ndarray) -> np.ndarray:
+    def _theta_points(self, z: np.ndarray) -> np.ndarray:
+        """The kept basis columns at a few points z (B, p), by powers: cheap for small B."""
         lib = self.library_
-        row = np.prod(z[None, :] ** lib.powers_, axis=1)
+        theta = np.prod(z[:, None, :] ** lib.powers_[None, :, :], axis=2)
         if lib._extra:
-            extra = [float(np.asarray(fn(z[None, :])).reshape(-1)[0]) for _, fn, _ in lib._extra]
-            row = np.concatenate([row, extra])
-        return row if self.support_.all() else row[self.support_]
+            extra = np.column_stack([np.asarray(fn(z), dtype=float) for _, fn, _ in lib._extra])
+            theta = np.hstack([theta, extra])
+        return theta if self.support_.all() else theta[:, self.support_]
+
+    def _eval_one(self, z: np.ndarray) -> np.ndarray:
+        return self._theta_points(z[None, :])[0]
 
     def _jac_one(self, z: np.ndarray) -> np.ndarray:
         dtheta = self.library_.jacobian(z[None, :])[0][self.support_]  # (L, p)

@@ -25,17 +25,6 @@ from scipy.optimize import least_squares
 __all__ = ["RefineResult", "batched_rk4", "refine_simulation_error"]
 
 
-def _basis_batch(model: Any, z: np.ndarray) -> np.ndarray:
-    """Basis of the model's kept columns for a batch of points z (B, p)."""
-    lib = model.library_
-    P = lib.powers_
-    theta = np.prod(z[:, None, :] ** P[None, :, :], axis=2)
-    if lib._extra:
-        extra = np.column_stack([np.asarray(fn(z), dtype=float) for _, fn, _ in lib._extra])
-        theta = np.hstack([theta, extra])
-    return theta if model.support_.all() else theta[:, model.support_]
-
-
 def batched_rk4(
     model: Any,
     coefs: np.ndarray,
@@ -62,7 +51,7 @@ def batched_rk4(
 
     def f(xb: np.ndarray, ub: np.ndarray) -> np.ndarray:
         z = np.hstack([xb, np.broadcast_to(ub, (B, ub.shape[-1]))])
-        return np.einsum("bnl,bl->bn", coefs, _basis_batch(model, z))
+        return np.einsum("bnl,bl->bn", coefs, model._theta_points(z))
 
     h = dt / substeps
     discrete = model.time == "discrete"

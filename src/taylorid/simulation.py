@@ -234,9 +234,7 @@ def simulate_ode(
             if sol.status < 0:
                 success, message = False, f"The integrator failed: {sol.message}"
                 break
-    n_ok = reached + 1 if not success else K
-    if success:
-        n_ok = K
+    n_ok = K if success else reached + 1
     res = SimulationResult(
         t=t[:n_ok],
         x=xs[:n_ok],

@@ -10,7 +10,7 @@ After ``solve`` each solver holds a ``diagnostics_`` dict with at least
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -201,25 +201,6 @@ class ExactSolver(Solver):
 
 
 # --------------------------------------------------------------------- least squares
-def tsqr_reduce(blocks: Iterable[np.ndarray], width: int) -> tuple[np.ndarray, int]:
-    """Fold row blocks of ``[Theta | b]`` into the triangular factor of their QR.
-
-    Returns ``(R, n_rows)`` with ``R`` of shape ``(width, width)`` such that
-    ``R^T R = M^T M`` for the stacked matrix ``M``. Memory is one block plus ``R``.
-    """
-    R = np.zeros((0, width))
-    n = 0
-    for block in blocks:
-        n += block.shape[0]
-        stacked = np.vstack([R, block]) if R.shape[0] else block
-        R = sla.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][
-            : min(width, stacked.shape[0])
-        ]
-    if R.shape[0] < width:
-        R = np.vstack([R, np.zeros((width - R.shape[0], width))])
-    return R, n
-
-
 def _solve_triangular_factor(
     R_aug: np.ndarray, L: int, n_samples: int, cond_limit: float, what: str, warn: bool = True
 ) -> tuple[np.ndarray, dict[str, Any]]:

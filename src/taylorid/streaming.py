@@ -24,7 +24,7 @@ The solve (`solve_blocks`):
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
@@ -233,9 +233,3 @@ def solve_blocks(
         "_target_rms": np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n),
     }
     return coef_s, diag, scale
-
-
-def iter_chunks(n: int, chunk: int) -> Iterable[tuple[int, int]]:
-    """``(start, stop)`` pairs covering ``range(n)``."""
-    for s in range(0, n, chunk):
-        yield s, min(s + chunk, n)
