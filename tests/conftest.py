@@ -1,9 +1,17 @@
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+REPO_SIBLING_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def data_folder() -> Path | None:
+    """The benchmark data: ``$TAYLORID_DATA`` if set, else ``../shared/data`` beside the repo."""
+    env = os.environ.get("TAYLORID_DATA")
+    folder = Path(env) if env else REPO_SIBLING_DATA
+    return folder if folder.is_dir() else None
 
 
 @pytest.fixture
@@ -13,6 +21,19 @@ def rng():
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """The benchmark data folder beside the repository (present in CI)."""
-    assert SHARED_DATA.is_dir(), f"benchmark data not found at {SHARED_DATA}"
-    return SHARED_DATA
+    """The benchmark data folder; skipped with a reason where absent, a failure in CI.
+
+    ``.ci/run`` sets ``TAYLORID_REQUIRE_DATA=1``, which turns the skip into a
+    failure, so CI always runs the real-data tests.
+    """
+    folder = data_folder()
+    if folder is None:
+        where = os.environ.get("TAYLORID_DATA") or str(REPO_SIBLING_DATA)
+        msg = (
+            f"benchmark data not found at {where}: set TAYLORID_DATA=/path/to/data "
+            "(folders silverbox/, emps/, bouc_wen/, daisy_robot_arm/) to run these tests"
+        )
+        if os.environ.get("TAYLORID_REQUIRE_DATA"):
+            pytest.fail(msg + " (TAYLORID_REQUIRE_DATA is set)")
+        pytest.skip(msg)
+    return folder
