@@ -147,6 +147,34 @@ def _available_memory() -> int | None:
         return None
 
 
+def _recursion_plan(
+    p: int, kmax: int, powers: np.ndarray
+) -> tuple[list[tuple[np.ndarray, np.ndarray, slice]], np.ndarray, int]:
+    """Every monomial of degree 0..kmax as (parent monomial) x (one variable).
+
+    Returns, per degree, the parents' indices, the variables and the slice the
+    degree occupies in the full list (index 0 is the constant), then the
+    indices of the library's own monomials (``powers``) in that list.
+    """
+    full: list[tuple[int, ...]] = [()]
+    index = {(): 0}
+    blocks = []
+    for k in range(1, kmax + 1):
+        combos = list(itertools.combinations_with_replacement(range(p), k))
+        start = len(full)
+        par = np.array([index[c[1:]] for c in combos], dtype=np.intp)
+        var = np.array([c[0] for c in combos], dtype=np.intp)
+        for c in combos:
+            index[c] = len(full)
+            full.append(c)
+        blocks.append((par, var, slice(start, len(full))))
+    key = {tuple(np.repeat(np.arange(p), row)): i for i, row in enumerate(powers)}
+    select = np.empty(len(powers), dtype=np.intp)
+    for combo, i in key.items():
+        select[i] = index[combo]
+    return blocks, select, len(full)
+
+
 class MonomialLibrary(ParamsMixin):
     """Monomials of chosen total degrees over ``p`` variables, plus extra terms.
 
@@ -195,9 +223,16 @@ class MonomialLibrary(ParamsMixin):
     def fit(self, z: Any, y: Any = None) -> MonomialLibrary:
         """Learn the number of variables from ``z`` (N, p) and build the evaluation plan."""
         z = as_2d(z, "z")
-        return self._fit_p(z.shape[1])
+        return self.build(z.shape[1])
 
-    def _fit_p(self, p: int) -> MonomialLibrary:
+    def build(self, p: int) -> MonomialLibrary:
+        """Fit for ``p`` variables without data: the column plan depends only on ``p``.
+
+        Examples
+        --------
+        >>> MonomialLibrary(degrees=(1, 3)).build(6).n_output_features_
+        62
+        """
         degs = _normalise_degrees(self.degrees, self.include_bias)
         self._degrees = degs
         self.n_features_in_ = int(p)
@@ -232,7 +267,10 @@ class MonomialLibrary(ParamsMixin):
             offsets[k] = off
             off += self._block_size[k]
         self._offsets = offsets
+        self._recursion = _recursion_plan(p, kmax, self.powers_)
         return self
+
+    _fit_p = build  # the name used before build() was public
 
     def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
         out = []
@@ -355,6 +393,64 @@ class MonomialLibrary(ParamsMixin):
                 jac[:, base + k, j] = (np.asarray(fn(zp)) - np.asarray(fn(zm))) / (2 * h)
         return jac
 
+    def transform_jacobian(
+        self, z: Any, *, jacobian: bool = True, check: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Columns and their exact derivatives at a batch of points: (N, L) and (N, L, p).
+
+        Meant for small batches in inner loops (simulation with sensitivities):
+        every monomial is a lower-degree one times one variable, so values and
+        derivatives follow by the product rule, with no powers and no division.
+        Extra terms are differentiated by central differences. ``jacobian=False``
+        returns ``None`` for the derivatives; ``check=False`` skips the input
+        checks, for inner loops over data already checked.
+
+        Examples
+        --------
+        >>> lib = MonomialLibrary(degrees=(1, 2)).build(2)
+        >>> theta, jac = lib.transform_jacobian(np.array([[2.0, 3.0]]))
+        >>> theta
+        array([[2., 3., 4., 6., 9.]])
+        >>> jac[0, 3]  # d(a b)/d(a, b)
+        array([3., 2.])
+        """
+        check_is_fitted(self, "powers_")
+        if check:
+            z = as_2d(z, "z")
+            if z.shape[1] != self.n_features_in_:
+                raise DataError(f"Expected {self.n_features_in_} variables in z, got {z.shape[1]}.")
+        n, p = z.shape
+        blocks, select, size = self._recursion
+        M = np.empty((n, size))
+        M[:, 0] = 1.0
+        D = np.zeros((n, size, p)) if jacobian else None
+        for par, var, sl in blocks:
+            Mp = M[:, par]
+            zv = z[:, var]
+            np.multiply(Mp, zv, out=M[:, sl])
+            if D is not None:
+                np.multiply(D[:, par], zv[:, :, None], out=D[:, sl])
+                D[:, sl.start + np.arange(len(par)), var] += Mp
+        theta = M[:, select]
+        jac = D[:, select] if D is not None else None
+        if self._extra:
+            ext = np.empty((n, len(self._extra)))
+            ext_jac = np.empty((n, len(self._extra), p))
+            for k, (_, fn, _) in enumerate(self._extra):
+                ext[:, k] = np.asarray(fn(z), dtype=np.float64).reshape(-1)
+                for j in range(p if jacobian else 0):
+                    h = 1e-6 * max(1.0, float(np.max(np.abs(z[:, j]))))
+                    zp, zm = z.copy(), z.copy()
+                    zp[:, j] += h
+                    zm[:, j] -= h
+                    ext_jac[:, k, j] = (np.asarray(fn(zp)) - np.asarray(fn(zm))).reshape(-1) / (
+                        2 * h
+                    )
+            theta = np.hstack([theta, ext])
+            if jac is not None:
+                jac = np.concatenate([jac, ext_jac], axis=1)
+        return theta, jac
+
     # ------------------------------------------------------------------- names
     def get_feature_names(self, input_names: Sequence[str] | None = None) -> list[str]:
         """Readable names of the columns, e.g. ``'x1^2 x2'``; ``'1'`` for the constant."""
@@ -376,6 +472,20 @@ class MonomialLibrary(ParamsMixin):
         """Degrees actually used (with 0 first when ``include_bias``)."""
         check_is_fitted(self, "powers_")
         return self._degrees
+
+    @property
+    def linear_columns_(self) -> np.ndarray:
+        """Indices of the degree-1 columns, in variable order (empty without degree 1).
+
+        Examples
+        --------
+        >>> MonomialLibrary(degrees=(0, 1, 2)).build(2).linear_columns_
+        array([1, 2])
+        """
+        check_is_fitted(self, "powers_")
+        P = self.powers_
+        rows = np.flatnonzero(P.sum(axis=1) == 1)
+        return rows[np.argsort(np.argmax(P[rows], axis=1))]
 
     @property
     def terms_(self) -> list[Term | None]:

@@ -184,13 +184,16 @@ def _load_columns(
 @app.command()
 def fit(
     data: Annotated[Path, typer.Argument(help="Data file: .csv .tsv .txt .parquet .mat .npz")],
-    state: Annotated[
-        list[str],
-        typer.Option(
-            "--state", "-x", help="State column (name or 0-based index); repeat or comma-separate."
-        ),
-    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
+    state: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--state",
+            "-x",
+            help="State column (name or 0-based index); repeat or comma-separate. Without it, "
+            "--output columns make an input-output model with latent states.",
+        ),
+    ] = None,
     input: Annotated[
         list[str] | None, typer.Option("--input", "-u", help="Input column(s).")
     ] = None,
@@ -205,7 +208,10 @@ def fit(
         list[str] | None,
         typer.Option("--state-dot", help="Measured derivative columns (skips estimation)."),
     ] = None,
-    degrees: Annotated[str, typer.Option(help="Degrees of the Taylor basis, e.g. 1,3.")] = "1,3",
+    degrees: Annotated[
+        str | None,
+        typer.Option(help="Degrees of the Taylor basis, e.g. 1,3 (input-output models: 2,3)."),
+    ] = None,
     bias: Annotated[bool, typer.Option("--bias", help="Include the constant term.")] = False,
     term: Annotated[
         list[str] | None,
@@ -230,17 +236,55 @@ def fit(
     start: Annotated[int, typer.Option(help="First sample (0-based) for --select contiguous.")] = 0,
     spacing: Annotated[int, typer.Option(help="Sample spacing for --select contiguous.")] = 1,
     seed: Annotated[int | None, typer.Option(help="Seed for --select random.")] = None,
+    states: Annotated[
+        str, typer.Option(help="Input-output models: state dimension, or auto.")
+    ] = "auto",
+    lags: Annotated[
+        str | None,
+        typer.Option(help="Input-output models: lagged form with NA,NB output and input lags."),
+    ] = None,
+    continuous: Annotated[
+        bool, typer.Option("--continuous", help="Input-output models: continuous time x' = f.")
+    ] = False,
+    feedthrough: Annotated[
+        bool, typer.Option(help="Input-output models: u[k] acts on y[k] directly.")
+    ] = True,
+    max_iter: Annotated[
+        int, typer.Option(help="Input-output models: optimiser iterations per stage.")
+    ] = 100,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Fit a model to a data file, save it, print its equations and diagnostics.
 
+    With --state columns: measured states (the paper's method). Without: an
+    input-output model with latent states fitted by simulation error.
     Example: taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
+    Example: taylorid fit est.csv --input u --output y --dt 4 --states 2 -o m.json
     """
     from . import solvers as S
     from .io import parquet_chunks, read_table
     from .model import TaylorModel
 
     s_cols, i_cols, o_cols = _split(state), _split(input), _split(output)
+    if not s_cols:
+        _fit_io(
+            data,
+            out,
+            i_cols,
+            o_cols,
+            time,
+            dt,
+            degrees,
+            bias,
+            states,
+            lags,
+            continuous,
+            feedthrough,
+            max_iter,
+            as_json,
+        )
+        return
+    degrees = degrees or "1,3"
     if (
         data.suffix.lower() == ".parquet"
         and state_dot
@@ -323,6 +367,69 @@ def fit(
     }
     columns = {"states": s_names, "inputs": i_names, "outputs": o_names, "time": time}
     _save_and_report(model, out, data, columns, options, as_json, model.diagnostics_["method"])
+
+
+def _fit_io(
+    data: Path,
+    out: Path,
+    inputs: list[str],
+    outputs: list[str],
+    time: str | None,
+    dt: float | None,
+    degrees: str | None,
+    bias: bool,
+    states: str,
+    lags: str | None,
+    continuous: bool,
+    feedthrough: bool,
+    max_iter: int,
+    as_json: bool,
+) -> None:
+    """``taylorid fit`` for input-output records (no --state): a `TaylorIOModel`."""
+    from .io import file_sha256
+    from .iotasks import fit_io_file
+
+    if not outputs:
+        raise DataError(
+            "give --state columns (measured states) or --output columns (input-output)."
+        )
+    degs = tuple(d for d in _degrees(degrees or "2,3") if d != 1)  # the linear part is always in
+    params: dict[str, Any] = {"degrees": degs, "include_bias": bias, "max_iter": max_iter}
+    params["feedthrough"] = feedthrough
+    params["time"] = "continuous" if continuous else "discrete"
+    if lags is not None:
+        na_nb = _degrees(lags)
+        if len(na_nb) != 2:
+            raise DataError(f"--lags takes NA,NB (two integers), got {lags!r}.")
+        params.update(structure="lagged", lags=na_nb)
+    elif states != "auto":
+        if not states.isdigit() or int(states) < 1:
+            raise DataError(f"--states takes a positive integer or auto, got {states!r}.")
+        params["n_states"] = int(states)
+    with _status(f"fitting {data.name}"):
+        model, warned = fit_io_file(data, inputs, outputs, time=time, dt=dt, **params)
+    for w in warned:
+        typer.echo(f"warning: {w}", err=True)
+    provenance = {
+        "data_file": data.name,
+        "data_sha256": file_sha256(data),
+        "columns": {"inputs": model.input_names_, "outputs": model.output_names_, "time": time},
+        "options": {**params, "dt": dt, "degrees": list(degs)},
+        "taylorid_version": __version__,
+    }
+    from .io import save_model
+
+    save_model(model, out, provenance=provenance)
+    d = model.diagnostics_
+    form = "lagged" if lags is not None else f"{model.n_states_} latent states"
+    text = (
+        model.equations(precision=4)
+        + f"\n\n{form}, {d['n_parameters']} parameters, held-out MSE (scaled) "
+        + f"{d['held_out_mse']:.3g}, {d['fit_seconds']:.1f} s"
+        + f"\nwrote {out}"
+    )
+    payload = {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d}
+    _emit(payload, as_json, text)
 
 
 def _save_and_report(
@@ -419,16 +526,37 @@ def simulate(
     hold: Annotated[
         str, typer.Option(help="Input between samples: cubic, linear or zoh.")
     ] = "cubic",
+    init_window: Annotated[
+        int | None,
+        typer.Option(help="Input-output models: samples of measured output to start from."),
+    ] = None,
+    output: Annotated[
+        list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
+    ] = None,
 ) -> None:
     """Free-run simulation driven by a data file's inputs.
 
     Exits with status 1 when the model diverges (what was simulated is still written).
+    Input-output models write one column per output, named after it.
     Example: taylorid simulate model.json robot_test2.csv -o sim.csv
+    Example: taylorid simulate m.json val.csv --init-window 4 -o sim.csv
     """
-    from .io import read_table
-    from .model import TaylorModel
+    from .io import load_model, read_table
+    from .iomodel import TaylorIOModel
 
-    model = TaylorModel.load(model_file)
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        from .iotasks import simulate_io_file
+
+        with _status("simulating"):
+            names, ysim, ok, msg = simulate_io_file(
+                model, data, inputs=_split(input), outputs=_split(output), init_window=init_window
+            )
+        _write_csv(out, names, ysim)
+        if not ok:
+            typer.echo(f"error: simulation diverged: {msg}", err=True)
+            raise typer.Exit(1)
+        return
     tab = read_table(data)
     prov = getattr(model, "provenance_", {}).get("columns", {})
     time = time if time is not None else prov.get("time")
@@ -476,14 +604,41 @@ def validate(
     input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
     time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    init_window: Annotated[
+        int | None,
+        typer.Option(help="Input-output models: samples of measured output to start from."),
+    ] = None,
+    output: Annotated[
+        list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
+    ] = None,
 ) -> None:
     """One-step and free-run validation figures on a data file.
 
+    Input-output models: free-run figures after the init window.
     Example: taylorid validate model.json robot_test2.csv --report report.html
     """
-    from .model import TaylorModel
+    from .io import load_model
+    from .iomodel import TaylorIOModel
 
-    model = TaylorModel.load(model_file)
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        from .iotasks import validate_io_file
+
+        if plot is not None or report is not None:
+            raise DataError("--plot and --report are for measured-state models; not yet here.")
+        with _status("validating"):
+            rows = validate_io_file(
+                model, data, inputs=_split(input), outputs=_split(output), init_window=init_window
+            )
+        lines = ["  output   free-run RMSE   NRMSE    fit %"]
+        lines += [
+            f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
+            f"{r['free_run_fit_percent']:>8.2f}"
+            for r in rows
+        ]
+        lines.append(f"(after an init window of {rows[0]['init_window']} samples)")
+        _emit({"rows": rows, "success": rows[0]["success"]}, as_json, "\n".join(lines))
+        return
     _, x, u, t = _load_columns(data, model, _split(state), _split(input), time)
     if t is None:
         raise DataError("give --time COL: the time column of the data.")
@@ -525,9 +680,15 @@ def equations(
 
     Example: taylorid equations model.json --format latex
     """
-    from .model import TaylorModel
+    from .io import load_model
+    from .iomodel import TaylorIOModel
 
-    model = TaylorModel.load(model_file)
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        if format != "text":
+            raise DataError("input-output models print as --format text only (for now).")
+        typer.echo(model.equations(precision=precision))
+        return
     if format == "text":
         typer.echo(model.equations(precision=precision, min_contribution=min_contribution))
     elif format in ("latex", "python"):
@@ -735,7 +896,9 @@ def benchmark(
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2."""
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code:
+            sys.exit(code)  # a command's typer.Exit(code): click returns it in this mode
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:

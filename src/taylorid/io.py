@@ -42,7 +42,9 @@ __all__ = [
 ]
 
 FORMAT_NAME = "taylorid-model"
-FORMAT_VERSION = 1
+#: Version 2 added ``"kind"``: ``"state"`` (a `TaylorModel`, as in version 1) or
+#: ``"io"`` (a `TaylorIOModel`); version-1 files are read as kind ``"state"``.
+FORMAT_VERSION = 2
 
 
 # ------------------------------------------------------------------------ data files
@@ -383,15 +385,40 @@ def _solver_spec(solver: Any) -> dict[str, Any]:
 
 
 def save_model(model: Any, path: str | Path, *, provenance: dict[str, Any] | None = None) -> None:
-    """Write a fitted `TaylorModel` to ``path`` as versioned JSON, atomically.
+    """Write a fitted `TaylorModel` or `TaylorIOModel` to ``path`` as versioned JSON, atomically.
 
     Refuses models whose extra terms are Python callables (they cannot be
     stored without code); use `Term` objects instead.
     """
     from . import __version__
     from ._validation import check_is_fitted
+    from .iomodel import TaylorIOModel
 
     check_is_fitted(model)
+    if isinstance(model, TaylorIOModel):
+        from .modelfile import to_dict
+
+        section, kind = to_dict(model), "io"
+    else:
+        section, kind = _state_section(model), "state"
+    doc = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "kind": kind,
+        "taylorid_version": __version__,
+        "model": section,
+        "diagnostics": model.diagnostics_,
+        "provenance": {
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            **(provenance or {}),
+        },
+    }
+    text = json.dumps(_jsonable(doc), indent=1, allow_nan=False) + "\n"
+    atomic_write_text(path, text)
+
+
+def _state_section(model: Any) -> dict[str, Any]:
+    """The ``model`` section of a `TaylorModel` (kind ``"state"``)."""
     terms = []
     for label, term in zip(
         [nm for nm, _, _ in model.library_._extra], model.library_.terms_, strict=True
@@ -404,39 +431,27 @@ def save_model(model: Any, path: str | Path, *, provenance: dict[str, Any] | Non
             )
         terms.append(term.to_dict())
     diff = model.differentiation_
-    doc = {
-        "format": FORMAT_NAME,
-        "version": FORMAT_VERSION,
-        "taylorid_version": __version__,
-        "model": {
-            "time": model.time,
-            "formulation": model.formulation,
-            "degrees": list(model.library_.degrees_),
-            "extra_terms": terms,
-            "state_names": model.state_names_,
-            "input_names": model.input_names_,
-            "output_names": model.output_names_,
-            "support": model.support_.astype(int).tolist(),
-            "powers": model.powers_.tolist(),
-            "feature_names": model.feature_names_,
-            "coef": model.coef_,
-            "coef_output": model.coef_output_,
-            "coef_stderr": model.coef_stderr_,
-            "coef_output_stderr": model.coef_output_stderr_,
-            "column_rms": model.column_rms_,
-            "target_rms": model.target_rms_,
-            "state_scale": model.state_scale_,
-            "differentiation": None if diff is None else getattr(diff, "registry_name", None),
-            "solver": _solver_spec(model.solver_),
-        },
-        "diagnostics": model.diagnostics_,
-        "provenance": {
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            **(provenance or {}),
-        },
+    return {
+        "time": model.time,
+        "formulation": model.formulation,
+        "degrees": list(model.library_.degrees_),
+        "extra_terms": terms,
+        "state_names": model.state_names_,
+        "input_names": model.input_names_,
+        "output_names": model.output_names_,
+        "support": model.support_.astype(int).tolist(),
+        "powers": model.powers_.tolist(),
+        "feature_names": model.feature_names_,
+        "coef": model.coef_,
+        "coef_output": model.coef_output_,
+        "coef_stderr": model.coef_stderr_,
+        "coef_output_stderr": model.coef_output_stderr_,
+        "column_rms": model.column_rms_,
+        "target_rms": model.target_rms_,
+        "state_scale": model.state_scale_,
+        "differentiation": None if diff is None else getattr(diff, "registry_name", None),
+        "solver": _solver_spec(model.solver_),
     }
-    text = json.dumps(_jsonable(doc), indent=1, allow_nan=False) + "\n"
-    atomic_write_text(path, text)
 
 
 def _fail(path: Path, why: str) -> ModelFileError:
@@ -444,7 +459,11 @@ def _fail(path: Path, why: str) -> ModelFileError:
 
 
 def load_model(path: str | Path) -> Any:
-    """Read a model file written by `save_model`; validate it; return a fitted `TaylorModel`."""
+    """Read a model file written by `save_model`; validate it; return the fitted model.
+
+    A `TaylorModel` for kind ``"state"`` (and every version-1 file), a
+    `TaylorIOModel` for kind ``"io"``.
+    """
     from .basis import MonomialLibrary, Term
     from .derivatives import get_differentiator
     from .model import TaylorModel
@@ -475,6 +494,20 @@ def load_model(path: str | Path) -> Any:
         )
     if version < 1:
         raise _fail(path, f"unknown format version {version}.")
+    kind = doc.get("kind", "state") if version >= 2 else "state"
+    if kind == "io":
+        from .modelfile import from_dict
+
+        model = from_dict(doc.get("model"), path.name)
+        model.diagnostics_ = (
+            doc.get("diagnostics", {}) if isinstance(doc.get("diagnostics"), dict) else {}
+        )
+        model.provenance_ = (
+            doc.get("provenance", {}) if isinstance(doc.get("provenance"), dict) else {}
+        )
+        return model
+    if kind != "state":
+        raise _fail(path, f"the 'kind' field must be 'state' or 'io', got {str(kind)[:40]!r}.")
     m = doc.get("model")
     if not isinstance(m, dict):
         raise _fail(path, "the 'model' section is missing.")

@@ -1,0 +1,225 @@
+"""How a `TaylorIOModel` fit starts: the linear model, the first Taylor terms, the windows.
+
+State form: subspace identification (with the order chosen on held-out data
+when asked), stabilised; the Kalman smoother's states; the Taylor terms by
+least squares on those states (the paper's step), kept only if they simulate
+better on held-out data than the linear model alone. Lagged form: the
+one-step least-squares fit on measured lags, with FROLS term selection.
+Each returns the form, its start parameters and the windows to optimise on.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .basis import MonomialLibrary
+from .exceptions import DataError
+from .forms import LaggedForm, StateSpaceForm
+from .frols import frols
+from .simerror import make_windows, window_residuals
+from .subspace import LinearStateSpace, d2c, kalman_smoother, n4sid, stabilise
+
+if TYPE_CHECKING:
+    from .iomodel import TaylorIOModel
+
+__all__ = ["init_lagged", "init_state", "lstsq_scaled"]
+
+
+def init_state(model: TaylorIOModel, scaled, est, held, degs, diag):
+    m, p = model.n_inputs_, model.n_outputs_
+    us, ys = [e[0] for e in est], [e[1] for e in est]
+    n_cand = (
+        [int(model.n_states)] if model.n_states != "auto" else list(range(1, model.max_order + 1))
+    )
+    table = {}
+    best_lin, best_err = None, np.inf
+    for n in n_cand:
+        horizon = int(model.horizon or max(10, 2 * n))
+        need = 2 * horizon * (m + p) + 2 * horizon
+        short = min(len(y) for y in ys)
+        if short < need:
+            raise DataError(
+                f"The estimation record has {short} samples (after holding out "
+                f"{model.validation_fraction:.0%}): too short for {n} states with horizon "
+                f"{horizon} (need {need}). Give more data, fewer states or a smaller horizon."
+            )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            lin = stabilise(n4sid(us, ys, n, horizon=horizon))
+        err = linear_held_out(model, lin, scaled, held)
+        table[n] = err
+        if len(n_cand) == 1 or err < best_err:
+            best_lin, best_err, warned = lin, err, caught
+    if model.n_states == "auto":
+        errs = np.array([table[n] for n in n_cand])
+        pick = n_cand[int(np.flatnonzero(errs <= 1.05 * errs.min())[0])]
+        lin = stabilise(n4sid(us, ys, pick, horizon=int(model.horizon or max(10, 2 * pick))))
+        diag["order_selection"] = {str(k): float(v) for k, v in table.items()}
+    else:
+        lin = best_lin
+        for w in warned:
+            warnings.warn_explicit(w.message, w.category, __file__, 0)
+    n = lin.n_states
+    model.linear_ = lin
+    diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
+    # States: the Kalman smoother on every whole record, then cut like est / held.
+    states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    lib_f = MonomialLibrary((1, *degs), model.include_bias).build(n + m)
+    lib_g = MonomialLibrary((1, *degs) if model.nonlinear_output else (1,), model.include_bias)
+    lib_g.build(n + (m if model.feedthrough else 0))
+    F, G = linear_coefficients(model, lin, lib_f, lib_g)
+    free_f = np.ones_like(F, dtype=bool)
+    free_g = np.ones_like(G, dtype=bool)
+    form = StateSpaceForm(
+        n,
+        m,
+        p,
+        lib_f,
+        lib_g,
+        F,
+        G,
+        free_f,
+        free_g,
+        continuous=model.time == "continuous",
+        dt=model.dt_,
+        substeps=int(model.substeps),
+        feedthrough=bool(model.feedthrough),
+    )
+    prep = windows(model, lin, est, held, states)
+    theta_lin = form.pack(F, G)
+    candidates = {"linear": theta_lin}
+    if model.time == "discrete":
+        candidates["least squares on smoothed states"] = states_least_squares(
+            model, form, est, states
+        )
+    scores = {
+        k: float(np.mean(window_residuals(form, th, prep["held"], prep["bound"], False)[0] ** 2))
+        for k, th in candidates.items()
+    }
+    start = min(scores, key=lambda k: scores[k])
+    diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
+    return form, candidates[start], prep
+
+
+def linear_held_out(model: TaylorIOModel, lin: LinearStateSpace, scaled, held) -> float:
+    """Held-out simulation MSE of a linear model, started from its smoothed state."""
+    errs = []
+    for U, Y, sl, r in held:
+        xs = kalman_smoother(lin, *scaled[r])
+        x0 = xs[sl.start]
+        _, ysim = lin.simulate(U, x0)
+        errs.append(np.mean((ysim - Y) ** 2))
+    return float(np.mean(errs))
+
+
+def linear_coefficients(model: TaylorIOModel, lin, lib_f, lib_g):
+    n, p = lin.n_states, model.n_outputs_
+    F = np.zeros((n, lib_f.n_output_features_))
+    G = np.zeros((p, lib_g.n_output_features_))
+    A, B = (lin.A, lin.B) if model.time == "discrete" else d2c(lin, model.dt_)
+    lin_f = lib_f.linear_columns_
+    lin_g = lib_g.linear_columns_
+    F[:, lin_f] = np.hstack([A, B])
+    G[:, lin_g] = np.hstack([lin.C, lin.D])[:, : len(lin_g)]
+    return F, G
+
+
+def states_least_squares(model: TaylorIOModel, form: StateSpaceForm, est, states) -> np.ndarray:
+    """The paper's step on estimated states: regress x[k+1] and y[k] on the bases."""
+    Zf, Xn, Zg, Yk = [], [], [], []
+    for U, Y, sl, r in est:
+        X = states[r][sl]
+        Zf.append(np.hstack([X[:-1], U[:-1]]))
+        Xn.append(X[1:])
+        Zg.append(np.hstack([X, U]) if model.feedthrough else X)
+        Yk.append(Y)
+    F = lstsq_scaled(form.lib_f.transform(np.vstack(Zf)), np.vstack(Xn))
+    G = lstsq_scaled(form.lib_g.transform(np.vstack(Zg)), np.vstack(Yk))
+    return form.pack(F, G)
+
+
+def windows(model: TaylorIOModel, lin, est, held, states) -> dict[str, Any]:
+    rho = float(np.clip(np.abs(np.linalg.eigvals(lin.A)).max(), 0.5, 0.999))
+    settle = int(np.ceil(np.log(0.01) / np.log(rho)))
+    burn = int(np.clip(settle, 10, 500))
+    short = int(model.window or max(2 * burn, 128))
+    long_ = 8 * short
+    span = min(len(e[1]) for e in est)
+    short, long_ = min(short + burn, span), min(long_ + burn, span)
+    bound = 10.0 * max(float(np.abs(s).max()) for s in states)
+    recs = [(U, Y, states[r][sl]) for U, Y, sl, r in est]
+    hrecs = [(U, Y, states[r][sl]) for U, Y, sl, r in held]
+    hspan = min(len(h[1]) for h in held)
+    hwin = min(long_, hspan)
+    return {
+        "stages": [(short, burn), (long_, burn)],
+        "records": recs,
+        "held": make_windows(hrecs, hwin, min(burn, hwin - 1)),
+        "bound": bound,
+    }
+
+
+def init_lagged(model: TaylorIOModel, est, held, degs, diag):
+    na, nb = (int(v) for v in model.lags)
+    m, p = model.n_inputs_, model.n_outputs_
+    feed = bool(model.feedthrough) and nb > 0
+    nz = na * p + nb * m
+    lib = MonomialLibrary((1, *degs), model.include_bias).build(nz)
+    L = lib.n_output_features_
+    form = LaggedForm(na, nb, m, p, lib, np.zeros((p, L)), np.ones((p, L), bool), feedthrough=feed)
+    k0 = max(na, nb - (0 if feed else 1), 1)
+    Z, T = [], []
+    for U, Y, _, r in est:
+        if len(Y) <= k0 + 10:
+            raise DataError(
+                f"Record {r} is too short for lags {model.lags}: {len(Y)} samples to fit."
+            )
+        X = form.lag_states(U, Y)
+        Z.append(form.regressors(X[k0:], U[k0:]))
+        T.append(Y[k0:])
+    Z, T = np.vstack(Z), np.vstack(T)
+    Phi = lib.transform(Z)
+    free = np.ones((p, lib.n_output_features_), dtype=bool)
+    if model.term_selection == "frols":
+        free[:] = False
+        keep = np.zeros(Phi.shape[1], dtype=bool)
+        keep[lib.linear_columns_] = True  # the linear part always stays
+        for j in range(p):
+            sel, _ = frols(Phi, T[:, j], keep=keep)
+            free[j, sel] = True
+        diag["frols_terms"] = int(free.sum())
+    elif model.term_selection is not None:
+        raise DataError(f"term_selection must be 'frols' or None, got {model.term_selection!r}.")
+    Theta = np.zeros(free.shape)
+    for j in range(p):
+        cols = np.flatnonzero(free[j])
+        Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
+    form = LaggedForm(na, nb, m, p, lib, Theta, free, feedthrough=feed)
+    recs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in est]
+    hrecs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in held]
+    span = min(len(r[1]) for r in recs) - k0
+    hspan = min(len(r[1]) for r in hrecs) - k0
+    recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
+    hrecs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in hrecs]
+    short = int(min(model.window or 256, span))
+    long_ = int(min(8 * short, span))
+    bound = 10.0 * max(float(np.abs(r[1]).max()) for r in recs)
+    prep = {
+        "stages": [(short, 0), (long_, 0)],
+        "records": recs,
+        "held": make_windows(hrecs, min(long_, hspan), 0),
+        "bound": bound,
+    }
+    diag["initialisation"] = {"chosen": "one-step least squares"}
+    return form, form.pack(Theta), prep
+
+
+def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Coefficients (targets, columns) by column-scaled least squares."""
+    s = np.sqrt(np.mean(Phi**2, axis=0))
+    s = np.where(s > 0, s, 1.0)
+    coef = np.linalg.lstsq(Phi / s, T, rcond=None)[0]
+    return (coef / s[:, None]).T

@@ -1,0 +1,558 @@
+"""`TaylorIOModel`: Taylor state-space models identified from inputs and outputs alone.
+
+The paper's form with latent states: ``x[k+1] = f(x[k], u[k])`` (or
+``x' = f(x, u)``), ``y = g(x, u)``, each a linear part plus Taylor terms of the
+chosen degrees over ``[x, u]``. Nothing but ``u`` and ``y`` is measured, so:
+
+1. a linear model by subspace identification (`taylorid.subspace.n4sid`),
+   stabilised if need be, gives the linear part and, through the Kalman
+   smoother, a state sequence;
+2. the Taylor terms are fitted by least squares on those states (the paper's
+   linear-algebra step, on estimated states), kept only if they simulate
+   better on held-out data than the linear model;
+3. the simulation error is minimised with exact gradients
+   (`taylorid.simerror`): first on short windows started from the smoothed
+   states, then on long windows, stopping early on a held-out part of the
+   estimation data.
+
+``structure="lagged"`` fits the lagged-output (NARX) form instead, with FROLS
+term selection and the same simulation-error refinement.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from ._params import ParamsMixin
+from ._validation import as_2d, check_is_fitted
+from .exceptions import DataError
+from .forms import LaggedForm, StateSpaceForm
+from .ioinit import init_lagged, init_state
+from .records import IOSimulation, as_records, is_io_data
+from .simerror import (
+    Windows,
+    levenberg_marquardt,
+    make_windows,
+    simulate_windows,
+    window_residuals,
+)
+from .subspace import LinearStateSpace, kalman_smoother
+
+__all__ = ["TaylorIOModel"]
+
+
+class TaylorIOModel(ParamsMixin):
+    """Nonlinear state-space model with latent states, identified from inputs and outputs.
+
+    ``x[k+1] = f(x[k], u[k])`` (``time="discrete"``) or ``x' = f(x, u)``
+    (``"continuous"``) and ``y = g(x, u)``, each ``f_i``, ``g_j`` a linear part
+    plus the Taylor terms of ``degrees`` over ``[x, u]`` (the paper's basis).
+    Inputs and outputs are scaled to zero mean and unit deviation inside;
+    ``equations()`` says how.
+
+    Parameters
+    ----------
+    n_states : int or "auto", default "auto"
+        State dimension; ``"auto"`` picks the smallest order whose linear
+        model simulates within 5 % of the best on the held-out data.
+    degrees : sequence of int, default (2, 3)
+        Degrees of the nonlinear Taylor terms (the linear part is always there).
+    structure : {"state", "lagged"}
+        ``"lagged"``: ``y[k] = f(y[k-1..k-na], u[k-d..k-nb])`` (polynomial NARX),
+        with ``lags=(na, nb)`` and FROLS term selection.
+    lags : (int, int), default (4, 4)
+        Output and input lags of the lagged form.
+    feedthrough : bool, default True
+        ``u[k]`` enters ``g`` (the state form's ``D`` and its Taylor terms) or
+        the lagged form's regressors.
+    nonlinear_output : bool, default True
+        Taylor terms in ``g`` as well as in ``f`` (state form).
+    term_selection : {"frols", None}, default "frols"
+        Lagged form only: choose the terms by FROLS and AIC.
+    include_bias : bool, default False
+        Constant terms in ``f`` and ``g`` (offsets beyond the data's means).
+    time : {"discrete", "continuous"}
+        Continuous time integrates ``f`` by RK4 on the sample grid, input held.
+    substeps : int, default 1
+        RK4 steps per sample interval (continuous time).
+    horizon : int, optional
+        Block rows of the subspace step (default ``max(10, 2 n)``).
+    window : int, optional
+        Length of the short simulation windows (default from the linear
+        model's settling time); the long windows are 8 times as long.
+    max_iter : int, default 100
+        Levenberg-Marquardt iterations at most, per stage.
+    patience : int, default 10
+        Iterations without a better held-out error before stopping.
+    validation_fraction : float, default 0.2
+        The tail of each estimation record held out for early stopping and
+        for the order and initialisation choices.
+    max_order : int, default 6
+        The largest order ``n_states="auto"`` tries.
+
+    Attributes
+    ----------
+    coef_ : ndarray
+        State-equation coefficients ``F`` (n, Lf) over ``feature_names_``.
+    coef_output_ : ndarray
+        Output-equation coefficients ``G`` (p, Lg) over ``output_feature_names_``.
+    linear_ : LinearStateSpace
+        The subspace model the fit started from (scaled coordinates).
+    diagnostics_ : dict
+        Order choice, initialisation choice, each stage's costs and timings.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = 0.3 * rng.normal(size=(3000, 1))
+    >>> x = np.zeros(2); y = np.empty(3000)
+    >>> for k in range(3000):
+    ...     y[k] = x[0]
+    ...     x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k, 0]
+    ...                   - 0.1 * x[0] ** 3])
+    >>> model = TaylorIOModel(n_states=2, degrees=(3,), max_iter=30).fit(u, y)
+    >>> sim = model.predict(u[2000:], y[2000:], init_window=10)
+    >>> bool(metrics.nrmse(y[2010:, None], sim[10:])[0] < 0.01)
+    True
+    """
+
+    def __init__(
+        self,
+        n_states: int | str = "auto",
+        degrees: Sequence[int] = (2, 3),
+        *,
+        structure: str = "state",
+        lags: tuple[int, int] = (4, 4),
+        feedthrough: bool = True,
+        nonlinear_output: bool = False,
+        term_selection: str | None = "frols",
+        include_bias: bool = False,
+        time: str = "discrete",
+        substeps: int = 1,
+        horizon: int | None = None,
+        window: int | None = None,
+        max_iter: int = 100,
+        patience: int = 10,
+        validation_fraction: float = 0.2,
+        max_order: int = 6,
+    ) -> None:
+        self.n_states = n_states
+        self.degrees = degrees
+        self.structure = structure
+        self.lags = lags
+        self.feedthrough = feedthrough
+        self.nonlinear_output = nonlinear_output
+        self.term_selection = term_selection
+        self.include_bias = include_bias
+        self.time = time
+        self.substeps = substeps
+        self.horizon = horizon
+        self.window = window
+        self.max_iter = max_iter
+        self.patience = patience
+        self.validation_fraction = validation_fraction
+        self.max_order = max_order
+
+    # ------------------------------------------------------------------ checks
+    def _check_params(self) -> tuple[int, ...]:
+        if self.structure not in ("state", "lagged"):
+            raise DataError(f"structure must be 'state' or 'lagged', got {self.structure!r}.")
+        if self.time not in ("discrete", "continuous"):
+            raise DataError(f"time must be 'discrete' or 'continuous', got {self.time!r}.")
+        if self.structure == "lagged" and self.time != "discrete":
+            raise DataError("The lagged form is a discrete-time form; use time='discrete'.")
+        degs = self.degrees
+        if isinstance(degs, str | bytes) or not isinstance(degs, Sequence):
+            raise DataError(f"degrees must be a sequence of integers, got {degs!r}.")
+        out = []
+        for d in degs:
+            if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 2 or d > 9:
+                raise DataError(
+                    f"degrees of the Taylor terms must be integers from 2 to 9 (the linear "
+                    f"part is always included), got {d!r} in {tuple(degs)!r}."
+                )
+            out.append(int(d))
+        n = self.n_states
+        if not (
+            n == "auto" or (isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1)
+        ):
+            raise DataError(f"n_states must be a positive integer or 'auto', got {n!r}.")
+        if self.structure == "lagged":
+            lags = self.lags
+            if (
+                not isinstance(lags, Sequence)
+                or len(lags) != 2
+                or not all(isinstance(v, int | np.integer) and v >= 0 for v in lags)
+                or lags[0] < 1
+            ):
+                raise DataError(f"lags must be (na >= 1, nb >= 0) integers, got {lags!r}.")
+        if not 0.05 <= float(self.validation_fraction) <= 0.5:
+            raise DataError(
+                f"validation_fraction must be between 0.05 and 0.5, got {self.validation_fraction}."
+            )
+        for name in ("max_iter", "patience", "substeps", "max_order"):
+            v = getattr(self, name)
+            if (
+                not isinstance(v, int | np.integer)
+                or isinstance(v, bool)
+                or v < (0 if name == "max_iter" else 1)
+            ):
+                raise DataError(f"{name} must be a positive integer, got {v!r}.")
+        return tuple(out)
+
+    # ------------------------------------------------------------------ fitting
+    def fit(
+        self,
+        u: Any,
+        y: Any = None,
+        *,
+        dt: float | None = None,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> TaylorIOModel:
+        """Identify the model from input-output records.
+
+        Parameters
+        ----------
+        u : array (K, m), list of arrays, or Input_output_data (or a list of them)
+            Inputs; with ``Input_output_data`` objects, ``y`` and ``dt`` come from them.
+        y : array (K, p) or list of arrays
+            Outputs, one record per input record.
+        dt : float, optional
+            Sample time (required for ``time="continuous"``; default 1).
+        input_names, output_names : sequence of str, optional
+            Names used by ``equations()`` and the model file.
+        """
+        t_start = _time.perf_counter()
+        degs = self._check_params()
+        self.degrees_ = degs
+        records, dt, _ = as_records(u, y, dt)
+        if self.time == "continuous" and dt is None:
+            raise DataError("time='continuous' needs the sample time: fit(u, y, dt=...).")
+        self.dt_ = float(dt) if dt is not None else 1.0
+        self._set_names(records, input_names, output_names)
+        self._set_scaling(records)
+        scaled = [(self._scale_u(U), self._scale_y(Y)) for U, Y in records]
+        est, held = self._split(scaled)
+        diag: dict[str, Any] = {}
+        if self.structure == "lagged":
+            form, theta0, prep = init_lagged(self, est, held, degs, diag)
+        else:
+            form, theta0, prep = init_state(self, scaled, est, held, degs, diag)
+        theta = self._minimise(form, theta0, prep, diag)
+        self._set_fitted(form, theta, diag, _time.perf_counter() - t_start)
+        return self
+
+    def _set_names(self, records: list, input_names: Any, output_names: Any) -> None:
+        m, p = records[0][0].shape[1], records[0][1].shape[1]
+        self.n_inputs_, self.n_outputs_ = m, p
+        self.input_names_ = _names(input_names, m, "u", "input_names")
+        self.output_names_ = _names(output_names, p, "y", "output_names")
+
+    def _set_scaling(self, records: list) -> None:
+        U = np.vstack([r[0] for r in records])
+        Y = np.vstack([r[1] for r in records])
+        self.u_mean_, self.y_mean_ = U.mean(axis=0), Y.mean(axis=0)
+        su, sy = U.std(axis=0), Y.std(axis=0)
+        flat = np.flatnonzero(sy <= 1e-12 * np.maximum(np.abs(self.y_mean_), 1.0))
+        if flat.size:
+            raise DataError(
+                f"Output {self.output_names_[flat[0]]!r} is constant in the estimation data "
+                f"(value {self.y_mean_[flat[0]]:.6g}): there is nothing to identify."
+            )
+        self.u_std_ = np.where(su > 0, su, 1.0)
+        self.y_std_ = sy
+
+    def _scale_u(self, U: np.ndarray) -> np.ndarray:
+        return (U - self.u_mean_) / self.u_std_
+
+    def _scale_y(self, Y: np.ndarray) -> np.ndarray:
+        return (Y - self.y_mean_) / self.y_std_
+
+    def _split(self, scaled: list) -> tuple[list, list]:
+        """The first part of each record for fitting; the tail held out."""
+        est, held = [], []
+        f = float(self.validation_fraction)
+        for r, (U, Y) in enumerate(scaled):
+            K = len(Y)
+            cut = round(K * (1 - f))
+            if K < 40:
+                raise DataError(
+                    f"Record {r} has {K} samples: too short to fit and hold out data "
+                    f"(need at least 40)."
+                )
+            est.append((U[:cut], Y[:cut], slice(0, cut), r))
+            held.append((U[cut:], Y[cut:], slice(cut, K), r))
+        return est, held
+
+    # ------------------------------------------------------------ minimisation
+    def _minimise(self, form, theta, prep, diag) -> np.ndarray:
+        held: Windows = prep["held"]
+        bound = prep["bound"]
+
+        def held_cost(th: np.ndarray) -> float:
+            r = window_residuals(form, th, held, bound, False)[0]
+            return float(r @ r) / len(r)
+
+        stages = []
+        for length, burn in prep["stages"]:
+            if self.max_iter == 0:
+                break
+            win = make_windows(prep["records"], length, burn)
+
+            def fun(th: np.ndarray, jac: bool, win: Windows = win):
+                return window_residuals(form, th, win, bound, jac)
+
+            theta, trace = levenberg_marquardt(
+                fun,
+                theta,
+                held_out=held_cost,
+                max_iter=int(self.max_iter),
+                patience=int(self.patience),
+            )
+            stages.append(
+                {"window": length, "burn": burn, "windows": len(win.x0), **trace.as_dict()}
+            )
+            self._last_trace = trace
+        diag["stages"] = stages
+        diag["held_out_mse"] = held_cost(theta)
+        return theta
+
+    @classmethod
+    def from_parts(
+        cls,
+        params: dict[str, Any],
+        form: StateSpaceForm | LaggedForm,
+        theta: np.ndarray,
+        *,
+        dt: float,
+        names: tuple[list[str], list[str]],
+        scales: dict[str, np.ndarray],
+        linear: LinearStateSpace | None = None,
+    ) -> TaylorIOModel:
+        """A fitted model rebuilt from its parts: what the model-file reader uses.
+
+        ``scales`` holds ``u_mean``, ``u_std``, ``y_mean``, ``y_std``; ``names``
+        the input and output names.
+        """
+        model = cls(**params)
+        degs = model._check_params()
+        model.dt_ = float(dt)
+        model.input_names_, model.output_names_ = list(names[0]), list(names[1])
+        model.n_inputs_, model.n_outputs_ = len(names[0]), len(names[1])
+        model.u_mean_, model.u_std_ = scales["u_mean"], scales["u_std"]
+        model.y_mean_, model.y_std_ = scales["y_mean"], scales["y_std"]
+        if linear is not None:
+            model.linear_ = linear
+        model.degrees_ = degs
+        model._set_fitted(form, theta, {}, 0.0)
+        return model
+
+    def _set_fitted(self, form, theta, diag, seconds) -> None:
+        self.form_ = form
+        self.theta_ = theta
+        if isinstance(form, StateSpaceForm):
+            self.coef_, self.coef_output_ = form.unpack(theta)
+            self.n_states_ = form.n
+            names = [f"x{i + 1}" for i in range(form.n)]
+            self.state_names_ = names
+            self.feature_names_ = form.lib_f.get_feature_names(names + self._u_sym())
+            zg = names + (self._u_sym() if self.feedthrough else [])
+            self.output_feature_names_ = form.lib_g.get_feature_names(zg)
+        else:
+            Theta = form.unpack(theta)
+            self.coef_ = self.coef_output_ = Theta
+            self.n_states_ = form.n
+            self.state_names_ = form.state_names(self._y_sym(), self._u_sym())
+            self.feature_names_ = form.lib.get_feature_names(
+                form.regressor_names(self._y_sym(), self._u_sym())
+            )
+            self.output_feature_names_ = self.feature_names_
+        diag["fit_seconds"] = seconds
+        diag["n_parameters"] = int(form.n_params)
+        self.diagnostics_ = diag
+
+    def _u_sym(self) -> list[str]:
+        return [f"{nm}~" for nm in self.input_names_]
+
+    def _y_sym(self) -> list[str]:
+        return [f"{nm}~" for nm in self.output_names_]
+
+    # ------------------------------------------------------------- prediction
+    def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
+        """The state at sample 0 that best explains the first ``init_window`` samples.
+
+        State form: the linear model's Kalman smoother over the window gives a
+        start, then Gauss-Newton on the model's own simulated outputs over the
+        window (exact sensitivities with respect to ``x0``). Lagged form: the
+        window holds the lags themselves, so the state is read from it. The
+        state is in the model's scaled coordinates.
+        """
+        check_is_fitted(self, "theta_")
+        U = self._scale_u(as_2d(u, "u", allow_1d=True))
+        Y = self._scale_y(as_2d(y, "y", allow_1d=True))
+        w = int(init_window)
+        need = self.min_init_window
+        if w < need or w > len(Y):
+            raise DataError(
+                f"init_window={w} is too short for this model's {self.n_states_} states: it "
+                f"needs at least {need} samples (and at most the record's {len(Y)})."
+                if w < need
+                else f"init_window={w} is longer than the record ({len(Y)} samples)."
+            )
+        if isinstance(self.form_, LaggedForm):
+            return self.form_.lag_states(U[:w], Y[:w])[w - 1]
+        lin = self.linear_
+        x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
+        bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
+
+        def fun(x: np.ndarray, jac: bool):
+            ys, dx, _ = simulate_windows(
+                self.form_, self.theta_, x[None], U[None, :w], wrt_x0=jac, bound=bound
+            )
+            r = (ys[0] - Y[:w]).reshape(-1)
+            return r, (dx[0].reshape(len(r), -1) if jac else None)
+
+        x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
+        return x0
+
+    @property
+    def min_init_window(self) -> int:
+        """Fewest samples an init window needs: the state dimension, or the longest lag."""
+        check_is_fitted(self, "theta_")
+        if isinstance(self.form_, LaggedForm):
+            return max(self.form_.na, self.form_.nb)
+        return self.n_states_
+
+    def simulate(
+        self, u: Any, *, x0: Any = None, y: Any = None, init_window: int | None = None
+    ) -> IOSimulation:
+        """Free-run simulation for inputs ``u`` (K, m).
+
+        The initial state is ``x0`` (scaled coordinates), or estimated from the
+        first ``init_window`` samples of ``u`` and ``y`` (`initial_state`),
+        else zero (the scaled model's rest state). For the lagged form the
+        simulation starts after the init window, whose outputs are the
+        measured ones.
+        """
+        check_is_fitted(self, "theta_")
+        if is_io_data(u):
+            y = u.y if y is None else y
+            if init_window is None:
+                init_window = getattr(u, "state_initialization_window_length", None)
+            u = u.u
+        U = as_2d(u, "u", allow_1d=True)
+        if U.shape[1] != self.n_inputs_:
+            raise DataError(f"Expected {self.n_inputs_} input column(s), got {U.shape[1]}.")
+        K = len(U)
+        start = 0
+        if x0 is None and init_window is not None:
+            if y is None:
+                raise DataError("init_window needs the measured outputs y of that window.")
+            Y = as_2d(y, "y", allow_1d=True)
+            if len(Y) != K:
+                raise DataError(f"u has {K} samples but y has {len(Y)}.")
+            x0 = self.initial_state(U, Y, int(init_window))
+            if isinstance(self.form_, LaggedForm):
+                start = int(init_window) - 1
+        state = np.zeros(self.n_states_) if x0 is None else np.asarray(x0, dtype=float)
+        if state.shape != (self.n_states_,):
+            raise DataError(f"x0 must have {self.n_states_} entries, got shape {state.shape}.")
+        Us = self._scale_u(U)
+        ys, _, X = simulate_windows(
+            self.form_, self.theta_, state[None], Us[None, start:], states=True
+        )
+        xs = X[0]
+        yout = np.empty((K, self.n_outputs_))
+        if start:
+            yout[:start] = as_2d(y, "y", allow_1d=True)[:start]
+        yout[start:] = ys[0] * self.y_std_ + self.y_mean_
+        ok = bool(np.all(np.isfinite(yout)))
+        big = np.abs(xs).max() if xs.size else 0.0
+        msg = "ok" if ok else "the simulation diverged"
+        return IOSimulation(np.arange(K) * self.dt_, xs, yout, ok and big < 1e12, msg)
+
+    def predict(self, u: Any, y: Any = None, *, init_window: int | None = None) -> np.ndarray:
+        """Simulated outputs (K, p): `simulate` with the state from the init window."""
+        return self.simulate(u, y=y, init_window=init_window).y
+
+    def score(self, u: Any, y: Any = None, *, init_window: int | None = None) -> float:
+        """R^2 of the free-run simulation after the init window (mean over outputs)."""
+        Y = as_2d(y if y is not None else u.y, "y", allow_1d=True)
+        if init_window is None and is_io_data(u):
+            init_window = getattr(u, "state_initialization_window_length", None)
+        w = int(init_window or 0)
+        sim = self.predict(u, y, init_window=init_window)
+        return float(np.mean(metrics.r2(Y[w:], sim[w:])))
+
+    # ---------------------------------------------------------------- printing
+    def equations(self, precision: int = 4, tol: float = 0.0) -> str:
+        """The identified equations in scaled variables, then the scaling."""
+        check_is_fitted(self, "theta_")
+        lines = []
+        if isinstance(self.form_, LaggedForm):
+            for j, nm in enumerate(self.output_names_):
+                lines.append(
+                    f"{nm}~[k] = " + _poly(self.coef_[j], self.feature_names_, precision, tol)
+                )
+        else:
+            lhs = "[k+1]" if self.time == "discrete" else "'"
+            arg = "[k]" if self.time == "discrete" else ""
+            for i, nm in enumerate(self.state_names_):
+                lines.append(
+                    f"{nm}{lhs} = "
+                    + _poly(self.coef_[i], _at(self.feature_names_, arg), precision, tol)
+                )
+            for j, nm in enumerate(self.output_names_):
+                lines.append(
+                    f"{nm}~{arg} = "
+                    + _poly(
+                        self.coef_output_[j], _at(self.output_feature_names_, arg), precision, tol
+                    )
+                )
+        for nm, mu, sd in zip(self.input_names_, self.u_mean_, self.u_std_, strict=True):
+            lines.append(f"{nm}~ = ({nm} {'-' if mu >= 0 else '+'} {abs(mu):.6g}) / {sd:.6g}")
+        for nm, mu, sd in zip(self.output_names_, self.y_mean_, self.y_std_, strict=True):
+            lines.append(f"{nm} = {mu:.6g} + {sd:.6g} {nm}~")
+        return "\n".join(lines)
+
+
+# ------------------------------------------------------------------- helpers
+def _names(given: Any, k: int, stem: str, what: str) -> list[str]:
+    if given is None:
+        return [stem] if k == 1 else [f"{stem}{i + 1}" for i in range(k)]
+    names = [str(v) for v in given]
+    if len(names) != k:
+        raise DataError(f"{what} has {len(names)} names for {k} column(s).")
+    return names
+
+
+def _at(features: list[str], arg: str) -> list[str]:
+    """Append the time index to every variable of every feature name."""
+    if not arg:
+        return features
+    return [
+        " ".join(v.replace("^", arg + "^", 1) if "^" in v else v + arg for v in f.split(" "))
+        if f != "1"
+        else f
+        for f in features
+    ]
+
+
+def _poly(coef: np.ndarray, names: list[str], precision: int, tol: float) -> str:
+    terms = []
+    for c, nm in zip(coef, names, strict=True):
+        if c == 0 or abs(c) <= tol:
+            continue
+        sign = "-" if c < 0 else "+"
+        body = f"{abs(c):.{precision}f}" + ("" if nm == "1" else f" {nm}")
+        terms.append((sign, body))
+    if not terms:
+        return "0"
+    first = ("-" if terms[0][0] == "-" else "") + terms[0][1]
+    return " ".join([first] + [f"{s} {b}" for s, b in terms[1:]])
