@@ -407,7 +407,7 @@ def _fit_io(
             raise DataError(f"--states takes a positive integer or auto, got {states!r}.")
         params["n_states"] = int(states)
     with _status(f"fitting {data.name}"):
-        model, warned = fit_io_file(data, inputs, outputs, time=time, dt=dt, **params)
+        model, warned = fit_io_file(data, inputs, outputs, time_column=time, dt=dt, **params)
     for w in warned:
         typer.echo(f"warning: {w}", err=True)
     provenance = {

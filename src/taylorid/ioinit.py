@@ -20,7 +20,7 @@ from .exceptions import DataError
 from .forms import LaggedForm, StateSpaceForm
 from .frols import frols
 from .simerror import make_windows, window_residuals
-from .subspace import LinearStateSpace, d2c, kalman_smoother, n4sid, stabilise
+from .subspace import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, n4sid_orders
 
 if TYPE_CHECKING:
     from .iomodel import TaylorIOModel
@@ -31,37 +31,34 @@ __all__ = ["init_lagged", "init_state", "lstsq_scaled"]
 def init_state(model: TaylorIOModel, scaled, est, held, degs, diag):
     m, p = model.n_inputs_, model.n_outputs_
     us, ys = [e[0] for e in est], [e[1] for e in est]
-    n_cand = (
-        [int(model.n_states)] if model.n_states != "auto" else list(range(1, model.max_order + 1))
-    )
-    table = {}
-    best_lin, best_err = None, np.inf
-    for n in n_cand:
-        horizon = int(model.horizon or max(10, 2 * n))
-        need = 2 * horizon * (m + p) + 2 * horizon
-        short = min(len(y) for y in ys)
-        if short < need:
-            raise DataError(
-                f"The estimation record has {short} samples (after holding out "
-                f"{model.validation_fraction:.0%}): too short for {n} states with horizon "
-                f"{horizon} (need {need}). Give more data, fewer states or a smaller horizon."
-            )
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            lin = stabilise(n4sid(us, ys, n, horizon=horizon))
-        err = linear_held_out(model, lin, scaled, held)
-        table[n] = err
-        if len(n_cand) == 1 or err < best_err:
-            best_lin, best_err, warned = lin, err, caught
-    if model.n_states == "auto":
+    auto = model.n_states == "auto"
+    n_cand = list(range(1, model.max_order + 1)) if auto else [int(model.n_states)]
+    horizon = int(model.horizon or max(10, 2 * max(n_cand)))
+    need = 2 * horizon * (m + p) + 2 * horizon
+    short = min(len(y) for y in ys)
+    if short < need:
+        raise DataError(
+            f"The estimation record has {short} samples (after holding out "
+            f"{model.validation_fraction:.0%}): too short for {max(n_cand)} states with horizon "
+            f"{horizon} (need {need}). Give more data, fewer states or a smaller horizon."
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)  # said below for the chosen order
+        models = n4sid_orders(us, ys, n_cand, horizon=horizon)
+    pick = n_cand[0]
+    if auto:
+        table = {n: linear_held_out(model, lin, scaled, held) for n, lin in models.items()}
         errs = np.array([table[n] for n in n_cand])
         pick = n_cand[int(np.flatnonzero(errs <= 1.05 * errs.min())[0])]
-        lin = stabilise(n4sid(us, ys, pick, horizon=int(model.horizon or max(10, 2 * pick))))
         diag["order_selection"] = {str(k): float(v) for k, v in table.items()}
-    else:
-        lin = best_lin
-        for w in warned:
-            warnings.warn_explicit(w.message, w.category, __file__, 0)
+    lin = models[pick]
+    if lin.stabilised:
+        warnings.warn(
+            f"The linear initial model of order {pick} was unstable and has been stabilised "
+            "(eigenvalues reflected inside the unit circle).",
+            StabilityWarning,
+            stacklevel=3,
+        )
     n = lin.n_states
     model.linear_ = lin
     diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()

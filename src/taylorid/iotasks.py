@@ -53,15 +53,18 @@ def fit_io_file(
     inputs: Sequence[str],
     outputs: Sequence[str],
     *,
-    time: str | None = None,
+    time_column: str | None = None,
     dt: float | None = None,
     **params: Any,
 ) -> tuple[TaylorIOModel, list[str]]:
-    """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised."""
+    """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised.
+
+    ``params`` are the estimator's parameters.
+    """
     if not outputs:
         raise DataError("an input-output fit needs --output columns (and --input columns).")
-    u, y, u_names, y_names, dt_t = io_columns(read_table(data), inputs, outputs, time)
-    if time is not None and dt is not None:
+    u, y, u_names, y_names, dt_t = io_columns(read_table(data), inputs, outputs, time_column)
+    if time_column is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
     model = TaylorIOModel(**params)
     with warnings.catch_warnings(record=True) as caught:

@@ -21,13 +21,21 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
 from .exceptions import DataError
 
-__all__ = ["LinearStateSpace", "StabilityWarning", "kalman_smoother", "n4sid", "stabilise"]
+__all__ = [
+    "LinearStateSpace",
+    "StabilityWarning",
+    "kalman_smoother",
+    "n4sid",
+    "n4sid_orders",
+    "stabilise",
+]
 
 
 class StabilityWarning(UserWarning):
@@ -51,6 +59,7 @@ class LinearStateSpace:
     R: np.ndarray
     S: np.ndarray
     singular_values: np.ndarray
+    stabilised: bool = False
 
     @property
     def n_states(self) -> int:
@@ -127,70 +136,117 @@ def n4sid(
     >>> np.sort_complex(np.linalg.eigvals(est.A)).round(4)
     array([0.9-0.2j, 0.9+0.2j])
     """
-    us = [np.asarray(a, float).reshape(len(a), -1) for a in ([u] if _one(u) else u)]
-    ys = [np.asarray(a, float).reshape(len(a), -1) for a in ([y] if _one(y) else y)]
-    if len(us) != len(ys):
-        raise DataError(f"n4sid: {len(us)} input records but {len(ys)} output records.")
-    m, p = us[0].shape[1], ys[0].shape[1]
-    i = int(horizon)
-    if i < 1:
-        raise DataError(f"n4sid: horizon must be at least 1, got {horizon}.")
-    blocks = []
-    for r, (uu, yy) in enumerate(zip(us, ys, strict=True)):
-        if len(uu) != len(yy):
-            raise DataError(
-                f"n4sid: record {r} has {len(uu)} input samples but {len(yy)} output samples."
-            )
-        j = len(uu) - 2 * i + 1
-        if j < 2 * i * (m + p):
-            raise DataError(
-                f"n4sid: record {r} has {len(uu)} samples, too few for horizon {i} "
-                f"(need at least {2 * i * (m + p) + 2 * i - 1}); use a smaller horizon."
-            )
-        U, Y = _hankel(uu, 2 * i, j), _hankel(yy, 2 * i, j)
-        blocks.append(
-            (U[: i * m], U[i * m :], Y[: i * p], Y[i * p :], uu[i : i + j], yy[i : i + j])
-        )
-    Up, Uf, Yp, Yf = (np.hstack([b[q] for b in blocks]) for q in range(4))
-    Uk, Yk = (np.vstack([b[q] for b in blocks]) for q in (4, 5))
-    Wp = np.vstack([Up, Yp])
-    # Oblique projection: regress Yf on [Uf; Wp]; the Wp part is O_i = L_w Wp.
-    reg = np.vstack([Uf, Wp]).T
-    coef = np.linalg.lstsq(reg, Yf.T, rcond=None)[0]
-    Lw = coef[Uf.shape[0] :].T  # (i p, i (m + p))
-    # CVA weighting: W1 = (Yf Pi_Uf^perp Yf^T)^(-1/2); right factor from Wp Pi_Uf^perp.
-    Ef = Yf.T - Uf.T @ np.linalg.lstsq(Uf.T, Yf.T, rcond=None)[0]
-    Wr = Wp.T - Uf.T @ np.linalg.lstsq(Uf.T, Wp.T, rcond=None)[0]
-    ncol = Ef.shape[0]
-    W1 = _inv_sqrt(Ef.T @ Ef / ncol)
-    Rw = np.linalg.qr(Wr / np.sqrt(ncol), mode="r")
-    Usv, sv, _ = np.linalg.svd(W1 @ Lw @ Rw.T, full_matrices=False)
+    proj = _Projection(u, y, horizon)
+    sv = proj.sv
     if n is None:
-        top = min(max_order or i * p, len(sv) - 1)
+        top = min(max_order or len(sv) - 1, len(sv) - 1)
         logs = np.log(np.maximum(sv[: top + 1], 1e-300))
         n = int(np.argmax(logs[:-1] - logs[1:]) + 1)
-    n = int(n)
-    if not 1 <= n <= len(sv):
-        raise DataError(f"n4sid: the order must be between 1 and {len(sv)} (horizon x outputs).")
-    # Observability matrix Gamma = W1^-1 U S^(1/2): C its first block row, A by shift invariance.
-    G = np.linalg.solve(W1, Usv[:, :n] * np.sqrt(sv[:n]))
-    C = G[:p]
-    A = _stable(np.linalg.lstsq(G[:-p], G[p:], rcond=None)[0], radius)
-    # B, D and each record's initial state by least squares on the simulated output,
-    # which is linear in them: the output error, not the equation error, is what counts.
-    B, D = _output_error_bd(A, C, us, ys)
-    # Noise covariances from the state estimates x = Gamma^+ O_i (same basis as Gamma).
-    M = (Usv[:, :n] / np.sqrt(sv[:n])).T @ W1 @ Lw
-    X = (M @ Wp).T  # (columns, n): consecutive columns of a record are consecutive times
-    ends = np.cumsum([b[0].shape[1] for b in blocks])
-    w, v = [], []
-    for a, bnd in zip(np.r_[0, ends[:-1]], ends, strict=True):
-        xk, uk = X[a : bnd - 1], Uk[a : bnd - 1]
-        w.append(X[a + 1 : bnd] - xk @ A.T - uk @ B.T)
-        v.append(Yk[a : bnd - 1] - xk @ C.T - uk @ D.T)
-    res = np.hstack([np.vstack(w), np.vstack(v)])
-    cov = res.T @ res / max(len(res) - n - m, 1)
-    return LinearStateSpace(A, B, C, D, cov[:n, :n], cov[n:, n:], cov[:n, n:], sv)
+    return proj.model(int(n), radius)
+
+
+def n4sid_orders(
+    u: np.ndarray | Sequence[np.ndarray],
+    y: np.ndarray | Sequence[np.ndarray],
+    orders: Sequence[int],
+    *,
+    horizon: int = 10,
+    radius: float = 0.9999,
+) -> dict[int, LinearStateSpace]:
+    """`n4sid` for several orders at the cost of one projection and one SVD.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.normal(size=(2000, 1)); y = np.convolve(u[:, 0], 0.8 ** np.arange(50))[:2000]
+    >>> models = n4sid_orders(u, y, [1, 2])
+    >>> round(float(models[1].A[0, 0]), 3)
+    0.8
+    """
+    proj = _Projection(u, y, horizon)
+    return {int(n): proj.model(int(n), radius) for n in orders}
+
+
+class _Projection:
+    """The CVA-weighted oblique projection of one data set, from which every order follows."""
+
+    def __init__(self, u: Any, y: Any, horizon: int) -> None:
+        self.us = [np.asarray(a, float).reshape(len(a), -1) for a in ([u] if _one(u) else u)]
+        self.ys = [np.asarray(a, float).reshape(len(a), -1) for a in ([y] if _one(y) else y)]
+        i = int(horizon)
+        self._check(i)
+        us, ys = self.us, self.ys
+        m, p = us[0].shape[1], ys[0].shape[1]
+        blocks = []
+        for uu, yy in zip(us, ys, strict=True):
+            j = len(uu) - 2 * i + 1
+            U, Y = _hankel(uu, 2 * i, j), _hankel(yy, 2 * i, j)
+            blocks.append(
+                (U[: i * m], U[i * m :], Y[: i * p], Y[i * p :], uu[i : i + j], yy[i : i + j])
+            )
+        Up, Uf, Yp, Yf = (np.hstack([b[q] for b in blocks]) for q in range(4))
+        self.Uk, self.Yk = (np.vstack([b[q] for b in blocks]) for q in (4, 5))
+        self.Wp = Wp = np.vstack([Up, Yp])
+        # Oblique projection: regress Yf on [Uf; Wp]; the Wp part is O_i = L_w Wp.
+        coef = np.linalg.lstsq(np.vstack([Uf, Wp]).T, Yf.T, rcond=None)[0]
+        self.Lw = coef[Uf.shape[0] :].T  # (i p, i (m + p))
+        # CVA weighting: W1 = (Yf Pi_Uf^perp Yf^T)^(-1/2); right factor from Wp Pi_Uf^perp.
+        Ef = Yf.T - Uf.T @ np.linalg.lstsq(Uf.T, Yf.T, rcond=None)[0]
+        Wr = Wp.T - Uf.T @ np.linalg.lstsq(Uf.T, Wp.T, rcond=None)[0]
+        ncol = Ef.shape[0]
+        self.W1 = _inv_sqrt(Ef.T @ Ef / ncol)
+        Rw = np.linalg.qr(Wr / np.sqrt(ncol), mode="r")
+        self.Usv, self.sv, _ = np.linalg.svd(self.W1 @ self.Lw @ Rw.T, full_matrices=False)
+        self.ends = np.cumsum([b[0].shape[1] for b in blocks])
+        self.m, self.p = m, p
+
+    def _check(self, i: int) -> None:
+        us, ys = self.us, self.ys
+        if len(us) != len(ys):
+            raise DataError(f"n4sid: {len(us)} input records but {len(ys)} output records.")
+        m, p = us[0].shape[1], ys[0].shape[1]
+        if i < 1:
+            raise DataError(f"n4sid: horizon must be at least 1, got {i}.")
+        for r, (uu, yy) in enumerate(zip(us, ys, strict=True)):
+            if len(uu) != len(yy):
+                raise DataError(
+                    f"n4sid: record {r} has {len(uu)} input samples but {len(yy)} output samples."
+                )
+            if len(uu) - 2 * i + 1 < 2 * i * (m + p):
+                raise DataError(
+                    f"n4sid: record {r} has {len(uu)} samples, too few for horizon {i} "
+                    f"(need at least {2 * i * (m + p) + 2 * i - 1}); use a smaller horizon."
+                )
+
+    def model(self, n: int, radius: float) -> LinearStateSpace:
+        """The order-``n`` model: ``A, C`` from the observability matrix, ``B, D`` by
+        output error."""
+        sv, Usv, W1, p, m = self.sv, self.Usv, self.W1, self.p, self.m
+        if not 1 <= n <= len(sv):
+            raise DataError(
+                f"n4sid: the order must be between 1 and {len(sv)} (horizon x outputs)."
+            )
+        # Observability matrix Gamma = W1^-1 U S^(1/2): C its first block row, A by
+        # shift invariance.
+        G = np.linalg.solve(W1, Usv[:, :n] * np.sqrt(sv[:n]))
+        C = G[:p]
+        A0 = np.linalg.lstsq(G[:-p], G[p:], rcond=None)[0]
+        A = _stable(A0, radius)
+        # B, D and each record's initial state by least squares on the simulated output,
+        # which is linear in them: the output error, not the equation error, is what counts.
+        B, D = _output_error_bd(A, C, self.us, self.ys)
+        # Noise covariances from the state estimates x = Gamma^+ O_i (same basis as Gamma).
+        M = (Usv[:, :n] / np.sqrt(sv[:n])).T @ W1 @ self.Lw
+        X = (M @ self.Wp).T  # (columns, n): consecutive columns are consecutive times
+        w, v = [], []
+        for a, bnd in zip(np.r_[0, self.ends[:-1]], self.ends, strict=True):
+            xk, uk = X[a : bnd - 1], self.Uk[a : bnd - 1]
+            w.append(X[a + 1 : bnd] - xk @ A.T - uk @ B.T)
+            v.append(self.Yk[a : bnd - 1] - xk @ C.T - uk @ D.T)
+        res = np.hstack([np.vstack(w), np.vstack(v)])
+        cov = res.T @ res / max(len(res) - n - m, 1)
+        Q, R, S = cov[:n, :n], cov[n:, n:], cov[:n, n:]
+        return LinearStateSpace(A, B, C, D, Q, R, S, sv, stabilised=A is not A0)
 
 
 def _output_error_bd(
@@ -262,7 +318,9 @@ def stabilise(ss: LinearStateSpace, radius: float = 0.9999) -> LinearStateSpace:
     A = _stable(ss.A, radius)
     if A is ss.A:
         return ss
-    return LinearStateSpace(A, ss.B, ss.C, ss.D, ss.Q, ss.R, ss.S, ss.singular_values)
+    return LinearStateSpace(
+        A, ss.B, ss.C, ss.D, ss.Q, ss.R, ss.S, ss.singular_values, stabilised=True
+    )
 
 
 def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.ndarray:
