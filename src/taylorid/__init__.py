@@ -20,7 +20,10 @@ from .exceptions import (
     SimulationWarning,
     SingularMatrixError,
 )
+from .io import load_model, save_model
+from .iomodel import TaylorIOModel
 from .model import TaylorModel, ValidationReport
+from .records import IOSimulation
 from .simulation import SimulationResult
 from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, get_solver
 
@@ -34,6 +37,7 @@ __all__ = [
     "DataError",
     "ExactSolver",
     "FiniteDifference",
+    "IOSimulation",
     "IllConditionedWarning",
     "LeastSquares",
     "ModelFileError",
@@ -45,6 +49,7 @@ __all__ = [
     "SimulationWarning",
     "SingularMatrixError",
     "SmoothingSpline",
+    "TaylorIOModel",
     "TaylorModel",
     "Term",
     "ValidationReport",
@@ -52,7 +57,9 @@ __all__ = [
     "derivatives",
     "get_differentiator",
     "get_solver",
+    "load_model",
     "metrics",
     "n_features",
     "sampling",
+    "save_model",
 ]

@@ -870,24 +870,40 @@ def benchmark(
     name: Annotated[str, typer.Argument(help="silverbox, emps, daisy_robot_arm or bouc_wen.")],
     data: Annotated[Path, typer.Option("--data", help="Folder holding the benchmark's own files.")],
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the figure.")] = None,
-    no_refine: Annotated[
-        bool, typer.Option("--no-refine", help="Equation-error fit only.")
-    ] = False,
+    peers: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--peers",
+            help="Also run peers on the same protocol: sysidentpy, pysindy (taylorid[bench]).",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Fit a real benchmark by its protocol and print its own metric for every test set.
 
-    Example: taylorid benchmark silverbox --data path/to/silverbox --out results
+    Example: taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
     """
     from .recipes import run_benchmark
 
     with _status(f"fitting {name}"):
-        res = run_benchmark(name, data, refine=not no_refine, out=out)
+        res = run_benchmark(name, data, peers=tuple(_split(peers)), out=out)
+    diag = res.info["diagnostics"]
     payload = {
         "benchmark": name,
         "metric": res.metric,
         "scores": res.scores,
         "published": res.published,
+        "settings": res.info["shared"],
+        "peers": res.info["peers"],
+        "fit": {
+            k: {
+                "n_states": res.models[k].n_states_,
+                "order_selection": d.get("order_selection"),
+                "fit_seconds": d.get("fit_seconds"),
+                "stages": d.get("stages"),
+            }
+            for k, d in diag.items()
+        },
     }
     text = res.table() + (f"\nwrote {out / ('benchmark_' + name + '.png')}" if out else "")
     _emit(payload, as_json, text)

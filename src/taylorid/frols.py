@@ -92,8 +92,11 @@ def frols(
         free[j] = False
         selected.append(j)
         errs.append(float(err[j]))
-        sigma2 = max(float(residual @ residual) / N, 1e-300)
+        energy_left = float(residual @ residual)
+        sigma2 = max(energy_left / N, 1e-300)
         scores.append(N * np.log(sigma2) + c * (step + 1))
+        if energy_left <= 1e-12 * yy and step + 1 >= len(forced):
+            break  # explained to rounding: further terms only fit round-off
     if n_terms is None and scores:
         best = int(np.argmin(scores)) + 1
         best = max(best, len(forced))

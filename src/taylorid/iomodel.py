@@ -38,12 +38,33 @@ from .simerror import (
     Windows,
     levenberg_marquardt,
     make_windows,
+    refresh_initial_states,
     simulate_windows,
     window_residuals,
 )
 from .subspace import LinearStateSpace, kalman_smoother
 
 __all__ = ["TaylorIOModel"]
+
+
+#: Levenberg-Marquardt iterations between two re-estimations of the windows' initial states.
+ROUND = 15
+
+
+def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
+    times = [r["seconds_per_iteration"] for r in rounds if r["seconds_per_iteration"]]
+    return {
+        "window": length,
+        "burn": burn,
+        "windows": windows,
+        "rounds": len(rounds),
+        "iterations": sum(r["iterations"] for r in rounds),
+        "cost_first": rounds[0]["cost_first"],
+        "cost_last": rounds[-1]["cost_last"],
+        "held_out_best": min(r["held_out_best"] for r in rounds),
+        "seconds_per_iteration": float(np.median(times)) if times else None,
+        "stopped": rounds[-1]["stopped"],
+    }
 
 
 class TaylorIOModel(ParamsMixin):
@@ -61,7 +82,8 @@ class TaylorIOModel(ParamsMixin):
         State dimension; ``"auto"`` picks the smallest order whose linear
         model simulates within 5 % of the best on the held-out data.
     degrees : sequence of int, default (2, 3)
-        Degrees of the nonlinear Taylor terms (the linear part is always there).
+        Degrees of the nonlinear Taylor terms (the linear part is always there);
+        ``()`` gives the linear model.
     structure : {"state", "lagged"}
         ``"lagged"``: ``y[k] = f(y[k-1..k-na], u[k-d..k-nb])`` (polynomial NARX),
         with ``lags=(na, nb)`` and FROLS term selection.
@@ -74,8 +96,10 @@ class TaylorIOModel(ParamsMixin):
         Taylor terms in ``g`` as well as in ``f`` (state form).
     term_selection : {"frols", None}, default "frols"
         Lagged form only: choose the terms by FROLS and AIC.
-    include_bias : bool, default False
-        Constant terms in ``f`` and ``g`` (offsets beyond the data's means).
+    include_bias : bool, default True
+        Constant terms in ``f`` and ``g``. Inputs and outputs are centred, so a
+        polynomial about the physical zero (an odd cubic, say) has a constant
+        and lower-degree terms about the data's means: the constant is needed.
     time : {"discrete", "continuous"}
         Continuous time integrates ``f`` by RK4 on the sample grid, input held.
     substeps : int, default 1
@@ -131,7 +155,7 @@ class TaylorIOModel(ParamsMixin):
         feedthrough: bool = True,
         nonlinear_output: bool = False,
         term_selection: str | None = "frols",
-        include_bias: bool = False,
+        include_bias: bool = True,
         time: str = "discrete",
         substeps: int = 1,
         horizon: int | None = None,
@@ -292,35 +316,48 @@ class TaylorIOModel(ParamsMixin):
 
     # ------------------------------------------------------------ minimisation
     def _minimise(self, form, theta, prep, diag) -> np.ndarray:
-        held: Windows = prep["held"]
+        """Levenberg-Marquardt by stages (short, then long windows), in rounds.
+
+        Each round first re-estimates every window's initial state from its own
+        burn-in samples with the current model (held-out windows too), then runs
+        up to ``ROUND`` iterations; a stage ends when a round no longer improves
+        the held-out error, or its iterations are spent.
+        """
         bound = prep["bound"]
-
-        def held_cost(th: np.ndarray) -> float:
-            r = window_residuals(form, th, held, bound, False)[0]
-            return float(r @ r) / len(r)
-
         stages = []
-        for length, burn in prep["stages"]:
-            if self.max_iter == 0:
-                break
+        for length, burn in prep["stages"] if self.max_iter > 0 else []:
             win = make_windows(prep["records"], length, burn)
+            held = prep["held"]
+            budget, best_val, rounds = int(self.max_iter), np.inf, []
+            while budget > 0:
+                win = refresh_initial_states(form, theta, win, bound)
+                held = refresh_initial_states(form, theta, held, bound)
 
-            def fun(th: np.ndarray, jac: bool, win: Windows = win):
-                return window_residuals(form, th, win, bound, jac)
+                def fun(th: np.ndarray, jac: bool, win: Windows = win):
+                    return window_residuals(form, th, win, bound, jac)
 
-            theta, trace = levenberg_marquardt(
-                fun,
-                theta,
-                held_out=held_cost,
-                max_iter=int(self.max_iter),
-                patience=int(self.patience),
-            )
-            stages.append(
-                {"window": length, "burn": burn, "windows": len(win.x0), **trace.as_dict()}
-            )
-            self._last_trace = trace
+                def held_cost(th: np.ndarray, held: Windows = held) -> float:
+                    r = window_residuals(form, th, held, bound, False)[0]
+                    return float(r @ r) / len(r)
+
+                theta, trace = levenberg_marquardt(
+                    fun,
+                    theta,
+                    held_out=held_cost,
+                    max_iter=min(ROUND, budget),
+                    patience=int(self.patience),
+                )
+                rounds.append(trace.as_dict())
+                budget -= max(len(trace.cost) - 1, 1)
+                val = min(trace.held_out)
+                if val >= best_val * (1 - 1e-3):
+                    break
+                best_val = val
+            stages.append(_stage_summary(length, burn, len(win.x0), rounds))
+            prep["held"] = held
         diag["stages"] = stages
-        diag["held_out_mse"] = held_cost(theta)
+        r = window_residuals(form, theta, prep["held"], bound, False)[0]
+        diag["held_out_mse"] = float(r @ r) / len(r)
         return theta
 
     @classmethod
@@ -390,8 +427,9 @@ class TaylorIOModel(ParamsMixin):
         State form: the linear model's Kalman smoother over the window gives a
         start, then Gauss-Newton on the model's own simulated outputs over the
         window (exact sensitivities with respect to ``x0``). Lagged form: the
-        window holds the lags themselves, so the state is read from it. The
-        state is in the model's scaled coordinates.
+        window holds the lags themselves, so the state (at sample ``init_window``,
+        the first one simulated) is read from it. The state is in the model's
+        scaled coordinates.
         """
         check_is_fitted(self, "theta_")
         U = self._scale_u(as_2d(u, "u", allow_1d=True))
@@ -406,7 +444,9 @@ class TaylorIOModel(ParamsMixin):
                 else f"init_window={w} is longer than the record ({len(Y)} samples)."
             )
         if isinstance(self.form_, LaggedForm):
-            return self.form_.lag_states(U[:w], Y[:w])[w - 1]
+            # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
+            pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
+            return self.form_.lag_states(pad(U), pad(Y))[w]
         lin = self.linear_
         x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
         bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
@@ -420,6 +460,39 @@ class TaylorIOModel(ParamsMixin):
 
         x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
         return x0
+
+    def rest_state(self, u: Any = None) -> np.ndarray:
+        """The equilibrium for a constant input (default zero): where a record at rest starts.
+
+        Newton's method on ``x = f(x, u)`` (discrete) or ``f(x, u) = 0`` (continuous),
+        with the form's exact Jacobian, from the linear model's equilibrium. The lagged
+        form's rest state is the window of constant outputs at that equilibrium.
+        """
+        check_is_fitted(self, "theta_")
+        u0 = np.zeros(self.n_inputs_) if u is None else np.asarray(u, dtype=float).reshape(-1)
+        if u0.shape != (self.n_inputs_,):
+            raise DataError(f"rest_state: expected {self.n_inputs_} input values, got {u0.size}.")
+        us = self._scale_u(u0[None])
+        form, n = self.form_, self.n_states_
+        sa, oa = form.split(self.theta_)
+        x = np.zeros((1, n))
+        P = form.n_params
+        S0 = np.zeros((1, n, P + n))
+        S0[0, :, P:] = np.eye(n)  # sensitivities with respect to the state itself
+        for _ in range(50):
+            # Newton on the one-step map: its fixed points are those of f (discrete) and
+            # the zeros of f (continuous: every RK4 stage vanishes there).
+            _, _, xn, Sn = form.evaluate(x, S0, us, sa, oa)
+            r = (xn - x)[0]
+            J = Sn[0, :, P:] - np.eye(n)
+            try:
+                step = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError:
+                break
+            x = x + step[None]
+            if np.linalg.norm(step) <= 1e-12 * (1 + np.linalg.norm(x)):
+                break
+        return x[0]
 
     @property
     def min_init_window(self) -> int:
@@ -459,7 +532,7 @@ class TaylorIOModel(ParamsMixin):
                 raise DataError(f"u has {K} samples but y has {len(Y)}.")
             x0 = self.initial_state(U, Y, int(init_window))
             if isinstance(self.form_, LaggedForm):
-                start = int(init_window) - 1
+                start = int(init_window)  # the first simulated sample; before it, measured
         state = np.zeros(self.n_states_) if x0 is None else np.asarray(x0, dtype=float)
         if state.shape != (self.n_states_,):
             raise DataError(f"x0 must have {self.n_states_} entries, got shape {state.shape}.")

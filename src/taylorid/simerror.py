@@ -27,7 +27,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Trace", "Windows", "levenberg_marquardt", "make_windows", "simulate_windows"]
+__all__ = [
+    "Trace",
+    "Windows",
+    "levenberg_marquardt",
+    "make_windows",
+    "refresh_initial_states",
+    "simulate_windows",
+    "window_residuals",
+]
 
 
 @dataclass
@@ -137,6 +145,48 @@ def window_residuals(
     r = (y[:, b:] - win.y[:, b:]).reshape(-1)
     J = dy[:, b:].reshape(len(r), -1) if jac else None
     return r, J
+
+
+def refresh_initial_states(
+    form: Any, theta: np.ndarray, win: Windows, bound: Any, iterations: int = 3
+) -> Windows:
+    """Each window's initial state re-estimated from its own first ``burn`` samples.
+
+    Batched Gauss-Newton on ``x0`` (one small system per window), a step kept
+    only where it lowers that window's error: the model's own estimate of where
+    each window starts, as a test record's state comes from its init window.
+    The samples after the burn-in, which the cost scores, are not used.
+    """
+    b = win.burn
+    if b == 0:
+        return win
+    x0 = win.x0.copy()
+    n = x0.shape[1]
+
+    def errors(x: np.ndarray, jac: bool):
+        y, dx, _ = simulate_windows(form, theta, x, win.u[:, :b], wrt_x0=jac, bound=bound)
+        return y - win.y[:, :b], dx
+
+    r, dx = errors(x0, True)
+    cost = np.einsum("bkp,bkp->b", r, r)
+    for _ in range(iterations):
+        J = dx.reshape(len(x0), -1, n)
+        H = np.einsum("bri,brj->bij", J, J)
+        g = np.einsum("bri,br->bi", J, r.reshape(len(x0), -1))
+        damp = 1e-9 * np.trace(H, axis1=1, axis2=2)[:, None, None] + 1e-300
+        try:
+            step = np.linalg.solve(H + damp * np.eye(n), -g[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            break
+        trial = x0 + step
+        r_new, dx_new = errors(trial, True)
+        c_new = np.einsum("bkp,bkp->b", r_new, r_new)
+        better = np.isfinite(c_new) & (c_new < cost)
+        if not better.any():
+            break
+        x0[better], cost[better] = trial[better], c_new[better]
+        r[better], dx[better] = r_new[better], dx_new[better]
+    return Windows(x0, win.u, win.y, win.burn)
 
 
 @dataclass

@@ -1,0 +1,141 @@
+"""Forms, forward sensitivities, windows and Levenberg-Marquardt (`taylorid.forms`, `simerror`)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from taylorid.basis import MonomialLibrary
+from taylorid.forms import LaggedForm, StateSpaceForm
+from taylorid.simerror import levenberg_marquardt, make_windows, simulate_windows
+
+
+def _state_form(rng, continuous=False, feedthrough=True, bias=False):
+    n, m, p = 2, 1, 2
+    lf = MonomialLibrary((1, 2, 3), bias).build(n + m)
+    lg = MonomialLibrary((1, 2), bias).build(n + (m if feedthrough else 0))
+    F = 0.02 * rng.normal(size=(n, lf.n_output_features_))
+    F[:, lf.linear_columns_[:2]] += np.array([[0.9, 0.2], [-0.2, 0.9]]) - continuous * np.eye(2)
+    G = 0.2 * rng.normal(size=(p, lg.n_output_features_))
+    free_f = rng.random(F.shape) < 0.8  # some entries fixed: the packing must respect them
+    return StateSpaceForm(
+        n, m, p, lf, lg, F, G, free_f, np.ones_like(G, bool),
+        continuous=continuous, dt=0.3, substeps=2, feedthrough=feedthrough,
+    )  # fmt: skip
+
+
+def _lagged_form(rng, feedthrough):
+    na, nb, m, p = 3, 2, 1, 1
+    lib = MonomialLibrary((1, 2, 3)).build(na * p + nb * m)
+    T = 0.03 * rng.normal(size=(p, lib.n_output_features_))
+    T[0, 0] = 0.6
+    return LaggedForm(na, nb, m, p, lib, T, rng.random(T.shape) < 0.7, feedthrough=feedthrough)
+
+
+def _numeric(form, theta, x0, u, h=1e-6, wrt_x0=False):
+    base = x0 if wrt_x0 else theta
+    cols = []
+    for i in range(base.size):
+        e = np.zeros(base.size)
+        e[i] = h
+        if wrt_x0:
+            e = e.reshape(x0.shape[1:])
+            yp = simulate_windows(form, theta, x0 + e, u)[0]
+            ym = simulate_windows(form, theta, x0 - e, u)[0]
+        else:
+            yp = simulate_windows(form, theta + e, x0, u)[0]
+            ym = simulate_windows(form, theta - e, x0, u)[0]
+        cols.append((yp - ym) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda r: _state_form(r),
+        lambda r: _state_form(r, continuous=True),
+        lambda r: _state_form(r, feedthrough=False, bias=True),
+        lambda r: _lagged_form(r, True),
+        lambda r: _lagged_form(r, False),
+    ],
+    ids=["discrete", "continuous-rk4", "no-feedthrough-bias", "lagged-u[k]", "lagged"],
+)
+def test_sensitivities_are_exact(make, rng):
+    form = make(rng)
+    theta = (
+        form.pack(form.F0, form.G0) if isinstance(form, StateSpaceForm) else form.pack(form.Theta0)
+    )
+    x0 = 0.3 * rng.normal(size=(3, form.n))
+    u = 0.5 * rng.normal(size=(3, 25, 1))
+    _, dy, _ = simulate_windows(form, theta, x0, u, sensitivities=True)
+    num = _numeric(form, theta, x0, u)
+    assert np.max(np.abs(dy - num)) < 1e-7 * np.max(np.abs(num))
+    if isinstance(form, StateSpaceForm):
+        _, dx, _ = simulate_windows(form, theta, x0[:1], u[:1], wrt_x0=True)
+        numx = _numeric(form, theta, x0[:1], u[:1], wrt_x0=True)
+        assert np.max(np.abs(dx - numx)) < 1e-7 * np.max(np.abs(numx))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    p=st.integers(1, 4),
+    degs=st.lists(st.integers(0, 4), min_size=1, max_size=3, unique=True),
+    seed=st.integers(0, 2**31),
+)
+def test_transform_jacobian_matches_transform_and_jacobian(p, degs, seed):
+    lib = MonomialLibrary(tuple(degs)).build(p)
+    z = np.random.default_rng(seed).normal(size=(7, p))
+    theta, jac = lib.transform_jacobian(z)
+    assert np.allclose(theta, lib.transform(z), rtol=1e-13, atol=1e-13)
+    assert np.allclose(jac, lib.jacobian(z), rtol=1e-12, atol=1e-12)
+
+
+def test_a_diverging_model_is_clipped_not_crashed(rng):
+    form = _state_form(rng)
+    F, G = form.F0.copy(), form.G0.copy()
+    F[:, form.lib_f.linear_columns_[:2]] = 3.0 * np.eye(2)  # eigenvalues 3: explodes
+    theta = form.pack(F, G)
+    y, dy, x = simulate_windows(
+        form, theta, np.ones((2, 2)), np.zeros((2, 400, 1)), sensitivities=True, bound=50.0
+    )
+    assert np.all(np.isfinite(y)) and np.all(np.isfinite(dy)) and np.all(np.abs(x) <= 50.0)
+
+
+def test_windows_score_every_sample_after_the_burn_in_once():
+    K, length, burn = 1000, 120, 20
+    u = np.arange(K, dtype=float)[:, None]
+    win = make_windows([(u, u.copy(), np.zeros((K, 1)))], length, burn)
+    scored = np.concatenate([w[burn:, 0] for w in win.y])
+    assert set(scored.astype(int)) == set(range(burn, K))
+    assert len(scored) - len(set(scored)) < length  # only the last, moved-back window overlaps
+    assert win.n_residuals == len(scored)
+
+
+def test_levenberg_marquardt_stops_early_on_held_out_data():
+    # fit a polynomial of degree 8 to noisy data; held-out error stops the fit at its best
+    rng = np.random.default_rng(3)
+    t = np.linspace(-1, 1, 60)
+    y = np.sin(2 * t) + 0.2 * rng.normal(size=60)
+    tr, ho = np.arange(60) % 3 != 0, np.arange(60) % 3 == 0
+    V = np.vander(t, 9)
+
+    def fun(th, jac):
+        return V[tr] @ th - y[tr], (V[tr] if jac else None)
+
+    def held(th):
+        return float(np.mean((V[ho] @ th - y[ho]) ** 2))
+
+    theta, trace = levenberg_marquardt(fun, np.zeros(9), held_out=held, max_iter=200, patience=5)
+    assert held(theta) == pytest.approx(min(trace.held_out))
+    assert trace.best_iteration == int(np.argmin(trace.held_out))
+    assert trace.cost == sorted(trace.cost, reverse=True)  # every accepted step decreases
+
+
+def test_levenberg_marquardt_rejects_non_finite_trials():
+    # the first Gauss-Newton step from 0 lands at 6.4, where the "simulation" diverges
+    def fun(th, jac):
+        r = np.array([np.exp(th[0]) - np.exp(2.0)]) if th[0] < 2.5 else np.array([np.inf])
+        return r, (np.array([[np.exp(th[0])]]) if jac else None)
+
+    theta, trace = levenberg_marquardt(fun, np.array([0.0]), max_iter=50)
+    assert np.all(np.isfinite(trace.cost[1:])) and theta[0] == pytest.approx(2.0, abs=1e-6)

@@ -1,0 +1,130 @@
+"""Subspace identification, the Kalman smoother, stabilisation, d2c: against known LTI systems."""
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from taylorid import DataError
+from taylorid.subspace import (
+    LinearStateSpace,
+    StabilityWarning,
+    d2c,
+    kalman_smoother,
+    n4sid,
+    n4sid_orders,
+    stabilise,
+)
+
+
+def _system(A, B, C, D):
+    n, p = A.shape[0], C.shape[0]
+    z = np.zeros
+    return LinearStateSpace(A, B, C, D, z((n, n)), z((p, p)), z((n, p)), np.ones(n))
+
+
+def _transfer(ss, z):
+    """Frequency response C (zI - A)^-1 B + D at the points z (similarity invariant)."""
+    n = ss.A.shape[0]
+    return np.array([ss.C @ np.linalg.solve(zz * np.eye(n) - ss.A, ss.B) + ss.D for zz in z])
+
+
+@pytest.fixture
+def mimo():
+    """A 4-state, 2-input, 2-output stable system."""
+    A = np.array(
+        [[0.9, 0.3, 0, 0], [-0.3, 0.9, 0, 0], [0, 0, 0.5, 0.0], [0, 0, 0.2, 0.7]], dtype=float
+    )
+    B = np.array([[1.0, 0], [0, 0.5], [0.3, 1.0], [0, 0.2]])
+    C = np.array([[1.0, 0, 0.5, 0], [0, 0.4, 0, 1.0]])
+    D = np.array([[0.1, 0], [0, 0.0]])
+    return _system(A, B, C, D)
+
+
+def test_n4sid_recovers_a_mimo_system(mimo, rng):
+    u = rng.normal(size=(6000, 2))
+    _, y = mimo.simulate(u)
+    est = n4sid(u, y, 4, horizon=8)
+    true_poles = np.sort_complex(np.linalg.eigvals(mimo.A))
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(est.A)), true_poles, atol=1e-6)
+    z = np.exp(1j * np.linspace(0.05, 3.0, 25))
+    assert np.max(np.abs(_transfer(est, z) - _transfer(mimo, z))) < 1e-6
+
+
+def test_n4sid_order_from_the_singular_values_and_from_several_records(mimo, rng):
+    us = [rng.normal(size=(3000, 2)) for _ in range(3)]
+    ys = [mimo.simulate(u, x0=rng.normal(size=4))[1] for u in us]  # different initial states
+    est = n4sid(us, ys, horizon=8)
+    assert est.n_states == 4  # the gap after the 4th canonical correlation
+    models = n4sid_orders(us, ys, [2, 4], horizon=8)
+    _, y_hat = models[4].simulate(us[0])
+    # several records are stacked, never joined: the 4th-order model reproduces them
+    x0 = np.linalg.lstsq(
+        np.vstack([models[4].C @ np.linalg.matrix_power(models[4].A, k) for k in range(40)]),
+        (ys[0] - y_hat)[:40].reshape(-1),
+        rcond=None,
+    )[0]
+    _, y_fit = models[4].simulate(us[0], x0)
+    assert np.sqrt(np.mean((y_fit - ys[0]) ** 2)) < 1e-6 * np.std(ys[0])
+
+
+def test_n4sid_with_noise_is_close(rng):
+    ss = _system(np.array([[0.95, 0.1], [-0.1, 0.95]]), np.array([[1.0], [0.5]]),
+                 np.array([[1.0, 0.0]]), np.zeros((1, 1)))  # fmt: skip
+    u = rng.normal(size=(20000, 1))
+    _, y = ss.simulate(u)
+    est = n4sid(u, y + 0.05 * np.std(y) * rng.normal(size=y.shape), 2)
+    poles = np.sort_complex(np.linalg.eigvals(est.A))
+    assert np.allclose(poles, np.sort_complex(np.linalg.eigvals(ss.A)), atol=5e-3)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"u": np.zeros((100, 1)), "y": np.zeros((99, 1))}, "100 input samples but 99"),
+        ({"u": np.zeros((50, 1)), "y": np.zeros((50, 1))}, "too few for horizon 10"),
+        ({"u": [np.zeros((500, 1))], "y": []}, "1 input records but 0 output"),
+    ],
+)
+def test_n4sid_errors(kwargs, match):
+    with pytest.raises(DataError, match=match):
+        n4sid(kwargs["u"], kwargs["y"], 2)
+
+
+def test_stabilise_reflects_unstable_eigenvalues_and_warns():
+    ss = _system(np.array([[1.05, 0.2], [0.0, 0.5]]), np.ones((2, 1)), np.ones((1, 2)),
+                 np.zeros((1, 1)))  # fmt: skip
+    with pytest.warns(StabilityWarning, match=r"largest \|eigenvalue\| 1.05"):
+        st = stabilise(ss)
+    lam = np.sort(np.abs(np.linalg.eigvals(st.A)))
+    assert np.allclose(lam, [0.5, 1 / 1.05]) and st.stabilised
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert stabilise(st) is st  # a stable model is left alone, silently
+
+
+def test_kalman_smoother_beats_the_filter_free_run(rng):
+    A = np.array([[0.98, 0.1], [-0.1, 0.98]])
+    B, C, D = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    ss = LinearStateSpace(
+        A, B, C, D, 1e-4 * np.eye(2), 1e-2 * np.eye(1), np.zeros((2, 1)), np.ones(2)
+    )
+    u = rng.normal(size=(3000, 1))
+    x, y = ss.simulate(u, x0=np.array([3.0, -2.0]))
+    xs = kalman_smoother(ss, u, y + 0.1 * rng.normal(size=y.shape))
+    err = np.sqrt(np.mean((xs - x) ** 2, axis=0))
+    assert np.all(err < 0.05 * np.std(x, axis=0))  # it also finds the unknown initial state
+
+
+def test_d2c_inverts_zero_order_hold(rng):
+    Ac = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    Bc = np.array([[0.0], [1.0]])
+    dt = 0.05
+    aug = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, 3))]]) * dt)
+    ss = _system(aug[:2, :2], aug[:2, 2:], np.eye(2), np.zeros((2, 1)))
+    A2, B2 = d2c(ss, dt)
+    assert np.allclose(A2, Ac, atol=1e-10) and np.allclose(B2, Bc, atol=1e-10)
+    neg = _system(np.array([[-0.5]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1)))
+    with pytest.raises(DataError, match="negative real eigenvalue"):
+        d2c(neg, dt)
