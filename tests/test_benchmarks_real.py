@@ -57,42 +57,40 @@ def results(shared_data):
 
 
 def _ours(res):
-    return next(iter(res.scores.values()))
+    return next(iter(res.scores.values()))  # the model chosen on estimation data
+
+
+def _linear(res):
+    return res.scores["taylorid linear (same run)"]
 
 
 def test_silverbox_measured_figures(results):
     res = results["silverbox"]
-    ours, linear = _ours(res), res.scores["taylorid linear (degree 1 only)"]
-    # measured: 1.04 / 1.13 / 0.85 mV; linear 7.05 / 14.1 / 6.64 mV
-    assert (
-        ours["multisine"] < 1.2
-        and ours["arrow_full"] < 1.3
-        and ours["arrow_no_extrapolation"] < 1.0
-    )
-    assert ours["arrow_full"] < 2.25  # beats the polynomial NARX baseline on the arrow
+    ours, linear = _ours(res), _linear(res)
+    # measured: 0.226 / 0.266 / 0.236 mV (targets 0.30); linear 6.96 / 14.3 / 6.59 mV
+    assert ours["multisine"] < 0.30 and ours["arrow_full"] < 0.30
+    assert ours["arrow_no_extrapolation"] < 0.30
     assert 6.0 < linear["multisine"] < 8.0  # our linear model matches the published LTI figure
-    assert all(ours[k] < 0.2 * linear[k] for k in ours)
+    assert res.info["chosen"].startswith("taylorid latent state")
+    assert res.models[res.info["chosen"]].n_states_ == 2  # chosen on estimation data
 
 
 def test_emps_measured_figures(results):
     res = results["emps"]
-    ours, linear = _ours(res), res.scores["taylorid linear (degree 1 only)"]
-    assert ours["pulses"] < 6.2  # measured 5.77 mm
-    assert ours["pulses"] < linear["pulses"]  # the Coulomb term pays off
-    model = next(iter(res.models.values()))
-    # the friction model's physical parameters: M q'' = gtau u - Fv q' - Fc tanh(q'/eps) - offset
-    names = model.feature_names_
-    b_u = model.coef_[1, names.index("u")]
-    M = 35.15065 / b_u
-    assert 85 < M < 105  # reference IDIM-LS: 95.1 kg
-    Fc = -model.coef_[1, names.index("tanh(q_dot/0.002)")] * M
-    assert 15 < Fc < 30  # reference: 20.4 N
+    ours, linear = _ours(res), _linear(res)
+    assert ours["pulses"] < 4.5  # measured 4.01 mm (target 3.0; the old recipe 5.77)
+    assert ours["pulses"] < 0.3 * linear["pulses"]
 
 
 def test_daisy_and_bouc_wen_measured_figures(results):
-    assert _ours(results["daisy_robot_arm"])["last_512"] < 0.065  # measured 0.0565 (std 0.275)
+    daisy = results["daisy_robot_arm"]
+    assert _ours(daisy)["last_512"] < 0.0565  # no worse than the old recipe; measured 0.0109
     bw = _ours(results["bouc_wen"])
-    assert bw["multisine"] < 1.8e-4 and bw["sinesweep"] < 1.7e-4  # measured 1.57e-4, 1.50e-4
+    # measured 8.7e-5 / 5.7e-5 m (target 3e-5; the old recipe 1.57e-4 / 1.50e-4)
+    assert bw["multisine"] < 1.0e-4 and bw["sinesweep"] < 7e-5
+    # the held-out-best iterate ran away on the multisine test; the stress test caught it
+    stress = results["bouc_wen"].models[results["bouc_wen"].info["chosen"]].diagnostics_
+    assert stress["stress_test"]["rejected"] >= 1
 
 
 def test_benchmark_command(shared_data, tmp_path):

@@ -13,7 +13,7 @@ def _duffing_discrete(u, x0=(0.0, 0.0)):
     y = np.empty(len(u))
     for k in range(len(u)):
         y[k] = x[0]
-        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.4 * x[0] ** 3])
+        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
     return y
 
 
@@ -32,7 +32,7 @@ def _narx(u, y0=(0.0, 0.0)):
 @pytest.fixture(scope="module")
 def duffing():
     rng = np.random.default_rng(7)
-    u = 0.3 * rng.normal(size=5000)  # bounded (|y| < 1.3), the cubic 17 % of the response
+    u = 0.3 * rng.normal(size=5000)  # bounded, also at 1.5 times the input; the cubic 8 %
     return u, _duffing_discrete(u)
 
 
@@ -121,7 +121,8 @@ def test_rest_state_is_an_equilibrium(duffing_model):
 
 
 def test_nonlinear_benchmarks_objects(duffing):
-    nb = pytest.importorskip("nonlinear_benchmarks", reason="pip install nonlinear-benchmarks")
+    import nonlinear_benchmarks as nb  # in the dev extra: this test never skips
+
     u, y = duffing
     train = [nb.Input_output_data(u=u[a : a + 2000], y=y[a : a + 2000], sampling_time=0.1)
              for a in (0, 2000)]  # fmt: skip

@@ -893,6 +893,8 @@ def benchmark(
         "metric": res.metric,
         "scores": res.scores,
         "published": res.published,
+        "chosen": res.info["chosen"],
+        "held_out_mse": res.info["held_out_mse"],
         "settings": res.info["shared"],
         "peers": res.info["peers"],
         "fit": {

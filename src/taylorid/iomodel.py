@@ -22,6 +22,7 @@ term selection and the same simulation-error refinement.
 from __future__ import annotations
 
 import time as _time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -118,6 +119,13 @@ class TaylorIOModel(ParamsMixin):
         for the order and initialisation choices.
     max_order : int, default 6
         The largest order ``n_states="auto"`` tries.
+    stress_factor : float or None, default 1.25
+        Robustness check on estimation data: the model returned must stay
+        bounded in a free run of each estimation record with the input scaled
+        by this factor; otherwise an earlier iterate that does is returned (see
+        ``diagnostics_["stress_test"]``). A prior that holds for dissipative
+        physical systems; for a system that truly escapes at larger inputs, set
+        ``None`` to skip the check.
 
     Attributes
     ----------
@@ -164,6 +172,7 @@ class TaylorIOModel(ParamsMixin):
         patience: int = 10,
         validation_fraction: float = 0.2,
         max_order: int = 6,
+        stress_factor: float | None = 1.25,
     ) -> None:
         self.n_states = n_states
         self.degrees = degrees
@@ -181,6 +190,7 @@ class TaylorIOModel(ParamsMixin):
         self.patience = patience
         self.validation_fraction = validation_fraction
         self.max_order = max_order
+        self.stress_factor = stress_factor
 
     # ------------------------------------------------------------------ checks
     def _check_params(self) -> tuple[int, ...]:
@@ -325,6 +335,7 @@ class TaylorIOModel(ParamsMixin):
         """
         bound = prep["bound"]
         stages = []
+        candidates = [theta]  # the start, then each round's best: the fallbacks, in order
         for length, burn in prep["stages"] if self.max_iter > 0 else []:
             win = make_windows(prep["records"], length, burn)
             held = prep["held"]
@@ -348,6 +359,7 @@ class TaylorIOModel(ParamsMixin):
                     patience=int(self.patience),
                 )
                 rounds.append(trace.as_dict())
+                candidates.append(theta)
                 budget -= max(len(trace.cost) - 1, 1)
                 val = min(trace.held_out)
                 if val >= best_val * (1 - 1e-3):
@@ -356,9 +368,47 @@ class TaylorIOModel(ParamsMixin):
             stages.append(_stage_summary(length, burn, len(win.x0), rounds))
             prep["held"] = held
         diag["stages"] = stages
+        theta = self._robust(form, candidates, prep, diag)
         r = window_residuals(form, theta, prep["held"], bound, False)[0]
         diag["held_out_mse"] = float(r @ r) / len(r)
         return theta
+
+    def _robust(self, form, candidates: list[np.ndarray], prep, diag) -> np.ndarray:
+        """The latest candidate that stays bounded when the estimation input is scaled up.
+
+        A polynomial model can be accurate on its data and still run away just
+        outside it. Each estimation record is simulated whole, from the scaled
+        origin, with its input times ``stress_factor``; a candidate whose states
+        leave 100 times the data's state range fails, and the one before it
+        (an earlier round's best, finally the start) is tried.
+        """
+        if self.stress_factor is None:
+            return candidates[-1]
+        limit = 100.0 * prep["bound"] / 10.0
+        for i, th in enumerate(reversed(candidates)):
+            ok = True
+            for U, _, _ in prep["records"]:
+                _, _, X = simulate_windows(
+                    form,
+                    th,
+                    np.zeros((1, form.n)),
+                    float(self.stress_factor) * U[None],
+                    states=True,
+                )
+                if not np.all(np.isfinite(X)) or np.abs(X).max() > limit:
+                    ok = False
+                    break
+            if ok:
+                diag["stress_test"] = {"factor": float(self.stress_factor), "rejected": i}
+                return th
+        diag["stress_test"] = {"factor": float(self.stress_factor), "rejected": len(candidates)}
+        warnings.warn(
+            f"No candidate model stays bounded with the estimation input scaled by "
+            f"{self.stress_factor}; returning the last one. Its free run may diverge.",
+            UserWarning,
+            stacklevel=4,
+        )
+        return candidates[-1]
 
     @classmethod
     def from_parts(

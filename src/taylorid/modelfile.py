@@ -155,6 +155,8 @@ def from_dict(section: Any, where: str) -> Any:
     time = r.choice("time", ("discrete", "continuous"))
     dt = r.number("dt", positive=True)
     degrees = r.ints("degrees", None, 2, 9)
+    if len(set(degrees)) != len(degrees):
+        raise r.fail("degrees", f"must not repeat a degree; got {degrees}.")
     bias, feed, nlo = r.flag("include_bias"), r.flag("feedthrough"), r.flag("nonlinear_output")
     substeps = r.integer("substeps", 1, 1000)
     n = r.integer("n_states", 1, MAX_DIMENSION * MAX_DIMENSION)

@@ -114,16 +114,25 @@ def _pysindy_fit(u: np.ndarray, y: np.ndarray, lag: int, threshold: float) -> An
 
 
 def _pysindy_simulate(model: Any, u: np.ndarray, y: np.ndarray, lag: int) -> np.ndarray:
+    """Free run of the fitted model: its coefficients on its library's monomials.
+
+    The same map as ``model.simulate`` (``powers_`` reproduces its library's
+    ``transform`` exactly), in a plain loop: ``simulate`` calls ``predict``
+    once per step and took over 20 minutes on Silverbox's test sets.
+    """
     X, U = _windows(u[:, 0], y, lag)
+    powers = np.asarray(model.feature_library.powers_)
+    coef = np.asarray(model.coefficients())
     out = np.full(len(y), np.nan)
     out[:lag] = y[:lag]
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            sim = model.simulate(X[0], t=len(X), u=U)
-        except (ValueError, FloatingPointError, OverflowError):
-            return out
-    out[lag - 1 : lag - 1 + len(sim)] = sim[:, 0]
+    x = X[0].copy()
+    with np.errstate(all="ignore"):
+        for k in range(len(X) - 1):
+            z = np.concatenate([x, U[k]])
+            x = coef @ np.prod(z[None, :] ** powers, axis=1)
+            if not np.all(np.isfinite(x)) or np.abs(x).max() > 1e6 * (np.abs(y).max() + 1):
+                break
+            out[lag + k] = x[0]
     return out
 
 

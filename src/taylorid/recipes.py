@@ -6,7 +6,9 @@ the held-out tail of the estimation data (``n_states="auto"``), Taylor terms of
 degrees 2 and 3 in the state equation, a linear output equation. What a
 recipe may change is only the degrees (documented per benchmark; none does
 today), never anything chosen on a test set. The same run fits the linear model
-(no Taylor terms) and, on request, the peers (`taylorid.peers`).
+(no Taylor terms); the model reported first is whichever of the two has the
+lower error on the held-out tail of the estimation data. Peers
+(`taylorid.peers`) run on request, on the same protocol.
 """
 
 from __future__ import annotations
@@ -120,6 +122,10 @@ def run_benchmark(
         models[label] = model
         sims[label] = {t: _simulate(model, rec, bench) for t, rec in bench.tests.items()}
         scores[label] = {t: bench.score(rec.y, sims[label][t]) for t, rec in bench.tests.items()}
+    # The model the benchmark reports: the variant with the lower held-out error on the
+    # estimation data (the Taylor terms must earn their place; never judged on a test set).
+    chosen = min(models, key=lambda k: models[k].diagnostics_["held_out_mse"])
+    scores = {f"taylorid (chosen on estimation data: {chosen})": scores[chosen], **scores}
     peer_info = {}
     for p in peers:
         res = run_peer(p, bench)
@@ -133,6 +139,8 @@ def run_benchmark(
         models=models,
         simulations=sims,
         info={
+            "chosen": chosen,
+            "held_out_mse": {k: m.diagnostics_["held_out_mse"] for k, m in models.items()},
             "recipe": recipe,
             "shared": SHARED,
             "peers": peer_info,
@@ -150,7 +158,7 @@ def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:
 
     plt = pyplot()
     out.mkdir(parents=True, exist_ok=True)
-    label = next(iter(result.simulations))
+    label = result.info["chosen"]
     tests = list(bench.tests)
     fig, axes = plt.subplots(len(tests), 1, figsize=(9, 2.4 * len(tests)), squeeze=False)
     for ax, tname in zip(axes[:, 0], tests, strict=True):

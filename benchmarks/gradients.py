@@ -1,0 +1,71 @@
+"""Time per Jacobian of the simulation error: forward differences against exact sensitivities.
+
+The baseline is `taylorid.refine` (the forward-difference refinement the
+benchmarks used before the input-output estimator), on its own Silverbox model
+(y[k+1] from y[k], y[k-1], u[k], u[k-1]; degrees 1 and 3 plus a constant, 25
+parameters) and 16384 samples; then the same form and parameter count through
+`taylorid.simerror`, once as one long run and once as 64 windows of 256.
+
+    python benchmarks/gradients.py --data ../shared/data/silverbox
+"""
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+from taylorid.basis import MonomialLibrary
+from taylorid.datasets import load_benchmark
+from taylorid.forms import LaggedForm
+from taylorid.model import TaylorModel
+from taylorid.refine import refine_simulation_error
+from taylorid.simerror import simulate_windows
+
+K, W = 16384, 256
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, help="the Silverbox folder (SNLS80mV.mat)")
+    bench = load_benchmark("silverbox", ap.parse_args().data)
+    y, u = bench.train[0].y, bench.train[0].u[:, 0]
+    X = np.column_stack([y[1 : K + 1], y[:K]])
+    U = np.column_stack([u[1 : K + 1], u[:K]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        old = TaylorModel(degrees=(1, 3), include_bias=True, time="discrete").fit(X, U)
+    records = [(X[0], U, X[:, 0], bench.ts)]
+    res, t = timed(lambda: refine_simulation_error(old, records, rows=[0], max_nfev=3))
+    t_fd = t / max(res.nfev, 1)
+
+    lib = MonomialLibrary((0, 1, 3)).build(4)
+    L = lib.n_output_features_
+    form = LaggedForm(2, 2, 1, 1, lib, np.zeros((1, L)), np.ones((1, L), bool), feedthrough=False)
+    theta = np.full(L, 1e-3)
+    theta[1:3] = (1.5, -0.8)
+    uu = u[:K, None]
+    _, t_one = timed(
+        lambda: simulate_windows(form, theta, np.zeros((1, form.n)), uu[None], sensitivities=True)
+    )
+    B = K // W
+    x0 = np.zeros((B, form.n))
+    _, t_win = timed(
+        lambda: simulate_windows(form, theta, x0, uu[: B * W].reshape(B, W, 1), sensitivities=True)
+    )
+    print(
+        f"parameters: forward differences {int((old.coef_[0] != 0).sum())}, exact {L}; {K} samples"
+    )
+    print(f"forward differences (taylorid.refine): {t_fd:.3f} s per Jacobian (nfev {res.nfev})")
+    print(f"exact sensitivities, one {K}-sample run: {t_one:.3f} s = {t_fd / t_one:.1f}x faster")
+    print(f"exact sensitivities, {B} windows of {W}: {t_win:.3f} s = {t_fd / t_win:.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()

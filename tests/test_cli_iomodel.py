@@ -1,0 +1,210 @@
+"""The command line with input-output models: fit, simulate, validate, equations, model files."""
+
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from taylorid import ModelFileError, TaylorIOModel, load_model, save_model
+from taylorid.io import FORMAT_VERSION
+
+
+def run(*args, check=None):
+    proc = subprocess.run(
+        [sys.executable, "-m", "taylorid.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if check is not None:
+        assert proc.returncode == check, (proc.returncode, proc.stderr)
+    return proc
+
+
+def _system(u):
+    x = np.zeros(2)
+    y = np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = x[0]
+        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
+    return y
+
+
+def _csv(path, cols, names):
+    rows = np.column_stack(cols)
+    path.write_text(
+        ",".join(names) + "\n" + "\n".join(",".join(repr(float(v)) for v in r) for r in rows) + "\n"
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("io")
+    rng = np.random.default_rng(5)
+    u = 0.3 * rng.normal(size=4000)
+    y = _system(u)
+    t = 4.0 * np.arange(4000)
+    return {
+        "dir": d,
+        "est": _csv(d / "est.csv", [t[:3000], u[:3000], y[:3000]], ["t", "force", "pos"]),
+        "val": _csv(d / "val.csv", [t[3000:], u[3000:], y[3000:]], ["t", "force", "pos"]),
+        "inputs_only": _csv(d / "u.csv", [u[3000:]], ["force"]),
+        "y": y,
+    }
+
+
+@pytest.fixture(scope="module")
+def fitted(files):
+    out = files["dir"] / "m.json"
+    proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
+               "--states", 2, "--max-iter", 40, "-o", out, "--json", check=0)  # fmt: skip
+    return out, json.loads(proc.stdout)
+
+
+def test_fit_writes_a_version_2_io_model(fitted):
+    out, payload = fitted
+    doc = json.loads(out.read_text())
+    assert doc["version"] == FORMAT_VERSION == 2 and doc["kind"] == "io"
+    assert doc["provenance"]["columns"] == {"inputs": ["force"], "outputs": ["pos"], "time": None}
+    assert payload["diagnostics"]["n_parameters"] > 0
+    assert payload["equations"][0].startswith("x1[k+1] = ")
+
+
+def test_simulate_writes_a_column_per_output_from_the_init_window(files, fitted):
+    out, _ = fitted
+    sim = files["dir"] / "sim.csv"
+    run("simulate", out, files["val"], "--init-window", 4, "-o", sim, check=0)
+    lines = sim.read_text().splitlines()
+    assert lines[0] == "pos" and len(lines) == 1001
+    ysim = np.array([float(v) for v in lines[1:]])
+    y = files["y"][3000:]
+    assert np.sqrt(np.mean((ysim[4:] - y[4:]) ** 2)) < 1e-3 * np.std(y) * 10
+
+
+def test_simulate_from_rest_without_outputs_in_the_file(files, fitted):
+    out, _ = fitted
+    proc = run("simulate", out, files["inputs_only"], check=0)
+    assert proc.stdout.splitlines()[0] == "pos" and len(proc.stdout.splitlines()) == 1001
+    bad = run("simulate", out, files["inputs_only"], "--init-window", 4)
+    assert bad.returncode == 2 and "has no column named 'pos'" in bad.stderr
+
+
+def test_validate_and_equations(files, fitted):
+    out, _ = fitted
+    proc = run("validate", out, files["val"], "--init-window", 10, "--json", check=0)
+    row = json.loads(proc.stdout)["rows"][0]
+    assert row["output"] == "pos" and row["free_run_fit_percent"] > 99.0
+    text = run("equations", out, check=0).stdout
+    assert "pos~[k] = " in text and "force~ = (force" in text
+    assert run("equations", out, "--format", "latex").returncode == 2
+
+
+def test_lagged_form_from_the_command_line(files):
+    out = files["dir"] / "lag.json"
+    run("fit", files["est"], "-u", "force", "-y", "pos", "--time", "t", "--lags", "2,2",
+        "--max-iter", 10, "-o", out, check=0)  # fmt: skip
+    model = load_model(out)
+    assert model.structure == "lagged" and model.dt_ == 4.0
+    assert run("validate", out, files["val"], check=0).stdout.count("pos") == 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--input", "force", "--output", "pos", "--states", "two"], "--states takes"),
+        (["--input", "force", "--output", "pos", "--lags", "2"], "--lags takes NA,NB"),
+        (["--input", "force", "--output", "nope"], "has no column 'nope'"),
+        (["--input", "force"], "give --state columns"),
+        (["--input", "force", "--output", "pos", "--time", "t", "--dt", "4"], "not both"),
+    ],
+)
+def test_user_errors_are_one_line(files, args, message):
+    proc = run("fit", files["est"], *args, "-o", files["dir"] / "never.json")
+    assert proc.returncode == 2 and message in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert not (files["dir"] / "never.json").exists()
+
+
+def test_init_window_too_short_is_refused(files, fitted):
+    out, _ = fitted
+    proc = run("simulate", out, files["val"], "--init-window", 1)
+    assert proc.returncode == 2 and "needs at least 2 samples" in proc.stderr
+
+
+def test_round_trip_and_old_files(files, fitted, tmp_path):
+    out, _ = fitted
+    model = load_model(out)
+    save_model(model, tmp_path / "again.json")
+    again = load_model(tmp_path / "again.json")
+    u = np.linspace(-0.3, 0.3, 200)[:, None]
+    assert np.array_equal(model.predict(u), again.predict(u))
+    # a version-1 file (a measured-state model, no "kind") still loads
+    from taylorid import TaylorModel
+
+    t = np.linspace(0, 10, 1001)
+    tm = TaylorModel(degrees=(1,)).fit(np.column_stack([np.sin(t), np.cos(t)]), t=t)
+    tm.save(tmp_path / "v2.json")
+    doc = json.loads((tmp_path / "v2.json").read_text())
+    doc["version"] = 1
+    del doc["kind"]
+    (tmp_path / "v1.json").write_text(json.dumps(doc))
+    assert isinstance(load_model(tmp_path / "v1.json"), TaylorModel)
+
+
+def _tampered(src, tmp_path, change):
+    doc = json.loads(src.read_text())
+    change(doc["model"])
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (lambda m: m.update(coef=[[float("nan")] * len(m["coef"][0])] * len(m["coef"])), "coef"),
+        (lambda m: m.update(coef=m["coef"][:1]), "coef"),
+        (lambda m: m.update(output_names=["pos\n    import os"]), "output_names[0]"),
+        (lambda m: m.update(input_names=[7]), "input_names[0]"),
+        (lambda m: m.update(degrees=[9], n_states=200), "degrees"),
+        (lambda m: m.update(degrees=[3, 3]), "degrees"),
+        (lambda m: m.update(degrees=["3"]), "degrees[0]"),
+        (lambda m: m.update(dt=-1), "dt"),
+        (lambda m: m.update(time="sometimes"), "time"),
+        (lambda m: m.update(u_std=[0.0]), "u_std"),
+        (lambda m: m["linear"].update(A=[[1.0]]), "A"),
+        (lambda m: m.update(feature_names=["x"]), "feature_names"),
+        (lambda m: m.pop("substeps"), "substeps"),
+    ],
+)
+def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, change, field):
+    out, _ = fitted
+    path = _tampered(out, tmp_path, change)
+    with pytest.raises(ModelFileError, match="field 'model." + re.escape(field)):
+        load_model(path)
+    proc = run("equations", path)
+    assert proc.returncode == 2 and "bad.json" in proc.stderr
+
+
+def test_a_small_file_declaring_a_huge_basis_is_refused_before_building(fitted, tmp_path):
+    out, _ = fitted
+    path = _tampered(out, tmp_path, lambda m: m.update(n_states=60000))
+    with pytest.raises(ModelFileError, match="basis variables|at most"):
+        load_model(path)
+
+
+def test_python_api_save_load_of_the_lagged_form(tmp_path):
+    rng = np.random.default_rng(2)
+    u = 0.3 * rng.normal(size=1500)
+    y = _system(u)
+    model = TaylorIOModel(structure="lagged", lags=(3, 3), max_iter=5).fit(u, y)
+    save_model(model, tmp_path / "lag.json")
+    again = load_model(tmp_path / "lag.json")
+    a = model.predict(u[1000:], y[1000:], init_window=3)
+    b = again.predict(u[1000:], y[1000:], init_window=3)
+    assert np.array_equal(a, b)
+    assert again.feature_names_ == model.feature_names_
