@@ -28,6 +28,15 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+#: Options shared by the commands that run input-output models on data files.
+InitWindow = Annotated[
+    int | None,
+    typer.Option(help="Input-output models: samples of measured output to start from."),
+]
+MeasuredOutputs = Annotated[
+    list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
+]
+
 #: Errors that are the user's to fix: one line on stderr, exit status 2.
 USER_ERRORS = (DataError, ModelFileError, ValueError, FileNotFoundError, ImportError, MemoryError)
 
@@ -526,13 +535,8 @@ def simulate(
     hold: Annotated[
         str, typer.Option(help="Input between samples: cubic, linear or zoh.")
     ] = "cubic",
-    init_window: Annotated[
-        int | None,
-        typer.Option(help="Input-output models: samples of measured output to start from."),
-    ] = None,
-    output: Annotated[
-        list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
-    ] = None,
+    init_window: InitWindow = None,
+    output: MeasuredOutputs = None,
 ) -> None:
     """Free-run simulation driven by a data file's inputs.
 
@@ -604,13 +608,8 @@ def validate(
     input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
     time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
-    init_window: Annotated[
-        int | None,
-        typer.Option(help="Input-output models: samples of measured output to start from."),
-    ] = None,
-    output: Annotated[
-        list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
-    ] = None,
+    init_window: InitWindow = None,
+    output: MeasuredOutputs = None,
 ) -> None:
     """One-step and free-run validation figures on a data file.
 
@@ -692,118 +691,11 @@ def equations(
     if format == "text":
         typer.echo(model.equations(precision=precision, min_contribution=min_contribution))
     elif format in ("latex", "python"):
-        typer.echo(_export(model, format, precision, min_contribution))
+        from .export import export_equations
+
+        typer.echo(export_equations(model, format, precision, min_contribution))
     else:
         raise ValueError(f"--format must be text, latex or python; got {format!r}.")
-
-
-def _export(model: Any, kind: str, precision: int, min_contribution: float = 0.0) -> str:
-    names = model.state_names_ + model.input_names_
-    lib = model.library_
-    rows = [r for r, keep in zip(lib.powers_, model.support_, strict=False) if keep]
-    terms = [
-        t
-        for t, keep in zip(lib.terms_, model.support_[lib.powers_.shape[0] :], strict=True)
-        if keep
-    ]
-    if any(t is None for t in terms):
-        raise ValueError("cannot export an unregistered extra term.")
-
-    def mono(r: np.ndarray) -> str:
-        if kind == "python":
-            parts = [f"z[{i}]" + (f"**{e}" if e > 1 else "") for i, e in enumerate(r) if e]
-            return "*".join(parts) or "1.0"
-        parts = []
-        for i, e in enumerate(r):
-            if e:
-                nm = "\\mathrm{" + names[i].replace("_", "\\_") + "}"
-                parts.append(nm + (f"^{{{e}}}" if e > 1 else ""))
-        return " ".join(parts) or "1"
-
-    def extra(tm: Any) -> str:
-        v = (
-            f"z[{tm.var}]"
-            if kind == "python"
-            else "\\mathrm{" + names[tm.var].replace("_", "\\_") + "}"
-        )
-        if kind == "python":
-            return {
-                "sign": f"np.sign({v})",
-                "abs": f"np.abs({v})",
-                "abs_times": f"{v}*np.abs({v})",
-                "tanh": f"np.tanh({v}/{tm.scale!r})",
-                "sin": f"np.sin({v}/{tm.scale!r})",
-                "cos": f"np.cos({v}/{tm.scale!r})",
-            }[tm.kind]
-        return tm.label([names[i].replace("_", "\\_") for i in range(len(names))])
-
-    feats = [mono(r) for r in rows] + [extra(tm) for tm in terms]
-    n = model.n_states_
-
-    def shown(coef: np.ndarray, row: int) -> np.ndarray:
-        floor = min_contribution * model.target_rms_[row]
-        return (coef != 0) & (np.abs(coef) * model.column_rms_ >= floor)
-
-    blocks = [(model.coef_, list(model.state_names_), True, 0)]
-    if model.coef_output_ is not None:
-        blocks.append((model.coef_output_, model.output_names_, False, n))
-    if kind == "python":
-        lines = [
-            "import numpy as np",
-            "",
-            "",
-            "def f(t, x, u):",
-            f'    """{"x[k+1]" if model.time == "discrete" else "dx/dt"} of the taylorid model."""',
-            f"    # x = {model.state_names_}, u = {model.input_names_}",
-            "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
-            "    return np.array([",
-        ]
-
-        def py_expr(coef: np.ndarray, row: int) -> str:
-            keep = shown(coef, row)
-            parts = [
-                f"({float(c)!r})*{ft}" for c, ft, k in zip(coef, feats, keep, strict=True) if k
-            ]
-            return " + ".join(parts) or "0.0"
-
-        for i in range(model.n_states_):
-            lines.append(f"        {py_expr(model.coef_[i], i)},  # {model.state_names_[i]}")
-        lines.append("    ])")
-        if model.coef_output_ is not None:
-            lines += [
-                "",
-                "",
-                "def g(t, x, u):",
-                "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
-                "    return np.array([",
-            ]
-            for i in range(model.n_outputs_):
-                expr = py_expr(model.coef_output_[i], n + i)
-                lines.append(f"        {expr},  # {model.output_names_[i]}")
-            lines.append("    ])")
-        return "\n".join(lines)
-    out = ["\\begin{aligned}"]
-    for coef, lhs_names, is_state, offset in blocks:
-        for i, nm in enumerate(lhs_names):
-            keep = shown(coef[i], offset + i)
-            base = "\\mathrm{" + nm.replace("_", "\\_") + "}"
-            lhs = (
-                (base + "[k+1]" if model.time == "discrete" else "\\dot{" + base + "}")
-                if is_state
-                else base
-            )
-            terms_tex = []
-            for c, ft, k in zip(coef[i], feats, keep, strict=True):
-                if not k:
-                    continue
-                mag = f"{abs(c):.{precision}g}"
-                terms_tex.append(
-                    ("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}")
-                )
-            rhs = " ".join(terms_tex).lstrip("+ ") if terms_tex else "0"
-            out.append(f"{lhs} &= {rhs} \\\\")
-    out.append("\\end{aligned}")
-    return "\n".join(out)
 
 
 # ----------------------------------------------------------------- paper, demo

@@ -374,37 +374,34 @@ class TaylorIOModel(ParamsMixin):
         return theta
 
     def _robust(self, form, candidates: list[np.ndarray], prep, diag) -> np.ndarray:
-        """The latest candidate that stays bounded when the estimation input is scaled up.
+        """The latest candidate that does not run away when the estimation input is scaled up.
 
         A polynomial model can be accurate on its data and still run away just
-        outside it. Each estimation record is simulated whole, from the scaled
-        origin, with its input times ``stress_factor``; a candidate whose states
-        leave 100 times the data's state range fails, and the one before it
-        (an earlier round's best, finally the start) is tried.
+        outside it: a finite escape, to infinity within a few hundred samples.
+        The estimation records, with their input times ``stress_factor``, are
+        simulated over the horizon the model was fitted on (the long windows,
+        each from its smoothed state); a candidate fails if its states become
+        non-finite or pass a million times the data's state range. Over that
+        horizon slow drift (a plant with an integrator, under a changed input)
+        stays bounded and passes. The one before a failing candidate (an earlier
+        round's best, finally the start) is tried next.
         """
         if self.stress_factor is None:
             return candidates[-1]
-        limit = 100.0 * prep["bound"] / 10.0
+        c = float(self.stress_factor)
+        length = prep["stages"][-1][0]
+        stressed = [(c * U, Y, X) for U, Y, X in prep["records"]]
+        win = make_windows(stressed, length, 0)
+        limit = 1e6 * max(float(np.abs(X).max()) for _, _, X in prep["records"])
         for i, th in enumerate(reversed(candidates)):
-            ok = True
-            for U, _, _ in prep["records"]:
-                _, _, X = simulate_windows(
-                    form,
-                    th,
-                    np.zeros((1, form.n)),
-                    float(self.stress_factor) * U[None],
-                    states=True,
-                )
-                if not np.all(np.isfinite(X)) or np.abs(X).max() > limit:
-                    ok = False
-                    break
-            if ok:
-                diag["stress_test"] = {"factor": float(self.stress_factor), "rejected": i}
+            _, _, X = simulate_windows(form, th, win.x0, win.u, states=True)
+            if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
+                diag["stress_test"] = {"factor": c, "horizon": int(length), "rejected": i}
                 return th
-        diag["stress_test"] = {"factor": float(self.stress_factor), "rejected": len(candidates)}
+        diag["stress_test"] = {"factor": c, "rejected": len(candidates)}
         warnings.warn(
-            f"No candidate model stays bounded with the estimation input scaled by "
-            f"{self.stress_factor}; returning the last one. Its free run may diverge.",
+            f"No candidate model stays bounded with the estimation input scaled by {c}; "
+            "returning the last one. Its free run may diverge.",
             UserWarning,
             stacklevel=4,
         )
