@@ -395,7 +395,7 @@ def _fit_io(
     as_json: bool,
 ) -> None:
     """``taylorid fit`` for input-output records (no --state): a `TaylorIOModel`."""
-    from .io import file_sha256
+    from .io import save_model
     from .iotasks import fit_io_file
 
     if not outputs:
@@ -419,16 +419,9 @@ def _fit_io(
         model, warned = fit_io_file(data, inputs, outputs, time_column=time, dt=dt, **params)
     for w in warned:
         typer.echo(f"warning: {w}", err=True)
-    provenance = {
-        "data_file": data.name,
-        "data_sha256": file_sha256(data),
-        "columns": {"inputs": model.input_names_, "outputs": model.output_names_, "time": time},
-        "options": {**params, "dt": dt, "degrees": list(degs)},
-        "taylorid_version": __version__,
-    }
-    from .io import save_model
-
-    save_model(model, out, provenance=provenance)
+    columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
+    options = {**params, "dt": dt, "degrees": list(degs)}
+    save_model(model, out, provenance=_provenance(data, columns, options))
     d = model.diagnostics_
     form = "lagged" if lags is not None else f"{model.n_states_} latent states"
     text = (
@@ -441,6 +434,19 @@ def _fit_io(
     _emit(payload, as_json, text)
 
 
+def _provenance(data: Path, columns: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
+    """What a model file records of where it came from (the data file, columns, options)."""
+    from .io import file_sha256
+
+    return {
+        "data_file": data.name,
+        "data_sha256": file_sha256(data),
+        "columns": columns,
+        "options": options,
+        "taylorid_version": __version__,
+    }
+
+
 def _save_and_report(
     model: Any,
     out: Path,
@@ -451,16 +457,7 @@ def _save_and_report(
     label: str,
 ) -> None:
     """Save a fitted model with its provenance; print its equations and diagnostics."""
-    from .io import file_sha256
-
-    provenance = {
-        "data_file": data.name,
-        "data_sha256": file_sha256(data),
-        "columns": columns,
-        "options": options,
-        "taylorid_version": __version__,
-    }
-    model.save(out, provenance=provenance)
+    model.save(out, provenance=_provenance(data, columns, options))
     d = model.diagnostics_
     text = (
         model.equations(precision=4, min_contribution=1e-3)

@@ -19,7 +19,7 @@ from .basis import MonomialLibrary
 from .exceptions import DataError
 from .forms import LaggedForm, StateSpaceForm
 from .frols import frols
-from .simerror import make_windows, window_residuals
+from .simerror import make_windows, window_mse
 from .subspace import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, n4sid_orders
 
 if TYPE_CHECKING:
@@ -92,10 +92,7 @@ def init_state(model: TaylorIOModel, scaled, est, held, degs, diag):
         candidates["least squares on smoothed states"] = states_least_squares(
             model, form, est, states
         )
-    scores = {
-        k: float(np.mean(window_residuals(form, th, prep["held"], prep["bound"], False)[0] ** 2))
-        for k, th in candidates.items()
-    }
+    scores = {k: window_mse(form, th, prep["held"], prep["bound"]) for k, th in candidates.items()}
     start = min(scores, key=lambda k: scores[k])
     diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
     return form, candidates[start], prep
@@ -168,13 +165,14 @@ def init_lagged(model: TaylorIOModel, est, held, degs, diag):
     L = lib.n_output_features_
     form = LaggedForm(na, nb, m, p, lib, np.zeros((p, L)), np.ones((p, L), bool), feedthrough=feed)
     k0 = max(na, nb - (0 if feed else 1), 1)
-    Z, T = [], []
+    Z, T, lag_states = [], [], []
     for U, Y, _, r in est:
         if len(Y) <= k0 + 10:
             raise DataError(
                 f"Record {r} is too short for lags {model.lags}: {len(Y)} samples to fit."
             )
-        X = form.lag_states(U, Y)
+        X = form.lag_states(U, Y)  # depends on the lags only, not on the coefficients
+        lag_states.append(X)
         Z.append(form.regressors(X[k0:], U[k0:]))
         T.append(Y[k0:])
     Z, T = np.vstack(Z), np.vstack(T)
@@ -195,7 +193,7 @@ def init_lagged(model: TaylorIOModel, est, held, degs, diag):
         cols = np.flatnonzero(free[j])
         Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
     form = LaggedForm(na, nb, m, p, lib, Theta, free, feedthrough=feed)
-    recs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in est]
+    recs = [(U, Y, X) for (U, Y, _, _), X in zip(est, lag_states, strict=True)]
     hrecs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in held]
     span = min(len(r[1]) for r in recs) - k0
     hspan = min(len(r[1]) for r in hrecs) - k0

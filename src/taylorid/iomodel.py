@@ -41,6 +41,7 @@ from .simerror import (
     make_windows,
     refresh_initial_states,
     simulate_windows,
+    window_mse,
     window_residuals,
 )
 from .subspace import LinearStateSpace, kalman_smoother
@@ -93,8 +94,10 @@ class TaylorIOModel(ParamsMixin):
     feedthrough : bool, default True
         ``u[k]`` enters ``g`` (the state form's ``D`` and its Taylor terms) or
         the lagged form's regressors.
-    nonlinear_output : bool, default True
-        Taylor terms in ``g`` as well as in ``f`` (state form).
+    nonlinear_output : bool, default False
+        Taylor terms in ``g`` as well as in ``f`` (state form). Off by default:
+        ``y`` can itself be taken as a state coordinate, so output terms add
+        nothing the states cannot carry, and they extrapolate worse.
     term_selection : {"frols", None}, default "frols"
         Lagged form only: choose the terms by FROLS and AIC.
     include_bias : bool, default True
@@ -120,12 +123,12 @@ class TaylorIOModel(ParamsMixin):
     max_order : int, default 6
         The largest order ``n_states="auto"`` tries.
     stress_factor : float or None, default 1.25
-        Robustness check on estimation data: the model returned must stay
-        bounded in a free run of each estimation record with the input scaled
-        by this factor; otherwise an earlier iterate that does is returned (see
-        ``diagnostics_["stress_test"]``). A prior that holds for dissipative
-        physical systems; for a system that truly escapes at larger inputs, set
-        ``None`` to skip the check.
+        Robustness check on estimation data: the model returned must not escape
+        (states non-finite) over the long windows it was fitted on, with the
+        estimation input scaled by this factor; otherwise an earlier iterate
+        that does not is returned (see ``diagnostics_["stress_test"]``). A prior
+        that holds for dissipative physical systems; for a system that truly
+        escapes at larger inputs, set ``None`` to skip the check.
 
     Attributes
     ----------
@@ -348,8 +351,7 @@ class TaylorIOModel(ParamsMixin):
                     return window_residuals(form, th, win, bound, jac)
 
                 def held_cost(th: np.ndarray, held: Windows = held) -> float:
-                    r = window_residuals(form, th, held, bound, False)[0]
-                    return float(r @ r) / len(r)
+                    return window_mse(form, th, held, bound)
 
                 theta, trace = levenberg_marquardt(
                     fun,
@@ -369,8 +371,7 @@ class TaylorIOModel(ParamsMixin):
             prep["held"] = held
         diag["stages"] = stages
         theta = self._robust(form, candidates, prep, diag)
-        r = window_residuals(form, theta, prep["held"], bound, False)[0]
-        diag["held_out_mse"] = float(r @ r) / len(r)
+        diag["held_out_mse"] = window_mse(form, theta, prep["held"], bound)
         return theta
 
     def _robust(self, form, candidates: list[np.ndarray], prep, diag) -> np.ndarray:
@@ -511,9 +512,9 @@ class TaylorIOModel(ParamsMixin):
     def rest_state(self, u: Any = None) -> np.ndarray:
         """The equilibrium for a constant input (default zero): where a record at rest starts.
 
-        Newton's method on ``x = f(x, u)`` (discrete) or ``f(x, u) = 0`` (continuous),
-        with the form's exact Jacobian, from the linear model's equilibrium. The lagged
-        form's rest state is the window of constant outputs at that equilibrium.
+        Newton's method on the one-step map, ``x = f(x, u)`` (discrete) or ``f(x, u) = 0``
+        (continuous), with the form's exact Jacobian, from the scaled origin. For the
+        lagged form this is the window of constant outputs at the equilibrium.
         """
         check_is_fitted(self, "theta_")
         u0 = np.zeros(self.n_inputs_) if u is None else np.asarray(u, dtype=float).reshape(-1)
@@ -556,7 +557,7 @@ class TaylorIOModel(ParamsMixin):
 
         The initial state is ``x0`` (scaled coordinates), or estimated from the
         first ``init_window`` samples of ``u`` and ``y`` (`initial_state`),
-        else zero (the scaled model's rest state). For the lagged form the
+        else the scaled origin (see `rest_state` for a record at rest). For the lagged form the
         simulation starts after the init window, whose outputs are the
         measured ones.
         """
@@ -571,6 +572,7 @@ class TaylorIOModel(ParamsMixin):
             raise DataError(f"Expected {self.n_inputs_} input column(s), got {U.shape[1]}.")
         K = len(U)
         start = 0
+        Y = None
         if x0 is None and init_window is not None:
             if y is None:
                 raise DataError("init_window needs the measured outputs y of that window.")
@@ -590,7 +592,7 @@ class TaylorIOModel(ParamsMixin):
         xs = X[0]
         yout = np.empty((K, self.n_outputs_))
         if start:
-            yout[:start] = as_2d(y, "y", allow_1d=True)[:start]
+            yout[:start] = Y[:start]
         yout[start:] = ys[0] * self.y_std_ + self.y_mean_
         ok = bool(np.all(np.isfinite(yout)))
         big = np.abs(xs).max() if xs.size else 0.0

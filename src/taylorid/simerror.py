@@ -34,6 +34,7 @@ __all__ = [
     "make_windows",
     "refresh_initial_states",
     "simulate_windows",
+    "window_mse",
     "window_residuals",
 ]
 
@@ -59,9 +60,9 @@ def make_windows(
     """Cut records ``(u, y, x0_sequence)`` into windows of ``length`` samples.
 
     Windows overlap by ``burn`` samples, so every sample after a record's
-    first ``burn`` is scored exactly once; a short last piece is dropped
-    when shorter than ``burn + 1`` samples, else the last window is moved
-    back to end at the record's end.
+    first ``burn`` is scored; when the record does not end on a window, one
+    more window ends at its last sample (overlapping the one before it).
+    Records shorter than ``length`` are skipped.
     """
     length = int(length)
     burn = int(min(burn, length - 1))
@@ -72,7 +73,7 @@ def make_windows(
         if K < length:
             continue
         starts = list(range(0, K - length + 1, step))
-        if starts[-1] + length < K and K - (starts[-1] + length) > 0:
+        if starts[-1] + length < K:
             starts.append(K - length)
         for s in starts:
             x0s.append(xs[s])
@@ -145,6 +146,12 @@ def window_residuals(
     r = (y[:, b:] - win.y[:, b:]).reshape(-1)
     J = dy[:, b:].reshape(len(r), -1) if jac else None
     return r, J
+
+
+def window_mse(form: Any, theta: np.ndarray, win: Windows, bound: Any) -> float:
+    """Mean squared error of the windows after their burn-in."""
+    r = window_residuals(form, theta, win, bound, False)[0]
+    return float(r @ r) / len(r)
 
 
 def refresh_initial_states(
