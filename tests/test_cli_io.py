@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 
 from taylorid import DataError, ModelFileError, TaylorModel, Term
 from taylorid.cli import app
-from taylorid.io import load_model, read_table
+from taylorid import load_model
+from taylorid.io import read_table
 from taylorid.systems import Duffing
 
 
@@ -146,7 +147,7 @@ def test_simulate_validate_equations(logs, tmp_path):
     [
         (
             ["fit", "{fit}", "--state", "pos,nope", "--time", "time", "-o", "{tmp}/m.json"],
-            "no column 'nope'; its columns are: time, pos, vel, force, meas",
+            "no column 'nope'; its columns are: 'time', 'pos', 'vel', 'force', 'meas'",
         ),
         (
             ["fit", "{fit}", "--state", "9", "--time", "time", "-o", "{tmp}/m.json"],
@@ -268,7 +269,7 @@ def test_interrupted_save_leaves_old_model_readable(logs, tmp_path, monkeypatch)
     old.save(path)
     before = path.read_bytes()
     new = TaylorModel(degrees=(1, 3)).fit(x, t=t)
-    import taylorid.io as tio
+    import taylorid.files as tio
 
     def boom(*a, **k):
         raise KeyboardInterrupt  # the user pressed Ctrl-C half way through writing

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from taylorid import ModelFileError, TaylorIOModel, load_model, save_model
-from taylorid.io import FORMAT_VERSION
+from taylorid.modelfile import FORMAT_VERSION
 
 
 def run(*args, check=None):
@@ -176,7 +176,7 @@ def _tampered(src, tmp_path, change):
         (lambda m: m.update(dt=-1), "dt"),
         (lambda m: m.update(time="sometimes"), "time"),
         (lambda m: m.update(u_std=[0.0]), "u_std"),
-        (lambda m: m["linear"].update(A=[[1.0]]), "A"),
+        (lambda m: m["linear"].update(A=[[1.0]]), "linear.A"),
         (lambda m: m.update(feature_names=["x"]), "feature_names"),
         (lambda m: m.pop("substeps"), "substeps"),
     ],

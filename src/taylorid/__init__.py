@@ -20,9 +20,9 @@ from .exceptions import (
     SimulationWarning,
     SingularMatrixError,
 )
-from .io import load_model, save_model
 from .iomodel import TaylorIOModel
 from .model import TaylorModel, ValidationReport
+from .persistence import load_model, save_model
 from .records import IOSimulation
 from .simulation import SimulationResult
 from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, get_solver

@@ -28,6 +28,12 @@ __all__ = ["MonomialLibrary", "Term", "n_features"]
 _ROW_CHUNK = 8192
 
 
+#: Most basis columns a library builds (its Gram matrix is 3.2 GB at this size).
+MAX_COLUMNS = 20_000
+#: Highest total degree accepted.
+MAX_DEGREE = 64
+
+
 def n_features(p: int, degrees: Sequence[int] = (1, 3), include_bias: bool = False) -> int:
     """Number of basis columns for ``p`` variables, before anything is built.
 
@@ -45,16 +51,29 @@ def n_features(p: int, degrees: Sequence[int] = (1, 3), include_bias: bool = Fal
 
 
 def _normalise_degrees(degrees: Sequence[int] | int, include_bias: bool) -> tuple[int, ...]:
-    if isinstance(degrees, int | np.integer):
-        degrees = tuple(range(1, int(degrees) + 1))
-    try:
-        degs = tuple(int(d) for d in degrees)
-    except (TypeError, ValueError):
-        raise ValueError(f"degrees must be a sequence of integers, got {degrees!r}.") from None
+    """Degrees as a tuple of distinct non-negative ints; nothing is coerced.
+
+    ``"12"``, ``(1.5,)`` and ``(True,)`` are refused rather than read as
+    ``(1, 2)``, ``(1,)`` and ``(1,)``.
+    """
+
+    def is_int(d: Any) -> bool:
+        return isinstance(d, int | np.integer) and not isinstance(d, bool | np.bool_)
+
+    if is_int(degrees):
+        degrees = tuple(range(1, int(degrees) + 1))  # type: ignore[arg-type]
+    if isinstance(degrees, str | bytes) or not isinstance(degrees, Sequence | np.ndarray):
+        raise ValueError(f"degrees must be a sequence of integers, e.g. (1, 3); got {degrees!r}.")
+    bad = [d for d in degrees if not is_int(d)]
+    if bad:
+        raise ValueError(f"degrees must be integers, e.g. (1, 3); got {bad[0]!r} in {degrees!r}.")
+    degs = tuple(int(d) for d in degrees)
     if not degs:
         raise ValueError("degrees must name at least one degree, e.g. (1, 3).")
     if any(d < 0 for d in degs):
         raise ValueError(f"degrees must be non-negative, got {degs}.")
+    if max(degs) > MAX_DEGREE:
+        raise ValueError(f"degrees must be at most {MAX_DEGREE}, got {max(degs)}.")
     if len(set(degs)) != len(degs):
         raise ValueError(f"degrees must not repeat, got {degs}.")
     if include_bias and 0 not in degs:
@@ -234,6 +253,13 @@ class MonomialLibrary(ParamsMixin):
         62
         """
         degs = _normalise_degrees(self.degrees, self.include_bias)
+        L = n_features(int(p), degs)
+        if L > MAX_COLUMNS:
+            raise DataError(
+                f"degrees {degs} over {p} variables make {L:,} basis columns; the limit is "
+                f"{MAX_COLUMNS:,} (the Gram matrix alone would take {L * L * 8 / 2**30:,.0f} "
+                f"GiB). Use lower degrees or fewer variables."
+            )
         self._degrees = degs
         self.n_features_in_ = int(p)
         self._extra = self._check_extra_terms(p)

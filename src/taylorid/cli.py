@@ -109,6 +109,15 @@ def _main(
     _State.quiet = quiet
 
 
+def _check_outputs(outputs: list[Path | None], inputs: list[Path]) -> None:
+    """Refuse bad output paths before any work: same file as an input, not a regular file..."""
+    from .files import check_output_file
+
+    for out in outputs:
+        if out is not None:
+            check_output_file(out, inputs)
+
+
 def _split(values: list[str] | None) -> list[str]:
     out: list[str] = []
     for v in values or []:
@@ -154,9 +163,9 @@ def _terms(specs: list[str], names: list[str]) -> list[Any]:
 
 def _emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
     if as_json:
-        from .io import _jsonable
+        from .modelfile import jsonable
 
-        typer.echo(json.dumps(_jsonable(payload), indent=1))
+        typer.echo(json.dumps(jsonable(payload), indent=1))
     else:
         typer.echo(text)
 
@@ -274,6 +283,7 @@ def fit(
     from .io import parquet_chunks, read_table
     from .model import TaylorModel
 
+    _check_outputs([out], [data])
     s_cols, i_cols, o_cols = _split(state), _split(input), _split(output)
     if not s_cols:
         _fit_io(
@@ -395,7 +405,6 @@ def _fit_io(
     as_json: bool,
 ) -> None:
     """``taylorid fit`` for input-output records (no --state): a `TaylorIOModel`."""
-    from .io import save_model
     from .iotasks import fit_io_file
 
     if not outputs:
@@ -421,7 +430,7 @@ def _fit_io(
         typer.echo(f"warning: {w}", err=True)
     columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
     options = {**params, "dt": dt, "degrees": list(degs)}
-    save_model(model, out, provenance=_provenance(data, columns, options))
+    model.save(out, provenance=_provenance(data, columns, options), inputs=[data])
     d = model.diagnostics_
     form = "lagged" if lags is not None else f"{model.n_states_} latent states"
     text = (
@@ -436,7 +445,7 @@ def _fit_io(
 
 def _provenance(data: Path, columns: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
     """What a model file records of where it came from (the data file, columns, options)."""
-    from .io import file_sha256
+    from .files import file_sha256
 
     return {
         "data_file": data.name,
@@ -457,7 +466,7 @@ def _save_and_report(
     label: str,
 ) -> None:
     """Save a fitted model with its provenance; print its equations and diagnostics."""
-    model.save(out, provenance=_provenance(data, columns, options))
+    model.save(out, provenance=_provenance(data, columns, options), inputs=[data])
     d = model.diagnostics_
     text = (
         model.equations(precision=4, min_contribution=1e-3)
@@ -491,6 +500,7 @@ def predict(
     """
     from .model import TaylorModel
 
+    _check_outputs([out], [model_file, data])
     model = TaylorModel.load(model_file)
     _, x, u, _ = _load_columns(data, model, _split(state), _split(input), None)
     pred = model.predict(x, u)
@@ -500,18 +510,18 @@ def predict(
     if model.coef_output_ is not None:
         cols.append(model.predict_output(x, u))
         names += [f"{s}_pred" for s in model.output_names_]
-    _write_csv(out, names, np.hstack(cols))
+    _write_csv(out, names, np.hstack(cols), [model_file, data])
 
 
-def _write_csv(out: Path | None, names: list[str], data: np.ndarray) -> None:
-    from .io import atomic_write_text
+def _write_csv(out: Path | None, names: list[str], data: np.ndarray, inputs: list[Path]) -> None:
+    from .files import atomic_write_text
 
     lines = [",".join(names)] + [",".join(repr(float(v)) for v in row) for row in data]
     text = "\n".join(lines) + "\n"
     if out is None:
         typer.echo(text, nl=False)
     else:
-        atomic_write_text(out, text)
+        atomic_write_text(out, text, inputs=inputs)
         _say(f"wrote {out} ({data.shape[0]} rows)")
 
 
@@ -542,9 +552,11 @@ def simulate(
     Example: taylorid simulate model.json robot_test2.csv -o sim.csv
     Example: taylorid simulate m.json val.csv --init-window 4 -o sim.csv
     """
-    from .io import load_model, read_table
+    from .io import read_table
     from .iomodel import TaylorIOModel
+    from .persistence import load_model
 
+    _check_outputs([out], [model_file, data])
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         from .iotasks import simulate_io_file
@@ -553,7 +565,7 @@ def simulate(
             names, ysim, ok, msg = simulate_io_file(
                 model, data, inputs=_split(input), outputs=_split(output), init_window=init_window
             )
-        _write_csv(out, names, ysim)
+        _write_csv(out, names, ysim, [model_file, data])
         if not ok:
             typer.echo(f"error: simulation diverged: {msg}", err=True)
             raise typer.Exit(1)
@@ -581,7 +593,7 @@ def simulate(
         res = model.simulate(x_init, t, u, hold=hold)
     names = [time, *model.state_names_] + [f"{s}_sim" for s in model.output_names_]
     cols = [res.t[:, None], res.x] + ([res.y] if res.y is not None else [])
-    _write_csv(out, names, np.hstack(cols))
+    _write_csv(out, names, np.hstack(cols), [model_file, data])
     if not res.success:
         typer.echo(
             f"error: simulation stopped early: {res.message} "
@@ -613,9 +625,10 @@ def validate(
     Input-output models: free-run figures after the init window.
     Example: taylorid validate model.json robot_test2.csv --report report.html
     """
-    from .io import load_model
     from .iomodel import TaylorIOModel
+    from .persistence import load_model
 
+    _check_outputs([plot, report], [model_file, data])
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         from .iotasks import validate_io_file
@@ -643,16 +656,24 @@ def validate(
         rep = model.validate(x, u, t)
     if plot is not None:
         from ._optional import pyplot
+        from .files import save_figure
         from .report import validation_figure
 
         fig = validation_figure(model, t, x, rep.simulation)
-        fig.savefig(plot, dpi=90)
+        save_figure(fig, plot, inputs=[model_file, data])
         pyplot().close(fig)
     if report is not None:
         from .report import write_report
 
         write_report(
-            report, model, t, x, u, rep, title=f"taylorid: {model_file.name} on {data.name}"
+            report,
+            model,
+            t,
+            x,
+            u,
+            rep,
+            title=f"taylorid: {model_file.name} on {data.name}",
+            inputs=[model_file, data],
         )
     payload = {
         "rows": rep.rows,
@@ -676,8 +697,8 @@ def equations(
 
     Example: taylorid equations model.json --format latex
     """
-    from .io import load_model
     from .iomodel import TaylorIOModel
+    from .persistence import load_model
 
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
@@ -708,7 +729,9 @@ def demo(
     Example: taylorid demo --out demo-output
     """
     from .demo import run_demo
+    from .files import check_output_dir
 
+    check_output_dir(out)
     run_demo(out, figure=not no_figure, echo=typer.echo)
 
 
@@ -727,8 +750,10 @@ def reproduce(
 
     Example: taylorid reproduce --out reproduce-output
     """
+    from .files import check_output_dir
     from .study import reproduce as run
 
+    check_output_dir(out)
     with _progress_bar("reproducing the paper's study") as bar:
         result = run(
             out, n_random=n_random, duration=duration, figures=not no_figures, progress=bar
@@ -772,8 +797,11 @@ def benchmark(
 
     Example: taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
     """
+    from .files import check_output_dir
     from .recipes import run_benchmark
 
+    if out is not None:
+        check_output_dir(out)
     with _status(f"fitting {name}"):
         res = run_benchmark(name, data, peers=tuple(_split(peers)), out=out)
     diag = res.info["diagnostics"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .files import atomic_write_text, check_output_dir, save_figure
 from .model import TaylorModel
 from .systems import FlexibleJointRobot, paper_test
 
@@ -67,16 +69,16 @@ def run_demo(
     echo(str(report))
     files = []
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
+        out = check_output_dir(out)
         for data, exp in ((fit, fit_exp), (val, val_exp)):
             path = out / f"robot_{exp.name.split('-')[0]}.csv"
-            with open(path, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["t", *names, "Vm", *[f"d_{n}" for n in names]])
-                for k in range(len(data.t)):
-                    row = [*data.x[k], data.u[k, 0], *data.x_dot[k]]
-                    w.writerow([f"{data.t[k]:.6g}", *(repr(float(v)) for v in row)])
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            w.writerow(["t", *names, "Vm", *[f"d_{n}" for n in names]])
+            for k in range(len(data.t)):
+                row = [*data.x[k], data.u[k, 0], *data.x_dot[k]]
+                w.writerow([f"{data.t[k]:.6g}", *(repr(float(v)) for v in row)])
+            atomic_write_text(path, buf.getvalue())
             files.append(path)
         if figure:
             try:
@@ -100,7 +102,7 @@ def run_demo(
                     f"Flexible-joint robot: fitted on {fit_exp.name}, validated on {val_exp.name}"
                 )
                 fig.tight_layout()
-                fig.savefig(out / "demo.png", dpi=90)
+                save_figure(fig, out / "demo.png")
                 plt.close(fig)
                 files.append(out / "demo.png")
         echo("\nwrote " + ", ".join(str(f) for f in files))

@@ -24,6 +24,7 @@ from __future__ import annotations
 import time as _time
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,9 +32,11 @@ import numpy as np
 from . import metrics
 from ._params import ParamsMixin
 from ._validation import as_2d, check_is_fitted
-from .exceptions import DataError
+from .exceptions import DataError, ModelFileError
 from .forms import LaggedForm, StateSpaceForm
+from .iofile import io_parts, io_section
 from .ioinit import init_lagged, init_state
+from .modelfile import read_document, write_document
 from .records import IOSimulation, as_records, is_io_data
 from .simerror import (
     Windows,
@@ -436,6 +439,42 @@ class TaylorIOModel(ParamsMixin):
             model.linear_ = linear
         model.degrees_ = degs
         model._set_fitted(form, theta, {}, 0.0)
+        return model
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fitted model as plain JSON values: a model file's ``model`` section."""
+        check_is_fitted(self)
+        return io_section(self)
+
+    @classmethod
+    def from_dict(cls, section: Any, where: str = "model") -> TaylorIOModel:
+        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse)."""
+        parts = io_parts(section, where)
+        expected = parts.pop("feature_names")
+        model = cls.from_parts(**parts)
+        if list(model.feature_names_) != expected:
+            raise ModelFileError(
+                f"{where}: field 'model.feature_names' do not match the basis the other "
+                f"fields describe."
+            )
+        model.provenance_ = {}
+        return model
+
+    def save(
+        self, path: Any, *, provenance: dict[str, Any] | None = None, inputs: Sequence[Any] = ()
+    ) -> None:
+        """Write the fitted model to a versioned JSON file (kind ``"io"``), atomically."""
+        write_document(path, "io", self.to_dict(), self.diagnostics_, provenance, inputs=inputs)
+
+    @classmethod
+    def load(cls, path: Any) -> TaylorIOModel:
+        """Read a model file of kind ``"io"``; it is validated, and nothing in it is executed."""
+        kind, section, doc = read_document(path)
+        if kind != "io":
+            where = Path(path).name
+            raise ModelFileError(f"{where} holds a measured-state model; use TaylorModel.load.")
+        model = cls.from_dict(section, Path(path).name)
+        model.diagnostics_, model.provenance_ = doc["diagnostics"], doc["provenance"]
         return model
 
     def _set_fitted(self, form, theta, diag, seconds) -> None:

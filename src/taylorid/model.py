@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,9 +27,11 @@ from ._validation import (
 )
 from .basis import MonomialLibrary
 from .derivatives import Differentiator, get_differentiator
-from .exceptions import DataError
+from .exceptions import DataError, ModelFileError
+from .modelfile import read_document, write_document
 from .simulation import SimulationResult, simulate_discrete, simulate_ode
 from .solvers import LeastSquares, Solver, get_solver
+from .statefile import state_parts, state_section
 
 __all__ = ["TaylorModel", "ValidationReport"]
 
@@ -1057,18 +1060,60 @@ class TaylorModel(ParamsMixin):
                 lines.append(f"{name} = {rhs}")
         return "\n".join(lines)
 
-    def save(self, path: Any, *, provenance: dict[str, Any] | None = None) -> None:
-        """Write the fitted model to a versioned JSON file, atomically (`taylorid.io`)."""
-        from .io import save_model
+    def to_dict(self) -> dict[str, Any]:
+        """The fitted model as plain JSON values: a model file's ``model`` section."""
+        check_is_fitted(self)
+        return state_section(self)
 
-        save_model(self, path, provenance=provenance)
+    @classmethod
+    def from_dict(cls, section: Any, where: str = "model") -> TaylorModel:
+        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse).
+
+        Raises `ModelFileError` naming the first bad field; nothing is evaluated.
+        """
+        parts = state_parts(section, where)
+        model = cls(**parts["params"])
+        names = parts["names"]
+        model.library_, model.support_ = parts["library"], parts["support"]
+        model.state_names_, model.input_names_, model.output_names_ = names
+        model.n_states_, model.n_inputs_, model.n_outputs_ = (len(v) for v in names)
+        model.n_features_in_ = model.n_states_ + model.n_inputs_
+        model.powers_, model.feature_names_ = parts["powers"], parts["feature_names"]
+        model.coef_, model.coef_output_ = parts["coef"], parts["coef_output"]
+        model.coef_stderr_ = parts["coef_stderr"]
+        model.coef_output_stderr_ = parts["coef_output_stderr"]
+        model.column_rms_, model.target_rms_ = parts["column_rms"], parts["target_rms"]
+        model.state_scale_ = parts["state_scale"]
+        try:
+            model.differentiation_ = get_differentiator(parts["differentiation"])
+        except ValueError:
+            raise ModelFileError(
+                f"{where}: field 'model.differentiation' names no known estimator: "
+                f"{str(parts['differentiation'])[:40]!r}."
+            ) from None
+        model.solver_ = None
+        model.diagnostics_, model.provenance_ = {}, {}
+        return model
+
+    def save(
+        self, path: Any, *, provenance: dict[str, Any] | None = None, inputs: Sequence[Any] = ()
+    ) -> None:
+        """Write the fitted model to a versioned JSON file, atomically (`taylorid.files`).
+
+        ``inputs`` are files the path must not be (the data the model came from).
+        """
+        write_document(path, "state", self.to_dict(), self.diagnostics_, provenance, inputs=inputs)
 
     @classmethod
     def load(cls, path: Any) -> TaylorModel:
-        """Read a model file; it is validated, and nothing in it is executed."""
-        from .io import load_model
-
-        return load_model(path)
+        """Read a model file of kind ``"state"``; it is validated, and nothing in it is executed."""
+        kind, section, doc = read_document(path)
+        name = Path(path).name
+        if kind != "state":
+            raise ModelFileError(f"{name} holds an input-output model; use TaylorIOModel.load.")
+        model = cls.from_dict(section, name)
+        model.diagnostics_, model.provenance_ = doc["diagnostics"], doc["provenance"]
+        return model
 
     def coefficient_table(self) -> list[dict[str, Any]]:
         """Rows ``{equation, term, coef, stderr, ci95_low, ci95_high}`` of every coefficient."""

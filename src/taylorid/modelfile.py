@@ -1,105 +1,238 @@
-"""The model-file section of a `TaylorIOModel` (format version 2, ``"kind": "io"``).
+"""The model-file document: a versioned JSON envelope around one model's section.
 
-`to_dict` turns a fitted model into plain JSON values; `from_dict` checks
-every field (type, shape, finiteness, cross-lengths, printable names) and
-refuses with one line naming the field, before anything is built: the basis
-size implied by the declared dimensions and degrees is checked against a
-budget first, so a small hostile file cannot make the reader allocate
-gigabytes. Nothing is evaluated; the model is rebuilt from numbers and names.
+A file is ``{"format", "version", "kind", "taylorid_version", "model",
+"diagnostics", "provenance"}`` (``docs/model-format.md``). This module writes
+and reads that envelope and gives `Fields`, the field-by-field checker every
+section reader uses; the sections themselves are `taylorid.statefile`'s
+(kind ``"state"``, a `TaylorModel`) and `taylorid.iofile`'s (kind ``"io"``,
+a `TaylorIOModel`). Nothing in a file is ever evaluated: no pickle, no eval.
+A file is opened only if it is a regular file of at most `MAX_MODEL_BYTES`,
+and a declared basis is checked against `MAX_BASIS_COLUMNS` before anything
+is built, so a small hostile file cannot make the reader allocate gigabytes.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
+import json
 import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .basis import MonomialLibrary, n_features
+from .basis import n_features
 from .exceptions import ModelFileError
-from .forms import LaggedForm, StateSpaceForm
-from .iomodel import TaylorIOModel
-from .subspace import LinearStateSpace
+from .files import atomic_write_text, check_readable
 
-__all__ = ["MAX_BASIS_COLUMNS", "from_dict", "to_dict"]
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "MAX_BASIS_COLUMNS",
+    "MAX_DIMENSION",
+    "MAX_MODEL_BYTES",
+    "Fields",
+    "jsonable",
+    "read_document",
+    "write_document",
+]
 
+FORMAT_NAME = "taylorid-model"
+#: Version 2 added ``"kind"``: ``"state"`` (a `TaylorModel`, as in version 1) or
+#: ``"io"`` (a `TaylorIOModel`); version-1 files are read as kind ``"state"``.
+FORMAT_VERSION = 2
+MAX_MODEL_BYTES = 256 << 20  # a model file larger than this is refused unread
 MAX_BASIS_COLUMNS = 20_000  # columns of one basis a model file may declare
 MAX_DIMENSION = 256  # states, inputs, outputs, lags
+MAX_NAME = 200  # characters of one name
 
 
-def to_dict(model: Any) -> dict[str, Any]:
-    """The model's section of a version-2 file (plain lists, numbers and strings)."""
-    form = model.form_
-    d: dict[str, Any] = {
-        "structure": model.structure,
-        "time": model.time,
-        "dt": model.dt_,
-        "degrees": [int(v) for v in model.degrees_],
-        "include_bias": bool(model.include_bias),
-        "feedthrough": bool(model.feedthrough),
-        "nonlinear_output": bool(model.nonlinear_output),
-        "substeps": int(model.substeps),
-        "n_states": int(model.n_states_),
-        "input_names": list(model.input_names_),
-        "output_names": list(model.output_names_),
-        "u_mean": model.u_mean_.tolist(),
-        "u_std": model.u_std_.tolist(),
-        "y_mean": model.y_mean_.tolist(),
-        "y_std": model.y_std_.tolist(),
-        "feature_names": list(model.feature_names_),
+def jsonable(v: Any) -> Any:
+    """``v`` as plain JSON values: arrays to lists, non-finite floats to strings.
+
+    Keys starting with ``_`` are dropped; anything else becomes its ``repr``.
+
+    Examples
+    --------
+    >>> jsonable({"a": np.arange(2), "b": float("nan"), "_c": 1})
+    {'a': [0, 1], 'b': 'nan'}
+    """
+    if isinstance(v, np.ndarray):
+        return jsonable(v.tolist())
+    if isinstance(v, list | tuple):
+        return [jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items() if not str(k).startswith("_")}
+    if isinstance(v, np.integer | bool | np.bool_):
+        return v.item() if hasattr(v, "item") else v
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        return f if math.isfinite(f) else str(f)  # "inf", "-inf", "nan": strict JSON
+    if isinstance(v, int | str) or v is None:
+        return v
+    return repr(v)
+
+
+def write_document(
+    path: str | Path,
+    kind: str,
+    section: dict[str, Any],
+    diagnostics: dict[str, Any],
+    provenance: dict[str, Any] | None = None,
+    *,
+    inputs: Iterable[str | Path] = (),
+) -> None:
+    """Write one model's ``section`` as a version-`FORMAT_VERSION` file, atomically.
+
+    ``inputs`` are files the path must not be (the data the model came from).
+    """
+    from . import __version__
+
+    doc = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "kind": kind,
+        "taylorid_version": __version__,
+        "model": section,
+        "diagnostics": diagnostics,
+        "provenance": {
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            **(provenance or {}),
+        },
     }
-    if isinstance(form, LaggedForm):
-        d["lags"] = [form.na, form.nb]
-        d["coef"] = form.unpack(model.theta_).tolist()
-        d["free"] = form.free.astype(int).tolist()
-    else:
-        F, G = form.unpack(model.theta_)
-        lin = model.linear_
-        d.update(
-            coef=F.tolist(),
-            coef_output=G.tolist(),
-            output_feature_names=list(model.output_feature_names_),
-            linear={k: getattr(lin, k).tolist() for k in ("A", "B", "C", "D", "Q", "R", "S")},
+    text = json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n"
+    atomic_write_text(path, text, inputs=inputs)
+
+
+def _fail(path: Path, why: str) -> ModelFileError:
+    return ModelFileError(f"{path.name} is not a usable taylorid model file: {why}")
+
+
+def read_document(path: str | Path) -> tuple[str, dict[str, Any], dict[str, Any]]:
+    """The kind, the ``model`` section and the whole document of a model file.
+
+    Checks the envelope (regular file, size, UTF-8 JSON, format, version,
+    kind); `Fields` checks the section. ``diagnostics`` and ``provenance`` are
+    replaced by ``{}`` when they are not objects.
+    """
+    path = check_readable(path, "model file", MAX_MODEL_BYTES)
+    try:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _fail(path, "it is not UTF-8 text.") from None
+    except json.JSONDecodeError as exc:
+        raise _fail(
+            path,
+            f"invalid JSON at line {exc.lineno}, column {exc.colno} (truncated or corrupted?).",
+        ) from None
+    except RecursionError:
+        raise _fail(path, "its JSON is nested too deeply.") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
+        raise _fail(path, f"the 'format' field is not {FORMAT_NAME!r}.")
+    version = doc.get("version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise _fail(path, "the 'version' field is missing or not an integer.")
+    if version > FORMAT_VERSION:
+        written = doc.get("taylorid_version", "?")
+        raise _fail(
+            path,
+            f"it is format version {version}, written by a newer taylorid "
+            f"({str(written)[:20]!r}); this one reads versions up to {FORMAT_VERSION}. "
+            f"Upgrade taylorid.",
         )
-    return d
+    if version < 1:
+        raise _fail(path, f"unknown format version {version}.")
+    kind = doc.get("kind", "state") if version >= 2 else "state"
+    if kind not in ("state", "io"):
+        raise _fail(path, f"the 'kind' field must be 'state' or 'io', got {_short(kind)}.")
+    if not isinstance(doc.get("model"), dict):
+        raise _fail(path, "the 'model' section is missing or not an object.")
+    for key in ("diagnostics", "provenance"):
+        if not isinstance(doc.get(key), dict):
+            doc[key] = {}
+    return kind, doc["model"], doc
 
 
-class _Reader:
-    """Field-by-field checks of one ``model`` section, each refusal naming the field."""
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
-    def __init__(self, section: Any, where: str) -> None:
+
+class Fields:
+    """Field-by-field checks of one ``model`` section, each refusal naming the field.
+
+    Parameters
+    ----------
+    section : object
+        The parsed ``model`` section (anything: it is checked to be a dict).
+    where : str
+        The file's name, for messages.
+    prefix : str
+        The section's path in the document, for messages.
+
+    Examples
+    --------
+    >>> f = Fields({"n": 3, "xs": [1, 2]}, "m.json")
+    >>> f.integer("n", 1, 5), f.array("xs", (2,)).tolist()
+    (3, [1.0, 2.0])
+    >>> f.array("xs", (3,))
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.ModelFileError: m.json: field 'model.xs' has shape (2,); expected (3,).
+    """
+
+    def __init__(self, section: Any, where: str, prefix: str = "model") -> None:
         if not isinstance(section, dict):
-            raise ModelFileError(f"{where}: the 'model' section is not an object.")
+            raise ModelFileError(f"{where}: the '{prefix}' section is not an object.")
         self.m = section
         self.where = where
+        self.prefix = prefix
 
     def fail(self, key: str, why: str) -> ModelFileError:
-        return ModelFileError(f"{self.where}: field 'model.{key}' {why}")
+        """The error for field ``key``: ``file: field 'model.key' why``."""
+        return ModelFileError(f"{self.where}: field '{self.prefix}.{key}' {why}")
+
+    def sub(self, key: str) -> Fields:
+        """The checker of the nested object ``key``."""
+        v = self.get(key)
+        if not isinstance(v, dict):
+            raise self.fail(key, "must be an object.")
+        return Fields(v, self.where, f"{self.prefix}.{key}")
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is present and not null."""
+        return self.m.get(key) is not None
 
     def get(self, key: str) -> Any:
+        """The raw value of ``key``; refuses a missing field."""
         if key not in self.m:
             raise self.fail(key, "is missing.")
         return self.m[key]
 
-    def choice(self, key: str, options: tuple[str, ...]) -> str:
-        v = self.get(key)
-        if v not in options:
+    def choice(self, key: str, options: tuple[str, ...], default: str | None = None) -> str:
+        """One of ``options`` (``default`` when absent, if given)."""
+        v = self.m.get(key, default) if default is not None else self.get(key)
+        if not isinstance(v, str) or v not in options:
             raise self.fail(key, f"must be one of {', '.join(options)}; got {_short(v)}.")
         return v
 
     def flag(self, key: str) -> bool:
+        """A JSON boolean."""
         v = self.get(key)
         if not isinstance(v, bool):
             raise self.fail(key, f"must be true or false; got {_short(v)}.")
         return v
 
     def integer(self, key: str, lo: int, hi: int) -> int:
+        """An integer from ``lo`` to ``hi`` (booleans refused)."""
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise self.fail(key, f"must be an integer from {lo} to {hi}; got {_short(v)}.")
         return v
 
     def number(self, key: str, positive: bool = False) -> float:
+        """A finite number (positive, if asked)."""
         v = self.get(key)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise self.fail(key, f"must be a finite number; got {_short(v)}.")
@@ -108,6 +241,7 @@ class _Reader:
         return float(v)
 
     def ints(self, key: str, length: int | None, lo: int, hi: int) -> list[int]:
+        """A list of integers from ``lo`` to ``hi`` (of ``length``, if given)."""
         v = self.get(key)
         if not isinstance(v, list) or (length is not None and len(v) != length):
             want = f"a list of {length} integers" if length is not None else "a list of integers"
@@ -115,143 +249,67 @@ class _Reader:
         for i, x in enumerate(v):
             if isinstance(x, bool) or not isinstance(x, int) or not lo <= x <= hi:
                 raise self.fail(f"{key}[{i}]", f"must be an integer from {lo} to {hi}.")
-        return v
+        return list(v)
 
-    def names(self, key: str, length: int) -> list[str]:
+    def names(
+        self, key: str, length: int | None = None, *, at_most: int = MAX_DIMENSION
+    ) -> list[str]:
+        """A list of printable names without control characters or line breaks."""
         v = self.get(key)
-        if not isinstance(v, list) or len(v) != length:
-            raise self.fail(key, f"must be a list of {length} names; got {_short(v)}.")
+        if not isinstance(v, list) or len(v) > at_most or (length is not None and len(v) != length):
+            want = f"{length}" if length is not None else f"at most {at_most}"
+            raise self.fail(key, f"must be a list of {want} names; got {_short(v)}.")
         for i, s in enumerate(v):
-            if not isinstance(s, str) or not s or len(s) > 200 or not s.isprintable():
+            if not isinstance(s, str) or not s or len(s) > MAX_NAME or not s.isprintable():
                 raise self.fail(
                     f"{key}[{i}]",
-                    "must be a printable string of 1 to 200 characters, without control "
-                    "characters or line breaks.",
+                    f"must be a printable string of 1 to {MAX_NAME} characters, without "
+                    f"control characters or line breaks.",
                 )
-        return v
+        return list(v)
 
-    def array(self, key: str, shape: tuple[int, ...], *, psd: bool = False) -> np.ndarray:
+    def array(self, key: str, shape: Sequence[int], *, finite: bool = True) -> np.ndarray:
+        """A float array of exactly ``shape``, finite unless told otherwise."""
         v = self.get(key)
+        shape = tuple(shape)
+        if _depth(v) != len(shape):
+            raise self.fail(key, f"must be a list nested {len(shape)} deep, of shape {shape}.")
         try:
-            a = np.array(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise self.fail(key, "must be a (nested) list of numbers.") from None
+            raw = np.array(v)
+            if raw.dtype.kind == "U" and not finite:  # non-finite values are stored as text
+                if not np.isin(raw, ["nan", "inf", "-inf"]).all() and raw.size:
+                    raise ValueError
+            elif raw.dtype.kind not in "iuf" and raw.size:
+                raise ValueError
+            a = raw.astype(np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise self.fail(key, f"must be a (nested) list of numbers of shape {shape}.") from None
         if a.shape != shape:
             raise self.fail(key, f"has shape {a.shape}; expected {shape}.")
-        if not np.all(np.isfinite(a)):
+        if finite and not np.all(np.isfinite(a)):
             raise self.fail(key, "holds non-finite values (NaN or infinity).")
         return a
 
-
-def _short(v: Any) -> str:
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def from_dict(section: Any, where: str) -> Any:
-    """A fitted `TaylorIOModel` from a file's ``model`` section, checked field by field."""
-    r = _Reader(section, where)
-    structure = r.choice("structure", ("state", "lagged"))
-    time = r.choice("time", ("discrete", "continuous"))
-    dt = r.number("dt", positive=True)
-    degrees = r.ints("degrees", None, 2, 9)
-    if len(set(degrees)) != len(degrees):
-        raise r.fail("degrees", f"must not repeat a degree; got {degrees}.")
-    bias, feed, nlo = r.flag("include_bias"), r.flag("feedthrough"), r.flag("nonlinear_output")
-    substeps = r.integer("substeps", 1, 1000)
-    n = r.integer("n_states", 1, MAX_DIMENSION * MAX_DIMENSION)
-    m = len(r.get("input_names")) if isinstance(r.get("input_names"), list) else -1
-    p = len(r.get("output_names")) if isinstance(r.get("output_names"), list) else -1
-    if not 0 <= m <= MAX_DIMENSION:
-        raise r.fail("input_names", f"must be a list of at most {MAX_DIMENSION} names.")
-    if not 1 <= p <= MAX_DIMENSION:
-        raise r.fail("output_names", f"must be a list of 1 to {MAX_DIMENSION} names.")
-    in_names, out_names = r.names("input_names", m), r.names("output_names", p)
-    scales = {k: r.array(k, (w,)) for k, w in (("u_mean", m), ("u_std", m), ("y_mean", p))}
-    scales["y_std"] = r.array("y_std", (p,))
-    for k in ("u_std", "y_std"):
-        if np.any(scales[k] <= 0):
-            raise r.fail(k, "must hold positive scales.")
-    degs = (1, *degrees)
-    if structure == "lagged":
-        na, nb = r.ints("lags", 2, 0, MAX_DIMENSION)
-        if na < 1:
-            raise r.fail("lags", "must have at least one output lag.")
-        if time != "discrete":
-            raise r.fail("time", "must be 'discrete' for the lagged structure.")
-        n_vars = na * p + nb * m
-    else:
-        n_vars = n + m
-    _budget(r, n_vars, degs, bias)
-    params = {
-        "n_states": n if structure == "state" else "auto",
-        "degrees": tuple(degrees),
-        "structure": structure,
-        "feedthrough": feed,
-        "nonlinear_output": nlo,
-        "include_bias": bias,
-        "time": time,
-        "substeps": substeps,
-    }
-    linear = None
-    if structure == "lagged":
-        feed_eff = feed and nb > 0
-        lib = MonomialLibrary(degs, bias).build(n_vars)
-        L = lib.n_output_features_
-        Theta = r.array("coef", (p, L))
-        free = r.array("free", (p, L))
-        if not np.all((free == 0) | (free == 1)):
-            raise r.fail("free", "must hold only 0 and 1.")
-        form = LaggedForm(na, nb, m, p, lib, Theta, free.astype(bool), feedthrough=feed_eff)
-        if form.n != n:
-            raise r.fail("n_states", f"is {n}, but lags {[na, nb]} give {form.n}.")
-        theta = form.pack(Theta)
-        params["lags"] = (na, nb)
-    else:
-        lib_f = MonomialLibrary(degs, bias).build(n + m)
-        lib_g = MonomialLibrary(degs if nlo else (1,), bias).build(n + (m if feed else 0))
-        F = r.array("coef", (n, lib_f.n_output_features_))
-        G = r.array("coef_output", (p, lib_g.n_output_features_))
-        lin = r.get("linear")
-        if not isinstance(lin, dict):
-            raise r.fail("linear", "must be an object with A, B, C, D, Q, R, S.")
-        sub = _Reader(lin, where)
-        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
-        shapes.update(R=(p, p), S=(n, p))
-        mats = {k: sub.array(k, s) for k, s in shapes.items()}
-        linear = LinearStateSpace(**mats, singular_values=np.ones(n))
-        form = StateSpaceForm(
-            n,
-            m,
-            p,
-            lib_f,
-            lib_g,
-            F,
-            G,
-            np.ones_like(F, bool),
-            np.ones_like(G, bool),
-            continuous=time == "continuous",
-            dt=dt,
-            substeps=substeps,
-            feedthrough=feed,
-        )
-        theta = form.pack(F, G)
-    model = TaylorIOModel.from_parts(
-        params, form, theta, dt=dt, names=(in_names, out_names), scales=scales, linear=linear
-    )
-    if list(model.feature_names_) != r.get("feature_names"):
-        raise r.fail("feature_names", "do not match the basis the other fields describe.")
-    return model
+    def basis_budget(self, key: str, n_vars: int, degrees: Sequence[int], bias: bool) -> int:
+        """The number of basis columns, refused above `MAX_BASIS_COLUMNS` before any is built."""
+        if n_vars > MAX_DIMENSION * MAX_DIMENSION:
+            raise self.fail(key, f"declares {n_vars} basis variables; this reader takes fewer.")
+        L = n_features(n_vars, tuple(degrees), include_bias=bias)
+        if L > MAX_BASIS_COLUMNS:
+            raise self.fail(
+                key,
+                f"with {n_vars} variables declare a basis of {L} columns; this reader takes at "
+                f"most {MAX_BASIS_COLUMNS}.",
+            )
+        return L
 
 
-def _budget(r: _Reader, n_vars: int, degs: tuple[int, ...], bias: bool) -> None:
-    """Refuse a declared basis larger than ``MAX_BASIS_COLUMNS`` before building it."""
-    if n_vars > MAX_DIMENSION * MAX_DIMENSION:
-        raise r.fail("n_states", f"declares {n_vars} basis variables, more than this reader takes.")
-    L = n_features(n_vars, degs, include_bias=bias)
-    if L > MAX_BASIS_COLUMNS:
-        raise r.fail(
-            "degrees",
-            f"with {n_vars} variables declare a basis of {L} columns; this reader takes at "
-            f"most {MAX_BASIS_COLUMNS}.",
-        )
+def _depth(v: Any) -> int:
+    """Nesting depth of lists along the first elements (0 for a scalar)."""
+    d = 0
+    while isinstance(v, list):
+        d += 1
+        if not v:
+            break
+        v = v[0]
+    return d

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .datasets import Benchmark, Record, load_benchmark
+from .files import check_output_dir, save_figure
 from .iomodel import TaylorIOModel
 from .peers import PEERS, run_peer
 
@@ -157,7 +158,7 @@ def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:
     from ._optional import pyplot
 
     plt = pyplot()
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out)
     label = result.info["chosen"]
     tests = list(bench.tests)
     fig, axes = plt.subplots(len(tests), 1, figsize=(9, 2.4 * len(tests)), squeeze=False)
@@ -171,5 +172,5 @@ def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:
         ax.legend(loc="upper right", fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(out / f"benchmark_{bench.name}.png", dpi=90)
+    save_figure(fig, out / f"benchmark_{bench.name}.png")
     plt.close(fig)

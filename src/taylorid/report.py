@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import base64
 import html
-import io as _io
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from .files import png_bytes
 
 __all__ = ["validation_figure", "write_report"]
 
 
 def _png(fig: Any) -> str:
-    buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return base64.b64encode(png_bytes(fig)).decode("ascii")
 
 
 def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any:
@@ -44,10 +44,11 @@ def write_report(
     report: Any,
     *,
     title: str = "taylorid validation report",
+    inputs: Sequence[Any] = (),
 ) -> None:
     """One HTML page: free run, derivative fit, residual histograms, coefficients, diagnostics."""
     from ._optional import pyplot
-    from .io import atomic_write_text
+    from .files import atomic_write_text
 
     plt = pyplot()
     figs = []
@@ -121,7 +122,7 @@ fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).<
 <h2>Diagnostics</h2><table>{diag}</table>
 </body></html>
 """
-    atomic_write_text(path, page)
+    atomic_write_text(path, page, inputs=inputs)
 
 
 def _short(v: Any) -> str:

@@ -13,6 +13,7 @@ maximise |det A|") over random 62-sample subsets with a rank correlation.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import warnings
 from collections.abc import Callable
@@ -25,6 +26,7 @@ import numpy as np
 from . import metrics, signals
 from .basis import MonomialLibrary
 from .exceptions import DataError, IllConditionedWarning
+from .files import atomic_write_text, check_output_dir, save_figure
 from .model import TaylorModel
 from .solvers import ExactSolver, LeastSquares
 from .systems import FlexibleJointRobot, SimulatedData, paper_test
@@ -309,19 +311,21 @@ def _write(
     figures: bool,
     say: Callable[[str], None],
 ) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out)
     files = []
     keys: list[str] = []
     for r in result.rows:
         keys += [k for k in r if k not in keys]
-    with open(out / "study.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(result.rows)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    w.writeheader()
+    w.writerows(result.rows)
+    atomic_write_text(out / "study.csv", buf.getvalue())
     files.append(out / "study.csv")
-    (out / "study.md").write_text(result.markdown() + "\n\n" + result.summary() + "\n")
+    atomic_write_text(out / "study.md", result.markdown() + "\n\n" + result.summary() + "\n")
     files.append(out / "study.md")
-    (out / "correlation.json").write_text(json.dumps(result.correlation, indent=2) + "\n")
+    text = json.dumps(result.correlation, indent=2) + "\n"
+    atomic_write_text(out / "correlation.json", text)
     files.append(out / "correlation.json")
     if figures:
         from ._optional import pyplot
@@ -347,7 +351,7 @@ def _write(
             )
             fig.tight_layout()
             path = out / f"fig_{_slug(r['config'])}.png"
-            fig.savefig(path, dpi=90)
+            save_figure(fig, path)
             plt.close(fig)
             files.append(path)
     return files

@@ -1,0 +1,157 @@
+"""The model-file section of a `TaylorModel` (kind ``"state"``; every version-1 file).
+
+`state_section` turns a fitted model into plain JSON values; `state_parts`
+checks every field with `Fields` (type, shape, finiteness, cross-lengths,
+printable names, a registered term kind) and refuses with one line naming
+the field. The basis size implied by the names and degrees is checked
+against the budget before the basis is built. `TaylorModel.from_dict`
+assembles the model from what is returned here; nothing is evaluated.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .basis import MAX_DEGREE, MonomialLibrary, Term
+from .exceptions import ModelFileError
+from .modelfile import MAX_DIMENSION, Fields, jsonable
+
+__all__ = ["state_parts", "state_section"]
+
+_TERM_KINDS = ("sign", "tanh", "abs", "sin", "cos", "abs_times")
+_FORMULATIONS = ("derivative", "integral", "discrete")
+
+
+def state_section(model: Any) -> dict[str, Any]:
+    """The ``model`` section of a fitted `TaylorModel`.
+
+    Refuses models whose extra terms are Python callables (they cannot be
+    stored without code).
+    """
+    lib = model.library_
+    terms = []
+    for label, term in zip(
+        lib.get_feature_names()[lib.powers_.shape[0] :], lib.terms_, strict=True
+    ):
+        if term is None:
+            raise ModelFileError(
+                f"Cannot save extra term {label!r}: it is a Python callable. Only Term objects "
+                f"(kinds {', '.join(_TERM_KINDS)}) can be saved; for example Term('tanh', 1, 0.01)."
+            )
+        terms.append(term.to_dict())
+    diff = model.differentiation_
+    solver = model.solver_
+    params = solver.get_params(deep=False) if hasattr(solver, "get_params") else {}
+    return {
+        "time": model.time,
+        "formulation": model.formulation,
+        "degrees": list(lib.degrees_),
+        "extra_terms": terms,
+        "state_names": model.state_names_,
+        "input_names": model.input_names_,
+        "output_names": model.output_names_,
+        "support": model.support_.astype(int).tolist(),
+        "powers": model.powers_.tolist(),
+        "feature_names": model.feature_names_,
+        "coef": model.coef_,
+        "coef_output": model.coef_output_,
+        "coef_stderr": model.coef_stderr_,
+        "coef_output_stderr": model.coef_output_stderr_,
+        "column_rms": model.column_rms_,
+        "target_rms": model.target_rms_,
+        "state_scale": model.state_scale_,
+        "differentiation": None if diff is None else getattr(diff, "registry_name", None),
+        "solver": {
+            "name": getattr(solver, "name", type(solver).__name__),
+            "params": jsonable(params),
+        },
+    }
+
+
+def _terms(r: Fields, n_vars: int) -> list[Term]:
+    raw = r.m.get("extra_terms", [])
+    if not isinstance(raw, list) or len(raw) > MAX_DIMENSION:
+        raise r.fail("extra_terms", f"must be a list of at most {MAX_DIMENSION} terms.")
+    out = []
+    for i, t in enumerate(raw):
+        f = Fields(t, r.where, f"model.extra_terms[{i}]")
+        kind = f.choice("kind", _TERM_KINDS)
+        var = f.integer("var", 0, n_vars - 1)
+        scale = f.number("scale", positive=True) if "scale" in f.m else 1.0
+        out.append(Term(kind, var, scale))
+    return out
+
+
+def state_parts(section: Any, where: str) -> dict[str, Any]:
+    """The checked parts of a ``model`` section, for `TaylorModel.from_dict`."""
+    r = Fields(section, where)
+    time = r.choice("time", ("continuous", "discrete"))
+    formulation = r.choice("formulation", _FORMULATIONS, default="derivative")
+    degrees = r.ints("degrees", None, 0, MAX_DEGREE)
+    if not degrees or len(set(degrees)) != len(degrees):
+        raise r.fail("degrees", f"must list distinct degrees; got {degrees}.")
+    states = r.names("state_names")
+    inputs = r.names("input_names")
+    outputs = r.names("output_names")
+    n, k_in, q = len(states), len(inputs), len(outputs)
+    if n < 1:
+        raise r.fail("state_names", "must name at least one state.")
+    terms = _terms(r, n + k_in)
+    L_all = r.basis_budget("degrees", n + k_in, degrees, False) + len(terms)
+    lib = MonomialLibrary(tuple(degrees), False, terms or None).build(n + k_in)
+    support = r.ints("support", L_all, 0, 1)
+    keep = np.asarray(support, dtype=bool)
+    L = int(keep.sum())
+    feats = [nm for nm, s in zip(lib.get_feature_names(states + inputs), keep, strict=True) if s]
+    if r.names("feature_names", L, at_most=L_all) != feats:
+        raise r.fail("feature_names", "do not match the basis the other fields describe.")
+    powers = lib.powers_[keep[: lib.powers_.shape[0]]]
+    stored = r.array("powers", powers.shape, finite=True) if powers.size else np.zeros((0,))
+    if powers.size and not np.array_equal(stored, powers):
+        raise r.fail("powers", "do not match the basis the other fields describe.")
+
+    def optional(key: str, shape: tuple[int, ...], default: np.ndarray | None) -> Any:
+        return r.array(key, shape) if r.has(key) else default
+
+    def stderr(key: str, shape: tuple[int, ...]) -> Any:  # NaN where not estimable
+        return r.array(key, shape, finite=False) if r.has(key) else None
+
+    coef = r.array("coef", (n, L))
+    if q:
+        coef_out = r.array("coef_output", (q, L))
+    elif r.has("coef_output"):
+        raise r.fail("coef_output", "must be null for a model without outputs.")
+    else:
+        coef_out = None
+    column_rms = optional("column_rms", (L,), np.ones(L))
+    target_rms = optional("target_rms", (n + q,), np.ones(n + q))
+    state_scale = optional("state_scale", (n,), np.ones(n))
+    for key, v in (("column_rms", column_rms), ("target_rms", target_rms)):
+        if np.any(v < 0):
+            raise r.fail(key, "must hold non-negative values.")
+    diff = r.m.get("differentiation")
+    if diff is not None and not isinstance(diff, str):
+        raise r.fail("differentiation", f"must be a name or null; got {diff!r:.40}.")
+    return {
+        "params": {
+            "degrees": tuple(degrees),
+            "extra_terms": terms or None,
+            "time": time,
+            "formulation": formulation,
+        },
+        "library": lib,
+        "support": keep,
+        "names": (states, inputs, outputs),
+        "powers": powers,
+        "feature_names": feats,
+        "coef": coef,
+        "coef_output": coef_out,
+        "coef_stderr": stderr("coef_stderr", (n, L)),
+        "coef_output_stderr": stderr("coef_output_stderr", (q, L)) if q else None,
+        "column_rms": column_rms,
+        "target_rms": target_rms,
+        "state_scale": state_scale,
+        "differentiation": diff,
+    }
