@@ -9,9 +9,8 @@ import pytest
 import scipy.io
 from typer.testing import CliRunner
 
-from taylorid import DataError, ModelFileError, TaylorModel, Term
+from taylorid import DataError, ModelFileError, TaylorModel, Term, load_model
 from taylorid.cli import app
-from taylorid import load_model
 from taylorid.io import read_table
 from taylorid.systems import Duffing
 
@@ -131,7 +130,7 @@ def test_simulate_validate_equations(logs, tmp_path):
     assert page.count("data:image/png;base64,") == 2 and "95 % CI" in page
     assert (tmp_path / "p.png").stat().st_size > 5000
     latex = run("equations", m, "--format", "latex", "--min-contribution", "1e-3", check=0).stdout
-    assert "\\dot{\\mathrm{pos}} &= 1\\,\\mathrm{vel}" in latex
+    assert "\\dot{\\text{pos}} &= 1\\,\\text{vel}" in latex
     code = run("equations", m, "--format", "python", check=0).stdout
     ns: dict = {}
     exec(compile(code, "exported", "exec"), ns)  # the user's own exported code, not a model load

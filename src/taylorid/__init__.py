@@ -17,6 +17,7 @@ from .exceptions import (
     IllConditionedWarning,
     ModelFileError,
     NotFittedError,
+    SamplingWarning,
     SimulationWarning,
     SingularMatrixError,
 )
@@ -44,6 +45,7 @@ __all__ = [
     "MonomialLibrary",
     "NotFittedError",
     "Ridge",
+    "SamplingWarning",
     "SavitzkyGolay",
     "SimulationResult",
     "SimulationWarning",

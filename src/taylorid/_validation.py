@@ -5,12 +5,13 @@ Messages say what is wrong and where (argument, column, row) and how to fix it.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from .exceptions import DataError, NotFittedError
+from .exceptions import DataError, NotFittedError, SamplingWarning
 
 
 def column_names(a: Any) -> list[str] | None:
@@ -125,7 +126,41 @@ def check_time(t: Any, n_samples: int) -> np.ndarray:
             f"t must be strictly increasing, but it is {what} at row {row} "
             f"(t[{row - 1}] = {t_arr[row - 1]!r}, t[{row}] = {t_arr[row]!r})."
         )
+    warn_irregular_time(steps)
     return t_arr
+
+
+def warn_irregular_time(steps: np.ndarray, name: str = "t") -> None:
+    """Warn (`SamplingWarning`) when time steps vary by more than 1 %.
+
+    Steps that take only a few distinct values are called quantised (time
+    stamps rounded to a coarse clock); others non-uniform. Neither is refused:
+    the derivative estimators take uneven grids.
+    """
+    if steps.size < 2:
+        return
+    med = float(np.median(steps))
+    lo, hi = float(steps.min()), float(steps.max())
+    if hi - lo <= 0.01 * med:
+        return
+    values = np.unique(np.round(steps / (hi * 1e-9)) * (hi * 1e-9))
+    if values.size <= 4:
+        shown = ", ".join(f"{v:.6g}" for v in values)
+        warnings.warn(
+            f"{name} looks quantised: its steps take only the values {shown} (median {med:.6g}); "
+            f"time stamps rounded to a coarse clock? If the sampling is uniform, give the "
+            f"sampling interval instead of the time column.",
+            SamplingWarning,
+            stacklevel=3,
+        )
+    else:
+        row = int(np.argmax(np.abs(steps - med))) + 1
+        warnings.warn(
+            f"{name} is not uniformly sampled: steps from {lo:.6g} to {hi:.6g} (median {med:.6g}; "
+            f"furthest at row {row}).",
+            SamplingWarning,
+            stacklevel=3,
+        )
 
 
 def check_is_fitted(estimator: Any, attribute: str = "coef_") -> None:
@@ -144,3 +179,19 @@ def as_list(a: Any) -> list[Any] | None:
     if isinstance(a, list | tuple):
         return list(a)
     return [a]
+
+
+def positive_int(value: Any, name: str, minimum: int = 1) -> int:
+    """``value`` as an int of at least ``minimum``; floats, strings and booleans refused.
+
+    Examples
+    --------
+    >>> positive_int(-1, "chunk_size")
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.DataError: chunk_size must be an integer of at least 1, got -1.
+    """
+    ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+    if not ok or value < minimum:
+        raise DataError(f"{name} must be an integer of at least {minimum}, got {value!r}.")
+    return int(value)

@@ -296,8 +296,6 @@ class MonomialLibrary(ParamsMixin):
         self._recursion = _recursion_plan(p, kmax, self.powers_)
         return self
 
-    _fit_p = build  # the name used before build() was public
-
     def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
         out = []
         for i, term in enumerate(self.extra_terms or ()):
@@ -478,6 +476,22 @@ class MonomialLibrary(ParamsMixin):
         return theta, jac
 
     # ------------------------------------------------------------------- names
+    def transform_points(self, z: np.ndarray) -> np.ndarray:
+        """All columns at a few points ``z`` (B, p), by powers: cheaper than `transform` for B ~ 1.
+
+        No input checks: for inner loops (simulation, exporters) on checked data.
+
+        Examples
+        --------
+        >>> MonomialLibrary(degrees=(1, 2)).build(2).transform_points(np.array([[2.0, 3.0]]))
+        array([[2., 3., 4., 6., 9.]])
+        """
+        theta = np.prod(z[:, None, :] ** self.powers_[None, :, :], axis=2)
+        if self._extra:
+            extra = np.column_stack([np.asarray(fn(z), dtype=float) for _, fn, _ in self._extra])
+            theta = np.hstack([theta, extra])
+        return theta
+
     def get_feature_names(self, input_names: Sequence[str] | None = None) -> list[str]:
         """Readable names of the columns, e.g. ``'x1^2 x2'``; ``'1'`` for the constant."""
         check_is_fitted(self, "powers_")

@@ -7,6 +7,8 @@ standard error and exit with status 2; no traceback.
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
 import json
 import sys
 import warnings
@@ -45,9 +47,22 @@ class _State:
     quiet = False
 
 
+def printable(text: str) -> str:
+    """``text`` without control characters (terminal escapes, bidi overrides), keeping lines.
+
+    Names come from data and model files; printed raw, ``\x1b[...`` would drive the
+    user's terminal.
+    """
+    return "".join(c if c.isprintable() or c in "\n\t" else "?" for c in text)
+
+
+def _echo(text: str, err: bool = False) -> None:
+    typer.echo(printable(text), err=err)
+
+
 def _say(msg: str) -> None:
     if not _State.quiet and sys.stderr.isatty():
-        typer.echo(msg, err=True)
+        _echo(msg, err=True)
 
 
 @contextlib.contextmanager
@@ -165,9 +180,9 @@ def _emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
     if as_json:
         from .modelfile import jsonable
 
-        typer.echo(json.dumps(jsonable(payload), indent=1))
+        typer.echo(json.dumps(jsonable(payload), indent=1))  # ASCII: control characters escaped
     else:
-        typer.echo(text)
+        _echo(text)
 
 
 def _load_columns(
@@ -366,7 +381,7 @@ def fit(
             x, u, x_dot=xd, t=t, y=y, state_names=s_names, input_names=i_names, output_names=o_names
         )
     for w in caught:
-        typer.echo(f"warning: {w.message}", err=True)
+        _echo(f"warning: {w.message}", err=True)
     options = {
         "degrees": degrees,
         "bias": bias,
@@ -427,7 +442,7 @@ def _fit_io(
     with _status(f"fitting {data.name}"):
         model, warned = fit_io_file(data, inputs, outputs, time_column=time, dt=dt, **params)
     for w in warned:
-        typer.echo(f"warning: {w}", err=True)
+        _echo(f"warning: {w}", err=True)
     columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
     options = {**params, "dt": dt, "degrees": list(degs)}
     model.save(out, provenance=_provenance(data, columns, options), inputs=[data])
@@ -516,10 +531,13 @@ def predict(
 def _write_csv(out: Path | None, names: list[str], data: np.ndarray, inputs: list[Path]) -> None:
     from .files import atomic_write_text
 
-    lines = [",".join(names)] + [",".join(repr(float(v)) for v in row) for row in data]
+    head = io.StringIO()
+    csv.writer(head, lineterminator="\n").writerow(names)  # quoted: a name may hold a comma
+    lines = [head.getvalue().rstrip("\n")]
+    lines += [",".join(repr(float(v)) for v in row) for row in data]
     text = "\n".join(lines) + "\n"
     if out is None:
-        typer.echo(text, nl=False)
+        typer.echo(printable(text), nl=False)
     else:
         atomic_write_text(out, text, inputs=inputs)
         _say(f"wrote {out} ({data.shape[0]} rows)")
@@ -622,6 +640,8 @@ def validate(
 ) -> None:
     """One-step and free-run validation figures on a data file.
 
+    Exits with status 1 when the free run diverges (the figures are still printed).
+
     Input-output models: free-run figures after the init window.
     Example: taylorid validate model.json robot_test2.csv --report report.html
     """
@@ -647,6 +667,8 @@ def validate(
         ]
         lines.append(f"(after an init window of {rows[0]['init_window']} samples)")
         _emit({"rows": rows, "success": rows[0]["success"]}, as_json, "\n".join(lines))
+        if not all(r["success"] for r in rows):
+            raise typer.Exit(1)
         return
     _, x, u, t = _load_columns(data, model, _split(state), _split(input), time)
     if t is None:
@@ -654,6 +676,31 @@ def validate(
     with warnings.catch_warnings(record=True), _status("validating"):
         warnings.simplefilter("always")
         rep = model.validate(x, u, t)
+    with warnings.catch_warnings(record=True):  # overflow of a diverged model: said in the report
+        warnings.simplefilter("always")
+        _validation_files(model, model_file, data, t, x, u, rep, plot, report)
+    payload = {
+        "rows": rep.rows,
+        "success": rep.simulation.success,
+        "message": rep.simulation.message,
+    }
+    _emit(payload, as_json, str(rep))
+    if not rep.simulation.success:
+        raise typer.Exit(1)  # the figures above say where the free run stopped
+
+
+def _validation_files(
+    model: Any,
+    model_file: Path,
+    data: Path,
+    t: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray | None,
+    rep: Any,
+    plot: Path | None,
+    report: Path | None,
+) -> None:
+    """The figure and HTML report of ``validate`` (measured-state models)."""
     if plot is not None:
         from ._optional import pyplot
         from .files import save_figure
@@ -675,12 +722,6 @@ def validate(
             title=f"taylorid: {model_file.name} on {data.name}",
             inputs=[model_file, data],
         )
-    payload = {
-        "rows": rep.rows,
-        "success": rep.simulation.success,
-        "message": rep.simulation.message,
-    }
-    _emit(payload, as_json, str(rep))
 
 
 # --------------------------------------------------------------------- equations
@@ -704,14 +745,14 @@ def equations(
     if isinstance(model, TaylorIOModel):
         if format != "text":
             raise DataError("input-output models print as --format text only (for now).")
-        typer.echo(model.equations(precision=precision))
+        _echo(model.equations(precision=precision))
         return
     if format == "text":
-        typer.echo(model.equations(precision=precision, min_contribution=min_contribution))
+        _echo(model.equations(precision=precision, min_contribution=min_contribution))
     elif format in ("latex", "python"):
         from .export import export_equations
 
-        typer.echo(export_equations(model, format, precision, min_contribution))
+        _echo(export_equations(model, format, precision, min_contribution))
     else:
         raise ValueError(f"--format must be text, latex or python; got {format!r}.")
 
@@ -828,6 +869,13 @@ def benchmark(
     _emit(payload, as_json, text)
 
 
+def _bare(exc: BaseException) -> str:
+    """What to say for an error that carries no message (never a bare ``error:``)."""
+    if isinstance(exc, MemoryError):
+        return "out of memory; use a smaller problem (lower degrees, fewer samples, or --chunk)."
+    return f"{type(exc).__name__} without a message (please report this)."
+
+
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2."""
     try:
@@ -840,7 +888,7 @@ def main() -> None:
         typer.echo("Aborted.", err=True)
         sys.exit(130)
     except USER_ERRORS as exc:
-        msg = " ".join(str(exc).split())
+        msg = " ".join(printable(str(exc)).split()) or _bare(exc)
         typer.echo(f"error: {msg}", err=True)
         sys.exit(2)
     except Exception as exc:

@@ -11,6 +11,7 @@ __all__ = [
     "IllConditionedWarning",
     "ModelFileError",
     "NotFittedError",
+    "SamplingWarning",
     "SimulationWarning",
     "SingularMatrixError",
 ]
@@ -38,3 +39,7 @@ class IllConditionedWarning(UserWarning):
 
 class SimulationWarning(RuntimeWarning):
     """A simulation stopped early (divergence, step limit, solver failure)."""
+
+
+class SamplingWarning(UserWarning):
+    """The time axis is not uniform, or its stamps look rounded to a coarse clock."""

@@ -1,8 +1,14 @@
-"""A fitted `TaylorModel`'s equations as LaTeX or as a Python module with ``f`` and ``g``.
+r"""A fitted `TaylorModel`'s equations as LaTeX or as a Python module with ``f`` and ``g``.
 
 What ``taylorid equations --format latex|python`` prints. Terms below
 ``min_contribution`` of an equation's RMS are left out, as in
 `TaylorModel.equations`.
+
+Names are data, never code: the Python module refers to variables by index
+(``z[0]``) and writes names only as ``repr`` literals inside comments and
+tuples, so a name holding a line break cannot end a comment; LaTeX names go
+through `latex_text`, which escapes every character TeX would act on
+(``\input``, ``\write18``, ``$``, ``#``, ...).
 """
 
 from __future__ import annotations
@@ -11,7 +17,36 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["export_equations"]
+__all__ = ["export_equations", "latex_text"]
+
+_TEX = {
+    "\\": r"\textbackslash{}",
+    "{": r"\{",
+    "}": r"\}",
+    "$": r"\$",
+    "&": r"\&",
+    "#": r"\#",
+    "%": r"\%",
+    "_": r"\_",
+    "^": r"\textasciicircum{}",
+    "~": r"\textasciitilde{}",
+}
+
+
+def latex_text(name: str) -> str:
+    r"""``name`` as LaTeX math: ``\text{...}`` with TeX's special characters escaped.
+
+    Control characters are dropped.
+
+    Examples
+    --------
+    >>> print(latex_text("x_1"))
+    \text{x\_1}
+    >>> print(latex_text(r"\input{/etc/passwd}"))
+    \text{\textbackslash{}input\{/etc/passwd\}}
+    """
+    body = "".join(_TEX.get(c, c) for c in name if c.isprintable())
+    return "\\text{" + body + "}"
 
 
 def export_equations(
@@ -36,26 +71,21 @@ def export_equations(
         parts = []
         for i, e in enumerate(r):
             if e:
-                nm = "\\mathrm{" + names[i].replace("_", "\\_") + "}"
-                parts.append(nm + (f"^{{{e}}}" if e > 1 else ""))
+                parts.append(latex_text(names[i]) + (f"^{{{e}}}" if e > 1 else ""))
         return " ".join(parts) or "1"
 
     def extra(tm: Any) -> str:
-        v = (
-            f"z[{tm.var}]"
-            if kind == "python"
-            else "\\mathrm{" + names[tm.var].replace("_", "\\_") + "}"
-        )
+        v = f"z[{tm.var}]" if kind == "python" else latex_text(names[tm.var])
         if kind == "python":
             return {
                 "sign": f"np.sign({v})",
                 "abs": f"np.abs({v})",
                 "abs_times": f"{v}*np.abs({v})",
-                "tanh": f"np.tanh({v}/{tm.scale!r})",
-                "sin": f"np.sin({v}/{tm.scale!r})",
-                "cos": f"np.cos({v}/{tm.scale!r})",
+                "tanh": f"np.tanh({v}/{_py_float(tm.scale)})",
+                "sin": f"np.sin({v}/{_py_float(tm.scale)})",
+                "cos": f"np.cos({v}/{_py_float(tm.scale)})",
             }[tm.kind]
-        return tm.label([names[i].replace("_", "\\_") for i in range(len(names))])
+        return tm.label([latex_text(nm) for nm in names])
 
     feats = [mono(r) for r in rows] + [extra(tm) for tm in terms]
     n = model.n_states_
@@ -74,7 +104,7 @@ def export_equations(
             "",
             "def f(t, x, u):",
             f'    """{"x[k+1]" if model.time == "discrete" else "dx/dt"} of the taylorid model."""',
-            f"    # x = {model.state_names_}, u = {model.input_names_}",
+            f"    # x = {tuple(model.state_names_)!r}, u = {tuple(model.input_names_)!r}",
             "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
             "    return np.array([",
         ]
@@ -82,12 +112,12 @@ def export_equations(
         def py_expr(coef: np.ndarray, row: int) -> str:
             keep = shown(coef, row)
             parts = [
-                f"({float(c)!r})*{ft}" for c, ft, k in zip(coef, feats, keep, strict=True) if k
+                f"({_py_float(c)})*{ft}" for c, ft, k in zip(coef, feats, keep, strict=True) if k
             ]
             return " + ".join(parts) or "0.0"
 
         for i in range(model.n_states_):
-            lines.append(f"        {py_expr(model.coef_[i], i)},  # {model.state_names_[i]}")
+            lines.append(f"        {py_expr(model.coef_[i], i)},  # {model.state_names_[i]!r}")
         lines.append("    ])")
         if model.coef_output_ is not None:
             lines += [
@@ -99,14 +129,14 @@ def export_equations(
             ]
             for i in range(model.n_outputs_):
                 expr = py_expr(model.coef_output_[i], n + i)
-                lines.append(f"        {expr},  # {model.output_names_[i]}")
+                lines.append(f"        {expr},  # {model.output_names_[i]!r}")
             lines.append("    ])")
         return "\n".join(lines)
     out = ["\\begin{aligned}"]
     for coef, lhs_names, is_state, offset in blocks:
         for i, nm in enumerate(lhs_names):
             keep = shown(coef[i], offset + i)
-            base = "\\mathrm{" + nm.replace("_", "\\_") + "}"
+            base = latex_text(nm)
             lhs = (
                 (base + "[k+1]" if model.time == "discrete" else "\\dot{" + base + "}")
                 if is_state
@@ -124,3 +154,9 @@ def export_equations(
             out.append(f"{lhs} &= {rhs} \\\\")
     out.append("\\end{aligned}")
     return "\n".join(out)
+
+
+def _py_float(c: float) -> str:
+    """A float as a Python expression: ``repr`` for finite values, ``float('nan')`` else."""
+    c = float(c)
+    return repr(c) if np.isfinite(c) else f"float({str(c)!r})"

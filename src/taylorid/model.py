@@ -24,6 +24,7 @@ from ._validation import (
     check_is_fitted,
     check_time,
     column_names,
+    positive_int,
 )
 from .basis import MonomialLibrary
 from .derivatives import Differentiator, get_differentiator
@@ -262,7 +263,7 @@ class TaylorModel(ParamsMixin):
         if self.formulation == "integral" and self.time == "discrete":
             raise ValueError("The integral formulation is for continuous-time models.")
         library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)
-        library._fit_p(n + m)
+        library.build(n + m)
         all_names = library.get_feature_names(self.state_names_ + self.input_names_)
         support = self._support(library, all_names)
         L = int(support.sum())
@@ -274,7 +275,10 @@ class TaylorModel(ParamsMixin):
         solver = LeastSquares() if self.solver is None else get_solver(self.solver)
         if chunk_size is not None and isinstance(solver, LeastSquares):
             solver = type(solver)(
-                **{**solver.get_params(deep=False), "chunk_size": int(chunk_size)}
+                **{
+                    **solver.get_params(deep=False),
+                    "chunk_size": positive_int(chunk_size, "chunk_size"),
+                }
             )
         stream = isinstance(solver, LeastSquares) and self.formulation == "derivative"
         pieces, trimmed = [], 0  # (states, inputs, targets, outputs, rows kept)
@@ -315,7 +319,9 @@ class TaylorModel(ParamsMixin):
         if n_rows < L:
             raise _too_few(n_rows, L)
         if stream:
-            source = self._block_source(pieces, L, n + q, int(solver.chunk_size))
+            source = self._block_source(
+                pieces, L, n + q, positive_int(solver.chunk_size, "LeastSquares.chunk_size")
+            )
             coef = solver.solve_source(source, L)
             diag = dict(solver.diagnostics_)
             se = self._stderr(diag, diag.pop("_cov_unit", None))
@@ -473,7 +479,7 @@ class TaylorModel(ParamsMixin):
             if output_names
             else (names_from(y) or [f"y{i + 1}" for i in range(q)])
         )
-        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)._fit_p(n + m)
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms).build(n + m)
         all_names = library.get_feature_names(s_names + i_names)
         support = self._support(library, all_names)
         self.library_, self.support_ = library, support
@@ -551,7 +557,7 @@ class TaylorModel(ParamsMixin):
         o_names = list(output_names or [f"y{i + 1}" for i in range(q)])
         self.state_names_, self.input_names_, self.output_names_ = s_names, i_names, o_names
         self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q
-        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms)._fit_p(n + m)
+        library = MonomialLibrary(self.degrees, self.include_bias, self.extra_terms).build(n + m)
         all_names = library.get_feature_names(s_names + i_names)
         self.library_, self.support_ = library, self._support(library, all_names)
         L = int(self.support_.sum())
@@ -798,16 +804,29 @@ class TaylorModel(ParamsMixin):
 
     # ------------------------------------------------------------- callables
     def _theta_points(self, z: np.ndarray) -> np.ndarray:
-        """The kept basis columns at a few points z (B, p), by powers: cheap for small B."""
-        lib = self.library_
-        theta = np.prod(z[:, None, :] ** lib.powers_[None, :, :], axis=2)
-        if lib._extra:
-            extra = np.column_stack([np.asarray(fn(z), dtype=float) for _, fn, _ in lib._extra])
-            theta = np.hstack([theta, extra])
+        """The kept basis columns at a few points z (B, p): cheap for small B."""
+        theta = self.library_.transform_points(z)
         return theta if self.support_.all() else theta[:, self.support_]
 
     def _eval_one(self, z: np.ndarray) -> np.ndarray:
         return self._theta_points(z[None, :])[0]
+
+    def _point(self, x: np.ndarray, u: Any) -> np.ndarray:
+        """``[x, u]`` for one state vector, with both checked (no NaN from a missing input)."""
+        if x.shape != (self.n_states_,):
+            raise DataError(
+                f"x must be one state vector of {self.n_states_} values, got {x.shape}."
+            )
+        if self.n_inputs_ == 0:
+            if u is not None and np.size(u):
+                raise DataError("This model was fitted without inputs, but u was given.")
+            return x
+        if u is None:
+            raise DataError(f"This model has {self.n_inputs_} input(s); pass u.")
+        u_arr = np.atleast_1d(np.asarray(u, dtype=np.float64))
+        if u_arr.shape != (self.n_inputs_,):
+            raise DataError(f"u must hold {self.n_inputs_} input value(s), got {u_arr.shape}.")
+        return np.concatenate([x, u_arr])
 
     def _jac_one(self, z: np.ndarray) -> np.ndarray:
         dtheta = self.library_.jacobian(z[None, :])[0][self.support_]  # (L, p)
@@ -822,8 +841,7 @@ class TaylorModel(ParamsMixin):
         x = np.asarray(x, dtype=np.float64)
         if x.ndim == 2:
             return self.predict(x, u)
-        z = x if self.n_inputs_ == 0 else np.concatenate([x, np.atleast_1d(u).astype(float)])
-        return self.coef_ @ self._eval_one(z)
+        return self.coef_ @ self._eval_one(self._point(x, u))
 
     def g(self, t: float, x: Any, u: Any = None, params: Any = None) -> np.ndarray:
         """Output equation as a plain callable ``g(t, x, u)``."""
@@ -833,8 +851,7 @@ class TaylorModel(ParamsMixin):
         x = np.asarray(x, dtype=np.float64)
         if x.ndim == 2:
             return self.predict_output(x, u)
-        z = x if self.n_inputs_ == 0 else np.concatenate([x, np.atleast_1d(u).astype(float)])
-        return self.coef_output_ @ self._eval_one(z)
+        return self.coef_output_ @ self._eval_one(self._point(x, u))
 
     # ------------------------------------------------------------- simulation
     def simulate(

@@ -51,8 +51,9 @@ def batched_rk4(
 
     def f(xb: np.ndarray, ub: np.ndarray) -> np.ndarray:
         z = np.hstack([xb, np.broadcast_to(ub, (B, ub.shape[-1]))])
-        return np.einsum("bnl,bl->bn", coefs, model._theta_points(z))
+        return np.einsum("bnl,bl->bn", coefs, model.library_.transform_points(z)[:, keep])
 
+    keep = model.support_
     h = dt / substeps
     discrete = model.time == "discrete"
     with np.errstate(over="ignore", invalid="ignore"):

@@ -18,6 +18,34 @@ def _png(fig: Any) -> str:
     return base64.b64encode(png_bytes(fig)).decode("ascii")
 
 
+def _plottable(a: np.ndarray) -> np.ndarray:
+    """``a`` with values no axis can draw (non-finite, beyond 1e100) as NaN, which plots skip."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.where(np.isfinite(a) & (np.abs(a) < 1e100), a, np.nan)
+
+
+def _histogram(ax: Any, values: np.ndarray, bins: int = 60) -> None:
+    """A histogram over the 0.5-99.5 % range of the finite values; outliers counted in the title.
+
+    Outliers would otherwise set the range and put the bulk into one bar.
+    """
+    v = values[np.isfinite(values)]
+    dropped = values.size - v.size
+    if v.size:
+        lo, hi = np.percentile(v / 2, [0.5, 99.5]) * 2  # halved: hi - lo cannot overflow
+        if not np.isfinite(hi - lo) or abs(hi - lo) > 1e300:
+            ax.set_title("residuals too large to draw", fontsize=7)
+            return
+        if not hi > lo:
+            lo, hi = lo - 0.5, hi + 0.5
+        inside = (v >= lo) & (v <= hi)
+        dropped += int((~inside).sum())
+        ax.hist(v[inside], bins=bins, range=(lo, hi), color="0.4")
+    ax.locator_params(axis="x", nbins=5)
+    if dropped:
+        ax.set_title(f"{dropped} value(s) outside the range not shown", fontsize=7)
+
+
 def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any:
     """Measured against simulated states, one panel per state."""
     from ._optional import pyplot
@@ -27,7 +55,7 @@ def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n + 0.6), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         ax.plot(t, x[:, i], "k", lw=1.0, label="measured")
-        ax.plot(sim.t, sim.x[:, i], "r--", lw=1.0, label="simulated (free run)")
+        ax.plot(sim.t, _plottable(sim.x[:, i]), "r--", lw=1.0, label="simulated (free run)")
         ax.set_ylabel(model.state_names_[i])
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("t")
@@ -58,16 +86,18 @@ def write_report(
     plt.close(fig)
     if model.time == "continuous":
         xd, valid = model.differentiation_(x, t)
-        pred = model.predict(x, u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            pred = model.predict(x, u)
         n = x.shape[1]
         fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.6), squeeze=False)
         for i in range(n):
             ax = axes[i, 0]
             ax.plot(t[valid], xd[valid, i], "k", lw=0.8, label="estimated from data")
-            ax.plot(t[valid], pred[valid, i], "r--", lw=0.8, label="model f(x, u)")
+            ax.plot(t[valid], _plottable(pred[valid, i]), "r--", lw=0.8, label="model f(x, u)")
             ax.set_ylabel(f"{model.state_names_[i]}'")
-            res = xd[valid, i] - pred[valid, i]
-            axes[i, 1].hist(res, bins=60, color="0.4")
+            with np.errstate(invalid="ignore", over="ignore"):
+                res = xd[valid, i] - pred[valid, i]
+            _histogram(axes[i, 1], _plottable(res))
             axes[i, 1].set_ylabel("count")
             axes[i, 1].set_xlabel(f"residual of {model.state_names_[i]}'")
         axes[0, 0].legend(loc="upper right", fontsize=8)

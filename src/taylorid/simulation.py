@@ -101,6 +101,10 @@ def input_function(
     return u_lin
 
 
+class _NonFinite(Exception):
+    """The right-hand side returned NaN or infinity (at the time in ``args[0]``)."""
+
+
 class _Budget(Exception):
     pass
 
@@ -182,7 +186,11 @@ def simulate_ode(
         nfev += 1
         if nfev > max_nfev:
             raise _Budget
-        return rhs(x, u_of(tau))
+        with np.errstate(over="ignore", invalid="ignore"):
+            dx = rhs(x, u_of(tau))
+        if not np.all(np.isfinite(dx)):  # the integrator would shrink its step for ever
+            raise _NonFinite(tau)
+        return dx
 
     xs = np.full((K, x0.shape[0]), np.nan)
     xs[0] = x0
@@ -220,6 +228,10 @@ def simulate_ode(
                 message = (
                     f"Stopped after {max_nfev} right-hand-side evaluations near t = {t[a]:.6g}."
                 )
+                break
+            except _NonFinite as stop:
+                success = False
+                message = f"The right-hand side is not finite at t = {stop.args[0]:.6g}."
                 break
             got = sol.y.shape[1]
             xs[a : a + got] = sol.y.T

@@ -18,6 +18,7 @@ import scipy.linalg as sla
 
 from . import sampling
 from ._params import ParamsMixin
+from ._validation import positive_int
 from .exceptions import DataError, IllConditionedWarning, SingularMatrixError
 
 __all__ = ["STLSQ", "ExactSolver", "LeastSquares", "Ridge", "Solver", "get_solver"]
@@ -292,7 +293,8 @@ class LeastSquares(Solver):
             raise DataError(
                 f"Least squares needs at least L = {L} samples (one per basis column), got {N}."
             )
-        return self.solve_source(array_source(theta, targets, int(self.chunk_size)), L)
+        chunk = positive_int(self.chunk_size, "LeastSquares.chunk_size")
+        return self.solve_source(array_source(theta, targets, chunk), L)
 
     def solve_source(self, source: Any, L: int) -> np.ndarray:
         """Solve over a `taylorid.streaming.BlockSource` of ``[theta | targets]`` blocks."""

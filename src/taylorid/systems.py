@@ -234,7 +234,7 @@ class FlexibleJointRobot:
         only nonlinearity is ``sin(th1) = th1 - th1^3/6 + th1^5/120 - ...``.
         """
         p = self.params
-        lib = MonomialLibrary(degrees, include_bias)._fit_p(6)
+        lib = MonomialLibrary(degrees, include_bias).build(6)
         P = lib.powers_
         coef = np.zeros((5, P.shape[0]))
 
@@ -310,7 +310,7 @@ class Duffing:
 
     def taylor_coefficients(self, degrees: Any = (1, 3), include_bias: bool = False) -> np.ndarray:
         """Exact coefficients (2, L) over ``z = [x1, x2, u]``."""
-        lib = MonomialLibrary(degrees, include_bias)._fit_p(3)
+        lib = MonomialLibrary(degrees, include_bias).build(3)
         names = lib.get_feature_names(["x1", "x2", "u"])
         coef = np.zeros((2, len(names)))
         for i, term, v in [
