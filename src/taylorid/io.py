@@ -13,6 +13,7 @@ import csv
 import datetime as _dt
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -151,14 +152,16 @@ def _read_text(path: Path) -> Table:
     """
     delim, header, names, _ = _sniff(path)
     try:
-        data = np.loadtxt(
-            path,
-            delimiter=delim,
-            skiprows=1 if header else 0,
-            dtype=np.float64,
-            ndmin=2,
-            encoding="utf-8-sig",
-        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "no data": said below, with the file
+            data = np.loadtxt(
+                path,
+                delimiter=delim,
+                skiprows=1 if header else 0,
+                dtype=np.float64,
+                ndmin=2,
+                encoding="utf-8-sig",
+            )
         if data.shape[1] != len(names) or (header and data.shape[0] == 0):
             raise ValueError("field count")
     except ValueError:
@@ -319,7 +322,7 @@ def _read_mat(path: Path) -> Table:
 
 def _read_npz(path: Path) -> Table:
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
             items = [(k, npz[k]) for k in npz.files]
     except Exception as exc:  # zip and .npy headers from untrusted bytes
         why = str(exc).strip() or type(exc).__name__
