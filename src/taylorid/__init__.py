@@ -7,9 +7,8 @@ fitted by linear algebra from samples of states, inputs and derivatives.
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
 from . import derivatives, metrics, sampling
+from ._version import __version__
 from .basis import MonomialLibrary, Term, n_features
 from .derivatives import FiniteDifference, SavitzkyGolay, SmoothingSpline, get_differentiator
 from .exceptions import (
@@ -27,11 +26,6 @@ from .persistence import load_model, save_model
 from .records import IOSimulation
 from .simulation import SimulationResult
 from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, get_solver
-
-try:
-    __version__ = version("taylorid")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0"
 
 __all__ = [
     "STLSQ",

@@ -1,4 +1,4 @@
-"""A minimal scikit-learn style parameter protocol without depending on scikit-learn."""
+"""A minimal scikit-learn style parameter protocol (and `clone`) without scikit-learn."""
 
 from __future__ import annotations
 
@@ -68,3 +68,15 @@ def _same(a: Any, b: Any) -> bool:
         return bool(a == b) if type(a) is type(b) else False
     except (TypeError, ValueError):
         return a is b
+
+
+def clone(obj: Any) -> Any:
+    """A new, unfitted object of the same class with the same (shallow) parameters.
+
+    Examples
+    --------
+    >>> from taylorid.solvers import Ridge
+    >>> clone(Ridge(alpha=0.5))
+    Ridge(alpha=0.5)
+    """
+    return type(obj)(**obj.get_params(deep=False))

@@ -22,7 +22,7 @@ from ._params import ParamsMixin
 from ._validation import as_2d, check_is_fitted
 from .exceptions import DataError
 
-__all__ = ["MonomialLibrary", "Term", "n_features"]
+__all__ = ["ActiveBasis", "MonomialLibrary", "Term", "n_features", "term_support"]
 
 #: Rows evaluated at a time; keeps the working set of one block in cache.
 _ROW_CHUNK = 8192
@@ -532,3 +532,82 @@ class MonomialLibrary(ParamsMixin):
         """The extra terms: a `Term`, or ``None`` for an unregistered callable."""
         check_is_fitted(self, "powers_")
         return [t for _, _, t in self._extra]
+
+
+def term_support(
+    library: MonomialLibrary, names: Sequence[str], keep_terms: Any = None, drop_terms: Any = None
+) -> np.ndarray:
+    """Boolean mask of the columns of a built ``library`` kept by ``keep_terms``/``drop_terms``.
+
+    Each is ``"odd"`` or ``"even"`` (monomials of that total degree; extra
+    terms stay with ``keep_terms``), a term name, or a list of names as in
+    ``library.get_feature_names(names)``.
+
+    Examples
+    --------
+    >>> lib = MonomialLibrary(degrees=(1, 2, 3)).build(1)
+    >>> term_support(lib, ["x"], keep_terms="odd").tolist()
+    [True, False, True]
+    """
+    feats = library.get_feature_names(list(names))
+    L = len(feats)
+    n_mono = library.powers_.shape[0]
+    degree = np.concatenate([library.powers_.sum(axis=1), np.full(L - n_mono, -1)])
+
+    def pick(spec: Any, what: str) -> np.ndarray:
+        if isinstance(spec, str) and spec in ("odd", "even"):
+            return (degree % 2 == (1 if spec == "odd" else 0)) & (degree >= 0)
+        if isinstance(spec, str):
+            spec = [spec]
+        mask = np.zeros(L, dtype=bool)
+        for term in spec:
+            if term not in feats:
+                raise ValueError(
+                    f"{what} names a term {term!r} that is not in the basis; terms are "
+                    f"named like {feats[: min(4, L)]}."
+                )
+            mask[feats.index(term)] = True
+        return mask
+
+    support = np.ones(L, dtype=bool)
+    if keep_terms is not None:
+        support = pick(keep_terms, "keep_terms")
+        support[degree < 0] |= keep_terms in ("odd", "even")  # extra terms stay
+    if drop_terms is not None:
+        support &= ~pick(drop_terms, "drop_terms")
+    if not support.any():
+        raise ValueError("keep_terms/drop_terms leave no basis term.")
+    return support
+
+
+class ActiveBasis:
+    """The columns of a built `MonomialLibrary` that a model keeps (``support``).
+
+    Examples
+    --------
+    >>> lib = MonomialLibrary(degrees=(1, 2)).build(2)
+    >>> basis = ActiveBasis(lib, np.array([True, True, False, False, True]))
+    >>> basis.transform(np.array([[2.0, 3.0]])).tolist()
+    [[2.0, 3.0, 9.0]]
+    """
+
+    def __init__(self, library: MonomialLibrary, support: np.ndarray) -> None:
+        self.library = library
+        self.support = np.asarray(support, dtype=bool)
+        self.n_columns = int(self.support.sum())
+        self._all = bool(self.support.all())
+
+    def transform(self, z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The kept columns at every row of ``z``, written into ``out`` if given."""
+        if self._all:
+            return self.library.transform(z, out=out)
+        theta = self.library.transform(z)[:, self.support]
+        if out is None:
+            return theta
+        out[...] = theta
+        return out
+
+    def points(self, z: np.ndarray) -> np.ndarray:
+        """The kept columns at a few points (`MonomialLibrary.transform_points`)."""
+        theta = self.library.transform_points(z)
+        return theta if self._all else theta[:, self.support]

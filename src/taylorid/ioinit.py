@@ -19,13 +19,13 @@ from .basis import MonomialLibrary
 from .exceptions import DataError
 from .forms import LaggedForm, StateSpaceForm
 from .frols import frols
-from .simerror import make_windows, window_mse
+from .simerror import levenberg_marquardt, make_windows, simulate_windows, window_mse
 from .subspace import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, n4sid_orders
 
 if TYPE_CHECKING:
     from .iomodel import TaylorIOModel
 
-__all__ = ["init_lagged", "init_state", "lstsq_scaled"]
+__all__ = ["equilibrium", "init_lagged", "init_state", "lstsq_scaled", "window_state"]
 
 
 def init_state(model: TaylorIOModel, scaled, est, held, degs, diag):
@@ -218,3 +218,62 @@ def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:
     s = np.where(s > 0, s, 1.0)
     coef = np.linalg.lstsq(Phi / s, T, rcond=None)[0]
     return (coef / s[:, None]).T
+
+
+def window_state(
+    form: StateSpaceForm | LaggedForm,
+    theta: np.ndarray,
+    linear: LinearStateSpace | None,
+    U: np.ndarray,
+    Y: np.ndarray,
+    w: int,
+) -> np.ndarray:
+    """The (scaled) state that best explains the first ``w`` samples of scaled ``U``, ``Y``.
+
+    State form: the linear model's Kalman smoother over the window gives a
+    start, then Gauss-Newton on the model's own simulated outputs over the
+    window (exact sensitivities with respect to ``x0``). Lagged form: the
+    window holds the lags themselves, so the state at sample ``w`` is read
+    from it.
+    """
+    if isinstance(form, LaggedForm):
+        # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
+        pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
+        return form.lag_states(pad(U), pad(Y))[w]
+    x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
+    bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
+
+    def fun(x: np.ndarray, jac: bool):
+        ys, dx, _ = simulate_windows(form, theta, x[None], U[None, :w], wrt_x0=jac, bound=bound)
+        r = (ys[0] - Y[:w]).reshape(-1)
+        return r, (dx[0].reshape(len(r), -1) if jac else None)
+
+    x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
+    return x0
+
+
+def equilibrium(form: StateSpaceForm | LaggedForm, theta: np.ndarray, us: np.ndarray) -> np.ndarray:
+    """The state where the model rests under the constant scaled input ``us`` (1, m).
+
+    Newton's method on the one-step map, ``x = f(x, u)`` (discrete) or
+    ``f(x, u) = 0`` (continuous: every RK4 stage vanishes there), with the
+    form's exact Jacobian, from the scaled origin.
+    """
+    n = form.n
+    sa, oa = form.split(theta)
+    x = np.zeros((1, n))
+    P = form.n_params
+    S0 = np.zeros((1, n, P + n))
+    S0[0, :, P:] = np.eye(n)  # sensitivities with respect to the state itself
+    for _ in range(50):
+        _, _, xn, Sn = form.evaluate(x, S0, us, sa, oa)
+        r = (xn - x)[0]
+        J = Sn[0, :, P:] - np.eye(n)
+        try:
+            step = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:
+            break
+        x = x + step[None]
+        if np.linalg.norm(step) <= 1e-12 * (1 + np.linalg.norm(x)):
+            break
+    return x[0]

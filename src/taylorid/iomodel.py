@@ -22,57 +22,33 @@ term selection and the same simulation-error refinement.
 from __future__ import annotations
 
 import time as _time
-import warnings
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import metrics
+from . import metrics, printing
 from ._params import ParamsMixin
 from ._validation import as_2d, check_is_fitted
 from .exceptions import DataError, ModelFileError
 from .forms import LaggedForm, StateSpaceForm
 from .iofile import io_parts, io_section
-from .ioinit import init_lagged, init_state
-from .modelfile import read_document, write_document
+from .ioinit import equilibrium, init_lagged, init_state, window_state
+from .iostages import check_params, minimise, split_records
+from .modelfile import ModelFileMixin
 from .records import IOSimulation, as_records, is_io_data
 from .simerror import (
-    Windows,
-    levenberg_marquardt,
-    make_windows,
-    refresh_initial_states,
     simulate_windows,
-    window_mse,
-    window_residuals,
 )
-from .subspace import LinearStateSpace, kalman_smoother
+from .subspace import LinearStateSpace
 
 __all__ = ["TaylorIOModel"]
 
 
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial states.
-ROUND = 15
 
 
-def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
-    times = [r["seconds_per_iteration"] for r in rounds if r["seconds_per_iteration"]]
-    return {
-        "window": length,
-        "burn": burn,
-        "windows": windows,
-        "rounds": len(rounds),
-        "iterations": sum(r["iterations"] for r in rounds),
-        "cost_first": rounds[0]["cost_first"],
-        "cost_last": rounds[-1]["cost_last"],
-        "held_out_best": min(r["held_out_best"] for r in rounds),
-        "seconds_per_iteration": float(np.median(times)) if times else None,
-        "stopped": rounds[-1]["stopped"],
-    }
-
-
-class TaylorIOModel(ParamsMixin):
+class TaylorIOModel(ModelFileMixin, ParamsMixin):
     """Nonlinear state-space model with latent states, identified from inputs and outputs.
 
     ``x[k+1] = f(x[k], u[k])`` (``time="discrete"``) or ``x' = f(x, u)``
@@ -159,6 +135,9 @@ class TaylorIOModel(ParamsMixin):
     True
     """
 
+    file_kind = "io"
+    section_writer = staticmethod(io_section)
+
     def __init__(
         self,
         n_states: int | str = "auto",
@@ -198,53 +177,6 @@ class TaylorIOModel(ParamsMixin):
         self.max_order = max_order
         self.stress_factor = stress_factor
 
-    # ------------------------------------------------------------------ checks
-    def _check_params(self) -> tuple[int, ...]:
-        if self.structure not in ("state", "lagged"):
-            raise DataError(f"structure must be 'state' or 'lagged', got {self.structure!r}.")
-        if self.time not in ("discrete", "continuous"):
-            raise DataError(f"time must be 'discrete' or 'continuous', got {self.time!r}.")
-        if self.structure == "lagged" and self.time != "discrete":
-            raise DataError("The lagged form is a discrete-time form; use time='discrete'.")
-        degs = self.degrees
-        if isinstance(degs, str | bytes) or not isinstance(degs, Sequence):
-            raise DataError(f"degrees must be a sequence of integers, got {degs!r}.")
-        out = []
-        for d in degs:
-            if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 2 or d > 9:
-                raise DataError(
-                    f"degrees of the Taylor terms must be integers from 2 to 9 (the linear "
-                    f"part is always included), got {d!r} in {tuple(degs)!r}."
-                )
-            out.append(int(d))
-        n = self.n_states
-        if not (
-            n == "auto" or (isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1)
-        ):
-            raise DataError(f"n_states must be a positive integer or 'auto', got {n!r}.")
-        if self.structure == "lagged":
-            lags = self.lags
-            if (
-                not isinstance(lags, Sequence)
-                or len(lags) != 2
-                or not all(isinstance(v, int | np.integer) and v >= 0 for v in lags)
-                or lags[0] < 1
-            ):
-                raise DataError(f"lags must be (na >= 1, nb >= 0) integers, got {lags!r}.")
-        if not 0.05 <= float(self.validation_fraction) <= 0.5:
-            raise DataError(
-                f"validation_fraction must be between 0.05 and 0.5, got {self.validation_fraction}."
-            )
-        for name in ("max_iter", "patience", "substeps", "max_order"):
-            v = getattr(self, name)
-            if (
-                not isinstance(v, int | np.integer)
-                or isinstance(v, bool)
-                or v < (0 if name == "max_iter" else 1)
-            ):
-                raise DataError(f"{name} must be a positive integer, got {v!r}.")
-        return tuple(out)
-
     # ------------------------------------------------------------------ fitting
     def fit(
         self,
@@ -269,7 +201,7 @@ class TaylorIOModel(ParamsMixin):
             Names used by ``equations()`` and the model file.
         """
         t_start = _time.perf_counter()
-        degs = self._check_params()
+        degs = check_params(self)
         self.degrees_ = degs
         records, dt, _ = as_records(u, y, dt)
         if self.time == "continuous" and dt is None:
@@ -278,13 +210,13 @@ class TaylorIOModel(ParamsMixin):
         self._set_names(records, input_names, output_names)
         self._set_scaling(records)
         scaled = [(self._scale_u(U), self._scale_y(Y)) for U, Y in records]
-        est, held = self._split(scaled)
+        est, held = split_records(scaled, self.validation_fraction)
         diag: dict[str, Any] = {}
         if self.structure == "lagged":
             form, theta0, prep = init_lagged(self, est, held, degs, diag)
         else:
             form, theta0, prep = init_state(self, scaled, est, held, degs, diag)
-        theta = self._minimise(form, theta0, prep, diag)
+        theta = minimise(self, form, theta0, prep, diag)
         self._set_fitted(form, theta, diag, _time.perf_counter() - t_start)
         return self
 
@@ -314,103 +246,6 @@ class TaylorIOModel(ParamsMixin):
     def _scale_y(self, Y: np.ndarray) -> np.ndarray:
         return (Y - self.y_mean_) / self.y_std_
 
-    def _split(self, scaled: list) -> tuple[list, list]:
-        """The first part of each record for fitting; the tail held out."""
-        est, held = [], []
-        f = float(self.validation_fraction)
-        for r, (U, Y) in enumerate(scaled):
-            K = len(Y)
-            cut = round(K * (1 - f))
-            if K < 40:
-                raise DataError(
-                    f"Record {r} has {K} samples: too short to fit and hold out data "
-                    f"(need at least 40)."
-                )
-            est.append((U[:cut], Y[:cut], slice(0, cut), r))
-            held.append((U[cut:], Y[cut:], slice(cut, K), r))
-        return est, held
-
-    # ------------------------------------------------------------ minimisation
-    def _minimise(self, form, theta, prep, diag) -> np.ndarray:
-        """Levenberg-Marquardt by stages (short, then long windows), in rounds.
-
-        Each round first re-estimates every window's initial state from its own
-        burn-in samples with the current model (held-out windows too), then runs
-        up to ``ROUND`` iterations; a stage ends when a round no longer improves
-        the held-out error, or its iterations are spent.
-        """
-        bound = prep["bound"]
-        stages = []
-        candidates = [theta]  # the start, then each round's best: the fallbacks, in order
-        for length, burn in prep["stages"] if self.max_iter > 0 else []:
-            win = make_windows(prep["records"], length, burn)
-            held = prep["held"]
-            budget, best_val, rounds = int(self.max_iter), np.inf, []
-            while budget > 0:
-                win = refresh_initial_states(form, theta, win, bound)
-                held = refresh_initial_states(form, theta, held, bound)
-
-                def fun(th: np.ndarray, jac: bool, win: Windows = win):
-                    return window_residuals(form, th, win, bound, jac)
-
-                def held_cost(th: np.ndarray, held: Windows = held) -> float:
-                    return window_mse(form, th, held, bound)
-
-                theta, trace = levenberg_marquardt(
-                    fun,
-                    theta,
-                    held_out=held_cost,
-                    max_iter=min(ROUND, budget),
-                    patience=int(self.patience),
-                )
-                rounds.append(trace.as_dict())
-                candidates.append(theta)
-                budget -= max(len(trace.cost) - 1, 1)
-                val = min(trace.held_out)
-                if val >= best_val * (1 - 1e-3):
-                    break
-                best_val = val
-            stages.append(_stage_summary(length, burn, len(win.x0), rounds))
-            prep["held"] = held
-        diag["stages"] = stages
-        theta = self._robust(form, candidates, prep, diag)
-        diag["held_out_mse"] = window_mse(form, theta, prep["held"], bound)
-        return theta
-
-    def _robust(self, form, candidates: list[np.ndarray], prep, diag) -> np.ndarray:
-        """The latest candidate that does not run away when the estimation input is scaled up.
-
-        A polynomial model can be accurate on its data and still run away just
-        outside it: a finite escape, to infinity within a few hundred samples.
-        The estimation records, with their input times ``stress_factor``, are
-        simulated over the horizon the model was fitted on (the long windows,
-        each from its smoothed state); a candidate fails if its states become
-        non-finite or pass a million times the data's state range. Over that
-        horizon slow drift (a plant with an integrator, under a changed input)
-        stays bounded and passes. The one before a failing candidate (an earlier
-        round's best, finally the start) is tried next.
-        """
-        if self.stress_factor is None:
-            return candidates[-1]
-        c = float(self.stress_factor)
-        length = prep["stages"][-1][0]
-        stressed = [(c * U, Y, X) for U, Y, X in prep["records"]]
-        win = make_windows(stressed, length, 0)
-        limit = 1e6 * max(float(np.abs(X).max()) for _, _, X in prep["records"])
-        for i, th in enumerate(reversed(candidates)):
-            _, _, X = simulate_windows(form, th, win.x0, win.u, states=True)
-            if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
-                diag["stress_test"] = {"factor": c, "horizon": int(length), "rejected": i}
-                return th
-        diag["stress_test"] = {"factor": c, "rejected": len(candidates)}
-        warnings.warn(
-            f"No candidate model stays bounded with the estimation input scaled by {c}; "
-            "returning the last one. Its free run may diverge.",
-            UserWarning,
-            stacklevel=4,
-        )
-        return candidates[-1]
-
     @classmethod
     def from_parts(
         cls,
@@ -429,7 +264,7 @@ class TaylorIOModel(ParamsMixin):
         the input and output names.
         """
         model = cls(**params)
-        degs = model._check_params()
+        degs = check_params(model)
         model.dt_ = float(dt)
         model.input_names_, model.output_names_ = list(names[0]), list(names[1])
         model.n_inputs_, model.n_outputs_ = len(names[0]), len(names[1])
@@ -440,11 +275,6 @@ class TaylorIOModel(ParamsMixin):
         model.degrees_ = degs
         model._set_fitted(form, theta, {}, 0.0)
         return model
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fitted model as plain JSON values: a model file's ``model`` section."""
-        check_is_fitted(self)
-        return io_section(self)
 
     @classmethod
     def from_dict(cls, section: Any, where: str = "model") -> TaylorIOModel:
@@ -458,23 +288,6 @@ class TaylorIOModel(ParamsMixin):
                 f"fields describe."
             )
         model.provenance_ = {}
-        return model
-
-    def save(
-        self, path: Any, *, provenance: dict[str, Any] | None = None, inputs: Sequence[Any] = ()
-    ) -> None:
-        """Write the fitted model to a versioned JSON file (kind ``"io"``), atomically."""
-        write_document(path, "io", self.to_dict(), self.diagnostics_, provenance, inputs=inputs)
-
-    @classmethod
-    def load(cls, path: Any) -> TaylorIOModel:
-        """Read a model file of kind ``"io"``; it is validated, and nothing in it is executed."""
-        kind, section, doc = read_document(path)
-        if kind != "io":
-            where = Path(path).name
-            raise ModelFileError(f"{where} holds a measured-state model; use TaylorModel.load.")
-        model = cls.from_dict(section, Path(path).name)
-        model.diagnostics_, model.provenance_ = doc["diagnostics"], doc["provenance"]
         return model
 
     def _set_fitted(self, form, theta, diag, seconds) -> None:
@@ -511,12 +324,9 @@ class TaylorIOModel(ParamsMixin):
     def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
         """The state at sample 0 that best explains the first ``init_window`` samples.
 
-        State form: the linear model's Kalman smoother over the window gives a
-        start, then Gauss-Newton on the model's own simulated outputs over the
-        window (exact sensitivities with respect to ``x0``). Lagged form: the
-        window holds the lags themselves, so the state (at sample ``init_window``,
-        the first one simulated) is read from it. The state is in the model's
-        scaled coordinates.
+        In the model's scaled coordinates; see `taylorid.ioinit.window_state`
+        (the linear model's smoother, then Gauss-Newton on the model's own
+        outputs; for the lagged form, the lags read from the window).
         """
         check_is_fitted(self, "theta_")
         U = self._scale_u(as_2d(u, "u", allow_1d=True))
@@ -530,56 +340,19 @@ class TaylorIOModel(ParamsMixin):
                 if w < need
                 else f"init_window={w} is longer than the record ({len(Y)} samples)."
             )
-        if isinstance(self.form_, LaggedForm):
-            # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
-            pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
-            return self.form_.lag_states(pad(U), pad(Y))[w]
-        lin = self.linear_
-        x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
-        bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
-
-        def fun(x: np.ndarray, jac: bool):
-            ys, dx, _ = simulate_windows(
-                self.form_, self.theta_, x[None], U[None, :w], wrt_x0=jac, bound=bound
-            )
-            r = (ys[0] - Y[:w]).reshape(-1)
-            return r, (dx[0].reshape(len(r), -1) if jac else None)
-
-        x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
-        return x0
+        return window_state(self.form_, self.theta_, getattr(self, "linear_", None), U, Y, w)
 
     def rest_state(self, u: Any = None) -> np.ndarray:
         """The equilibrium for a constant input (default zero): where a record at rest starts.
 
-        Newton's method on the one-step map, ``x = f(x, u)`` (discrete) or ``f(x, u) = 0``
-        (continuous), with the form's exact Jacobian, from the scaled origin. For the
-        lagged form this is the window of constant outputs at the equilibrium.
+        Newton's method on the one-step map (`taylorid.ioinit.equilibrium`); for
+        the lagged form, the window of constant outputs at the equilibrium.
         """
         check_is_fitted(self, "theta_")
         u0 = np.zeros(self.n_inputs_) if u is None else np.asarray(u, dtype=float).reshape(-1)
         if u0.shape != (self.n_inputs_,):
             raise DataError(f"rest_state: expected {self.n_inputs_} input values, got {u0.size}.")
-        us = self._scale_u(u0[None])
-        form, n = self.form_, self.n_states_
-        sa, oa = form.split(self.theta_)
-        x = np.zeros((1, n))
-        P = form.n_params
-        S0 = np.zeros((1, n, P + n))
-        S0[0, :, P:] = np.eye(n)  # sensitivities with respect to the state itself
-        for _ in range(50):
-            # Newton on the one-step map: its fixed points are those of f (discrete) and
-            # the zeros of f (continuous: every RK4 stage vanishes there).
-            _, _, xn, Sn = form.evaluate(x, S0, us, sa, oa)
-            r = (xn - x)[0]
-            J = Sn[0, :, P:] - np.eye(n)
-            try:
-                step = np.linalg.solve(J, -r)
-            except np.linalg.LinAlgError:
-                break
-            x = x + step[None]
-            if np.linalg.norm(step) <= 1e-12 * (1 + np.linalg.norm(x)):
-                break
-        return x[0]
+        return equilibrium(self.form_, self.theta_, self._scale_u(u0[None]))
 
     @property
     def min_init_window(self) -> int:
@@ -655,32 +428,7 @@ class TaylorIOModel(ParamsMixin):
     def equations(self, precision: int = 4, tol: float = 0.0) -> str:
         """The identified equations in scaled variables, then the scaling."""
         check_is_fitted(self, "theta_")
-        lines = []
-        if isinstance(self.form_, LaggedForm):
-            for j, nm in enumerate(self.output_names_):
-                lines.append(
-                    f"{nm}~[k] = " + _poly(self.coef_[j], self.feature_names_, precision, tol)
-                )
-        else:
-            lhs = "[k+1]" if self.time == "discrete" else "'"
-            arg = "[k]" if self.time == "discrete" else ""
-            for i, nm in enumerate(self.state_names_):
-                lines.append(
-                    f"{nm}{lhs} = "
-                    + _poly(self.coef_[i], _at(self.feature_names_, arg), precision, tol)
-                )
-            for j, nm in enumerate(self.output_names_):
-                lines.append(
-                    f"{nm}~{arg} = "
-                    + _poly(
-                        self.coef_output_[j], _at(self.output_feature_names_, arg), precision, tol
-                    )
-                )
-        for nm, mu, sd in zip(self.input_names_, self.u_mean_, self.u_std_, strict=True):
-            lines.append(f"{nm}~ = ({nm} {'-' if mu >= 0 else '+'} {abs(mu):.6g}) / {sd:.6g}")
-        for nm, mu, sd in zip(self.output_names_, self.y_mean_, self.y_std_, strict=True):
-            lines.append(f"{nm} = {mu:.6g} + {sd:.6g} {nm}~")
-        return "\n".join(lines)
+        return printing.io_equations(self, precision, tol)
 
 
 # ------------------------------------------------------------------- helpers
@@ -691,29 +439,3 @@ def _names(given: Any, k: int, stem: str, what: str) -> list[str]:
     if len(names) != k:
         raise DataError(f"{what} has {len(names)} names for {k} column(s).")
     return names
-
-
-def _at(features: list[str], arg: str) -> list[str]:
-    """Append the time index to every variable of every feature name."""
-    if not arg:
-        return features
-    return [
-        " ".join(v.replace("^", arg + "^", 1) if "^" in v else v + arg for v in f.split(" "))
-        if f != "1"
-        else f
-        for f in features
-    ]
-
-
-def _poly(coef: np.ndarray, names: list[str], precision: int, tol: float) -> str:
-    terms = []
-    for c, nm in zip(coef, names, strict=True):
-        if c == 0 or abs(c) <= tol:
-            continue
-        sign = "-" if c < 0 else "+"
-        body = f"{abs(c):.{precision}f}" + ("" if nm == "1" else f" {nm}")
-        terms.append((sign, body))
-    if not terms:
-        return "0"
-    first = ("-" if terms[0][0] == "-" else "") + terms[0][1]
-    return " ".join([first] + [f"{s} {b}" for s, b in terms[1:]])

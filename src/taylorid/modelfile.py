@@ -33,6 +33,7 @@ __all__ = [
     "MAX_DIMENSION",
     "MAX_MODEL_BYTES",
     "Fields",
+    "ModelFileMixin",
     "jsonable",
     "read_document",
     "write_document",
@@ -87,7 +88,7 @@ def write_document(
 
     ``inputs`` are files the path must not be (the data the model came from).
     """
-    from . import __version__
+    from ._version import __version__
 
     doc = {
         "format": FORMAT_NAME,
@@ -157,6 +158,65 @@ def read_document(path: str | Path) -> tuple[str, dict[str, Any], dict[str, Any]
 def _short(v: Any) -> str:
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+class ModelFileMixin:
+    """``to_dict``, ``from_dict``, ``save`` and ``load`` for an estimator.
+
+    The estimator names its ``file_kind`` and two functions: ``section_writer``
+    (fitted model -> section) and ``section_reader`` (section, file name ->
+    ``{"params": ..., "fitted": {...}}``, checked field by field).
+    """
+
+    file_kind = ""
+    section_writer: Any = None
+    section_reader: Any = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fitted model as plain JSON values: a model file's ``model`` section."""
+        from ._validation import check_is_fitted
+
+        check_is_fitted(self)
+        return type(self).section_writer(self)
+
+    @classmethod
+    def from_dict(cls, section: Any, where: str = "model") -> Any:
+        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse).
+
+        Raises `ModelFileError` naming the first bad field; nothing is evaluated.
+        """
+        parts = cls.section_reader(section, where)
+        model = cls(**parts["params"])
+        vars(model).update(parts["fitted"])
+        return model
+
+    def save(
+        self,
+        path: str | Path,
+        *,
+        provenance: dict[str, Any] | None = None,
+        inputs: Iterable[str | Path] = (),
+    ) -> None:
+        """Write the fitted model to a versioned JSON file, atomically (`write_document`).
+
+        A failed write leaves an existing file untouched; ``inputs`` are files
+        the path must not be (the data the model came from).
+        """
+        section = self.to_dict()  # type: ignore[attr-defined]
+        diagnostics = self.diagnostics_  # type: ignore[attr-defined]
+        write_document(path, self.file_kind, section, diagnostics, provenance, inputs=inputs)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Any:
+        """Read a model file of this kind; every field is validated and nothing is executed."""
+        kind, section, doc = read_document(path)
+        name = Path(path).name
+        if kind != cls.file_kind:
+            other = {"state": "TaylorModel", "io": "TaylorIOModel"}[kind]
+            raise ModelFileError(f"{name} holds a model of kind {kind!r}; use {other}.load.")
+        model = cls.from_dict(section, name)  # type: ignore[attr-defined]
+        model.diagnostics_, model.provenance_ = doc["diagnostics"], doc["provenance"]
+        return model
 
 
 class Fields:

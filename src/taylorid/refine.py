@@ -5,8 +5,9 @@ the right start but not the end: what a user sees is the free-run
 simulation. `refine_simulation_error` moves the coefficients of chosen
 equations to minimise ``sum (y_sim - y)^2`` with `scipy.optimize.least_squares`
 (trust region), warm-started from the linear solution. The simulation is
-classical RK4 on the sample grid (``substeps`` steps per sample, input linear
-between samples), run for all parameter perturbations at once, so one pass
+classical RK4 on the sample grid (`taylorid.simulation.simulate_batch`:
+``substeps`` steps per sample, input linear between samples), run for all
+parameter perturbations at once, so one pass
 over the record gives the residuals and the forward-difference Jacobian.
 A state that leaves ``bound`` is clipped there, so a diverging trial gives
 large, finite residuals and the trust region shrinks instead of failing.
@@ -17,16 +18,21 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import least_squares
+
+from .simulation import simulate_batch
+
+if TYPE_CHECKING:
+    from .model import TaylorModel
 
 __all__ = ["RefineResult", "batched_rk4", "refine_simulation_error"]
 
 
 def batched_rk4(
-    model: Any,
+    model: TaylorModel,
     coefs: np.ndarray,
     x0: np.ndarray,
     u: np.ndarray | None,
@@ -37,52 +43,27 @@ def batched_rk4(
 ) -> np.ndarray:
     """Simulate ``B`` coefficient sets at once: ``coefs`` (B, n, L), ``x0`` (B, n) -> (K, B, n).
 
-    Continuous models: RK4 with ``substeps`` steps per sample interval, the
-    input linearly interpolated. Discrete models: iteration of the map.
+    The model's basis with each set of coefficients, through `simulate_batch`.
     """
-    K = len(u) if u is not None else None
-    if K is None:
+    if u is None:
         raise ValueError("batched_rk4 needs the input samples (or an empty (K, 0) array).")
-    B, n = x0.shape
-    x = x0.copy()
-    out = np.empty((K, B, n))
-    out[0] = x
-    lim = np.full(n, np.inf) if bound is None else np.asarray(bound, dtype=float)
+    B = x0.shape[0]
+    basis = model.basis_
 
     def f(xb: np.ndarray, ub: np.ndarray) -> np.ndarray:
         z = np.hstack([xb, np.broadcast_to(ub, (B, ub.shape[-1]))])
-        return np.einsum("bnl,bl->bn", coefs, model.library_.transform_points(z)[:, keep])
+        return np.einsum("bnl,bl->bn", coefs, basis.points(z))
 
-    keep = model.support_
-    h = dt / substeps
-    discrete = model.time == "discrete"
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(K - 1):
-            uk, uk1 = u[k], u[k + 1]
-            if discrete:
-                x = f(x, uk)
-            else:
-                for s in range(substeps):
-                    a = s / substeps
-                    ua = (1 - a) * uk + a * uk1
-                    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
-                    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
-                    k1 = f(x, ua)
-                    k2 = f(x + 0.5 * h * k1, um)
-                    k3 = f(x + 0.5 * h * k2, um)
-                    k4 = f(x + h * k3, ue)
-                    x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-            x = np.where(np.isfinite(x), x, lim)
-            x = np.clip(x, -lim, lim)
-            out[k + 1] = x
-    return out
+    return simulate_batch(
+        f, x0, u, dt, discrete=model.time == "discrete", substeps=substeps, bound=bound
+    )
 
 
 @dataclass
 class RefineResult:
     """Outcome of a refinement: the new model and the optimiser's account."""
 
-    model: Any
+    model: TaylorModel
     cost_before: float
     cost_after: float
     nfev: int
@@ -91,7 +72,7 @@ class RefineResult:
 
 
 def refine_simulation_error(
-    model: Any,
+    model: TaylorModel,
     records: Sequence[tuple[np.ndarray, np.ndarray | None, np.ndarray, float]],
     *,
     output: int | np.ndarray = 0,

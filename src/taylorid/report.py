@@ -5,11 +5,16 @@ from __future__ import annotations
 import base64
 import html
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .files import png_bytes
+
+if TYPE_CHECKING:
+    from .assessment import ValidationReport
+    from .model import TaylorModel
+    from .simulation import SimulationResult
 
 __all__ = ["validation_figure", "write_report"]
 
@@ -46,7 +51,9 @@ def _histogram(ax: Any, values: np.ndarray, bins: int = 60) -> None:
         ax.set_title(f"{dropped} value(s) outside the range not shown", fontsize=7)
 
 
-def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any:
+def validation_figure(
+    model: TaylorModel, t: np.ndarray, x: np.ndarray, sim: SimulationResult
+) -> Any:
     """Measured against simulated states, one panel per state."""
     from ._optional import pyplot
 
@@ -65,11 +72,11 @@ def validation_figure(model: Any, t: np.ndarray, x: np.ndarray, sim: Any) -> Any
 
 def write_report(
     path: Any,
-    model: Any,
+    model: TaylorModel,
     t: np.ndarray,
     x: np.ndarray,
     u: np.ndarray | None,
-    report: Any,
+    report: ValidationReport,
     *,
     title: str = "taylorid validation report",
     inputs: Sequence[Any] = (),

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from ._linalg import numerical_rank
 from .exceptions import DataError, SingularMatrixError
 
 __all__ = ["contiguous", "d_optimal", "log10_abs_det", "random"]
@@ -192,7 +193,7 @@ def _d_optimal_dense(
     max_iter = 100 * n_select if max_iter is None else int(max_iter)
     R, piv = sla.qr(A.T, mode="r", pivoting=True)
     diag = np.abs(np.diag(R))
-    rank = int(np.sum(diag > diag[0] * max(N, L) * np.finfo(float).eps)) if diag.size else 0
+    rank = numerical_rank(diag, N, L)
     if rank < L:
         raise SingularMatrixError(
             f"The basis has numerical rank {rank} < L = {L} over all {N} candidate samples, "

@@ -203,18 +203,8 @@ def _cv_score(
             return float("inf")
         X = np.asarray(fx[i], dtype=float)
         U = None if fo["u"] is None else np.asarray(fo["u"][i], dtype=float)
-        if m.time == "discrete":
-            pred = m.predict(X[:-1], None if U is None else U[:-1])
-            scores.append(float(np.mean(metrics.nrmse(X[1:], pred))))
-            continue
-        if fo["x_dot"] is not None:
-            xd, valid = np.asarray(fo["x_dot"][i], dtype=float), np.ones(len(X), dtype=bool)
-        else:
-            from ._validation import check_time
-            from .derivatives import get_differentiator
-
-            tt = check_time(fo["t"][i], len(X))
-            xd, valid = get_differentiator("auto")(X, tt)
-        pred = m.predict(X, U)
-        scores.append(float(np.mean(metrics.nrmse(xd[valid], pred[valid]))))
+        t_i = None if fo["t"] is None else fo["t"][i]
+        xd_i = None if fo["x_dot"] is None else np.asarray(fo["x_dot"][i], dtype=float)
+        measured, predicted = m.one_step(X, U, t_i, xd_i)  # as the model's formulation defines
+        scores.append(float(np.mean(metrics.nrmse(measured, predicted))))
     return float(np.mean(scores))

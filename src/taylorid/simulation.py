@@ -17,11 +17,21 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ._validation import as_2d, check_time
 from .exceptions import DataError, SimulationWarning
 
 HOLDS = ("zoh", "linear", "cubic")
 
-__all__ = ["HOLDS", "SimulationResult", "input_function", "simulate_discrete", "simulate_ode"]
+__all__ = [
+    "HOLDS",
+    "SimulationResult",
+    "input_function",
+    "rk4_step",
+    "simulate_batch",
+    "simulate_discrete",
+    "simulate_model",
+    "simulate_ode",
+]
 
 
 @dataclass
@@ -273,6 +283,74 @@ def _segments(u: np.ndarray | None, hold: str, K: int) -> list[tuple[int, int]]:
     return segs or [(0, K - 1)]
 
 
+def rk4_step(
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    x: np.ndarray,
+    h: float,
+    u_start: np.ndarray,
+    u_mid: np.ndarray,
+    u_end: np.ndarray,
+) -> np.ndarray:
+    """One classical Runge-Kutta step of ``x' = f(x, u)`` with the input at 0, h/2 and h.
+
+    ``x`` may be one state (n,) or a batch (B, n). The only RK4 of the package
+    (`simulate_ode` with ``method="rk4"`` and `simulate_batch` both take it).
+
+    Examples
+    --------
+    >>> x = rk4_step(lambda x, u: -x, np.array([1.0]), 0.1, None, None, None)
+    >>> bool(abs(x[0] - np.exp(-0.1)) < 1e-7)
+    True
+    """
+    k1 = f(x, u_start)
+    k2 = f(x + 0.5 * h * k1, u_mid)
+    k3 = f(x + 0.5 * h * k2, u_mid)
+    k4 = f(x + h * k3, u_end)
+    return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def simulate_batch(
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    *,
+    discrete: bool = False,
+    substeps: int = 1,
+    bound: np.ndarray | None = None,
+) -> np.ndarray:
+    """Simulate ``B`` systems at once on a uniform grid: ``x0`` (B, n) -> states (K, B, n).
+
+    ``f(x, u)`` maps a batch (B, n) and one input sample (m,) to (B, n):
+    derivatives (RK4, ``substeps`` per sample, input linear between samples)
+    or, if ``discrete``, next states. ``u`` is (K, m), possibly (K, 0). A state
+    that is not finite or leaves ``bound`` is clipped there, so a diverging
+    member of the batch gives large, finite values and the others go on.
+    """
+    K = u.shape[0]
+    B, n = x0.shape
+    x = np.array(x0, dtype=float)
+    out = np.empty((K, B, n))
+    out[0] = x
+    lim = np.full(n, np.inf) if bound is None else np.asarray(bound, dtype=float)
+    h = dt / substeps
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(K - 1):
+            uk, uk1 = u[k], u[k + 1]
+            if discrete:
+                x = f(x, uk)
+            else:
+                for s in range(substeps):
+                    a = s / substeps
+                    ua = (1 - a) * uk + a * uk1
+                    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
+                    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
+                    x = rk4_step(f, x, h, ua, um, ue)
+            x = np.clip(np.where(np.isfinite(x), x, lim), -lim, lim)
+            out[k + 1] = x
+    return out
+
+
 def _rk4(
     rhs: Callable[[np.ndarray, np.ndarray], np.ndarray],
     u_of: Callable[[float], np.ndarray],
@@ -293,11 +371,7 @@ def _rk4(
                 uk = u_of(tau)
                 um = u_of(tau + 0.5 * h)
                 ue = u_of(tau + h) if s < substeps - 1 else um
-                k1 = rhs(x, uk)
-                k2 = rhs(x + 0.5 * h * k1, um)
-                k3 = rhs(x + 0.5 * h * k2, um)
-                k4 = rhs(x + h * k3, ue)
-                x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+                x = rk4_step(rhs, x, h, uk, um, ue)
                 nfev += 4
             if not np.all(np.isfinite(x)) or np.any(np.abs(x) > bound):
                 return k, False, f"The state left the bound at t = {t[k + 1]:.6g}.", nfev
@@ -342,4 +416,66 @@ def simulate_discrete(
         success=success,
         message=message,
         nfev=k_end - 1,
+    )
+
+
+def simulate_model(
+    rhs: Callable[[np.ndarray], np.ndarray],
+    jac: Callable[[np.ndarray], np.ndarray] | None,
+    x0: Any,
+    t: Any,
+    u: Any = None,
+    *,
+    discrete: bool = False,
+    state_scale: np.ndarray | None = None,
+    hold: str = "cubic",
+    method: str = "LSODA",
+    rtol: float = 1e-6,
+    atol: Any = None,
+    bound: Any = None,
+    max_nfev: int | None = None,
+    substeps: int = 1,
+) -> SimulationResult:
+    """Free run of a fitted model given as ``rhs(z)`` and ``jac(z)`` over ``z = [x, u]``.
+
+    ``discrete`` iterates ``x[k+1] = rhs(z)``; otherwise `simulate_ode`
+    integrates ``x' = rhs(z)``. ``state_scale`` (the largest ``|x_i|`` seen in
+    training) sets the default ``bound`` (10 times it) and ``atol`` (1e-9 times it).
+    """
+    x0 = np.asarray(x0, dtype=np.float64).reshape(-1)
+    n = x0.shape[0]
+    scale = np.ones(n) if state_scale is None else np.asarray(state_scale, dtype=float)
+    if scale.shape != (n,):
+        raise DataError(f"Expected {scale.shape[0]} initial states in x0, got {n}.")
+    scale = np.where(scale > 0, scale, 1.0)
+    t_arr = np.asarray(t, dtype=np.float64)
+    K = int(t_arr.shape[0]) if t_arr.ndim else int(t_arr)
+    bound = 10.0 * scale if bound is None else bound
+    u_arr = None
+    if u is not None and not callable(u):
+        u_arr = as_2d(u, "u", allow_1d=True)
+        if u_arr.shape[0] != K:
+            raise DataError(
+                "Found input variables with inconsistent numbers of samples: "
+                f"[t: {K}, u: {u_arr.shape[0]}]."
+            )
+
+    def f(xk: np.ndarray, uk: np.ndarray) -> np.ndarray:
+        return rhs(np.concatenate([xk, uk]))
+
+    if discrete:
+        return simulate_discrete(f, x0, K, u_arr, bound=bound, t=t_arr if t_arr.ndim else None)
+    return simulate_ode(
+        f,
+        x0,
+        check_time(t_arr, K),
+        u if callable(u) else u_arr,
+        hold=hold,
+        method=method,
+        rtol=rtol,
+        atol=1e-9 * scale if atol is None else atol,
+        bound=bound,
+        max_nfev=max_nfev,
+        jac=None if jac is None else (lambda xk, uk: jac(np.concatenate([xk, uk]))),
+        substeps=substeps,
     )

@@ -3,8 +3,13 @@
 Every solver scales the basis columns before solving (unit RMS over the
 samples it uses), so the reported condition numbers measure the geometry of
 the data rather than its units, and un-scales the coefficients afterwards.
-After ``solve`` each solver holds a ``diagnostics_`` dict with at least
-``method``, ``n_samples``, ``n_features``, ``rank`` and ``cond``.
+After a solve each solver holds ``result_``, a `SolveResult` (diagnostics,
+unit covariance, column and target RMS), and ``diagnostics_``, its public
+figures: at least ``method``, ``n_samples``, ``n_features``, ``rank`` and
+``cond``.
+
+Every solver takes a block source (`solve_source`): `LeastSquares` reduces
+the blocks without holding them together; the others gather them first.
 """
 
 from __future__ import annotations
@@ -17,20 +22,21 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import sampling
+from ._linalg import (
+    SolveResult,
+    column_scale,
+    numerical_rank,
+    warn_condition,
+    warn_rank,
+)
 from ._params import ParamsMixin
 from ._validation import positive_int
 from .exceptions import DataError, IllConditionedWarning, SingularMatrixError
+from .streaming import BlockSource, array_source, solve_blocks
 
 __all__ = ["STLSQ", "ExactSolver", "LeastSquares", "Ridge", "Solver", "get_solver"]
 
 _LOG10 = np.log(10.0)
-
-
-def _column_scale(theta: np.ndarray) -> np.ndarray:
-    """Column RMS over the rows; zero columns get scale 1 (and show up as rank loss)."""
-    scale = np.sqrt(np.einsum("ij,ij->j", theta, theta) / max(theta.shape[0], 1))
-    scale[~(scale > 0)] = 1.0
-    return scale
 
 
 def _check_targets(theta: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -45,24 +51,32 @@ def _check_targets(theta: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return targets
 
 
-def _warn_cond(cond: float, limit: float, what: str) -> None:
-    if cond > limit:
-        warnings.warn(
-            f"{what} is ill-conditioned (cond = {cond:.3g} after column scaling, "
-            f"above {limit:.0e}); coefficients may be inaccurate. Use fewer degrees, "
-            f"a richer input, d_optimal samples, or Ridge/STLSQ.",
-            IllConditionedWarning,
-            stacklevel=4,
-        )
+def _rms(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->j", a, a) / max(a.shape[0], 1))
 
 
 class Solver(ParamsMixin):
-    """Base class. Subclasses implement ``solve(theta, targets) -> coef (L, n_targets)``."""
+    """Base class. Subclasses implement ``solve(theta, targets) -> coef (L, n_targets)``.
+
+    ``solve`` sets ``result_`` (a `SolveResult`) and ``diagnostics_``.
+    """
 
     name: str = ""
 
     def solve(self, theta: np.ndarray, targets: np.ndarray) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+    def solve_source(self, source: BlockSource, L: int) -> np.ndarray:
+        """Solve over a block source of ``[theta | targets]`` rows: gather, then `solve`."""
+        M = source.gather()
+        return self.solve(M[:, :L], M[:, L:])
+
+    def _finish(self, diag: dict[str, Any], theta: np.ndarray, targets: np.ndarray, **kw) -> None:
+        """Set ``result_`` and ``diagnostics_`` for a solve over in-memory ``theta``."""
+        self.result_ = SolveResult(
+            diag, kw.get("cov_unit"), column_scale(theta), _rms(targets) if targets.size else None
+        )
+        self.diagnostics_ = diag
 
 
 # ---------------------------------------------------------------------------- exact
@@ -172,9 +186,9 @@ class ExactSolver(Solver):
         As = A / norms
         s = np.linalg.svd(As, compute_uv=False)
         cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-        rank = int(np.sum(s > s[0] * L * np.finfo(float).eps))
+        rank = numerical_rank(s, L, L)
         sign_s, logdet_s = np.linalg.slogdet(As)
-        self.diagnostics_ = {
+        diag = {
             "method": "exact",
             "n_samples": L,
             "n_features": L,
@@ -185,6 +199,7 @@ class ExactSolver(Solver):
             "rank": rank,
             "singular": rank < L,
         }
+        self._finish(diag, theta, targets)
         if rank < L:
             msg = (
                 f"The {L} x {L} matrix A of the selected samples is numerically singular "
@@ -196,51 +211,12 @@ class ExactSolver(Solver):
             warnings.warn(msg, IllConditionedWarning, stacklevel=3)
             coef_s = np.linalg.lstsq(As, targets[idx], rcond=L * np.finfo(float).eps)[0]
             return coef_s / norms[:, None]
-        _warn_cond(cond, self.cond_limit, f"The {L} x {L} matrix A of the selected samples")
+        warn_condition(cond, self.cond_limit, f"The {L} x {L} matrix A of the selected samples")
         coef_s = sla.solve(As, targets[idx])
         return coef_s / norms[:, None]
 
 
 # --------------------------------------------------------------------- least squares
-def _solve_triangular_factor(
-    R_aug: np.ndarray, L: int, n_samples: int, cond_limit: float, what: str, warn: bool = True
-) -> tuple[np.ndarray, dict[str, Any]]:
-    """Least-squares solution and statistics from the factor of ``[Theta_s | B]``."""
-    R = R_aug[:L, :L]
-    QtB = R_aug[:L, L:]
-    U, s, Vt = np.linalg.svd(R)
-    tol = s[0] * max(n_samples, L) * np.finfo(float).eps if s.size and s[0] > 0 else 0.0
-    keep = s > tol
-    rank = int(keep.sum())
-    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-    coef_s = Vt.T @ (inv_s[:, None] * (U.T @ QtB))
-    resid = np.linalg.norm(R_aug[L:, L:], axis=0)
-    # (Theta_s^T Theta_s)^+ = V diag(1/s^2) V^T
-    cov_unit = (Vt.T * inv_s**2) @ Vt
-    diag = {
-        "n_samples": int(n_samples),
-        "n_features": L,
-        "rank": rank,
-        "cond": cond,
-        "singular_values": s,
-        "residual_norm": resid,
-        "_cov_unit": cov_unit,
-    }
-    if not warn:
-        return coef_s, diag
-    if rank < L:
-        warnings.warn(
-            f"{what} is rank deficient (rank {rank} < {L} columns); the minimum-norm "
-            f"solution is returned and some coefficients are not determined by the data.",
-            IllConditionedWarning,
-            stacklevel=4,
-        )
-    else:
-        _warn_cond(cond, cond_limit, what)
-    return coef_s, diag
-
-
 class LeastSquares(Solver):
     """Least squares over all samples, column-scaled, with rank and condition reported.
 
@@ -285,8 +261,6 @@ class LeastSquares(Solver):
 
     def solve(self, theta: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Minimise ``||theta @ coef - targets||`` column by column."""
-        from .streaming import array_source
-
         targets = _check_targets(theta, targets)
         N, L = theta.shape
         if N < L:
@@ -296,27 +270,14 @@ class LeastSquares(Solver):
         chunk = positive_int(self.chunk_size, "LeastSquares.chunk_size")
         return self.solve_source(array_source(theta, targets, chunk), L)
 
-    def solve_source(self, source: Any, L: int) -> np.ndarray:
-        """Solve over a `taylorid.streaming.BlockSource` of ``[theta | targets]`` blocks."""
-        from .streaming import solve_blocks
-
-        coef_s, diag, scale = solve_blocks(source, L, method=self.method)
+    def solve_source(self, source: BlockSource, L: int) -> np.ndarray:
+        """Solve over a `taylorid.streaming.BlockSource` without holding the blocks together."""
+        coef_s, result = solve_blocks(source, L, method=self.method)
+        diag = result.diagnostics
         diag["method"] = "lstsq"
-        self._check(diag, L)
-        self.diagnostics_ = diag
-        return coef_s / scale[:, None]
-
-    def _check(self, diag: dict[str, Any], L: int) -> None:
-        if diag["rank"] < L:
-            warnings.warn(
-                f"The basis is rank deficient (rank {diag['rank']} < {L} columns); the "
-                f"minimum-norm solution is returned and some coefficients are not "
-                f"determined by the data.",
-                IllConditionedWarning,
-                stacklevel=4,
-            )
-        else:
-            _warn_cond(diag["cond"], self.cond_limit, "The basis")
+        warn_rank(diag["rank"], L, diag["cond"], self.cond_limit, "The basis")
+        self.result_, self.diagnostics_ = result, diag
+        return coef_s / result.column_scale[:, None]
 
 
 class Ridge(Solver):
@@ -348,24 +309,25 @@ class Ridge(Solver):
         if not (alpha >= 0 and np.isfinite(alpha)):
             raise ValueError(f"Ridge alpha must be a non-negative number, got {self.alpha!r}.")
         N, L = theta.shape
-        scale = _column_scale(theta)
+        scale = column_scale(theta)
         U, s, Vt = sla.svd(theta / scale, full_matrices=False, check_finite=False)
         filt = s / (s**2 + alpha * N)
         coef_s = Vt.T @ (filt[:, None] * (U.T @ targets))
         resid = np.linalg.norm(targets - (theta / scale) @ coef_s, axis=0)
         cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-        self.diagnostics_ = {
+        diag = {
             "method": "ridge",
             "alpha": alpha,
             "n_samples": N,
             "n_features": L,
-            "rank": int(np.sum(s > s[0] * max(N, L) * np.finfo(float).eps)),
+            "rank": numerical_rank(s, N, L),
             "cond": cond,
             "cond_regularised": float((s[0] ** 2 + alpha * N) / (s[-1] ** 2 + alpha * N)) ** 0.5,
             "singular_values": s,
             "residual_norm": resid,
             "column_scale": scale,
         }
+        self._finish(diag, theta, targets)
         return coef_s / scale[:, None]
 
 
@@ -399,7 +361,7 @@ class STLSQ(Solver):
         if not float(self.threshold) >= 0:
             raise ValueError(f"STLSQ threshold must be >= 0, got {self.threshold!r}.")
         N, L = theta.shape
-        scale = _column_scale(theta)
+        scale = column_scale(theta)
         Ts = theta / scale
         coef = np.zeros((L, targets.shape[1]))
         active_all = np.zeros((L, targets.shape[1]), dtype=bool)
@@ -423,18 +385,19 @@ class STLSQ(Solver):
             active_all[:, t] = active
         resid = np.linalg.norm(targets - Ts @ coef, axis=0)
         s = np.linalg.svd(Ts, compute_uv=False)
-        self.diagnostics_ = {
+        diag = {
             "method": "stlsq",
             "threshold": float(self.threshold),
             "n_samples": N,
             "n_features": L,
-            "rank": int(np.sum(s > s[0] * max(N, L) * np.finfo(float).eps)),
+            "rank": numerical_rank(s, N, L),
             "cond": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
             "n_active": active_all.sum(axis=0),
             "n_iter": n_iter,
             "residual_norm": resid,
             "column_scale": scale,
         }
+        self._finish(diag, theta, targets)
         return coef / scale[:, None]
 
 

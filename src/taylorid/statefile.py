@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .basis import MAX_DEGREE, MonomialLibrary, Term
+from .derivatives import get_differentiator
 from .exceptions import ModelFileError
 from .modelfile import MAX_DIMENSION, Fields, jsonable
 
@@ -85,7 +86,10 @@ def _terms(r: Fields, n_vars: int) -> list[Term]:
 
 
 def state_parts(section: Any, where: str) -> dict[str, Any]:
-    """The checked parts of a ``model`` section, for `TaylorModel.from_dict`."""
+    """The checked parts of a ``model`` section, for `TaylorModel.from_dict`.
+
+    ``params`` (the constructor's) and ``fitted`` (the fitted attributes, by name).
+    """
     r = Fields(section, where)
     time = r.choice("time", ("continuous", "discrete"))
     formulation = r.choice("formulation", _FORMULATIONS, default="derivative")
@@ -134,24 +138,37 @@ def state_parts(section: Any, where: str) -> dict[str, Any]:
     diff = r.m.get("differentiation")
     if diff is not None and not isinstance(diff, str):
         raise r.fail("differentiation", f"must be a name or null; got {diff!r:.40}.")
-    return {
-        "params": {
-            "degrees": tuple(degrees),
-            "extra_terms": terms or None,
-            "time": time,
-            "formulation": formulation,
-        },
-        "library": lib,
-        "support": keep,
-        "names": (states, inputs, outputs),
-        "powers": powers,
-        "feature_names": feats,
-        "coef": coef,
-        "coef_output": coef_out,
-        "coef_stderr": stderr("coef_stderr", (n, L)),
-        "coef_output_stderr": stderr("coef_output_stderr", (q, L)) if q else None,
-        "column_rms": column_rms,
-        "target_rms": target_rms,
-        "state_scale": state_scale,
-        "differentiation": diff,
+    fitted = {
+        "state_names_": states,
+        "input_names_": inputs,
+        "output_names_": outputs,
+        "n_states_": n,
+        "n_inputs_": k_in,
+        "n_outputs_": q,
+        "n_features_in_": n + k_in,
+        "library_": lib,
+        "support_": keep,
+        "powers_": powers,
+        "feature_names_": feats,
+        "coef_": coef,
+        "coef_output_": coef_out,
+        "coef_stderr_": stderr("coef_stderr", (n, L)),
+        "coef_output_stderr_": stderr("coef_output_stderr", (q, L)) if q else None,
+        "column_rms_": column_rms,
+        "target_rms_": target_rms,
+        "state_scale_": state_scale,
+        "solver_": None,
+        "diagnostics_": {},
+        "provenance_": {},
     }
+    params = {
+        "degrees": tuple(degrees),
+        "extra_terms": terms or None,
+        "time": time,
+        "formulation": formulation,
+    }
+    try:
+        fitted["differentiation_"] = get_differentiator(diff)
+    except ValueError:
+        raise r.fail("differentiation", f"names no known estimator: {str(diff)[:40]!r}.") from None
+    return {"params": params, "fitted": fitted}

@@ -32,7 +32,10 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import dsyrk
 
-__all__ = ["BlockSource", "DaskSource", "SerialSource", "solve_blocks"]
+from ._linalg import SolveResult, numerical_rank, solve_triangular_factor
+from .exceptions import DataError, SingularMatrixError
+
+__all__ = ["BlockSource", "DaskSource", "SerialSource", "array_source", "solve_blocks"]
 
 T = TypeVar("T")
 
@@ -48,6 +51,13 @@ class BlockSource:
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         raise NotImplementedError
+
+    def gather(self) -> np.ndarray:
+        """All blocks stacked into one array, for solvers that need the whole matrix."""
+        blocks = self.reduce(lambda M: [np.asarray(M, dtype=np.float64)], lambda a, b: a + b)
+        if not blocks:
+            return np.zeros((0, self.n_columns))
+        return np.vstack(blocks)
 
 
 class SerialSource(BlockSource):
@@ -149,14 +159,13 @@ def solve_blocks(
     L: int,
     *,
     method: str = "auto",
-) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
+) -> tuple[np.ndarray, SolveResult]:
     """Least squares ``Theta c = B`` over a block source.
 
-    Returns ``(coef_scaled, diagnostics, column_scale)``: the coefficients of
-    the unit-RMS columns (divide by ``column_scale`` for the original ones).
-    ``diagnostics`` holds ``n_samples``, ``rank``, ``cond``,
-    ``singular_values``, ``residual_norm``, ``path`` ("normal",
-    "normal+refine" or "tsqr") and the unit covariance ``_cov_unit``.
+    Returns the coefficients of the unit-RMS columns (divide by
+    ``result.column_scale`` for the original ones) and a `SolveResult` whose
+    diagnostics hold ``n_samples``, ``rank``, ``cond``, ``singular_values``,
+    ``residual_norm`` and ``path`` ("normal", "normal+refine" or "tsqr").
     """
     if method not in ("auto", "qr", "normal"):
         raise ValueError(f"LeastSquares method must be 'auto', 'qr' or 'normal', got {method!r}.")
@@ -164,12 +173,11 @@ def solve_blocks(
     G, n = source.reduce(_gram, _add)
     G = np.triu(G) + np.triu(G, 1).T
     if n < L:
-        from .exceptions import DataError
-
         raise DataError(f"Least squares needs at least L = {L} samples, got {n}.")
     norms = np.sqrt(np.maximum(np.diag(G)[:L], 0.0))
     norms[norms == 0] = 1.0
     scale = norms / np.sqrt(n)  # unit RMS
+    target_rms = np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n)
     D = np.concatenate([1.0 / scale, np.ones(k - L)])
     Gs = G * D[:, None] * D[None, :]
     A = Gs[:L, :L]
@@ -184,23 +192,16 @@ def solve_blocks(
             C = sla.cho_factor(A, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
             if method == "normal":
-                from .exceptions import SingularMatrixError
-
                 raise SingularMatrixError(
                     f"The normal equations are not positive definite (cond of the scaled basis "
                     f"{cond:.3g}; squared in the normal equations). Use method='auto' or 'qr'."
                 ) from None
             use_qr = True
     if use_qr:
-        path = "tsqr"
         R_aug = source.reduce(lambda M: _qr_r(np.asarray(M, dtype=np.float64) * D), _stack_r)
-        from .solvers import _solve_triangular_factor
-
-        coef_s, diag = _solve_triangular_factor(R_aug, L, n, np.inf, "The basis", warn=False)
-        diag["path"] = path
-        diag["column_scale"] = scale
-        diag["_target_rms"] = np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n)
-        return coef_s, diag, scale
+        coef_s, diag, cov_unit = solve_triangular_factor(R_aug, L, n)
+        diag.update(path="tsqr", column_scale=scale)
+        return coef_s, SolveResult(diag, cov_unit, scale, target_rms)
     Btb = Gs[:L, L:]
     coef_s = sla.cho_solve(C, Btb, check_finite=False)
     if method == "auto" and cond > COND_DIRECT:
@@ -223,13 +224,11 @@ def solve_blocks(
     diag = {
         "n_samples": int(n),
         "n_features": L,
-        "rank": int(np.sum(s > s[0] * max(n, L) * np.finfo(float).eps)) if s[0] > 0 else 0,
+        "rank": numerical_rank(s, n, L),
         "cond": cond,
         "singular_values": s,
         "residual_norm": np.sqrt(np.maximum(resid2, 0.0)),
         "path": path,
         "column_scale": scale,
-        "_cov_unit": cov_unit,
-        "_target_rms": np.sqrt(np.maximum(np.diag(G)[L:], 0.0) / n),
     }
-    return coef_s, diag, scale
+    return coef_s, SolveResult(diag, cov_unit, scale, target_rms)

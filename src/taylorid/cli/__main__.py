@@ -1,0 +1,5 @@
+"""``python -m taylorid.cli``."""
+
+from . import main
+
+main()

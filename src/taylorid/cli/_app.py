@@ -1,0 +1,241 @@
+"""The ``taylorid`` application, its shared options and helpers, and the entry point.
+
+The commands live beside this module (`taylorid.cli.fit`, `taylorid.cli.run`,
+`taylorid.cli.studies`) and register themselves on `app`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from .._version import __version__
+from ..exceptions import DataError, ModelFileError
+
+app = typer.Typer(
+    name="taylorid",
+    help="Identify nonlinear state-space models x' = f(x, u), y = g(x, u) as Taylor polynomials.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+#: Options shared by the commands that run input-output models on data files.
+InitWindow = Annotated[
+    int | None,
+    typer.Option(help="Input-output models: samples of measured output to start from."),
+]
+MeasuredOutputs = Annotated[
+    list[str] | None, typer.Option("--output", "-y", help="Measured output columns.")
+]
+
+#: Errors that are the user's to fix: one line on stderr, exit status 2.
+USER_ERRORS = (DataError, ModelFileError, ValueError, FileNotFoundError, ImportError, MemoryError)
+
+
+class State:
+    quiet = False
+
+
+def printable(text: str) -> str:
+    """``text`` without control characters (terminal escapes, bidi overrides), keeping lines.
+
+    Names come from data and model files; printed raw, ``\x1b[...`` would drive the
+    user's terminal.
+    """
+    return "".join(c if c.isprintable() or c in "\n\t" else "?" for c in text)
+
+
+def echo(text: str, err: bool = False) -> None:
+    typer.echo(printable(text), err=err)
+
+
+def say(msg: str) -> None:
+    if not State.quiet and sys.stderr.isatty():
+        echo(msg, err=True)
+
+
+@contextlib.contextmanager
+def status(msg: str) -> Iterator[None]:
+    """A rich spinner on a terminal's standard error; silent otherwise or with --quiet."""
+    if State.quiet or not sys.stderr.isatty():
+        yield
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status(msg):
+        yield
+
+
+@contextlib.contextmanager
+def progress_bar(title: str) -> Iterator[Any]:
+    """A rich progress bar on a terminal's standard error: ``cb(message, done, total)``.
+
+    Yields None (no output at all) with --quiet or when standard error is not a terminal.
+    """
+    if State.quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(title, total=None)
+
+        def update(msg: str, done: int, total: int) -> None:
+            bar.update(task, description=msg, completed=done, total=total)
+
+        yield update
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"taylorid {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
+    ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress output on standard error.")
+    ] = False,
+) -> None:
+    """taylorid: multivariable Taylor-series identification with D-optimal samples."""
+    State.quiet = quiet
+
+
+def check_outputs(outputs: list[Path | None], inputs: list[Path]) -> None:
+    """Refuse bad output paths before any work: same file as an input, not a regular file..."""
+    from ..files import check_output_file
+
+    for out in outputs:
+        if out is not None:
+            check_output_file(out, inputs)
+
+
+def split(values: list[str] | None) -> list[str]:
+    out: list[str] = []
+    for v in values or []:
+        out += [p.strip() for p in v.split(",") if p.strip()]
+    return out
+
+
+def parse_degrees(text: str) -> tuple[int, ...]:
+    try:
+        degs = tuple(int(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise ValueError(
+            f"--degrees takes integers separated by commas, e.g. 1,3; got {text!r}."
+        ) from None
+    if not degs:
+        raise ValueError("--degrees needs at least one degree, e.g. 1,3.")
+    return degs
+
+
+def parse_terms(specs: list[str], names: list[str]) -> list[Any]:
+    from ..basis import Term
+
+    out = []
+    for spec in specs:
+        parts = spec.split(":")
+        if len(parts) not in (2, 3):
+            raise ValueError(
+                f"--term takes KIND:VARIABLE[:SCALE], e.g. tanh:x2:0.01; got {spec!r}."
+            )
+        kind, var = parts[0], parts[1]
+        if var in names:
+            idx = names.index(var)
+        elif var.isdigit():
+            idx = int(var)
+        else:
+            raise ValueError(
+                f"--term {spec!r}: no state or input named {var!r}; names are {names}."
+            )
+        scale = float(parts[2]) if len(parts) == 3 else 1.0
+        out.append(Term(kind, idx, scale))
+    return out
+
+
+def emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
+    if as_json:
+        from ..modelfile import jsonable
+
+        typer.echo(json.dumps(jsonable(payload), indent=1))  # ASCII: control characters escaped
+    else:
+        echo(text)
+
+
+def load_columns(
+    data: Path, model: Any, states: list[str], inputs: list[str], time: str | None
+) -> tuple[Any, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    from ..io import read_table
+
+    tab = read_table(data)
+    prov = getattr(model, "provenance_", {}).get("columns", {})
+    states = states or prov.get("states") or model.state_names_
+    inputs = inputs or prov.get("inputs") or model.input_names_
+    time = time if time is not None else prov.get("time")
+    x, _ = tab.columns(states)
+    if len(states) != model.n_states_:
+        raise DataError(
+            f"the model has {model.n_states_} states; {len(states)} --state columns given."
+        )
+    u = None
+    if model.n_inputs_:
+        if len(inputs) != model.n_inputs_:
+            raise DataError(
+                f"the model has {model.n_inputs_} inputs; {len(inputs)} --input columns given."
+            )
+        u, _ = tab.columns(inputs)
+    t = None
+    if time is not None:
+        t = tab.columns([time])[0][:, 0]
+    return tab, x, u, t
+
+
+def _bare(exc: BaseException) -> str:
+    """What to say for an error that carries no message (never a bare ``error:``)."""
+    if isinstance(exc, MemoryError):
+        return "out of memory; use a smaller problem (lower degrees, fewer samples, or --chunk)."
+    return f"{type(exc).__name__} without a message (please report this)."
+
+
+def main() -> None:
+    """Entry point: user errors become one line on stderr and exit status 2."""
+    try:
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code:
+            sys.exit(code)  # a command's typer.Exit(code): click returns it in this mode
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("Aborted.", err=True)
+        sys.exit(130)
+    except USER_ERRORS as exc:
+        msg = " ".join(printable(str(exc)).split()) or _bare(exc)
+        typer.echo(f"error: {msg}", err=True)
+        sys.exit(2)
+    except Exception as exc:
+        # Usage errors (bad option, missing argument) carry their own message and
+        # exit code (2); typer raises click's or its own class depending on version.
+        if hasattr(exc, "show") and hasattr(exc, "exit_code"):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise

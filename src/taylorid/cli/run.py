@@ -1,0 +1,289 @@
+"""``taylorid predict``, ``simulate``, ``validate``, ``equations``: a model file on data."""
+
+from __future__ import annotations
+
+import csv
+import io
+import warnings
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from ..exceptions import DataError
+from ._app import (
+    InitWindow,
+    MeasuredOutputs,
+    app,
+    check_outputs,
+    echo,
+    emit,
+    load_columns,
+    printable,
+    say,
+    split,
+    status,
+)
+
+
+# ----------------------------------------------------------------------- predict
+@app.command()
+def predict(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Data file with the state and input columns.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
+    ] = None,
+    state: Annotated[
+        list[str] | None,
+        typer.Option("--state", "-x", help="State columns, if not named as in the model."),
+    ] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+) -> None:
+    """Evaluate f(x, u) (and g(x, u)) at every sample of a data file.
+
+    Example: taylorid predict model.json robot.csv -o derivatives.csv
+    """
+    from ..model import TaylorModel
+
+    check_outputs([out], [model_file, data])
+    model = TaylorModel.load(model_file)
+    _, x, u, _ = load_columns(data, model, split(state), split(input), None)
+    pred = model.predict(x, u)
+    suffix = "[k+1]" if model.time == "discrete" else "_dot"
+    cols = [pred]
+    names = [f"{s}{suffix}" for s in model.state_names_]
+    if model.coef_output_ is not None:
+        cols.append(model.predict_output(x, u))
+        names += [f"{s}_pred" for s in model.output_names_]
+    write_csv(out, names, np.hstack(cols), [model_file, data])
+
+
+def write_csv(out: Path | None, names: list[str], data: np.ndarray, inputs: list[Path]) -> None:
+    from ..files import atomic_write_text
+
+    head = io.StringIO()
+    csv.writer(head, lineterminator="\n").writerow(names)  # quoted: a name may hold a comma
+    lines = [head.getvalue().rstrip("\n")]
+    lines += [",".join(repr(float(v)) for v in row) for row in data]
+    text = "\n".join(lines) + "\n"
+    if out is None:
+        typer.echo(printable(text), nl=False)
+    else:
+        atomic_write_text(out, text, inputs=inputs)
+        say(f"wrote {out} ({data.shape[0]} rows)")
+
+
+# ---------------------------------------------------------------------- simulate
+@app.command()
+def simulate(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Data file with the time and input columns.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
+    ] = None,
+    x0: Annotated[
+        str | None,
+        typer.Option(help="Initial state, comma-separated (default: the data's first row)."),
+    ] = None,
+    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+    hold: Annotated[
+        str, typer.Option(help="Input between samples: cubic, linear or zoh.")
+    ] = "cubic",
+    init_window: InitWindow = None,
+    output: MeasuredOutputs = None,
+) -> None:
+    """Free-run simulation driven by a data file's inputs.
+
+    Exits with status 1 when the model diverges (what was simulated is still written).
+    Input-output models write one column per output, named after it.
+    Example: taylorid simulate model.json robot_test2.csv -o sim.csv
+    Example: taylorid simulate m.json val.csv --init-window 4 -o sim.csv
+    """
+    from ..io import read_table
+    from ..iomodel import TaylorIOModel
+    from ..persistence import load_model
+
+    check_outputs([out], [model_file, data])
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        from ..iotasks import simulate_io_file
+
+        with status("simulating"):
+            names, ysim, ok, msg = simulate_io_file(
+                model, data, inputs=split(input), outputs=split(output), init_window=init_window
+            )
+        write_csv(out, names, ysim, [model_file, data])
+        if not ok:
+            typer.echo(f"error: simulation diverged: {msg}", err=True)
+            raise typer.Exit(1)
+        return
+    tab = read_table(data)
+    prov = getattr(model, "provenance_", {}).get("columns", {})
+    time = time if time is not None else prov.get("time")
+    if time is None:
+        raise DataError("give --time COL: the time column of the data.")
+    t = tab.columns([time])[0][:, 0]
+    u = None
+    if model.n_inputs_:
+        cols = split(input) or prov.get("inputs") or model.input_names_
+        u = tab.columns(cols)[0]
+    if x0 is not None:
+        try:
+            x_init = np.array([float(v) for v in x0.split(",")])
+        except ValueError:
+            raise ValueError(f"--x0 takes numbers separated by commas; got {x0!r}.") from None
+    else:
+        cols = prov.get("states") or model.state_names_
+        x_init = tab.columns(cols)[0][0]
+    with warnings.catch_warnings(record=True) as caught, status("simulating"):
+        warnings.simplefilter("always")
+        res = model.simulate(x_init, t, u, hold=hold)
+    names = [time, *model.state_names_] + [f"{s}_sim" for s in model.output_names_]
+    cols = [res.t[:, None], res.x] + ([res.y] if res.y is not None else [])
+    write_csv(out, names, np.hstack(cols), [model_file, data])
+    if not res.success:
+        typer.echo(
+            f"error: simulation stopped early: {res.message} "
+            f"({len(res.t)} of {len(t)} samples written)",
+            err=True,
+        )
+        raise typer.Exit(1)
+    _ = caught
+
+
+# ---------------------------------------------------------------------- validate
+@app.command()
+def validate(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    data: Annotated[Path, typer.Argument(help="Validation data file.")],
+    plot: Annotated[
+        Path | None, typer.Option(help="PNG of measured against simulated states.")
+    ] = None,
+    report: Annotated[Path | None, typer.Option(help="Self-contained HTML report.")] = None,
+    state: Annotated[list[str] | None, typer.Option("--state", "-x", help="State columns.")] = None,
+    input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    init_window: InitWindow = None,
+    output: MeasuredOutputs = None,
+) -> None:
+    """One-step and free-run validation figures on a data file.
+
+    Exits with status 1 when the free run diverges (the figures are still printed).
+
+    Input-output models: free-run figures after the init window.
+    Example: taylorid validate model.json robot_test2.csv --report report.html
+    """
+    from ..iomodel import TaylorIOModel
+    from ..persistence import load_model
+
+    check_outputs([plot, report], [model_file, data])
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        from ..iotasks import validate_io_file
+
+        if plot is not None or report is not None:
+            raise DataError("--plot and --report are for measured-state models; not yet here.")
+        with status("validating"):
+            rows = validate_io_file(
+                model, data, inputs=split(input), outputs=split(output), init_window=init_window
+            )
+        lines = ["  output   free-run RMSE   NRMSE    fit %"]
+        lines += [
+            f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
+            f"{r['free_run_fit_percent']:>8.2f}"
+            for r in rows
+        ]
+        lines.append(f"(after an init window of {rows[0]['init_window']} samples)")
+        emit({"rows": rows, "success": rows[0]["success"]}, as_json, "\n".join(lines))
+        if not all(r["success"] for r in rows):
+            raise typer.Exit(1)
+        return
+    _, x, u, t = load_columns(data, model, split(state), split(input), time)
+    if t is None:
+        raise DataError("give --time COL: the time column of the data.")
+    with warnings.catch_warnings(record=True), status("validating"):
+        warnings.simplefilter("always")
+        rep = model.validate(x, u, t)
+    with warnings.catch_warnings(record=True):  # overflow of a diverged model: said in the report
+        warnings.simplefilter("always")
+        _validation_files(model, model_file, data, t, x, u, rep, plot, report)
+    payload = {
+        "rows": rep.rows,
+        "success": rep.simulation.success,
+        "message": rep.simulation.message,
+    }
+    emit(payload, as_json, str(rep))
+    if not rep.simulation.success:
+        raise typer.Exit(1)  # the figures above say where the free run stopped
+
+
+def _validation_files(
+    model: Any,
+    model_file: Path,
+    data: Path,
+    t: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray | None,
+    rep: Any,
+    plot: Path | None,
+    report: Path | None,
+) -> None:
+    """The figure and HTML report of ``validate`` (measured-state models)."""
+    if plot is not None:
+        from .._optional import pyplot
+        from ..files import save_figure
+        from ..report import validation_figure
+
+        fig = validation_figure(model, t, x, rep.simulation)
+        save_figure(fig, plot, inputs=[model_file, data])
+        pyplot().close(fig)
+    if report is not None:
+        from ..report import write_report
+
+        write_report(
+            report,
+            model,
+            t,
+            x,
+            u,
+            rep,
+            title=f"taylorid: {model_file.name} on {data.name}",
+            inputs=[model_file, data],
+        )
+
+
+# --------------------------------------------------------------------- equations
+@app.command()
+def equations(
+    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
+    format: Annotated[str, typer.Option("--format", "-f", help="text, latex or python.")] = "text",
+    precision: Annotated[int, typer.Option(help="Digits after the decimal point.")] = 4,
+    min_contribution: Annotated[
+        float, typer.Option(help="Hide terms below this fraction of an equation's RMS.")
+    ] = 0.0,
+) -> None:
+    """Print a model's equations as text, LaTeX, or a Python function.
+
+    Example: taylorid equations model.json --format latex
+    """
+    from ..iomodel import TaylorIOModel
+    from ..persistence import load_model
+
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        if format != "text":
+            raise DataError("input-output models print as --format text only (for now).")
+        echo(model.equations(precision=precision))
+        return
+    if format == "text":
+        echo(model.equations(precision=precision, min_contribution=min_contribution))
+    elif format in ("latex", "python"):
+        from ..printing import export_equations
+
+        echo(export_equations(model, format, precision, min_contribution))
+    else:
+        raise ValueError(f"--format must be text, latex or python; got {format!r}.")
