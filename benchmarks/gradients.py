@@ -16,11 +16,11 @@ import warnings
 import numpy as np
 
 from taylorid.basis import MonomialLibrary
-from taylorid.datasets import load_benchmark
 from taylorid.forms import LaggedForm
 from taylorid.model import TaylorModel
 from taylorid.refine import refine_simulation_error
 from taylorid.simerror import simulate_windows
+from taylorid.studies.datasets import load_benchmark
 
 K, W = 16384, 256
 

@@ -37,3 +37,13 @@ def shared_data() -> Path:
             pytest.fail(msg + " (TAYLORID_REQUIRE_DATA is set)")
         pytest.skip(msg)
     return folder
+
+
+@pytest.fixture(scope="session")
+def duffing():
+    """The forced Duffing oscillator and one simulated 40 s experiment."""
+    from taylorid.studies.systems import Duffing
+
+    t = np.linspace(0, 40, 8001)
+    u = 0.8 * np.sin(0.7 * t) + 0.5 * np.sin(2.3 * t)
+    return Duffing(), Duffing().simulate(t, u, x0=[0.5, 0.0])

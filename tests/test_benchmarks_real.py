@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from taylorid import DataError
-from taylorid.datasets import load_benchmark
-from taylorid.recipes import run_benchmark
+from taylorid.studies.benchmarks import run_benchmark
+from taylorid.studies.datasets import load_benchmark
 
 
 def test_silverbox_loader_follows_the_protocol(shared_data):

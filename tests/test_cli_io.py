@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from taylorid import DataError, ModelFileError, TaylorModel, Term, load_model
 from taylorid.cli import app
 from taylorid.io import read_table
-from taylorid.systems import Duffing
+from taylorid.studies.systems import Duffing
 
 
 def run(*args, check=None):

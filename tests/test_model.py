@@ -14,7 +14,7 @@ from taylorid import (
     Ridge,
     TaylorModel,
 )
-from taylorid.systems import Duffing
+from taylorid.studies.systems import Duffing
 
 
 @pytest.fixture(scope="module")

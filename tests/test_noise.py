@@ -7,7 +7,7 @@ here), with margins, so a regression fails but noise in the numbers does not.
 import numpy as np
 import pytest
 
-from taylorid.study import noise_study
+from taylorid.studies.paper import noise_study
 
 
 @pytest.fixture(scope="module")

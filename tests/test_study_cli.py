@@ -6,7 +6,7 @@ import numpy as np
 from typer.testing import CliRunner
 
 from taylorid.cli import app
-from taylorid.study import reproduce
+from taylorid.studies.paper import reproduce
 
 
 def test_reproduce_end_to_end_small(tmp_path):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from taylorid import ExactSolver, IllConditionedWarning, TaylorModel, metrics, sampling, signals
-from taylorid.systems import FlexibleJointRobot, RobotParameters, paper_test
+from taylorid.studies.systems import FlexibleJointRobot, RobotParameters, paper_test
 
 
 @pytest.fixture(scope="module")

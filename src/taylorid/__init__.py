@@ -7,10 +7,20 @@ fitted by linear algebra from samples of states, inputs and derivatives.
 
 from __future__ import annotations
 
-from . import derivatives, metrics, sampling
+from . import differentiation, metrics, sampling
 from ._version import __version__
-from .basis import MonomialLibrary, Term, n_features
-from .derivatives import FiniteDifference, SavitzkyGolay, SmoothingSpline, get_differentiator
+from .assessment import validate
+from .basis import ActiveBasis, MonomialLibrary, Term, n_features, term_support
+from .differentiation import (
+    Differentiator,
+    FiniteDifference,
+    KalmanSmoother,
+    SavitzkyGolay,
+    SmoothingSpline,
+    Whittaker,
+    get_differentiator,
+    list_differentiators,
+)
 from .exceptions import (
     DataError,
     IllConditionedWarning,
@@ -24,38 +34,62 @@ from .iomodel import TaylorIOModel
 from .model import TaylorModel, ValidationReport
 from .persistence import load_model, save_model
 from .records import IOSimulation
+from .refine import RefineResult, refine_simulation_error
+from .selection import SelectionResult, information_criterion, select_model
 from .simulation import SimulationResult
-from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, get_solver
+from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, Solver, get_solver
 
 __all__ = [
     "STLSQ",
+    "ActiveBasis",
     "DataError",
+    "Differentiator",
     "ExactSolver",
     "FiniteDifference",
     "IOSimulation",
     "IllConditionedWarning",
+    "KalmanSmoother",
     "LeastSquares",
     "ModelFileError",
     "MonomialLibrary",
     "NotFittedError",
+    "RefineResult",
     "Ridge",
     "SamplingWarning",
     "SavitzkyGolay",
+    "SelectionResult",
     "SimulationResult",
     "SimulationWarning",
     "SingularMatrixError",
     "SmoothingSpline",
+    "Solver",
     "TaylorIOModel",
     "TaylorModel",
     "Term",
     "ValidationReport",
+    "Whittaker",
     "__version__",
-    "derivatives",
+    "differentiation",
     "get_differentiator",
     "get_solver",
+    "information_criterion",
+    "list_differentiators",
     "load_model",
     "metrics",
     "n_features",
+    "refine_simulation_error",
     "sampling",
     "save_model",
+    "select_model",
+    "term_support",
+    "validate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``taylorid.derivatives``: the deprecated name of `taylorid.differentiation`."""
+    if name == "derivatives":
+        import importlib
+
+        return importlib.import_module(".derivatives", __name__)
+    raise AttributeError(f"module 'taylorid' has no attribute {name!r}")

@@ -26,7 +26,7 @@ from ._validation import (
 )
 from .assessment import ValidationReport, validate
 from .basis import ActiveBasis, MonomialLibrary, term_support
-from .derivatives import Differentiator, get_differentiator
+from .differentiation import Differentiator, get_differentiator
 from .exceptions import DataError
 from .fitting import solve_equations
 from .formulations import Formulation, formulation_for
@@ -89,7 +89,7 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         `Ridge`, `STLSQ`, or a registry name.
     differentiation : Differentiator or str, optional
         How to estimate ``x'`` from ``x`` and ``t`` when ``x_dot`` is not given:
-        a `taylorid.derivatives` estimator or its name (``"fd"``, ``"savgol"``,
+        a `taylorid.differentiation` estimator or its name (``"fd"``, ``"savgol"``,
         ``"spline"``, ``"whittaker"``, ``"kalman"``). Default ``"auto"``: the
         smoothing is chosen from the data's estimated noise level (none for
         noise-free data).

@@ -124,7 +124,7 @@ def select_model(
 
     Examples
     --------
-    >>> from taylorid.systems import Duffing
+    >>> from taylorid.studies.systems import Duffing
     >>> t = np.linspace(0, 40, 4001)
     >>> d = Duffing().simulate(t, np.sin(0.9 * t))
     >>> res = select_model(TaylorModel(), [{"degrees": (1,)}, {"degrees": (1, 3)}], d.x, d.u, t)

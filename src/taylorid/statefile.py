@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .basis import MAX_DEGREE, MonomialLibrary, Term
-from .derivatives import get_differentiator
+from .differentiation import get_differentiator
 from .exceptions import ModelFileError
 from .modelfile import MAX_DIMENSION, Fields, jsonable
 

@@ -58,8 +58,14 @@ def fit(
         list[str] | None,
         typer.Option("--term", help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01."),
     ] = None,
-    derivative: Annotated[
-        str, typer.Option(help="Derivative estimator: auto, fd, savgol, spline, whittaker, kalman.")
+    differentiation: Annotated[
+        str,
+        typer.Option(
+            "--differentiation",
+            "--derivative",
+            help="Derivative estimator: auto, fd, savgol, spline, whittaker, kalman "
+            "(--derivative is the old name).",
+        ),
     ] = "auto",
     integral: Annotated[
         bool, typer.Option("--integral", help="Integral (weak) form instead of derivatives.")
@@ -140,7 +146,7 @@ def fit(
         include_bias=bias,
         extra_terms=None,
         solver=solv if solver != "lstsq" else None,
-        differentiation=derivative,
+        differentiation=differentiation,
         time="discrete" if discrete else "continuous",
         formulation="integral" if integral else "derivative",
         window=window,
@@ -157,7 +163,7 @@ def fit(
         "degrees": degrees,
         "bias": bias,
         "term": term,
-        "derivative": derivative,
+        "differentiation": differentiation,
         "integral": integral,
         "window": window,
         "discrete": discrete,

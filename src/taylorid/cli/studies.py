@@ -28,8 +28,8 @@ def demo(
 
     Example: taylorid demo --out demo-output
     """
-    from ..demo import run_demo
     from ..files import check_output_dir
+    from ..studies.demo import run_demo
 
     check_output_dir(out)
     run_demo(out, figure=not no_figure, echo=typer.echo)
@@ -51,7 +51,7 @@ def reproduce(
     Example: taylorid reproduce --out reproduce-output
     """
     from ..files import check_output_dir
-    from ..study import reproduce as run
+    from ..studies.paper import reproduce as run
 
     check_output_dir(out)
     with progress_bar("reproducing the paper's study") as bar:
@@ -72,7 +72,7 @@ def noise_study_cmd(
 
     Example: taylorid noise-study
     """
-    from ..study import noise_study
+    from ..studies.paper import noise_study
 
     with progress_bar("noise study") as bar:
         result = noise_study(duration=duration, progress=bar)
@@ -98,7 +98,7 @@ def benchmark(
     Example: taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
     """
     from ..files import check_output_dir
-    from ..recipes import run_benchmark
+    from ..studies.benchmarks import run_benchmark
 
     if out is not None:
         check_output_dir(out)

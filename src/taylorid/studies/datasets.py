@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import DataError
+from ..exceptions import DataError
 
 __all__ = ["BENCHMARKS", "Benchmark", "Record", "load_benchmark"]
 
@@ -208,7 +208,7 @@ def load_bouc_wen(folder: str | Path) -> Benchmark:
         "uval_sinesweep.mat",
         "yval_sinesweep.mat",
     )
-    from .io import read_table
+    from ..io import read_table
 
     tab = read_table(tr)
     uu, _ = tab.columns(["u_N"])

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from ..files import check_output_dir, save_figure
+from ..iomodel import TaylorIOModel
 from .datasets import Benchmark, Record, load_benchmark
-from .files import check_output_dir, save_figure
-from .iomodel import TaylorIOModel
 from .peers import PEERS, run_peer
 
 __all__ = ["RECIPES", "SHARED", "BenchmarkResult", "Recipe", "run_benchmark"]
@@ -155,7 +155,7 @@ def run_benchmark(
 
 
 def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:
-    from ._optional import pyplot
+    from .._optional import pyplot
 
     plt = pyplot()
     out = check_output_dir(out)

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics, signals
-from .basis import MonomialLibrary
-from .exceptions import DataError, IllConditionedWarning
-from .files import atomic_write_text, check_output_dir, save_figure
-from .model import TaylorModel
-from .solvers import ExactSolver, LeastSquares
+from .. import metrics, signals
+from ..basis import MonomialLibrary
+from ..exceptions import DataError, IllConditionedWarning
+from ..files import atomic_write_text, check_output_dir, save_figure
+from ..model import TaylorModel
+from ..solvers import ExactSolver, LeastSquares
 from .systems import FlexibleJointRobot, SimulatedData, paper_test
 
 __all__ = ["NoiseStudyResult", "StudyResult", "noise_study", "reproduce"]
@@ -261,7 +261,7 @@ def _rank_correlation(
 ) -> dict[str, Any]:
     from scipy.stats import spearmanr
 
-    from .sampling import d_optimal, log10_abs_det
+    from ..sampling import d_optimal, log10_abs_det
 
     by_noise = []
     n = len(fit_data.t)
@@ -328,7 +328,7 @@ def _write(
     atomic_write_text(out / "correlation.json", text)
     files.append(out / "correlation.json")
     if figures:
-        from ._optional import pyplot
+        from .._optional import pyplot
 
         plt = pyplot()
         for r in result.rows:
@@ -401,7 +401,7 @@ class NoiseStudyResult:
 
 
 def _estimator_model(name: str) -> TaylorModel:
-    from .derivatives import FiniteDifference, SavitzkyGolay, get_differentiator
+    from ..differentiation import FiniteDifference, SavitzkyGolay, get_differentiator
 
     if name == "integral":
         return TaylorModel(formulation="integral", window=20)
