@@ -47,7 +47,7 @@ def test_the_old_cli_flag_still_works(tmp_path):
 
     t = np.linspace(0, 10, 501)
     data = tmp_path / "log.csv"
-    data.write_text("t,a,b\n" + "\n".join(f"{float(v)!r},{np.sin(v)!r},{np.cos(v)!r}" for v in t))
+    data.write_text("t,a,b\n" + "\n".join(f"{v:.17g},{np.sin(v):.17g},{np.cos(v):.17g}" for v in t))
     for flag in ("--differentiation", "--derivative"):
         argv = ["taylorid", "fit", str(data), "-x", "a,b", "-t", "t", flag, "fd"]
         argv += ["--degrees", "1", "-o", str(tmp_path / f"m{flag}.json"), "--json"]
