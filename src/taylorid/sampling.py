@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg.blas import dsyrk
 
 from ._linalg import numerical_rank
 from .exceptions import DataError, SingularMatrixError
@@ -102,23 +103,29 @@ def d_optimal(
 ) -> np.ndarray:
     """Rows of ``theta`` that (locally) maximise ``log|det|`` of the selection.
 
-    For ``n_select == L`` (the paper's square ``A``): start from the first ``L``
-    pivots of a column-pivoted QR of ``theta^T`` (a greedy volume maximiser),
-    then exchange rows as ``maxvol`` does (Goreinov et al. 2010): with
+    For ``n_select == L`` (the paper's square ``A``): a greedy volume
+    maximiser (column-pivoted QR of the candidates' transpose) starts, then
+    rows are exchanged as ``maxvol`` does (Goreinov et al. 2010): with
     ``B = theta A^{-1}``, an entry ``|B[i, j]| > 1`` means that putting sample
     ``i`` in place of the ``j``-th selected one multiplies ``|det A|`` by
-    ``|B[i, j]|``; swap while the best gain exceeds ``1 + tol``.
-    For ``n_select > L``, rows with the largest leverage are added greedily
-    (each multiplies ``det(A^T A)`` by ``1 + leverage``), then Fedorov
-    exchanges swap the lowest-leverage selected row for the best candidate
-    while that raises the determinant by more than ``tol`` (relative).
+    ``|B[i, j]|``; swap while the best gain exceeds ``1 + tol``, each swap a
+    rank-one update of ``B``. For ``n_select > L``, rows with the largest
+    leverage are added greedily (each multiplies ``det(A^T A)`` by
+    ``1 + leverage``), then Fedorov exchanges swap the lowest-leverage selected
+    row for the best candidate while that raises the determinant by more than
+    ``tol`` (relative).
 
+    The exchange runs on candidates, not on all rows: the rows of largest
+    leverage (from one pass for the Gram matrix and one for the leverages),
+    at least ``20 L``. Then one pass over all rows checks the result: rows
+    that would still raise the determinant by more than ``tol`` join the
+    candidates and the exchange goes on, so the result is the same kind of
+    local optimum over all rows as an exchange on all of them, at the cost of
+    a few passes (about one Householder QR of ``theta`` in all). Every pass
+    reads ``max_candidates`` rows at a time, so memory is
+    ``O(max_candidates x L)`` beyond ``theta`` (which may be a memory map).
     Columns are scaled to unit norm first; this does not change which rows
-    are optimal (it multiplies every determinant by the same factor) but keeps
-    the arithmetic well scaled. More than ``max_candidates`` rows are first
-    screened chunk by chunk (the best ``n_select`` of each chunk), and the
-    exchange runs on the union, so memory stays ``O(max_candidates x L)``
-    (each chunk nominates ``max(n_select, 4 L)`` rows).
+    are optimal but keeps the arithmetic well scaled.
 
     Parameters
     ----------
@@ -127,14 +134,14 @@ def d_optimal(
     n_select : int, optional
         Number of samples; default ``L``.
     seed : int or Generator, optional
-        ``None`` (default) starts from the pivoted QR, deterministically. A
-        seed starts from a random nonsingular subset instead (for restarts).
+        ``None`` (default) starts from the greedy pivoted QR, deterministically.
+        A seed starts from a random nonsingular subset instead (for restarts).
     tol : float
         Relative gain below which exchanges stop.
     max_iter : int, optional
-        Exchange limit; default ``100 * n_select``.
+        Exchange limit per round; default ``100 * n_select``.
     max_candidates : int
-        Above this many rows, pre-screen in chunks of this size.
+        Rows read at a time by each pass.
 
     Returns
     -------
@@ -158,68 +165,140 @@ def d_optimal(
         )
     if n_select > n_rows:
         raise DataError(f"Cannot select {n_select} samples from {n_rows} candidates.")
-    norms = _column_norms(theta)
-    if n_rows > max_candidates:
-        # Each chunk nominates its own D-optimal rows (more than needed, so that
-        # rows good only in combination with other chunks survive the screen).
-        n_keep = max(n_select, 4 * L)
-        keep = []
-        for s in range(0, n_rows, max_candidates):
-            block = np.asarray(theta[s : s + max_candidates], dtype=np.float64) / norms
-            if block.shape[0] <= n_keep:
-                keep.append(s + np.arange(block.shape[0]))
-                continue
-            try:
-                keep.append(s + _d_optimal_dense(block, n_keep, None, tol, max_iter))
-            except SingularMatrixError:
-                # A chunk may be degenerate (a signal at rest); others carry the rank.
-                keep.append(s + _qr_pivots(block, min(n_keep, block.shape[0])))
-        cand = np.unique(np.concatenate(keep))
-        block = np.asarray(theta[cand], dtype=np.float64) / norms
-        return np.sort(cand[_d_optimal_dense(block, n_select, seed, tol, max_iter)])
-    A = np.asarray(theta, dtype=np.float64) / norms
-    return np.sort(_d_optimal_dense(A, n_select, seed, tol, max_iter))
-
-
-def _qr_pivots(A: np.ndarray, k: int) -> np.ndarray:
-    _, piv = sla.qr(A.T, mode="r", pivoting=True)
-    return piv[:k]
-
-
-def _d_optimal_dense(
-    A: np.ndarray, n_select: int, seed: Any, tol: float, max_iter: int | None
-) -> np.ndarray:
-    N, L = A.shape
+    chunk = max(int(max_candidates), L)
     max_iter = 100 * n_select if max_iter is None else int(max_iter)
-    R, piv = sla.qr(A.T, mode="r", pivoting=True)
-    diag = np.abs(np.diag(R))
-    rank = numerical_rank(diag, N, L)
-    if rank < L:
-        raise SingularMatrixError(
-            f"The basis has numerical rank {rank} < L = {L} over all {N} candidate samples, "
-            f"so every selection of samples is singular. Excite the system more (a richer "
-            f"input), or drop basis terms (fewer degrees)."
-        )
-    sel = piv[:L].copy()
+    G = _gram(theta, chunk)
+    norms = np.sqrt(np.maximum(np.diag(G), 0.0))
+    norms[norms == 0] = 1.0
+    Gs = G / np.outer(norms, norms)
+    # Leverages only screen candidates, so a ridge that keeps the factor defined is harmless.
+    C = sla.cholesky(Gs + 1e-10 * np.eye(L), lower=True, check_finite=False)
+
+    def leverage(M: np.ndarray) -> np.ndarray:
+        W = sla.solve_triangular(C, M.T, lower=True, check_finite=False)
+        return np.einsum("ij,ij->j", W, W)
+
+    n_cand = min(n_rows, max(20 * L, 2 * n_select, 2000))
+    cand = np.sort(_top_rows(theta, norms, leverage, n_cand, chunk)[0])
+    sel = None
     if seed is not None:
         rng = np.random.default_rng(seed)
-        trial = rng.choice(N, size=L, replace=False)
-        if np.linalg.matrix_rank(A[trial]) == L:
-            sel = trial
-    # --- square exchange (maxvol)
-    B = sla.solve(A[sel].T, A.T).T  # B = A @ inv(A[sel])
+        trial = rng.choice(n_rows, size=L, replace=False)
+        if np.linalg.matrix_rank(_scaled(theta, trial, norms)) == L:
+            sel, cand = trial, np.union1d(cand, trial)
+    for _ in range(50):
+        A = _scaled(theta, cand, norms)
+        if sel is None:
+            try:
+                local = _greedy(A, L, n_rows)
+            except SingularMatrixError:
+                # Rank lost among the candidates (it may be carried by rows of small
+                # leverage): widen to every row if that fits, else say so.
+                if cand.size == n_rows or n_rows * L * 8 > _DENSE_BYTES:
+                    raise
+                cand = np.arange(n_rows)
+                continue
+        else:
+            local = np.searchsorted(cand, sel)
+        local = _exchange(A, local, n_select, tol, max_iter)
+        sel = cand[local]
+        new = _improving_rows(theta, norms, sel, n_select, tol, n_cand, chunk)
+        new = np.setdiff1d(new, cand)
+        if new.size == 0:
+            break
+        cand = np.union1d(cand, new)
+    return np.sort(sel)
+
+
+_DENSE_BYTES = 2 << 30  # all rows at once, only to settle a rank question
+
+
+def _gram(theta: Any, chunk: int) -> np.ndarray:
+    G = np.zeros((theta.shape[1], theta.shape[1]))
+    for s in range(0, theta.shape[0], chunk):
+        M = np.asarray(theta[s : s + chunk], dtype=np.float64)
+        G += dsyrk(1.0, M.T, trans=0, lower=0)  # M is C-ordered: M.T is a Fortran view
+    return np.triu(G) + np.triu(G, 1).T
+
+
+def _scaled(theta: Any, idx: np.ndarray, norms: np.ndarray) -> np.ndarray:
+    return np.asarray(theta[np.asarray(idx)], dtype=np.float64) / norms
+
+
+def _top_rows(
+    theta: Any, norms: np.ndarray, score: Any, k: int, chunk: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` rows of largest ``score(rows)``, one chunk of rows at a time."""
+    best_i = np.empty(0, dtype=np.intp)
+    best_s = np.empty(0)
+    for s in range(0, theta.shape[0], chunk):
+        sc = score(np.asarray(theta[s : s + chunk], dtype=np.float64) / norms)
+        best_i = np.concatenate([best_i, np.arange(s, s + sc.shape[0])])
+        best_s = np.concatenate([best_s, sc])
+        if best_s.shape[0] > k:
+            keep = np.argpartition(best_s, -k)[-k:]
+            best_i, best_s = best_i[keep], best_s[keep]
+    return best_i, best_s
+
+
+def _improving_rows(
+    theta: Any, norms: np.ndarray, sel: np.ndarray, n_select: int, tol: float, k: int, chunk: int
+) -> np.ndarray:
+    """Rows outside a selection that one exchange would still improve (at most ``k``)."""
+    As = _scaled(theta, sel, norms)
+    if n_select == As.shape[1]:
+        lu = sla.lu_factor(As.T, check_finite=False)
+
+        def gain(M: np.ndarray) -> np.ndarray:  # max_j |B_ij|, B = M As^-1
+            return np.max(np.abs(sla.lu_solve(lu, M.T, check_finite=False)), axis=0)
+
+        idx, g = _top_rows(theta, norms, gain, k, chunk)
+        return idx[g > 1.0 + tol]
+    C = sla.cholesky(As.T @ As, lower=True, check_finite=False)
+
+    def lev(M: np.ndarray) -> np.ndarray:
+        W = sla.solve_triangular(C, M.T, lower=True, check_finite=False)
+        return np.einsum("ij,ij->j", W, W)
+
+    lev_sel = lev(As)
+    idx, d = _top_rows(theta, norms, lev, k, chunk)
+    return idx[d > lev_sel.min() * (1.0 + tol)]
+
+
+def _greedy(A: np.ndarray, L: int, n_all: int) -> np.ndarray:
+    """The first ``L`` pivots of a column-pivoted QR of ``A^T``; refuses a rank-deficient ``A``."""
+    R, piv = sla.qr(A.T, mode="r", pivoting=True, check_finite=False)
+    rank = numerical_rank(np.abs(np.diag(R)), A.shape[0], L)
+    if rank < L:
+        raise SingularMatrixError(
+            f"The basis has numerical rank {rank} < L = {L} over its {A.shape[0]} candidate "
+            f"samples of largest leverage (of {n_all}), so every selection of samples is "
+            f"singular. Excite the system more (a richer input), or drop basis terms "
+            f"(fewer degrees)."
+        )
+    return piv[:L].copy()
+
+
+def _exchange(
+    A: np.ndarray, sel: np.ndarray, n_select: int, tol: float, max_iter: int
+) -> np.ndarray:
+    """``maxvol`` from the square selection ``sel``, then growth to ``n_select`` rows."""
+    L = A.shape[1]
+    sel = np.array(sel, dtype=np.intp)
+    if sel.size > L:  # a later round: resume the Fedorov exchanges
+        return _grow_and_exchange(A, sel, n_select, tol, max_iter)
+    B = sla.solve(A[sel].T, A.T, check_finite=False).T  # B = A @ inv(A[sel])
     for it in range(max_iter):
         flat = int(np.argmax(np.abs(B)))
         i, j = divmod(flat, L)
-        gain = abs(B[i, j])
-        if gain <= 1.0 + tol:
+        if abs(B[i, j]) <= 1.0 + tol:
             break
         sel[j] = i
         bi = B[i, :].copy()
         bi[j] -= 1.0
         B -= np.outer(B[:, j], bi / B[i, j])
         if (it + 1) % L == 0:  # refresh against accumulated rounding
-            B = sla.solve(A[sel].T, A.T).T
+            B = sla.solve(A[sel].T, A.T, check_finite=False).T
     if n_select == L:
         return sel
     return _grow_and_exchange(A, sel, n_select, tol, max_iter)
