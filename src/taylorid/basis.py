@@ -24,8 +24,8 @@ from .exceptions import DataError
 
 __all__ = ["ActiveBasis", "MonomialLibrary", "Term", "n_features", "term_support"]
 
-#: Rows evaluated at a time; keeps the working set of one block in cache.
-_ROW_CHUNK = 8192
+#: Rows evaluated at a time; keeps the transposed scratch (L x rows) in cache.
+_ROW_CHUNK = 1024
 
 
 #: Most basis columns a library builds (its Gram matrix is 3.2 GB at this size).
@@ -349,34 +349,41 @@ class MonomialLibrary(ParamsMixin):
             out = np.empty((n, L), dtype=np.float64)
         elif out.shape != (n, L) or out.dtype != np.float64:
             raise ValueError(f"out must be a float64 array of shape {(n, L)}, got {out.shape}.")
-        for start in range(0, n, _ROW_CHUNK):
-            stop = min(start + _ROW_CHUNK, n)
-            self._transform_rows(z[start:stop], out[start:stop])
+        self._transform_rows(z, out)
         return out
 
     def _transform_rows(self, z: np.ndarray, out: np.ndarray) -> None:
-        n = z.shape[0]
+        """Monomial columns of ``z`` into ``out``, through a cache-sized transposed scratch.
+
+        In the scratch every column of the basis is a contiguous row of
+        ``_ROW_CHUNK`` samples, so each degree-``k`` block for variable ``i``
+        is one contiguous multiply of a tail of the degree-``(k-1)`` rows by
+        row ``i``; the block is then copied, transposed, into ``out``.
+        """
+        n, p = z.shape
         degs = self._degrees
         kmax = max(degs)
-        prev: np.ndarray | None = None
-        for k in range(0, kmax + 1):
-            size = self._block_size[k]
-            if k in self._offsets:
-                o = self._offsets[k]
-                block = out[:, o : o + size]
-            elif k >= 1:
-                block = np.empty((n, size))
-            else:
-                continue
-            if k == 0:
-                block.fill(1.0)
-                continue
-            if k == 1:
-                block[...] = z
-            else:
+        size = self._block_size
+        start, total = {}, 0
+        for k in range(1, kmax + 1):
+            start[k] = total
+            total += size[k]
+        scratch = np.empty((max(total, 1), min(_ROW_CHUNK, n)))
+        for r0 in range(0, n, _ROW_CHUNK):
+            r1 = min(r0 + _ROW_CHUNK, n)
+            T = scratch[:, : r1 - r0]
+            if kmax >= 1:
+                T[:p] = z[r0:r1].T
+            for k in range(2, kmax + 1):
+                lo, cur = start[k - 1], start[k]
                 for i, a, b, tail in self._plan[k]:
-                    np.multiply(z[:, i : i + 1], prev[:, tail:], out=block[:, a:b])
-            prev = block
+                    np.multiply(T[lo + tail : lo + size[k - 1]], T[i], out=T[cur + a : cur + b])
+            for k in degs:
+                o = self._offsets[k]
+                if k == 0:
+                    out[r0:r1, o] = 1.0
+                else:
+                    out[r0:r1, o : o + size[k]] = T[start[k] : start[k] + size[k]].T
         base = self.powers_.shape[0]
         for j, (name, fn, _) in enumerate(self._extra):
             col = np.asarray(fn(z), dtype=np.float64).reshape(-1)
