@@ -77,10 +77,87 @@ def _make_data(n: int, folder: Path | None = None):
     return x, u, xd
 
 
+def _rss_anon_mb() -> float:
+    """Anonymous resident memory in MB: RSS less the (reclaimable) pages of mapped files."""
+    v = _status_mb("RssAnon")
+    return _rss_mb() if v is None else v
+
+
+def _selection(n: int, mapped: bool) -> dict:
+    """``d_optimal`` on ``n`` candidates of the 62-term basis against one QR of it.
+
+    The baseline is one Householder QR (LAPACK ``geqrf``, R only) of the same
+    matrix in memory; the reference determinant is the greedy start (the first
+    L pivots of a column-pivoted QR of the scaled matrix's transpose). Both are
+    timed as the best of two runs. With ``mapped``, ``d_optimal`` reads the
+    candidates from a memory map, and the anonymous memory it adds (sampled
+    every 5 ms; the map's own file pages are reclaimable and not counted) is
+    its working set.
+    """
+    import threading
+
+    import scipy.linalg as sla
+
+    import taylorid as ti
+    from taylorid.sampling import d_optimal, log10_abs_det
+
+    rng = np.random.default_rng(0)
+    lib = ti.MonomialLibrary(DEGREES).build(P)
+    folder = Path(tempfile.mkdtemp())
+    theta = np.lib.format.open_memmap(folder / "theta.npy", "w+", np.float64, (n, 62))
+    for s in range(0, n, CHUNK):
+        theta[s : s + CHUNK] = lib.transform(rng.standard_normal((min(CHUNK, n - s), P)))
+    theta.flush()
+    del theta
+    mm = np.load(folder / "theta.npy", mmap_mode="r")
+    dense = None if mapped else np.array(mm)
+    source = mm if mapped else dense
+    base = _rss_anon_mb()
+    peak = [base]
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.is_set():
+            peak[0] = max(peak[0], _rss_anon_mb())
+            done.wait(0.005)
+
+    th = threading.Thread(target=sample)
+    th.start()
+    seconds = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        idx = d_optimal(source)
+        seconds = min(seconds, time.perf_counter() - t0)
+    done.set()
+    th.join()
+    dense = np.array(mm) if dense is None else dense
+    qr = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        sla.qr(dense, mode="r", check_finite=False)
+        qr = min(qr, time.perf_counter() - t0)
+    scaled = dense / np.linalg.norm(dense, axis=0)
+    piv = sla.qr(scaled.T, mode="r", pivoting=True, check_finite=False)[1][:62]
+    return {
+        "method": "d_optimal",
+        "n": n,
+        "mapped": mapped,
+        "seconds": seconds,
+        "qr_seconds": qr,
+        "ratio_to_qr": seconds / qr,
+        "log10_abs_det": log10_abs_det(dense, idx),
+        "log10_abs_det_greedy": log10_abs_det(dense, np.sort(piv)),
+        "peak_extra_mb": peak[0] - base if mapped else float("nan"),
+    }
+
+
 def _one(method: str, n: int, ref_file: str | None) -> dict:
     from scipy.linalg.blas import dsyrk
 
     import taylorid as ti
+
+    if method in ("d_optimal", "d_optimal-mapped"):
+        return _selection(n, mapped=method == "d_optimal-mapped")
 
     if method == "stream-memmap":
         folder = Path(tempfile.mkdtemp())
@@ -117,6 +194,9 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
             x_dot=da.from_array(xd, chunks=chunks),
         )
         coef = m.coef_
+    elif method == "dask-cluster":
+        coef, seconds, extra = _dask_cluster(x, u, xd)
+        return _report(method, n, seconds, extra, coef, ref_file)
     elif method == "numpy-lstsq":
         theta = ti.MonomialLibrary(DEGREES).fit_transform(np.hstack([x, u]))
         coef = np.linalg.lstsq(theta, xd, rcond=None)[0].T
@@ -131,18 +211,65 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
     else:
         raise SystemExit(f"unknown method {method}")
     seconds = time.perf_counter() - t0
-    out = {
-        "method": method,
-        "n": n,
-        "seconds": seconds,
-        "peak_extra_mb": max(_rss_mb() - base, 0.0),
-    }
-    if coef is not None and ref_file and os.path.exists(ref_file):
-        ref = np.load(ref_file)
-        out["rel_diff_vs_lstsq"] = float(np.max(np.abs(coef - ref)) / np.max(np.abs(ref)))
+    out = _report(method, n, seconds, max(_rss_mb() - base, 0.0), coef, ref_file)
     if method == "numpy-lstsq" and ref_file:
         np.save(ref_file, coef)
     return out
+
+
+def _report(method: str, n: int, seconds: float, extra_mb: float, coef, ref_file) -> dict:
+    out = {"method": method, "n": n, "seconds": seconds, "peak_extra_mb": extra_mb}
+    if coef is not None and ref_file and os.path.exists(ref_file):
+        ref = np.load(ref_file)
+        out["rel_diff_vs_lstsq"] = float(np.max(np.abs(coef - ref)) / np.max(np.abs(ref)))
+    return out
+
+
+def _dask_cluster(x, u, xd):
+    """A two-worker ``LocalCluster`` (processes, one thread each), the data already on it.
+
+    The time is the fit alone; the memory is the largest rise of a worker's RSS
+    during the fit over its RSS with the data in place (sampled every 10 ms),
+    summed over the workers: what the fit holds in flight.
+    """
+    import threading
+
+    import dask.array as da
+    import psutil
+    from distributed import Client, LocalCluster, wait
+
+    import taylorid as ti
+
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        chunks = max(CHUNK, len(x) // 64)
+        arrs = [client.persist(da.from_array(a, chunks=(chunks, -1))) for a in (x, u, xd)]
+        wait(arrs)
+        pids = list(client.run(os.getpid).values())
+        procs = [psutil.Process(p) for p in pids]
+        base = [p.memory_info().rss for p in procs]
+        peak = list(base)
+        done = threading.Event()
+
+        def sample():
+            while not done.is_set():
+                for i, p in enumerate(procs):
+                    peak[i] = max(peak[i], p.memory_info().rss)
+                done.wait(0.01)
+
+        th = threading.Thread(target=sample)
+        th.start()
+        t0 = time.perf_counter()
+        m = ti.TaylorModel(degrees=DEGREES).fit(arrs[0], arrs[1], x_dot=arrs[2])
+        seconds = time.perf_counter() - t0
+        done.set()
+        th.join()
+        extra = sum(pk - b for pk, b in zip(peak, base, strict=True)) / 2**20
+        return m.coef_, seconds, extra
 
 
 def _run_sub(method: str, n: int, ref_file: str, timeout: float) -> dict:
@@ -155,6 +282,12 @@ def _run_sub(method: str, n: int, ref_file: str, timeout: float) -> dict:
         last = (proc.stderr.strip().splitlines() or ["failed"])[-1]
         return {"method": method, "n": n, "skipped": last[:80]}
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _have(*modules: str) -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in modules)
 
 
 def basis_speed(n: int = 1_000_000) -> dict:
@@ -208,6 +341,7 @@ def main() -> None:
         f"Python {platform.python_version()}, "
         f"NumPy {np.__version__}"
     )
+    selection: list[dict] = []
     bs = basis_speed()
     print(
         f"\nbasis evaluation, 6 variables, degrees (1, 3), L = {bs['L']}, N = {bs['n']:.0e}: "
@@ -216,7 +350,23 @@ def main() -> None:
         f"{bs['multiply_s']:.3f} s ({bs['multiply_gb_per_s']:.2f} GB/s); "
         f"ratio basis/multiply = {bs['ratio_basis_over_multiply']:.2f}"
     )
-    methods = ["floor", "taylorid", "stream-memmap", "dask", "numpy-lstsq"] + (
+    print("\nd_optimal on N candidates of the 62-term basis (in memory; 1e6 as a memory map):")
+    print(
+        f"{'N':>9} {'seconds':>8} {'QR s':>7} {'x QR':>6} {'log10|det|':>11} {'greedy':>8} "
+        f"{'extra MB':>9}"
+    )
+    for n_sel, kind in ((100_000, "d_optimal"), (1_000_000, "d_optimal-mapped")):
+        r = _run_sub(kind, n_sel, "", timeout=600)
+        if "skipped" in r:
+            print(f"{n_sel:>9.0e} skipped: {r['skipped']}")
+            continue
+        extra = "" if not r["mapped"] else f"{r['peak_extra_mb']:9.0f}"
+        print(
+            f"{n_sel:>9.0e} {r['seconds']:8.3f} {r['qr_seconds']:7.3f} {r['ratio_to_qr']:6.2f} "
+            f"{r['log10_abs_det']:11.2f} {r['log10_abs_det_greedy']:8.2f} {extra:>9}"
+        )
+        selection.append(r)
+    methods = ["floor", "taylorid", "stream-memmap", "dask", "dask-cluster", "numpy-lstsq"] + (
         ["pysindy"] if have_sindy else []
     )
     results = []
@@ -231,6 +381,9 @@ def main() -> None:
                     continue
                 if method == "pysindy" and n > 1_000_000:
                     results.append({"method": method, "n": n, "skipped": "about 10 min and 33 GB"})
+                    continue
+                if method == "dask-cluster" and not _have("distributed", "psutil"):
+                    results.append({"method": method, "n": n, "skipped": "needs distributed"})
                     continue
                 results.append(_run_sub(method, n, ref, timeout=240))
     print(
@@ -266,7 +419,7 @@ def main() -> None:
         "(it cannot express degrees 1 and 3 only)."
     )
     if args.json:
-        print(json.dumps({"basis": bs, "fits": results}, indent=1))
+        print(json.dumps({"basis": bs, "selection": selection, "fits": results}, indent=1))
 
 
 if __name__ == "__main__":

@@ -293,7 +293,7 @@ class MonomialLibrary(ParamsMixin):
             offsets[k] = off
             off += self._block_size[k]
         self._offsets = offsets
-        self._recursion = _recursion_plan(p, kmax, self.powers_)
+        self._recursion: Any = None  # the Jacobian's plan, built on first use
         return self
 
     def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
@@ -451,6 +451,8 @@ class MonomialLibrary(ParamsMixin):
             if z.shape[1] != self.n_features_in_:
                 raise DataError(f"Expected {self.n_features_in_} variables in z, got {z.shape[1]}.")
         n, p = z.shape
+        if self._recursion is None:
+            self._recursion = _recursion_plan(self.n_features_in_, max(self._degrees), self.powers_)
         blocks, select, size = self._recursion
         M = np.empty((n, size))
         M[:, 0] = 1.0

@@ -99,7 +99,7 @@ def d_optimal(
     *,
     tol: float = 1e-6,
     max_iter: int | None = None,
-    max_candidates: int = 200_000,
+    max_candidates: int = 65_536,
 ) -> np.ndarray:
     """Rows of ``theta`` that (locally) maximise ``log|det|`` of the selection.
 

@@ -10,6 +10,7 @@ never held.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -38,13 +39,26 @@ def piece_source(
     """Rows ``[theta | targets (| y)]`` of every piece, ``chunk`` rows per block.
 
     Pieces with precomputed ``regressors`` (the integral form) contribute
-    ``[regressors | targets]``.
+    ``[regressors | targets]``. Blocks are built in a per-thread buffer, so a
+    block is valid only until the next block of its thread: consumers reduce
+    it at once (`SerialSource.reduce`) or copy it (`BlockSource.gather`).
     """
     L = basis.n_columns
     n_t = pieces[0].targets.shape[1] + (
         pieces[0].y.shape[1] if with_y and pieces[0].y is not None else 0
     )
     width = L + n_t
+    threads = SerialSource.default_threads()
+    total = sum(p.z.shape[0] if p.regressors is None else p.regressors.shape[0] for p in pieces)
+    # Split a small problem across the threads too (balanced blocks), never below 4096 rows.
+    chunk = max(min(chunk, -(-total // threads)), min(chunk, 4096))
+    local = threading.local()  # one block buffer per thread: no fresh pages per block
+
+    def buffer(rows: int) -> np.ndarray:
+        buf = getattr(local, "buf", None)
+        if buf is None or buf.shape[0] < rows:
+            buf = local.buf = np.empty((max(rows, chunk), width))
+        return buf[:rows]
 
     def make(p: Piece, a: int, b: int) -> np.ndarray:
         if p.regressors is not None:
@@ -54,9 +68,12 @@ def piece_source(
         if p.keep is not None:
             kb = p.keep[a:b]
             zb, cols = zb[kb], [c[kb] for c in cols]
-        M = np.empty((zb.shape[0], width))
+        M = buffer(zb.shape[0])
         basis.transform(zb, out=M[:, :L])
-        M[:, L:] = np.hstack(cols) if len(cols) > 1 else cols[0]
+        o = L
+        for c in cols:
+            M[:, o : o + c.shape[1]] = c
+            o += c.shape[1]
         return M
 
     def factory() -> Iterator[Callable[[], np.ndarray]]:
@@ -65,7 +82,7 @@ def piece_source(
             for a in range(0, rows, chunk):
                 yield lambda p=p, a=a: make(p, a, a + chunk)
 
-    return SerialSource(factory, width)
+    return SerialSource(factory, width, threads=threads)
 
 
 def output_source(pieces: Sequence[Piece], basis: ActiveBasis, chunk: int) -> SerialSource:
@@ -126,13 +143,11 @@ def dask_inputs(
 
 
 def dask_source(X: Any, U: Any, T: Any, Y: Any, basis: ActiveBasis) -> tuple[DaskSource, int]:
-    """Delayed blocks ``[theta | T (| Y)]`` over the row chunks of Dask arrays.
+    """A source of blocks ``[theta | T (| Y)]`` over the row chunks of Dask arrays.
 
-    Each task builds its block's basis from the raw columns; the source
-    reduces the blocks as a tree on the active scheduler.
+    Each task builds its block's basis from the raw columns and reduces it at
+    once; the results are combined as a tree on the active scheduler.
     """
-    import dask
-
     m = 0 if U is None else U.shape[1]
     parts = [X] + ([U] if U is not None else []) + [T] + ([Y] if Y is not None else [])
     chunks = X.chunks[0]
@@ -149,9 +164,9 @@ def dask_source(X: Any, U: Any, T: Any, Y: Any, basis: ActiveBasis) -> tuple[Das
         return M
 
     delayed_parts = [p.to_delayed().ravel() for p in parts]
-    blocks = [dask.delayed(build)(*bs) for bs in zip(*delayed_parts, strict=True)]
+    inputs = list(zip(*delayed_parts, strict=True))
     width = L + T.shape[1] + (0 if Y is None else Y.shape[1])
-    return DaskSource(blocks, width), len(blocks)
+    return DaskSource(inputs, build, width), len(inputs)
 
 
 def first_chunk(chunks: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:

@@ -23,7 +23,9 @@ The solve (`solve_blocks`):
 
 from __future__ import annotations
 
+import itertools
 import os
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
@@ -54,7 +56,7 @@ class BlockSource:
 
     def gather(self) -> np.ndarray:
         """All blocks stacked into one array, for solvers that need the whole matrix."""
-        blocks = self.reduce(lambda M: [np.asarray(M, dtype=np.float64)], lambda a, b: a + b)
+        blocks = self.reduce(lambda M: [np.array(M, dtype=np.float64)], lambda a, b: a + b)
         if not blocks:
             return np.zeros((0, self.n_columns))
         return np.vstack(blocks)
@@ -77,40 +79,75 @@ class SerialSource(BlockSource):
     ) -> None:
         self.factory = factory
         self.n_columns = n_columns
-        self.threads = threads if threads is not None else min(2, os.cpu_count() or 1)
+        self.threads = threads if threads is not None else self.default_threads()
+
+    @staticmethod
+    def default_threads() -> int:
+        """Threads of the pool: two, or one on a one-core machine."""
+        return min(2, os.cpu_count() or 1)
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         acc: Any = None
-        if self.threads <= 1:
-            for make in self.factory():
+        makers = iter(self.factory())
+        head = [m for m in (next(makers, None), next(makers, None)) if m is not None]
+        if self.threads <= 1 or len(head) < 2:  # one block: no pool, no thread hand-off
+            for make in itertools.chain(head, makers):
                 r = fn(make())
                 acc = r if acc is None else combine(acc, r)
             return acc
-        with ThreadPoolExecutor(self.threads) as pool:
-            pending = []
-            for make in self.factory():
-                pending.append(pool.submit(lambda mk=make: fn(mk())))
-                if len(pending) >= 2 * self.threads:
-                    r = pending.pop(0).result()
-                    acc = r if acc is None else combine(acc, r)
-            for fut in pending:
-                r = fut.result()
+        pool = _pool(self.threads)
+        pending = []
+        for make in itertools.chain(head, makers):
+            pending.append(pool.submit(lambda mk=make: fn(mk())))
+            if len(pending) >= 2 * self.threads:
+                r = pending.pop(0).result()
                 acc = r if acc is None else combine(acc, r)
+        for fut in pending:
+            r = fut.result()
+            acc = r if acc is None else combine(acc, r)
         return acc
 
 
-class DaskSource(BlockSource):
-    """Blocks as Dask delayed objects, reduced as a binary tree on the active scheduler."""
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
 
-    def __init__(self, delayed_blocks: list[Any], n_columns: int) -> None:
-        self.blocks = delayed_blocks
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``threads`` workers, made once (thread start-up costs ~1 ms)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(threads)
+        if pool is None:
+            pool = _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="taylorid")
+        return pool
+
+
+class DaskSource(BlockSource):
+    """Blocks built and reduced inside Dask tasks, combined as a binary tree.
+
+    ``inputs`` are tuples of delayed raw column blocks; ``build(*raw)`` makes
+    one block of ``[Theta | B]``. Each task builds its block and maps it at
+    once (``fn(build(*raw))``), so a block never leaves its task: what is in
+    flight is the raw columns and the small mapped results (a Gram matrix, a
+    triangle), and the scheduler holds one block per running task.
+    """
+
+    def __init__(
+        self, inputs: list[tuple[Any, ...]], build: Callable[..., np.ndarray], n_columns: int
+    ) -> None:
+        self.inputs = inputs
+        self.build = build
         self.n_columns = n_columns
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         import dask
 
-        level = [dask.delayed(fn)(b) for b in self.blocks]
-        comb = dask.delayed(combine)
+        build = self.build
+
+        def task(*raw: np.ndarray) -> T:
+            return fn(build(*raw))
+
+        level = [dask.delayed(task, pure=False)(*raw) for raw in self.inputs]
+        comb = dask.delayed(combine, pure=False)
         while len(level) > 1:
             nxt = [comb(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
             if len(level) % 2:
