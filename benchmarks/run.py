@@ -168,6 +168,11 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
         x, u, xd = (np.load(folder / f"{k}.npy", mmap_mode="r") for k in ("x", "u", "xd"))
     else:
         x, u, xd = _make_data(n)
+    if method == "dask":  # the arrays exist before the fit: what is measured is the fit's own
+        import dask.array as da
+
+        chunks = max(CHUNK, n // 64)
+        x, u, xd = (da.from_array(a, chunks=(chunks, -1)) for a in (x, u, xd))
     base = _reset_peak()
     t0 = time.perf_counter()
     coef = None
@@ -185,14 +190,7 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
         m = ti.TaylorModel(degrees=DEGREES).fit(x, u, x_dot=xd)
         coef = m.coef_
     elif method == "dask":
-        import dask.array as da
-
-        chunks = max(CHUNK, n // 64)
-        m = ti.TaylorModel(degrees=DEGREES).fit(
-            da.from_array(x, chunks=chunks),
-            da.from_array(u, chunks=chunks),
-            x_dot=da.from_array(xd, chunks=chunks),
-        )
+        m = ti.TaylorModel(degrees=DEGREES).fit(x, u, x_dot=xd)
         coef = m.coef_
     elif method == "dask-cluster":
         coef, seconds, extra = _dask_cluster(x, u, xd)

@@ -38,23 +38,36 @@ __all__ = [
 class Piece:
     """Rows of one experiment that enter the regression.
 
-    ``z`` are the basis variables, ``targets`` the left-hand sides, ``y`` the
-    outputs at the same rows; ``keep`` (optional) masks rows out (the ends a
-    derivative estimator could not reach). For the integral form ``regressors``
-    holds the window integrals of the basis instead of ``z``'s basis.
+    ``x`` and ``u`` are the states and inputs the basis is evaluated on (views
+    of the data, never stacked whole), ``targets`` the left-hand sides, ``y``
+    the outputs at the same rows; ``keep`` (optional) masks rows out (the ends
+    a derivative estimator could not reach). For the integral form
+    ``regressors`` holds the window integrals of the basis.
     """
 
-    z: np.ndarray
+    x: np.ndarray
+    u: np.ndarray | None
     targets: np.ndarray
     y: np.ndarray | None = None
     keep: np.ndarray | None = None
     regressors: np.ndarray | None = None
 
+    def z(self, a: int = 0, b: int | None = None) -> np.ndarray:
+        """The basis variables ``[x, u]`` of rows ``a:b``."""
+        xb = self.x[a:b]
+        return xb if self.u is None else np.hstack([xb, self.u[a:b]])
+
+    @property
+    def length(self) -> int:
+        """Rows of the piece before ``keep`` (of the regressors, for the integral form)."""
+        return self.x.shape[0] if self.regressors is None else self.regressors.shape[0]
+
     @property
     def n_rows(self) -> int:
-        if self.regressors is not None:
-            return self.regressors.shape[0]
-        return self.z.shape[0] if self.keep is None else int(self.keep.sum())
+        """Rows that enter the regression."""
+        if self.regressors is not None or self.keep is None:
+            return self.length
+        return int(self.keep.sum())
 
 
 class Formulation:
@@ -113,8 +126,7 @@ class DerivativeForm(Formulation):
                     f"Pass x_dot (measured derivatives) or t (sample times or the sampling "
                     f"interval) so that derivatives can be estimated{where}."
                 )
-            z = xs if tr.u is None else np.hstack([xs, tr.u])
-            out.append(Piece(z, tgt, tr.y, keep))
+            out.append(Piece(xs, tr.u, tgt, tr.y, keep))
         return out, trimmed
 
 
@@ -129,8 +141,8 @@ class DiscreteForm(Formulation):
     ) -> tuple[list[Piece], int]:
         out = []
         for tr in trajs:
-            z = tr.x[:-1] if tr.u is None else np.hstack([tr.x[:-1], tr.u[:-1]])
-            out.append(Piece(z, tr.x[1:], None if tr.y is None else tr.y[:-1]))
+            u = None if tr.u is None else tr.u[:-1]
+            out.append(Piece(tr.x[:-1], u, tr.x[1:], None if tr.y is None else tr.y[:-1]))
         return out, 0
 
     def one_step(
@@ -161,10 +173,9 @@ class IntegralForm(Formulation):
             if tr.t is None:
                 where = f" (experiment {k})" if len(trajs) > 1 else ""
                 raise DataError(f"The integral formulation needs t{where}.")
-            z = tr.z
-            theta = basis.transform(z)
+            theta = basis.transform(tr.z)
             reg, tgt = window_integrals(theta, tr.x, tr.t, self.window, self.quadrature)
-            out.append(Piece(z, tgt, tr.y, None, reg))
+            out.append(Piece(tr.x, tr.u, tgt, tr.y, None, reg))
         return out, 0
 
 

@@ -49,7 +49,7 @@ def piece_source(
     )
     width = L + n_t
     threads = SerialSource.default_threads()
-    total = sum(p.z.shape[0] if p.regressors is None else p.regressors.shape[0] for p in pieces)
+    total = sum(p.length for p in pieces)
     # Split a small problem across the threads too (balanced blocks), never below 4096 rows.
     chunk = max(min(chunk, -(-total // threads)), min(chunk, 4096))
     local = threading.local()  # one block buffer per thread: no fresh pages per block
@@ -63,7 +63,7 @@ def piece_source(
     def make(p: Piece, a: int, b: int) -> np.ndarray:
         if p.regressors is not None:
             return np.hstack([p.regressors[a:b], p.targets[a:b]])
-        zb = p.z[a:b]
+        zb = p.z(a, b)
         cols = [p.targets[a:b]] + ([p.y[a:b]] if with_y and p.y is not None else [])
         if p.keep is not None:
             kb = p.keep[a:b]
@@ -78,8 +78,7 @@ def piece_source(
 
     def factory() -> Iterator[Callable[[], np.ndarray]]:
         for p in pieces:
-            rows = p.regressors.shape[0] if p.regressors is not None else p.z.shape[0]
-            for a in range(0, rows, chunk):
+            for a in range(0, p.length, chunk):
                 yield lambda p=p, a=a: make(p, a, a + chunk)
 
     return SerialSource(factory, width, threads=threads)
@@ -88,7 +87,7 @@ def piece_source(
 def output_source(pieces: Sequence[Piece], basis: ActiveBasis, chunk: int) -> SerialSource:
     """Rows ``[theta | y]`` at the samples, for an output equation solved on its own."""
     return piece_source(
-        [Piece(p.z, p.y, None, p.keep) for p in pieces if p.y is not None],
+        [Piece(p.x, p.u, p.y, None, p.keep) for p in pieces if p.y is not None],
         basis,
         chunk,
         with_y=False,
@@ -105,8 +104,8 @@ def theta_gram(pieces: Sequence[Piece], basis: ActiveBasis, chunk: int) -> tuple
 
     G, n = np.zeros((L, L)), 0
     for p in pieces:
-        for a in range(0, p.z.shape[0], chunk):
-            g, k = gram(p.z[a : a + chunk])
+        for a in range(0, p.x.shape[0], chunk):
+            g, k = gram(p.z(a, a + chunk))
             G += g
             n += k
     return G, n

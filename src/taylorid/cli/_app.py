@@ -25,6 +25,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # Click's plain help: flag pairs shown, no "<bool>" after each flag
 )
 
 #: Options shared by the commands that run input-output models on data files.

@@ -24,7 +24,9 @@ from ._app import (
 # --------------------------------------------------------------------------- fit
 @app.command()
 def fit(
-    data: Annotated[Path, typer.Argument(help="Data file: .csv .tsv .txt .parquet .mat .npz")],
+    data: Annotated[
+        Path, typer.Argument(metavar="DATA", help="Data file: .csv .tsv .txt .parquet .mat .npz")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
     state: Annotated[
         list[str] | None,
@@ -53,7 +55,9 @@ def fit(
         str | None,
         typer.Option(help="Degrees of the Taylor basis, e.g. 1,3 (input-output models: 2,3)."),
     ] = None,
-    bias: Annotated[bool, typer.Option("--bias", help="Include the constant term.")] = False,
+    bias: Annotated[
+        bool, typer.Option("--bias/--no-bias", help="Include the constant term.")
+    ] = False,
     term: Annotated[
         list[str] | None,
         typer.Option("--term", help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01."),
@@ -68,11 +72,17 @@ def fit(
         ),
     ] = "auto",
     integral: Annotated[
-        bool, typer.Option("--integral", help="Integral (weak) form instead of derivatives.")
+        bool,
+        typer.Option(
+            "--integral/--no-integral", help="The integral (weak) form instead of derivatives."
+        ),
     ] = False,
-    window: Annotated[int, typer.Option(help="Window of the integral form [samples].")] = 20,
+    window: Annotated[int, typer.Option(help="Window of the integral form, in samples.")] = 20,
     discrete: Annotated[
-        bool, typer.Option("--discrete", help="Discrete-time model x[k+1] = f(x[k], u[k]).")
+        bool,
+        typer.Option(
+            "--discrete/--no-discrete", help="A discrete-time model x[k+1] = f(x[k], u[k])."
+        ),
     ] = False,
     solver: Annotated[str, typer.Option(help="lstsq, exact, ridge or stlsq.")] = "lstsq",
     alpha: Annotated[float, typer.Option(help="Ridge / STLSQ regularisation.")] = 0.0,
@@ -91,10 +101,17 @@ def fit(
         typer.Option(help="Input-output models: lagged form with NA,NB output and input lags."),
     ] = None,
     continuous: Annotated[
-        bool, typer.Option("--continuous", help="Input-output models: continuous time x' = f.")
+        bool,
+        typer.Option(
+            "--continuous/--no-continuous", help="Input-output models: continuous time x' = f."
+        ),
     ] = False,
     feedthrough: Annotated[
-        bool, typer.Option(help="Input-output models: u[k] acts on y[k] directly.")
+        bool,
+        typer.Option(
+            "--feedthrough/--no-feedthrough",
+            help="Input-output models: u[k] acts on y[k] directly.",
+        ),
     ] = True,
     max_iter: Annotated[
         int, typer.Option(help="Input-output models: optimiser iterations per stage.")
@@ -105,8 +122,12 @@ def fit(
 
     With --state columns: measured states (the paper's method). Without: an
     input-output model with latent states fitted by simulation error.
-    Example: taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
-    Example: taylorid fit est.csv --input u --output y --dt 4 --states 2 -o m.json
+
+    Examples:
+
+    \b
+      taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
+      taylorid fit est.csv --input u --output y --dt 4 --states 2 -o m.json
     """
     from ..model import TaylorModel
     from ..statetasks import fit_state_file, solver_from_options

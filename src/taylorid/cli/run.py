@@ -31,7 +31,9 @@ from ._app import (
 @app.command()
 def predict(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
-    data: Annotated[Path, typer.Argument(help="Data file with the state and input columns.")],
+    data: Annotated[
+        Path, typer.Argument(metavar="DATA", help="Data file with the state and input columns.")
+    ],
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
     ] = None,
@@ -43,7 +45,10 @@ def predict(
 ) -> None:
     """Evaluate f(x, u) (and g(x, u)) at every sample of a data file.
 
-    Example: taylorid predict model.json robot.csv -o derivatives.csv
+    Examples:
+
+    \b
+      taylorid predict model.json robot.csv -o derivatives.csv
     """
     from ..model import TaylorModel
 
@@ -79,7 +84,9 @@ def write_csv(out: Path | None, names: list[str], data: np.ndarray, inputs: list
 @app.command()
 def simulate(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
-    data: Annotated[Path, typer.Argument(help="Data file with the time and input columns.")],
+    data: Annotated[
+        Path, typer.Argument(metavar="DATA", help="Data file with the time and input columns.")
+    ],
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="CSV to write (default: standard output).")
     ] = None,
@@ -99,8 +106,12 @@ def simulate(
 
     Exits with status 1 when the model diverges (what was simulated is still written).
     Input-output models write one column per output, named after it.
-    Example: taylorid simulate model.json robot_test2.csv -o sim.csv
-    Example: taylorid simulate m.json val.csv --init-window 4 -o sim.csv
+
+    Examples:
+
+    \b
+      taylorid simulate model.json robot_test2.csv -o sim.csv
+      taylorid simulate m.json val.csv --init-window 4 -o sim.csv
     """
     from ..io import read_table
     from ..iomodel import TaylorIOModel
@@ -158,7 +169,7 @@ def simulate(
 @app.command()
 def validate(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
-    data: Annotated[Path, typer.Argument(help="Validation data file.")],
+    data: Annotated[Path, typer.Argument(metavar="DATA", help="Validation data file.")],
     plot: Annotated[
         Path | None, typer.Option(help="PNG of measured against simulated states.")
     ] = None,
@@ -175,7 +186,11 @@ def validate(
     Exits with status 1 when the free run diverges (the figures are still printed).
 
     Input-output models: free-run figures after the init window.
-    Example: taylorid validate model.json robot_test2.csv --report report.html
+
+    Examples:
+
+    \b
+      taylorid validate model.json robot_test2.csv --report report.html
     """
     from ..iomodel import TaylorIOModel
     from ..persistence import load_model
@@ -268,7 +283,10 @@ def equations(
 ) -> None:
     """Print a model's equations as text, LaTeX, or a Python function.
 
-    Example: taylorid equations model.json --format latex
+    Examples:
+
+    \b
+      taylorid equations model.json --format latex
     """
     from ..iomodel import TaylorIOModel
     from ..persistence import load_model

@@ -22,17 +22,22 @@ def demo(
     out: Annotated[
         Path, typer.Option("--out", "-o", help="Folder for CSV files and the figure.")
     ] = Path("demo-output"),
-    no_figure: Annotated[bool, typer.Option("--no-figure", help="Do not draw demo.png.")] = False,
+    figure: Annotated[
+        bool, typer.Option("--figure/--no-figure", help="Draw demo.png (needs matplotlib).")
+    ] = True,
 ) -> None:
     """Identify the paper's flexible-joint robot from simulated data and validate it.
 
-    Example: taylorid demo --out demo-output
+    Examples:
+
+    \b
+      taylorid demo --out demo-output
     """
     from ..files import check_output_dir
     from ..studies.demo import run_demo
 
     check_output_dir(out)
-    run_demo(out, figure=not no_figure, echo=typer.echo)
+    run_demo(out, figure=figure, echo=typer.echo)
 
 
 @app.command()
@@ -44,20 +49,23 @@ def reproduce(
         int, typer.Option(help="Random 62-sample subsets for the rank test.")
     ] = 200,
     duration: Annotated[float, typer.Option(help="Length of each experiment [s].")] = 10.0,
-    no_figures: Annotated[bool, typer.Option("--no-figures", help="Skip the figures.")] = False,
+    figures: Annotated[
+        bool, typer.Option("--figures/--no-figures", help="Draw one figure per configuration.")
+    ] = True,
 ) -> None:
     """Reproduce the paper's sample-selection study (Section 4) and test its conclusion.
 
-    Example: taylorid reproduce --out reproduce-output
+    Examples:
+
+    \b
+      taylorid reproduce --out reproduce-output
     """
     from ..files import check_output_dir
     from ..studies.paper import reproduce as run
 
     check_output_dir(out)
     with progress_bar("reproducing the paper's study") as bar:
-        result = run(
-            out, n_random=n_random, duration=duration, figures=not no_figures, progress=bar
-        )
+        result = run(out, n_random=n_random, duration=duration, figures=figures, progress=bar)
     typer.echo(result.markdown())
     typer.echo("")
     typer.echo(result.summary())
@@ -70,7 +78,10 @@ def noise_study_cmd(
 ) -> None:
     """Derivative estimators and the integral form on noisy robot logs (1 % and 5 % noise).
 
-    Example: taylorid noise-study
+    Examples:
+
+    \b
+      taylorid noise-study
     """
     from ..studies.paper import noise_study
 
@@ -81,7 +92,9 @@ def noise_study_cmd(
 
 @app.command()
 def benchmark(
-    name: Annotated[str, typer.Argument(help="silverbox, emps, daisy_robot_arm or bouc_wen.")],
+    name: Annotated[
+        str, typer.Argument(metavar="NAME", help="silverbox, emps, daisy_robot_arm or bouc_wen.")
+    ],
     data: Annotated[Path, typer.Option("--data", help="Folder holding the benchmark's own files.")],
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the figure.")] = None,
     peers: Annotated[
@@ -95,7 +108,10 @@ def benchmark(
 ) -> None:
     """Fit a real benchmark by its protocol and print its own metric for every test set.
 
-    Example: taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
+    Examples:
+
+    \b
+      taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
     """
     from ..files import check_output_dir
     from ..studies.benchmarks import run_benchmark
