@@ -21,7 +21,7 @@ from .simulation import SimulationResult
 if TYPE_CHECKING:
     from .model import TaylorModel
 
-__all__ = ["ValidationReport", "validate"]
+__all__ = ["ResidualAnalysis", "ValidationReport", "residual_analysis", "validate"]
 
 
 def validate(
@@ -112,3 +112,75 @@ class ValidationReport:
             if not sim.success:
                 lines.append(f"free run stopped early: {sim.message}")
         return "\n".join(lines)
+
+
+@dataclass
+class ResidualAnalysis:
+    """Residual whiteness and input-residual independence, as MATLAB's ``resid`` shows them.
+
+    Attributes
+    ----------
+    lags : ndarray (K + 1,)
+        Lags 0..K of the autocorrelations.
+    acf : ndarray (n, K + 1)
+        Normalised autocorrelation of each residual (1 at lag 0).
+    cross_lags : ndarray (2K + 1,)
+        Lags -K..K of the cross-correlations.
+    ccf : ndarray (m, n, 2K + 1)
+        Normalised cross-correlation of each input with each residual; at
+        lag ``k`` it pairs ``u[t]`` with ``e[t + k]``.
+    band : float
+        The 95 % band ``1.96 / sqrt(N)`` of a white residual independent of the input.
+    """
+
+    lags: np.ndarray
+    acf: np.ndarray
+    cross_lags: np.ndarray
+    ccf: np.ndarray
+    band: float
+
+    def outside(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fraction of lags (1..K; all cross lags) outside the band, per residual."""
+        a = np.mean(np.abs(self.acf[:, 1:]) > self.band, axis=1)
+        c = np.mean(np.abs(self.ccf) > self.band, axis=2) if self.ccf.size else self.ccf[..., 0]
+        return a, c
+
+
+def residual_analysis(
+    e: np.ndarray, u: np.ndarray | None = None, max_lag: int = 25
+) -> ResidualAnalysis:
+    """Autocorrelation of the residuals ``e`` (N, n) and their cross-correlation with ``u``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> ra = residual_analysis(rng.standard_normal((5000, 1)), rng.standard_normal((5000, 1)))
+    >>> bool(np.mean(np.abs(ra.acf[0, 1:]) < ra.band) > 0.8), ra.ccf.shape
+    (True, (1, 1, 51))
+    """
+    e = np.asarray(e, dtype=np.float64)
+    e = e.reshape(len(e), -1)
+    ok = np.all(np.isfinite(e), axis=1)  # a diverged stretch drops out, inputs with it
+    e = e[ok]
+    N = e.shape[0]
+    K = int(min(max_lag, max(N - 1, 0)))
+    ec = e - e.mean(axis=0)
+    se = np.sqrt(np.sum(ec**2, axis=0))
+    se[se == 0] = 1.0
+    acf = np.array([[ec[k:, i] @ ec[: N - k, i] for k in range(K + 1)] for i in range(e.shape[1])])
+    acf /= (se**2)[:, None]
+    cross_lags = np.arange(-K, K + 1)
+    if u is None or np.size(u) == 0:
+        ccf = np.zeros((0, e.shape[1], 2 * K + 1))
+    else:
+        U = np.asarray(u, dtype=np.float64).reshape(len(u), -1)[: len(ok)][ok]
+        uc = U - U.mean(axis=0)
+        su = np.sqrt(np.sum(uc**2, axis=0))
+        su[su == 0] = 1.0
+        ccf = np.empty((U.shape[1], e.shape[1], 2 * K + 1))
+        for j in range(U.shape[1]):
+            for i in range(e.shape[1]):
+                for c, k in enumerate(cross_lags):
+                    a, b = (uc[: N - k, j], ec[k:, i]) if k >= 0 else (uc[-k:, j], ec[: N + k, i])
+                    ccf[j, i, c] = a @ b / (su[j] * se[i])
+    return ResidualAnalysis(np.arange(K + 1), acf, cross_lags, ccf, 1.96 / np.sqrt(max(N, 1)))

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .assessment import ResidualAnalysis, residual_analysis
 from .files import png_bytes
 
 if TYPE_CHECKING:
@@ -16,7 +17,7 @@ if TYPE_CHECKING:
     from .model import TaylorModel
     from .simulation import SimulationResult
 
-__all__ = ["validation_figure", "write_report"]
+__all__ = ["residual_figure", "validation_figure", "write_report"]
 
 
 def _png(fig: Any) -> str:
@@ -54,18 +55,65 @@ def _histogram(ax: Any, values: np.ndarray, bins: int = 60) -> None:
 def validation_figure(
     model: TaylorModel, t: np.ndarray, x: np.ndarray, sim: SimulationResult
 ) -> Any:
-    """Measured against simulated states, one panel per state."""
+    """Measured against simulated states (left) and their difference (right), per state.
+
+    At a small error the two curves of the left column are one line; the
+    right column shows what separates them.
+    """
     from ._optional import pyplot
 
     plt = pyplot()
     n = x.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n + 0.6), sharex=True, squeeze=False)
-    for i, ax in enumerate(axes[:, 0]):
+    fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.6), sharex=True, squeeze=False)
+    k = len(sim.t)
+    for i in range(n):
+        ax = axes[i, 0]
         ax.plot(t, x[:, i], "k", lw=1.0, label="measured")
         ax.plot(sim.t, _plottable(sim.x[:, i]), "r--", lw=1.0, label="simulated (free run)")
         ax.set_ylabel(model.state_names_[i])
+        with np.errstate(over="ignore", invalid="ignore"):
+            err = x[:k, i] - sim.x[:, i]
+        axes[i, 1].plot(sim.t, _plottable(err), "b", lw=0.8)
+        axes[i, 1].axhline(0.0, color="0.6", lw=0.6)
+        axes[i, 1].set_ylabel(f"error of {model.state_names_[i]}")
+        axes[i, 1].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[0, 1].set_title("measured - simulated", fontsize=9)
     axes[-1, 0].set_xlabel("t")
+    axes[-1, 1].set_xlabel("t")
+    fig.tight_layout()
+    return fig
+
+
+def residual_figure(model: TaylorModel, analysis: ResidualAnalysis) -> Any:
+    """Residual autocorrelation (left) and input-residual cross-correlation (right), 95 % bands."""
+    from ._optional import pyplot
+
+    plt = pyplot()
+    n = analysis.acf.shape[0]
+    m = analysis.ccf.shape[0]
+    fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.8), squeeze=False)
+    for i in range(n):
+        ax = axes[i, 0]
+        ax.axhspan(-analysis.band, analysis.band, color="#cde", lw=0)
+        ax.vlines(analysis.lags, 0, analysis.acf[i], color="k", lw=1.2)
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_ylabel(f"e({model.state_names_[i]})")
+        ax.set_ylim(-1.05, 1.05)
+        cx = axes[i, 1]
+        cx.axhspan(-analysis.band, analysis.band, color="#cde", lw=0)
+        for j in range(m):
+            name = model.input_names_[j] if j < len(model.input_names_) else f"u{j + 1}"
+            cx.plot(analysis.cross_lags, analysis.ccf[j, i], lw=1.0, label=name)
+        cx.axhline(0.0, color="0.5", lw=0.6)
+        if m:
+            cx.legend(loc="upper right", fontsize=7)
+        else:
+            cx.text(0.5, 0.5, "no inputs", ha="center", va="center", transform=cx.transAxes)
+    axes[0, 0].set_title("autocorrelation of the one-step residual", fontsize=9)
+    axes[0, 1].set_title("cross-correlation input -> residual", fontsize=9)
+    axes[-1, 0].set_xlabel("lag [samples]")
+    axes[-1, 1].set_xlabel("lag [samples] (u leads e for lag > 0)")
     fig.tight_layout()
     return fig
 
@@ -81,7 +129,12 @@ def write_report(
     title: str = "taylorid validation report",
     inputs: Sequence[Any] = (),
 ) -> None:
-    """One HTML page: free run, derivative fit, residual histograms, coefficients, diagnostics."""
+    """One self-contained HTML page.
+
+    Free run and error curves, the derivative fit and residual histograms, the
+    residual analysis (autocorrelation, input cross-correlation, 95 % bands),
+    the equations, the coefficients with 95 % intervals, and the diagnostics.
+    """
     from ._optional import pyplot
     from .files import atomic_write_text
 
@@ -111,6 +164,19 @@ def write_report(
         fig.tight_layout()
         figs.append(("Derivative fit (one step) and residual histograms", _png(fig)))
         plt.close(fig)
+    with np.errstate(over="ignore", invalid="ignore"):
+        measured, predicted = model.one_step(x, u, t)
+        analysis = residual_analysis(measured - predicted, _aligned_inputs(model, x, u, t))
+    fig = residual_figure(model, analysis)
+    figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
+    plt.close(fig)
+    acf_out, ccf_out = analysis.outside()
+    whiteness = "".join(
+        f"<tr><td>{html.escape(name)}</td><td>{100 * acf_out[i]:.0f} %</td>"
+        f"<td>{', '.join(f'{100 * ccf_out[j, i]:.0f} %' for j in range(ccf_out.shape[0])) or '-'}"
+        f"</td></tr>"
+        for i, name in enumerate(model.state_names_)
+    )
     rows = "".join(
         f"<tr><td>{html.escape(r['state'])}</td><td>{r['one_step_nrmse']:.4g}</td>"
         f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_rmse']:.4g}</td>"
@@ -151,6 +217,12 @@ fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).<
 <h2>Validation</h2><table><tr><th>state</th><th>one-step NRMSE</th><th>free-run NRMSE</th>
 <th>free-run RMSE</th><th>fit %</th></tr>{rows}</table>
 {imgs}
+<h2>Residual whiteness</h2>
+<p>Share of lags outside the 95 % band (about 5 % for a white residual that
+the input does not explain; lags 1 to {analysis.lags[-1]} of the autocorrelation,
+-{analysis.lags[-1]} to {analysis.lags[-1]} of the cross-correlation).</p>
+<table><tr><th>residual</th><th>autocorrelation</th><th>cross-correlation with each input</th>
+</tr>{whiteness}</table>
 <h2>Equations (terms contributing at least 0.1 %)</h2><pre>{eqs}</pre>
 <h2>Coefficients with 95 % confidence intervals</h2>
 <table><tr><th>equation</th><th>term</th><th>coefficient</th><th>std. error</th>
@@ -160,6 +232,17 @@ fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).<
 </body></html>
 """
     atomic_write_text(path, page, inputs=inputs)
+
+
+def _aligned_inputs(model: TaylorModel, x: np.ndarray, u: Any, t: Any) -> np.ndarray | None:
+    """The inputs at the rows `TaylorModel.one_step` compares (derivative estimators trim ends)."""
+    if u is None or not model.n_inputs_:
+        return None
+    U = np.asarray(u, dtype=np.float64).reshape(len(x), -1)
+    if model.time == "discrete":
+        return U[:-1]
+    _, valid = model.differentiation_(x, np.asarray(t, dtype=np.float64))
+    return U[valid]
 
 
 def _short(v: Any) -> str:

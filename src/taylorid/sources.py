@@ -48,9 +48,10 @@ def piece_source(
         pieces[0].y.shape[1] if with_y and pieces[0].y is not None else 0
     )
     width = L + n_t
-    threads = SerialSource.default_threads()
     total = sum(p.length for p in pieces)
-    # Split a small problem across the threads too (balanced blocks), never below 4096 rows.
+    # Below two default blocks one thread is faster (no hand-off, no second arena);
+    # above, blocks are balanced across the threads.
+    threads = 1 if total < 2 * 65_536 else SerialSource.default_threads()
     chunk = max(min(chunk, -(-total // threads)), min(chunk, 4096))
     local = threading.local()  # one block buffer per thread: no fresh pages per block
 
