@@ -127,7 +127,9 @@ def test_simulate_validate_equations(logs, tmp_path):
     payload = json.loads(proc.stdout)
     assert payload["success"] and all(r["free_run_nrmse"] < 0.01 for r in payload["rows"])
     page = (tmp_path / "r.html").read_text()
-    assert page.count("data:image/png;base64,") == 2 and "95 % CI" in page
+    # free run with error curves, derivative fit with histograms, residual analysis
+    assert page.count("data:image/png;base64,") == 3 and "95 % CI" in page
+    assert "Residual whiteness" in page and "Equations" in page
     assert (tmp_path / "p.png").stat().st_size > 5000
     latex = run("equations", m, "--format", "latex", "--min-contribution", "1e-3", check=0).stdout
     assert "\\dot{\\text{pos}} &= 1\\,\\text{vel}" in latex
