@@ -357,7 +357,8 @@ def test_typer_runner_version_and_help():
         "noise-study",
     ):
         r = runner.invoke(app, [cmd, "--help"])
-        assert r.exit_code == 0 and "Example: taylorid" in r.output, cmd
+        assert r.exit_code == 0 and "Examples:\n\n    taylorid " + cmd in r.output, cmd
+        assert "<bool>" not in r.output, cmd  # plain Click help: flag pairs, no type clutter
 
 
 def test_cli_streams_parquet_logs(tmp_path):

@@ -34,7 +34,8 @@ def test_cli_version_and_help():
     r = runner.invoke(app, ["--version"])
     assert r.exit_code == 0 and r.output.startswith("taylorid ")
     r = runner.invoke(app, ["demo", "--help"])
-    assert r.exit_code == 0 and "Example: taylorid demo" in r.output
+    assert r.exit_code == 0 and "    taylorid demo --out demo-output" in r.output
+    assert "--figure / --no-figure" in r.output
 
 
 def test_demo_through_a_real_subprocess(tmp_path):
