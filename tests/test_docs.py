@@ -1,0 +1,30 @@
+"""The documentation site builds with warnings as errors: a broken reference, a bad
+docstring section or a failing gallery example fails the tests (and CI)."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SPHINX = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
+
+
+def test_docs_build_with_warnings_as_errors(tmp_path):
+    # Build from a copy: sphinx-gallery and autosummary write into the source folder.
+    shutil.copytree(ROOT / "docs", tmp_path / "docs", ignore=shutil.ignore_patterns("_build"))
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    out = tmp_path / "html"
+    proc = subprocess.run(
+        [*SPHINX, str(tmp_path / "docs"), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    api = (out / "generated" / "taylorid.TaylorModel.html").read_text(encoding="utf-8")
+    assert "Parameters" in api and "degrees" in api  # numpydoc rendered the docstring
+    gallery = (out / "auto_examples" / "plot_d_optimal.html").read_text(encoding="utf-8")
+    assert "log10|det A|" in gallery  # the example ran and its output is on the page
+    for page in ("paper", "noisy-logs", "input-output", "scale", "cli", "model-files"):
+        assert (out / "guide" / f"{page}.html").exists(), page
