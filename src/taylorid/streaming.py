@@ -132,19 +132,29 @@ class DaskSource(BlockSource):
     """
 
     def __init__(
-        self, inputs: list[tuple[Any, ...]], build: Callable[..., np.ndarray], n_columns: int
+        self,
+        inputs: list[tuple[Any, ...]],
+        build: Callable[..., np.ndarray],
+        n_columns: int,
+        rows: int = 65_536,
     ) -> None:
         self.inputs = inputs
         self.build = build
         self.n_columns = n_columns
+        self.rows = rows
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         import dask
 
-        build = self.build
+        build, rows = self.build, self.rows
 
         def task(*raw: np.ndarray) -> T:
-            return fn(build(*raw))
+            # However large the user's chunks, a task holds one block of `rows` rows.
+            acc: Any = None
+            for a in range(0, len(raw[0]), rows):
+                r = fn(build(*(np.asarray(p[a : a + rows]) for p in raw)))
+                acc = r if acc is None else combine(acc, r)
+            return acc
 
         level = [dask.delayed(task, pure=False)(*raw) for raw in self.inputs]
         comb = dask.delayed(combine, pure=False)
