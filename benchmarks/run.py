@@ -242,6 +242,9 @@ def _report(method: str, n: int, seconds: float, extra_mb: float, coef, ref_file
 def _dask_cluster(x, u, xd):
     """A two-worker ``LocalCluster`` (processes, one thread each), the data already on it.
 
+    One fit on the first two chunks warms the workers up (imports, first BLAS calls)
+    before the clock starts, as on a cluster that is already running.
+
     The time is the fit alone; the memory is the largest rise of a worker's RSS
     during the fit over its RSS with the data in place (sampled every 10 ms),
     summed over the workers: what the fit holds in flight.
@@ -263,6 +266,10 @@ def _dask_cluster(x, u, xd):
         chunks = max(CHUNK, len(x) // 64)
         arrs = [client.persist(da.from_array(a, chunks=(chunks, -1))) for a in (x, u, xd)]
         wait(arrs)
+        # A running cluster has imported the package and warmed its workers up: one fit
+        # on the first two chunks does that before the clock starts.
+        warm = [a[: 2 * chunks] for a in arrs]
+        ti.TaylorModel(degrees=DEGREES).fit(warm[0], warm[1], x_dot=warm[2])
         pids = list(client.run(os.getpid).values())
         procs = [psutil.Process(p) for p in pids]
         base = [p.memory_info().rss for p in procs]

@@ -317,10 +317,11 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         )
         basis = self._set_basis(names)
         source, n_blocks = dask_source(X, U, T, Y, basis)
+        source.extras["scale"] = abs(X).max(axis=0)
         differ = get_differentiator("fd") if form.time == "continuous" else None
         self._solve(solver, source, None, None, differ)
         self.diagnostics_.update(n_trajectories=1, n_samples_trimmed=0, n_blocks=n_blocks)
-        self.state_scale_ = np.asarray(abs(X).max(axis=0).compute())
+        self.state_scale_ = np.asarray(source.extra_results["scale"])
         return self
 
     def fit_stream(

@@ -129,6 +129,8 @@ class DaskSource(BlockSource):
     once (``fn(build(*raw))``), so a block never leaves its task: what is in
     flight is the raw columns and the small mapped results (a Gram matrix, a
     triangle), and the scheduler holds one block per running task.
+    ``extras`` (name -> Dask collection) are computed in the same round trip
+    as the first pass, into ``extra_results``.
     """
 
     def __init__(
@@ -142,6 +144,8 @@ class DaskSource(BlockSource):
         self.build = build
         self.n_columns = n_columns
         self.rows = rows
+        self.extras: dict[str, Any] = {}  # Dask collections computed with the first pass
+        self.extra_results: dict[str, Any] = {}
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         import dask
@@ -163,7 +167,10 @@ class DaskSource(BlockSource):
             if len(level) % 2:
                 nxt.append(level[-1])
             level = nxt
-        return dask.compute(level[0])[0]
+        pending = {k: v for k, v in self.extras.items() if k not in self.extra_results}
+        results = dask.compute(level[0], *pending.values())  # one round trip for both
+        self.extra_results.update(zip(pending, results[1:], strict=True))
+        return results[0]
 
 
 def array_source(theta: np.ndarray, targets: np.ndarray, chunk: int) -> SerialSource:
