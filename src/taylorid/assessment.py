@@ -8,6 +8,7 @@ rows and the simulations they came from.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from . import metrics
 from ._validation import as_2d, check_is_fitted, check_time
-from .exceptions import DataError
+from .exceptions import DataError, SamplingWarning
 from .simulation import SimulationResult
 
 if TYPE_CHECKING:
@@ -71,9 +72,11 @@ def validate(
         else np.arange(X.shape[0], dtype=float)
     )
     U = None if u is None else as_2d(u, "u", allow_1d=True)
-    measured, predicted = model.one_step(X, U, tt, x_dot)
+    with warnings.catch_warnings():  # tt was checked (and warned about) once, above
+        warnings.simplefilter("ignore", SamplingWarning)
+        measured, predicted = model.one_step(X, U, tt, x_dot)
+        sim = model.simulate(X[0], tt, U, **simulate_kwargs)
     one = metrics.nrmse(measured, predicted)
-    sim = model.simulate(X[0], tt, U, **simulate_kwargs)
     k = len(sim.t)
     rows = []
     for i, name in enumerate(model.state_names_):

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import as_2d, check_time
 from .exceptions import DataError
 from .trajectories import Trajectory
 
@@ -86,10 +87,12 @@ class Formulation:
 
     def one_step(
         self, model: Any, X: np.ndarray, U: np.ndarray | None, t: Any, x_dot: Any
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Measured and predicted left-hand sides of a fitted ``model`` on one trajectory."""
-        from ._validation import as_2d, check_time
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Measured and predicted left-hand sides of a fitted ``model`` on one trajectory.
 
+        Also the indices of the samples ``k`` they belong to (the rows of ``X``
+        and ``U`` the basis was evaluated at): derivative estimators trim ends.
+        """
         if x_dot is None:
             if t is None:
                 raise DataError("Pass x_dot or t to compare the model's derivatives.")
@@ -97,7 +100,7 @@ class Formulation:
         else:
             xd = as_2d(x_dot, "x_dot", allow_1d=X.shape[1] == 1)
             valid = np.ones(X.shape[0], dtype=bool)
-        return xd[valid], model.predict(X, U)[valid]
+        return xd[valid], model.predict(X, U)[valid], np.flatnonzero(valid)
 
 
 class DerivativeForm(Formulation):
@@ -147,8 +150,9 @@ class DiscreteForm(Formulation):
 
     def one_step(
         self, model: Any, X: np.ndarray, U: np.ndarray | None, t: Any, x_dot: Any
-    ) -> tuple[np.ndarray, np.ndarray]:
-        return X[1:], model.predict(X[:-1], None if U is None else U[:-1])
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rows = np.arange(X.shape[0] - 1)
+        return X[1:], model.predict(X[:-1], None if U is None else U[:-1]), rows
 
 
 class IntegralForm(Formulation):

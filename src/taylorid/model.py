@@ -361,42 +361,42 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         return self
 
     # -------------------------------------------------------------- evaluation
-    def _z(self, x: Any, u: Any) -> np.ndarray:
-        check_is_fitted(self)
-        return state_input_rows(x, u, self.state_names_, self.input_names_)
-
     @property
     def basis_(self) -> ActiveBasis:
         """The model's basis columns (`ActiveBasis` over ``library_`` and ``support_``)."""
         check_is_fitted(self)
         return ActiveBasis(self.library_, self.support_)
 
-    def _theta(self, z: np.ndarray) -> np.ndarray:
-        return self.basis_.transform(z)
+    def _theta(self, x: Any, u: Any) -> np.ndarray:
+        """The basis columns at the checked rows ``[x, u]``."""
+        return self.basis_.transform(state_input_rows(x, u, self.state_names_, self.input_names_))
 
     def predict(self, x: Any, u: Any = None) -> np.ndarray:
         """``f(x, u)`` at each sample: derivative estimates (N, n) (next states if discrete)."""
-        return self._theta(self._z(x, u)) @ self.coef_.T
+        return self._theta(x, u) @ self.coef_.T
 
     def predict_output(self, x: Any, u: Any = None) -> np.ndarray:
         """``g(x, u)`` at each sample (N, q)."""
         check_is_fitted(self)
         if self.coef_output_ is None:
             raise DataError("This model has no output equation; fit it with y=... first.")
-        return self._theta(self._z(x, u)) @ self.coef_output_.T
+        return self._theta(x, u) @ self.coef_output_.T
 
     def one_step(
-        self, x: Any, u: Any = None, t: Any = None, x_dot: Any = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, x: Any, u: Any = None, t: Any = None, x_dot: Any = None, *, return_rows: bool = False
+    ) -> tuple[np.ndarray, ...]:
         """Measured and predicted left-hand sides on one trajectory, by the formulation.
 
         Derivatives (``x_dot``, or estimated from ``t`` by ``differentiation_``)
         against ``f(x, u)``; in discrete time ``x[k+1]`` against ``f(x[k], u[k])``.
+        With ``return_rows``, also the indices of the samples compared (the
+        rows of ``x`` and ``u`` the basis was evaluated at).
         """
         check_is_fitted(self)
         X = as_2d(x, "x", names=self.state_names_)
         U = None if u is None else as_2d(u, "u", allow_1d=True)
-        return self._formulation().one_step(self, X, U, t, x_dot)
+        measured, predicted, rows = self._formulation().one_step(self, X, U, t, x_dot)
+        return (measured, predicted, rows) if return_rows else (measured, predicted)
 
     def score(self, x: Any, u: Any = None, x_dot: Any = None, t: Any = None) -> float:
         """R^2 of the one-step predictions (`one_step`), mean over states."""
@@ -433,7 +433,7 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         check_is_fitted(self)
         x = np.asarray(x, dtype=np.float64)
         if x.ndim == 2:
-            return self._theta(self._z(x, u)) @ coef.T
+            return self._theta(x, u) @ coef.T
         return coef @ self._eval_one(self._point(x, u))
 
     # ------------------------------------------------------------- simulation

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import check_is_fitted
 from .basis import n_features
 from .exceptions import ModelFileError
 from .files import atomic_write_text, check_readable
@@ -174,8 +175,6 @@ class ModelFileMixin:
 
     def to_dict(self) -> dict[str, Any]:
         """The fitted model as plain JSON values: a model file's ``model`` section."""
-        from ._validation import check_is_fitted
-
         check_is_fitted(self)
         return type(self).section_writer(self)
 

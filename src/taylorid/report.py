@@ -144,29 +144,26 @@ def write_report(
     fig = validation_figure(model, t, x, sim)
     figs.append(("Measured and simulated states (free run)", _png(fig)))
     plt.close(fig)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged model is drawn, not raised
+        measured, predicted, rows = model.one_step(x, u, t, return_rows=True)
+        residual = measured - predicted
     if model.time == "continuous":
-        xd, valid = model.differentiation_(x, t)
-        with np.errstate(over="ignore", invalid="ignore"):
-            pred = model.predict(x, u)
         n = x.shape[1]
         fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.6), squeeze=False)
         for i in range(n):
             ax = axes[i, 0]
-            ax.plot(t[valid], xd[valid, i], "k", lw=0.8, label="estimated from data")
-            ax.plot(t[valid], _plottable(pred[valid, i]), "r--", lw=0.8, label="model f(x, u)")
+            ax.plot(t[rows], measured[:, i], "k", lw=0.8, label="estimated from data")
+            ax.plot(t[rows], _plottable(predicted[:, i]), "r--", lw=0.8, label="model f(x, u)")
             ax.set_ylabel(f"{model.state_names_[i]}'")
-            with np.errstate(invalid="ignore", over="ignore"):
-                res = xd[valid, i] - pred[valid, i]
-            _histogram(axes[i, 1], _plottable(res))
+            _histogram(axes[i, 1], _plottable(residual[:, i]))
             axes[i, 1].set_ylabel("count")
             axes[i, 1].set_xlabel(f"residual of {model.state_names_[i]}'")
         axes[0, 0].legend(loc="upper right", fontsize=8)
         fig.tight_layout()
         figs.append(("Derivative fit (one step) and residual histograms", _png(fig)))
         plt.close(fig)
-    with np.errstate(over="ignore", invalid="ignore"):
-        measured, predicted = model.one_step(x, u, t)
-        analysis = residual_analysis(measured - predicted, _aligned_inputs(model, x, u, t))
+    U = None if u is None or not model.n_inputs_ else np.asarray(u).reshape(len(x), -1)
+    analysis = residual_analysis(residual, None if U is None else U[rows])
     fig = residual_figure(model, analysis)
     figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
     plt.close(fig)
@@ -232,17 +229,6 @@ the input does not explain; lags 1 to {analysis.lags[-1]} of the autocorrelation
 </body></html>
 """
     atomic_write_text(path, page, inputs=inputs)
-
-
-def _aligned_inputs(model: TaylorModel, x: np.ndarray, u: Any, t: Any) -> np.ndarray | None:
-    """The inputs at the rows `TaylorModel.one_step` compares (derivative estimators trim ends)."""
-    if u is None or not model.n_inputs_:
-        return None
-    U = np.asarray(u, dtype=np.float64).reshape(len(x), -1)
-    if model.time == "discrete":
-        return U[:-1]
-    _, valid = model.differentiation_(x, np.asarray(t, dtype=np.float64))
-    return U[valid]
 
 
 def _short(v: Any) -> str:

@@ -127,12 +127,8 @@ def state_input_rows(
     X = as_2d(x, "x", names=state_names)
     if X.shape[1] != n:
         raise DataError(f"Expected {n} states in x, got {X.shape[1]}.")
-    if m == 0:
-        if u is not None and np.size(u):
-            raise DataError("This model was fitted without inputs, but u was given.")
+    if not _wants_inputs(u, m):
         return X
-    if u is None:
-        raise DataError(f"This model has {m} input(s); pass u.")
     U = as_2d(u, "u", allow_1d=True, names=input_names)
     if U.shape[1] != m:
         raise DataError(f"Expected {m} inputs in u, got {U.shape[1]}.")
@@ -144,13 +140,20 @@ def state_input_point(x: np.ndarray, u: Any, n: int, m: int) -> np.ndarray:
     """``[x, u]`` for one state vector, both checked (no NaN from a missing input)."""
     if x.shape != (n,):
         raise DataError(f"x must be one state vector of {n} values; got {x.shape}.")
-    if m == 0:
-        if u is not None and np.size(u):
-            raise DataError("This model was fitted without inputs, but u was given.")
+    if not _wants_inputs(u, m):
         return x
-    if u is None:
-        raise DataError(f"This model has {m} input(s); pass u.")
     u_arr = np.atleast_1d(np.asarray(u, dtype=np.float64))
     if u_arr.shape != (m,):
         raise DataError(f"u must hold {m} input value(s), got {u_arr.shape}.")
     return np.concatenate([x, u_arr])
+
+
+def _wants_inputs(u: Any, m: int) -> bool:
+    """Whether a model with ``m`` inputs takes ``u``; refuses a missing or a spurious one."""
+    if m == 0:
+        if u is not None and np.size(u):
+            raise DataError("This model was fitted without inputs, but u was given.")
+        return False
+    if u is None:
+        raise DataError(f"This model has {m} input(s); pass u.")
+    return True
