@@ -2,7 +2,8 @@
 
 Run with ``make bench`` (or ``python benchmarks/run.py [--sizes 1e4,1e5,1e6,1e7]``).
 Every fit is measured in a fresh subprocess, so its peak RSS is its own (fits of
-at most 1e5 samples are timed as the best of 10 calls there, so a one-time
+at most 1e5 samples are timed as the best of 10 calls there (30 at 1e4, where a
+call is a few milliseconds and one preempted call says nothing), so a one-time
 warm-up of the process does not count as the fit's cost); the
 figure reported is the peak RSS *beyond* the input data (RSS after the data
 are in memory is subtracted). Ratios are against baselines measured in the
@@ -214,9 +215,9 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
     if method == "dask-cluster":
         coef, seconds, extra = _dask_cluster(x, u, xd)
         return _report(method, n, seconds, extra, coef, ref_file)
-    # Small problems are timed as the best of 10 calls in the process, the first one
+    # Small problems are timed as the best of 10 calls in the process (30 at 1e4), the first one
     # included in the memory figure: what a call costs, not the process's warm-up.
-    repeats = 10 if n <= 100_000 and method != "pysindy" else 1
+    repeats = 1 if n > 100_000 or method == "pysindy" else 30 if n <= 10_000 else 10
     base = _reset_peak()
     seconds = np.inf
     for rep in range(repeats):

@@ -108,6 +108,39 @@ def test_dask_threads_and_local_cluster(data):
     )
 
 
+def test_dask_tasks_build_sub_blocks_in_one_buffer_and_read_the_scale_with_them(data):
+    """Chunks larger than a task's sub-block (and a ragged last one) give the in-memory fit."""
+    da = pytest.importorskip("dask.array")
+    import dask
+
+    from taylorid.streaming import DaskSource, task_rows
+
+    x, u, xd, _ = data
+    assert task_rows(67) == 16_384 and task_rows(20_000) == 256  # a buffer of ~16 MB at most
+    ref = TaylorModel().fit(x, u, x_dot=xd)
+    X, U, XD = (da.from_array(a, chunks=(35_000, -1)) for a in (x, u, xd))  # 2 sub-blocks each
+    for method in ("auto", "qr"):
+        with dask.config.set(scheduler="threads"):
+            m = TaylorModel(solver=LeastSquares(method=method)).fit(X, U, x_dot=XD)
+        np.testing.assert_allclose(m.coef_, ref.coef_, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(m.state_scale_, np.abs(x).max(axis=0))
+        assert m.diagnostics_["n_blocks"] == 2
+    # A mapping sees every row exactly once, in blocks of at most `rows` rows.
+    seen = []
+    rows_in = [(dask.delayed(np.arange(n, dtype=float)[:, None]),) for n in (10, 3, 7)]
+
+    def build(buf, col):
+        M = buf[: len(col)]
+        M[:, :1] = col
+        return M
+
+    src = DaskSource(rows_in, build, 1, rows=4, raw_stat=(lambda c: len(c), lambda a, b: a + b))
+    with dask.config.set(scheduler="sync"):
+        total = src.reduce(lambda M: (seen.append(len(M)), float(M.sum()))[1], lambda a, b: a + b)
+    assert total == sum(range(10)) + sum(range(3)) + sum(range(7))
+    assert sorted(seen) == [2, 3, 3, 4, 4, 4] and src.raw_stat_result == 20
+
+
 def test_dask_dataframe_and_gradient():
     dd = pytest.importorskip("dask.dataframe")
     import pandas as pd

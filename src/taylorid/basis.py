@@ -9,6 +9,7 @@ indices: ``z1^3, z1^2 z2, ..., z1^2 zp, z1 z2^2, z1 z2 z3, ..., zp^3``. It has
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import os
@@ -166,6 +167,62 @@ def _available_memory() -> int | None:
         return None
 
 
+@dataclass(frozen=True)
+class _ColumnPlan:
+    """What a library's columns are for ``p`` variables: it depends on ``(p, degrees)`` only."""
+
+    powers: np.ndarray  # read-only (n_monomials, p) exponents
+    steps: dict[int, list[tuple[int, int, int, int]]]
+    block_size: dict[int, int]
+    offsets: dict[int, int]
+
+
+@functools.lru_cache(maxsize=64)
+def _column_plan(p: int, degs: tuple[int, ...]) -> _ColumnPlan:
+    """Exponents and the evaluation plan, made once per ``(p, degrees)`` in a process.
+
+    For degree k, the columns starting with variable i are z_i times the tail
+    of the degree-(k-1) block starting at variable i.
+    """
+    rows = []
+    for k in degs:
+        for c in itertools.combinations_with_replacement(range(p), k):
+            r = np.zeros(p, dtype=np.int64)
+            for i in c:
+                r[i] += 1
+            rows.append(r)
+    powers = np.array(rows, dtype=np.int64).reshape(len(rows), p)
+    powers.flags.writeable = False
+    kmax = max(degs)
+    steps: dict[int, list[tuple[int, int, int, int]]] = {}
+    for k in range(2, kmax + 1):
+        prev = list(itertools.combinations_with_replacement(range(p), k - 1))
+        cur = list(itertools.combinations_with_replacement(range(p), k))
+        row = []
+        for i in range(p):
+            a = next(j for j, c in enumerate(cur) if c[0] == i)
+            b = a + sum(1 for c in cur if c[0] == i)
+            tail = next(j for j, c in enumerate(prev) if c[0] >= i)
+            row.append((i, a, b, tail))
+        steps[k] = row
+    block_size = {k: math.comb(p + k - 1, k) for k in range(0, kmax + 1)}
+    offsets, off = {}, 0
+    for k in degs:
+        offsets[k] = off
+        off += block_size[k]
+    return _ColumnPlan(powers, steps, block_size, offsets)
+
+
+@functools.lru_cache(maxsize=256)
+def _monomial_names(p: int, degs: tuple[int, ...], names: tuple[str, ...]) -> tuple[str, ...]:
+    """Readable monomial names (``'x1^2 x2'``, ``'1'``), made once per variables and degrees."""
+    out = []
+    for row in _column_plan(p, degs).powers:
+        parts = [names[i] if e == 1 else f"{names[i]}^{e}" for i, e in enumerate(row) if e]
+        out.append(" ".join(parts) if parts else "1")
+    return tuple(out)
+
+
 def _recursion_plan(
     p: int, kmax: int, powers: np.ndarray
 ) -> tuple[list[tuple[np.ndarray, np.ndarray, slice]], np.ndarray, int]:
@@ -263,36 +320,10 @@ class MonomialLibrary(ParamsMixin):
         self._degrees = degs
         self.n_features_in_ = int(p)
         self._extra = self._check_extra_terms(p)
-        combos = {k: list(itertools.combinations_with_replacement(range(p), k)) for k in degs}
-        rows = []
-        for k in degs:
-            for c in combos[k]:
-                r = np.zeros(p, dtype=np.int64)
-                for i in c:
-                    r[i] += 1
-                rows.append(r)
-        self.powers_ = np.array(rows, dtype=np.int64).reshape(len(rows), p)
+        plan = _column_plan(int(p), degs)
+        self.powers_ = plan.powers
         self.n_output_features_ = self.powers_.shape[0] + len(self._extra)
-        # Evaluation plan: for degree k, the columns starting with variable i are
-        # z_i times the tail of the degree-(k-1) block starting at variable i.
-        kmax = max(degs)
-        self._plan: dict[int, list[tuple[int, int, int, int]]] = {}
-        for k in range(2, kmax + 1):
-            prev = list(itertools.combinations_with_replacement(range(p), k - 1))
-            cur = list(itertools.combinations_with_replacement(range(p), k))
-            steps = []
-            for i in range(p):
-                a = next(j for j, c in enumerate(cur) if c[0] == i)
-                b = a + sum(1 for c in cur if c[0] == i)
-                tail = next(j for j, c in enumerate(prev) if c[0] >= i)
-                steps.append((i, a, b, tail))
-            self._plan[k] = steps
-        self._block_size = {k: math.comb(p + k - 1, k) for k in range(0, kmax + 1)}
-        offsets, off = {}, 0
-        for k in degs:
-            offsets[k] = off
-            off += self._block_size[k]
-        self._offsets = offsets
+        self._plan, self._block_size, self._offsets = plan.steps, plan.block_size, plan.offsets
         self._recursion: Any = None  # the Jacobian's plan, built on first use
         return self
 
@@ -508,10 +539,7 @@ class MonomialLibrary(ParamsMixin):
         names = list(input_names) if input_names is not None else [f"z{i + 1}" for i in range(p)]
         if len(names) != p:
             raise ValueError(f"Expected {p} input names, got {len(names)}.")
-        out = []
-        for row in self.powers_:
-            parts = [names[i] if e == 1 else f"{names[i]}^{e}" for i, e in enumerate(row) if e > 0]
-            out.append(" ".join(parts) if parts else "1")
+        out = list(_monomial_names(p, self._degrees, tuple(str(v) for v in names)))
         for name, _, term in self._extra:
             out.append(term.label(names) if term is not None else name)
         return out

@@ -58,12 +58,30 @@ def _too_few(n_rows: int, L: int) -> DataError:
 
 
 def _abs_max(arrays: Sequence[np.ndarray], step: int = 1 << 16) -> np.ndarray:
-    """Column-wise max |a| over several arrays, in row blocks (no full-size temporaries)."""
-    out = np.zeros(arrays[0].shape[1])
+    """Column-wise max |a| over several arrays, in row blocks (no full-size temporaries).
+
+    A few columns reduced along axis 0 run element by element in NumPy; the
+    block is viewed as ``k`` rows side by side (``k * n >= 64`` columns) so
+    the reduction runs over wide rows, about five times faster.
+    """
+    n = arrays[0].shape[1]
+    out = np.zeros(n)
+    k = max(1, 64 // max(n, 1))
     for a in arrays:
         for s in range(0, a.shape[0], step):
-            np.maximum(out, np.max(np.abs(a[s : s + step]), axis=0), out=out)
+            blk = np.abs(a[s : s + step])
+            m = blk.shape[0] // k * k
+            if m:
+                wide = blk[:m].reshape(m // k, k * n).max(axis=0)
+                np.maximum(out, wide.reshape(k, n).max(axis=0), out=out)
+            if m < blk.shape[0]:
+                np.maximum(out, blk[m:].max(axis=0), out=out)
     return out
+
+
+def _raw_abs_max(x: Any, *_: Any) -> np.ndarray:
+    """Largest ``|x|`` per column of a task's raw state block (the rest are ignored)."""
+    return _abs_max([np.asarray(x, dtype=np.float64)])
 
 
 def _is_dask(a: Any) -> bool:
@@ -317,11 +335,11 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         )
         basis = self._set_basis(names)
         source, n_blocks = dask_source(X, U, T, Y, basis)
-        source.extras["scale"] = abs(X).max(axis=0)
+        source.raw_stat = (_raw_abs_max, np.maximum)  # the state scale, in the same tasks
         differ = get_differentiator("fd") if form.time == "continuous" else None
         self._solve(solver, source, None, None, differ)
         self.diagnostics_.update(n_trajectories=1, n_samples_trimmed=0, n_blocks=n_blocks)
-        self.state_scale_ = np.asarray(source.extra_results["scale"])
+        self.state_scale_ = np.asarray(source.raw_stat_result)
         return self
 
     def fit_stream(

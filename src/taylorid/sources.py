@@ -154,13 +154,14 @@ def dask_source(X: Any, U: Any, T: Any, Y: Any, basis: ActiveBasis) -> tuple[Das
     parts = [p.rechunk({0: chunks, 1: -1}) for p in parts]
     L = basis.n_columns
 
-    def build(*blocks: np.ndarray) -> np.ndarray:
+    def build(buf: np.ndarray, *blocks: np.ndarray) -> np.ndarray:
         z = np.hstack(blocks[: 1 + (m > 0)])
-        rest = blocks[1 + (m > 0) :]
-        width = L + sum(b.shape[1] for b in rest)
-        M = np.empty((z.shape[0], width))
+        M = buf[: z.shape[0]]
         basis.transform(np.asarray(z, dtype=np.float64), out=M[:, :L])
-        M[:, L:] = np.hstack(rest)
+        o = L
+        for b in blocks[1 + (m > 0) :]:
+            M[:, o : o + b.shape[1]] = b
+            o += b.shape[1]
         return M
 
     delayed_parts = [p.to_delayed().ravel() for p in parts]

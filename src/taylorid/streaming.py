@@ -121,16 +121,84 @@ def _pool(threads: int) -> ThreadPoolExecutor:
         return pool
 
 
+#: Bytes of the block buffer a Dask task builds its sub-blocks in (about 16 MB):
+#: rows of a few thousand stay in cache between the basis and the Gram product.
+TASK_BLOCK_BYTES = 1 << 24
+#: Most rows of one sub-block inside a Dask task.
+TASK_BLOCK_ROWS = 16_384
+
+_TASK_BUFFERS = threading.local()
+
+
+def _task_buffer(rows: int, width: int) -> np.ndarray:
+    """This thread's block buffer of at least ``rows x width`` (kept between tasks).
+
+    A fresh block per task is a fresh mapping whose pages are faulted in and
+    zeroed at every task; one buffer per worker thread is not.
+    """
+    buf = getattr(_TASK_BUFFERS, "buf", None)
+    if buf is None or buf.shape[1] != width or buf.shape[0] < rows:
+        _TASK_BUFFERS.buf = None  # free the old one before the new one is made
+        buf = _TASK_BUFFERS.buf = np.empty((rows, width))
+    return buf
+
+
+def task_rows(width: int) -> int:
+    """Rows of one sub-block of a ``width``-column block inside a Dask task."""
+    return int(max(256, min(TASK_BLOCK_ROWS, TASK_BLOCK_BYTES // (8 * max(width, 1)))))
+
+
+class _BlockTask:
+    """One Dask task: build its rows' blocks ``rows`` at a time in the thread's buffer, map
+    each block at once and combine the results, so no block leaves the task.
+
+    With ``stat`` (``(fn, combine)`` over the raw column blocks) the task
+    returns ``(result, stat)``, a statistic of the raw columns read once with
+    the blocks.
+    """
+
+    def __init__(
+        self,
+        build: Callable[..., np.ndarray],
+        fn: Callable[[np.ndarray], Any],
+        combine: Callable[[Any, Any], Any],
+        rows: int,
+        width: int,
+        stat: tuple[Callable[..., Any], Callable[[Any, Any], Any]] | None = None,
+    ) -> None:
+        self.build, self.fn, self.combine = build, fn, combine
+        self.rows, self.width, self.stat = rows, width, stat
+
+    def __call__(self, *raw: Any) -> Any:
+        rows = self.rows
+        buf = _task_buffer(rows, self.width)
+        acc: Any = None
+        for a in range(0, len(raw[0]), rows):
+            r = self.fn(self.build(buf, *(np.asarray(p[a : a + rows]) for p in raw)))
+            acc = r if acc is None else self.combine(acc, r)
+        return acc if self.stat is None else (acc, self.stat[0](*raw))
+
+    def combine_pair(self, a: Any, b: Any) -> Any:
+        """Combine two task results (with their statistics when there are)."""
+        if self.stat is None:
+            return self.combine(a, b)
+        return self.combine(a[0], b[0]), self.stat[1](a[1], b[1])
+
+
 class DaskSource(BlockSource):
     """Blocks built and reduced inside Dask tasks, combined as a binary tree.
 
-    ``inputs`` are tuples of delayed raw column blocks; ``build(*raw)`` makes
-    one block of ``[Theta | B]``. Each task builds its block and maps it at
-    once (``fn(build(*raw))``), so a block never leaves its task: what is in
-    flight is the raw columns and the small mapped results (a Gram matrix, a
-    triangle), and the scheduler holds one block per running task.
-    ``extras`` (name -> Dask collection) are computed in the same round trip
-    as the first pass, into ``extra_results``.
+    ``inputs`` are tuples of delayed raw column blocks; ``build(buf, *raw)``
+    writes one block of ``[Theta | B]`` into the front rows of ``buf`` (a
+    per-thread buffer of ``rows`` rows) and returns that view. Each task
+    builds its rows' blocks and maps each at once, so a block never leaves
+    its task: what is in flight is the raw columns and the small mapped
+    results (a Gram matrix, a triangle), and each worker thread holds one
+    buffer. A mapping ``fn`` must not return a view of its block.
+
+    ``raw_stat = (fn, combine)`` is a statistic of the raw column blocks
+    (``fn(*raw)``, say the largest ``|x|``) computed by the first pass's own
+    tasks, into ``raw_stat_result``: no second read of the data.
     """
 
     def __init__(
@@ -138,39 +206,33 @@ class DaskSource(BlockSource):
         inputs: list[tuple[Any, ...]],
         build: Callable[..., np.ndarray],
         n_columns: int,
-        rows: int = 65_536,
+        rows: int | None = None,
+        raw_stat: tuple[Callable[..., Any], Callable[[Any, Any], Any]] | None = None,
     ) -> None:
         self.inputs = inputs
         self.build = build
         self.n_columns = n_columns
-        self.rows = rows
-        self.extras: dict[str, Any] = {}  # Dask collections computed with the first pass
-        self.extra_results: dict[str, Any] = {}
+        self.rows = task_rows(n_columns) if rows is None else int(rows)
+        self.raw_stat = raw_stat
+        self.raw_stat_result: Any = None
 
     def reduce(self, fn: Callable[[np.ndarray], T], combine: Callable[[T, T], T]) -> T:
         import dask
 
-        build, rows = self.build, self.rows
-
-        def task(*raw: np.ndarray) -> T:
-            # However large the user's chunks, a task holds one block of `rows` rows.
-            acc: Any = None
-            for a in range(0, len(raw[0]), rows):
-                r = fn(build(*(np.asarray(p[a : a + rows]) for p in raw)))
-                acc = r if acc is None else combine(acc, r)
-            return acc
-
+        stat = self.raw_stat if self.raw_stat_result is None else None
+        task = _BlockTask(self.build, fn, combine, self.rows, self.n_columns, stat)
         level = [dask.delayed(task, pure=False)(*raw) for raw in self.inputs]
-        comb = dask.delayed(combine, pure=False)
+        comb = dask.delayed(task.combine_pair, pure=False)
         while len(level) > 1:
             nxt = [comb(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
             if len(level) % 2:
                 nxt.append(level[-1])
             level = nxt
-        pending = {k: v for k, v in self.extras.items() if k not in self.extra_results}
-        results = dask.compute(level[0], *pending.values())  # one round trip for both
-        self.extra_results.update(zip(pending, results[1:], strict=True))
-        return results[0]
+        (result,) = dask.compute(level[0])
+        if stat is None:
+            return result
+        self.raw_stat_result = result[1]
+        return result[0]
 
 
 def array_source(theta: np.ndarray, targets: np.ndarray, chunk: int) -> SerialSource:
