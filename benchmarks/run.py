@@ -3,8 +3,9 @@
 Run with ``make bench`` (or ``python benchmarks/run.py [--sizes 1e4,1e5,1e6,1e7]``).
 Every fit is measured in a fresh subprocess, so its peak RSS is its own (fits of
 at most 1e5 samples are timed as the best of 10 calls there (30 at 1e4, where a
-call is a few milliseconds and one preempted call says nothing), so a one-time
-warm-up of the process does not count as the fit's cost); the
+call is a few milliseconds and one preempted call says nothing), and larger ones
+after one warm-up fit on their first two blocks, so a one-time warm-up of the
+process does not count as the fit's cost); the
 figure reported is the peak RSS *beyond* the input data (RSS after the data
 are in memory is subtracted). Ratios are against baselines measured in the
 same run: the "floor" is building the basis block by block plus its Gram
@@ -217,8 +218,14 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
         return _report(method, n, seconds, extra, coef, ref_file)
     # Small problems are timed as the best of 10 calls in the process (30 at 1e4), the first one
     # included in the memory figure: what a call costs, not the process's warm-up.
+    # The memory figure is the peak over every call, warm-up included, beyond `base`.
     repeats = 1 if n > 100_000 or method == "pysindy" else 30 if n <= 10_000 else 10
     base = _reset_peak()
+    if repeats == 1 and method != "pysindy":
+        # One large call: a warm-up fit on the first two blocks first (imports, thread
+        # pools, first BLAS calls), as the cluster's workers get; its memory still counts.
+        w = min(n, 2 * CHUNK)
+        _fit_once(method, x[:w], u[:w], xd[:w], w)
     seconds = np.inf
     for rep in range(repeats):
         t0 = time.perf_counter()
