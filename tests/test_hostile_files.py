@@ -7,7 +7,7 @@ import stat
 import numpy as np
 import pytest
 import scipy.io
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from taylorid import DataError, SamplingWarning, TaylorModel
@@ -142,6 +142,13 @@ def test_binary_garbage_is_refused_with_one_line(tmp_path):
         read_table(p)
 
 
+def test_bad_utf8_after_the_first_line_names_the_line(tmp_path):
+    p = tmp_path / "d.csv"
+    p.write_bytes(b"t,x\n0,1\n1,2\n2,\xc2")
+    with pytest.raises(DataError, match=r"d.csv is not UTF-8 text: line 4, byte 3 \(unexpected end of data\)"):
+        read_table(p)
+
+
 def test_duplicate_and_blank_names_are_refused_when_used(tmp_path):
     tab = read_table(_csv(tmp_path, "t,x,,x\n0,1,2,3\n1,4,5,6\n"))
     assert tab.names == ["t", "x", "", "x"]  # the blank name keeps its place: no shifted indices
@@ -261,6 +268,7 @@ def test_fuzzed_csv_gives_a_table_or_a_data_error(tmp_path, header, rows, sep):
     max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(blob=st.binary(max_size=400), suffix=st.sampled_from([".csv", ".mat", ".npz", ".tsv"]))
+@example(blob=b"\x01\n\xc2", suffix=".csv")  # valid first line, then a cut UTF-8 sequence
 def test_fuzzed_bytes_give_a_table_or_a_data_error(tmp_path, blob, suffix):
     p = tmp_path / f"fuzz{suffix}"
     p.write_bytes(blob)

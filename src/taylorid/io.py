@@ -176,27 +176,44 @@ def _read_text_careful(path: Path, delim: str | None, header: bool, names: list[
     width = len(names)
     cols: list[list[float]] = [[] for _ in range(width)]
     stamps: dict[int, _dt.datetime] = {}  # first date-time of each date-time column
-    with open(path, newline="", encoding="utf-8-sig") as fh:
-        reader = csv.reader(fh, delimiter=delim) if delim else (line.split() for line in fh)
-        for r, row in enumerate(reader):
-            if (header and r == 0) or not row or not any(c.strip() for c in row):
-                continue
-            if len(row) != width:
-                raise DataError(
-                    f"{path.name}: line {r + 1} has {len(row)} fields, the header {width}; "
-                    f"every row must have one field per column."
-                )
-            for c, raw in enumerate(row):
-                cell = raw.strip()
-                if cell == "":
-                    cols[c].append(math.nan)
-                elif c not in stamps and _NUMBER.fullmatch(cell):
-                    cols[c].append(float(cell))
-                else:
-                    cols[c].append(_seconds(cell, c, stamps, path, names, header, r, cols[c]))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh, delimiter=delim) if delim else (line.split() for line in fh)
+            for r, row in enumerate(reader):
+                if (header and r == 0) or not row or not any(c.strip() for c in row):
+                    continue
+                if len(row) != width:
+                    raise DataError(
+                        f"{path.name}: line {r + 1} has {len(row)} fields, the header {width}; "
+                        f"every row must have one field per column."
+                    )
+                for c, raw in enumerate(row):
+                    cell = raw.strip()
+                    if cell == "":
+                        cols[c].append(math.nan)
+                    elif c not in stamps and _NUMBER.fullmatch(cell):
+                        cols[c].append(float(cell))
+                    else:
+                        cols[c].append(_seconds(cell, c, stamps, path, names, header, r, cols[c]))
+    except UnicodeDecodeError:  # the sniffer decoded the first line only
+        raise DataError(f"{path.name} is not UTF-8 text: {_bad_utf8(path)}") from None
     if not cols or not cols[0]:
         raise DataError(f"{path.name} has a header but no data rows.")
     return np.column_stack([np.asarray(c, dtype=np.float64) for c in cols])
+
+
+def _bad_utf8(path: Path) -> str:
+    """Where a text file first stops being UTF-8 (decoding is buffered: find the line)."""
+    with open(path, "rb") as fh:
+        for r, line in enumerate(fh):
+            try:
+                line.decode("utf-8-sig" if r == 0 else "utf-8")
+            except UnicodeDecodeError as exc:
+                return (
+                    f"line {r + 1}, byte {exc.start + 1} ({exc.reason}); is it a binary file, "
+                    f"or text in another encoding?"
+                )
+    return "a byte sequence that is not UTF-8."
 
 
 def _seconds(
