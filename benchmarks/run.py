@@ -2,15 +2,19 @@
 
 Run with ``make bench`` (or ``python benchmarks/run.py [--sizes 1e4,1e5,1e6,1e7]``).
 Every fit is measured in a fresh subprocess, so its peak RSS is its own (fits of
-at most 1e5 samples are timed as the best of 10 calls there (30 at 1e4, where a
-call is a few milliseconds and one preempted call says nothing), and larger ones
-after one warm-up fit on their first two blocks, so a one-time warm-up of the
-process does not count as the fit's cost); the
+at most 1e6 samples are timed as the best of several calls there: 30 at 1e4,
+where a call is a few milliseconds and one preempted call says nothing, 10 at
+1e5, 3 at 1e6; 1e7 as one call after a warm-up fit on its first two blocks, so
+a one-time warm-up of the process does not count as the fit's cost); the
 figure reported is the peak RSS *beyond* the input data (RSS after the data
 are in memory is subtracted). Ratios are against baselines measured in the
 same run: the "floor" is building the basis block by block plus its Gram
 product (BLAS syrk), the least any normal-equation method can do; NumPy
-``lstsq`` on the materialised basis is the plain approach.
+``lstsq`` on the materialised basis is the plain approach. "x floor" divides a
+method's time by the floor timed in the method's own process, one floor call
+after each of its calls (best of as many), so both see the same machine load
+on a shared machine ("floor s" is that floor; the floor's own row is its own
+process).
 """
 
 from __future__ import annotations
@@ -208,54 +212,75 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
         x, u, xd = (np.load(folder / f"{k}.npy", mmap_mode="r") for k in ("x", "u", "xd"))
     else:
         x, u, xd = _make_data(n)
+    raw = x, u, xd  # NumPy (or memory-mapped) arrays, for the paired floor
+
+    def floor() -> None:
+        _fit_once("floor", *raw, n)
+
     if method == "dask":  # the arrays exist before the fit: what is measured is the fit's own
         import dask.array as da
 
         chunks = max(CHUNK, n // 64)
         x, u, xd = (da.from_array(a, chunks=(chunks, -1)) for a in (x, u, xd))
     if method == "dask-cluster":
-        coef, seconds, extra = _dask_cluster(x, u, xd)
-        return _report(method, n, seconds, extra, coef, ref_file)
-    # Small problems are timed as the best of 10 calls in the process (30 at 1e4), the first one
-    # included in the memory figure: what a call costs, not the process's warm-up.
+        coef, seconds, extra, floor_s = _dask_cluster(x, u, xd, floor)
+        return _report(method, n, seconds, extra, coef, ref_file, floor_s)
+    # Fits are timed as the best of 30 calls at 1e4, 10 at 1e5, 3 at 1e6 (`_repeats`), the
+    # first one included in the memory figure: what a call costs, not the process's warm-up.
     # The memory figure is the peak over every call, warm-up included, beyond `base`.
-    repeats = 1 if n > 100_000 or method == "pysindy" else 30 if n <= 10_000 else 10
+    repeats = _repeats(method, n)
     base = _reset_peak()
     if repeats == 1 and method != "pysindy":
         # One large call: a warm-up fit on the first two blocks first (imports, thread
         # pools, first BLAS calls), as the cluster's workers get; its memory still counts.
         w = min(n, 2 * CHUNK)
         _fit_once(method, x[:w], u[:w], xd[:w], w)
-    seconds = np.inf
+    paired = method not in ("floor", "pysindy")
+    seconds = floor_s = np.inf
     for rep in range(repeats):
         t0 = time.perf_counter()
         coef = _fit_once(method, x, u, xd, n)
         seconds = min(seconds, time.perf_counter() - t0)
-        if rep == 0:
+        if rep == 0:  # before any floor call: the method's own memory
             extra = max(_rss_mb() - base, 0.0)
-    out = _report(method, n, seconds, extra, coef, ref_file)
+        if paired:  # the floor in the same process, call for call: the same machine load
+            t0 = time.perf_counter()
+            floor()
+            floor_s = min(floor_s, time.perf_counter() - t0)
+    out = _report(method, n, seconds, extra, coef, ref_file, floor_s if paired else None)
     if method == "numpy-lstsq" and ref_file:
         np.save(ref_file, coef)
     return out
 
 
-def _report(method: str, n: int, seconds: float, extra_mb: float, coef, ref_file) -> dict:
+def _repeats(method: str, n: int) -> int:
+    """Calls timed (the best is reported): more where one call is short and noise is large."""
+    if method == "pysindy" or n > 1_000_000:
+        return 1
+    return 30 if n <= 10_000 else 10 if n <= 100_000 else 3
+
+
+def _report(
+    method: str, n: int, seconds: float, extra_mb: float, coef, ref_file, floor_s=None
+) -> dict:
     out = {"method": method, "n": n, "seconds": seconds, "peak_extra_mb": extra_mb}
+    if floor_s is not None:
+        out["paired_floor_seconds"] = floor_s
     if coef is not None and ref_file and os.path.exists(ref_file):
         ref = np.load(ref_file)
         out["rel_diff_vs_lstsq"] = float(np.max(np.abs(coef - ref)) / np.max(np.abs(ref)))
     return out
 
 
-def _dask_cluster(x, u, xd):
+def _dask_cluster(x, u, xd, floor):
     """A two-worker ``LocalCluster`` (processes, one thread each), the data already on it.
 
     One fit on the first two chunks warms the workers up (imports, first BLAS calls)
     before the clock starts, as on a cluster that is already running.
 
-    The time is the fit alone; the memory is the largest rise of a worker's RSS
-    during the fit over its RSS with the data in place (sampled every 10 ms),
-    summed over the workers: what the fit holds in flight.
+    The time is the fit alone (the best of `_repeats` fits); the memory is the
+    largest rise of a worker's RSS during the fits over its RSS with the data in
+    place (sampled every 10 ms), summed over the workers: what a fit holds in flight.
     """
     import threading
 
@@ -292,13 +317,20 @@ def _dask_cluster(x, u, xd):
 
         th = threading.Thread(target=sample)
         th.start()
-        t0 = time.perf_counter()
-        m = ti.TaylorModel(degrees=DEGREES).fit(arrs[0], arrs[1], x_dot=arrs[2])
-        seconds = time.perf_counter() - t0
+        seconds = np.inf
+        for _ in range(_repeats("dask-cluster", len(x))):
+            t0 = time.perf_counter()
+            m = ti.TaylorModel(degrees=DEGREES).fit(arrs[0], arrs[1], x_dot=arrs[2])
+            seconds = min(seconds, time.perf_counter() - t0)
         done.set()
         th.join()
         extra = sum(pk - b for pk, b in zip(peak, base, strict=True)) / 2**20
-        return m.coef_, seconds, extra
+        floor_s = np.inf
+        for _ in range(_repeats("dask-cluster", len(x))):  # the floor, workers idle
+            t0 = time.perf_counter()
+            floor()
+            floor_s = min(floor_s, time.perf_counter() - t0)
+        return m.coef_, seconds, extra, floor_s
 
 
 def _run_sub(method: str, n: int, ref_file: str, timeout: float) -> dict:
@@ -419,7 +451,7 @@ def main() -> None:
         "\nfit: 6 variables, degrees (1, 3), 5 targets; seconds, peak RSS beyond the input, ratios"
     )
     head = (
-        f"{'N':>9} {'method':<14} {'seconds':>9} {'extra MB':>9} {'x floor':>8} "
+        f"{'N':>9} {'method':<14} {'seconds':>9} {'floor s':>8} {'extra MB':>9} {'x floor':>8} "
         f"{'lstsq/this':>10} {'sindy/this':>10} {'vs lstsq':>9}"
     )
     print(head)
@@ -436,11 +468,14 @@ def main() -> None:
                 print(f"{n:>9.0e} {method:<14} skipped: {r['skipped']}")
                 continue
             s = r["seconds"]
-            fl = f"{s / floor:8.2f}" if floor else f"{'':>8}"
+            own = r.get("paired_floor_seconds", floor)  # the floor timed in the same process
+            fl = f"{s / own:8.2f}" if own else f"{'':>8}"
+            fs = f"{own:8.3f}" if own else f"{'':>8}"
             ls = f"{lst / s:10.1f}" if lst else f"{'':>10}"
             sd = f"{sindy / s:10.1f}" if sindy else f"{'':>10}"
             acc = f"{r['rel_diff_vs_lstsq']:9.1e}" if "rel_diff_vs_lstsq" in r else f"{'':>9}"
-            print(f"{n:>9.0e} {method:<14} {s:9.3f} {r['peak_extra_mb']:9.0f} {fl} {ls} {sd} {acc}")
+            mb = r["peak_extra_mb"]
+            print(f"{n:>9.0e} {method:<14} {s:9.3f} {fs} {mb:9.0f} {fl} {ls} {sd} {acc}")
     if not have_sindy:
         print("\n(PySINDy not installed: pip install 'taylorid[bench]' to include it)")
     print(
