@@ -222,8 +222,10 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
 
         chunks = max(CHUNK, n // 64)
         x, u, xd = (da.from_array(a, chunks=(chunks, -1)) for a in (x, u, xd))
-    if method == "dask-cluster":
-        coef, seconds, extra, floor_s = _dask_cluster(x, u, xd, floor)
+    if method in ("dask-cluster", "cluster-coloc"):
+        coef, seconds, extra, floor_s = _dask_cluster(
+            x, u, xd, floor, colocated=method == "cluster-coloc"
+        )
         return _report(method, n, seconds, extra, coef, ref_file, floor_s)
     # Fits are timed as the best of 30 calls at 1e4, 10 at 1e5, 3 at 1e6 (`_repeats`), the
     # first one included in the memory figure: what a call costs, not the process's warm-up.
@@ -272,8 +274,13 @@ def _report(
     return out
 
 
-def _dask_cluster(x, u, xd, floor):
+def _dask_cluster(x, u, xd, floor, colocated=False):
     """A two-worker ``LocalCluster`` (processes, one thread each), the data already on it.
+
+    The three arrays are persisted apart, so the state and derivative chunks of
+    one task are often on different workers and one of them is copied; with
+    ``colocated`` they are persisted as one array (as the columns of one
+    dataframe are) and a task's columns are views of one chunk.
 
     One fit on the first two chunks warms the workers up (imports, first BLAS calls)
     before the clock starts, as on a cluster that is already running.
@@ -297,8 +304,14 @@ def _dask_cluster(x, u, xd, floor):
         Client(cluster) as client,
     ):
         chunks = max(CHUNK, len(x) // 64)
-        arrs = [client.persist(da.from_array(a, chunks=(chunks, -1))) for a in (x, u, xd)]
-        wait(arrs)
+        if colocated:
+            whole = client.persist(da.from_array(np.hstack([x, u, xd]), chunks=(chunks, -1)))
+            wait(whole)
+            nx, nu = x.shape[1], u.shape[1]
+            arrs = [whole[:, :nx], whole[:, nx : nx + nu], whole[:, nx + nu :]]
+        else:
+            arrs = [client.persist(da.from_array(a, chunks=(chunks, -1))) for a in (x, u, xd)]
+            wait(arrs)
         # A running cluster has imported the package and warmed its workers up: one fit
         # on the first two chunks does that before the clock starts.
         warm = [a[: 2 * chunks] for a in arrs]
@@ -427,9 +440,8 @@ def main() -> None:
             f"{r['log10_abs_det']:11.2f} {r['log10_abs_det_greedy']:8.2f} {extra:>9}"
         )
         selection.append(r)
-    methods = ["floor", "taylorid", "stream-memmap", "dask", "dask-cluster", "numpy-lstsq"] + (
-        ["pysindy"] if have_sindy else []
-    )
+    methods = ["floor", "taylorid", "stream-memmap", "dask", "dask-cluster", "cluster-coloc"]
+    methods += ["numpy-lstsq"] + (["pysindy"] if have_sindy else [])
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -443,7 +455,7 @@ def main() -> None:
                 if method == "pysindy" and n > 1_000_000:
                     results.append({"method": method, "n": n, "skipped": "about 10 min and 33 GB"})
                     continue
-                if method == "dask-cluster" and not _have("distributed", "psutil"):
+                if "cluster" in method and not _have("distributed", "psutil"):
                     results.append({"method": method, "n": n, "skipped": "needs distributed"})
                     continue
                 results.append(_run_sub(method, n, ref, timeout=240))
