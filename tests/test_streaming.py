@@ -141,6 +141,22 @@ def test_dask_tasks_build_sub_blocks_in_one_buffer_and_read_the_scale_with_them(
     assert sorted(seen) == [2, 3, 3, 4, 4, 4] and src.raw_stat_result == 20
 
 
+def test_dask_chunks_without_rows_are_skipped_and_no_rows_at_all_is_a_data_error(data):
+    da = pytest.importorskip("dask.array")
+    import dask
+
+    x, u, xd, _ = data
+    ref = TaylorModel().fit(x, u, x_dot=xd)
+    rows = (20_000, 0, 40_000, 0)  # empty chunks, as a filtered dataframe's partitions
+    X, U, XD = (da.from_array(a, chunks=(rows, (a.shape[1],))) for a in (x, u, xd))
+    with dask.config.set(scheduler="threads"):
+        m = TaylorModel().fit(X, U, x_dot=XD)
+        np.testing.assert_allclose(m.coef_, ref.coef_, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(m.state_scale_, np.abs(x).max(axis=0))
+        with pytest.raises(DataError, match="no rows"):
+            TaylorModel().fit(X[:0], U[:0], x_dot=XD[:0])
+
+
 def test_dask_dataframe_and_gradient():
     dd = pytest.importorskip("dask.dataframe")
     import pandas as pd

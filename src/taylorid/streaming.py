@@ -179,10 +179,17 @@ class _BlockTask:
         return acc if self.stat is None else (acc, self.stat[0](*raw))
 
     def combine_pair(self, a: Any, b: Any) -> Any:
-        """Combine two task results (with their statistics when there are)."""
+        """Combine two task results (with their statistics when there are).
+
+        A task over an empty chunk (a dataframe's empty partition) gives None.
+        """
+
+        def both(p: Any, q: Any) -> Any:
+            return q if p is None else p if q is None else self.combine(p, q)
+
         if self.stat is None:
-            return self.combine(a, b)
-        return self.combine(a[0], b[0]), self.stat[1](a[1], b[1])
+            return both(a, b)
+        return both(a[0], b[0]), self.stat[1](a[1], b[1])
 
 
 class DaskSource(BlockSource):
@@ -229,10 +236,11 @@ class DaskSource(BlockSource):
                 nxt.append(level[-1])
             level = nxt
         (result,) = dask.compute(level[0])
-        if stat is None:
-            return result
-        self.raw_stat_result = result[1]
-        return result[0]
+        if stat is not None:
+            self.raw_stat_result, result = result[1], result[0]
+        if result is None:
+            raise DataError("The Dask arrays have no rows.")
+        return result
 
 
 def array_source(theta: np.ndarray, targets: np.ndarray, chunk: int) -> SerialSource:
