@@ -145,7 +145,8 @@ def test_binary_garbage_is_refused_with_one_line(tmp_path):
 def test_bad_utf8_after_the_first_line_names_the_line(tmp_path):
     p = tmp_path / "d.csv"
     p.write_bytes(b"t,x\n0,1\n1,2\n2,\xc2")
-    with pytest.raises(DataError, match=r"d.csv is not UTF-8 text: line 4, byte 3 \(unexpected end of data\)"):
+    needle = r"d.csv is not UTF-8 text: line 4, byte 3 \(unexpected end of data\)"
+    with pytest.raises(DataError, match=needle):
         read_table(p)
 
 
