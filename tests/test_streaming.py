@@ -1,11 +1,14 @@
 """Streaming and Dask-distributed least squares."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 import taylorid.basis as basis_mod
 from taylorid import (
     DataError,
+    IllConditionedWarning,
     LeastSquares,
     MonomialLibrary,
     SingularMatrixError,
@@ -62,9 +65,14 @@ def test_ill_conditioned_bases_switch_path_and_keep_accuracy(squeeze, path):
     coef = rng.standard_normal(theta.shape[1])
     b = theta @ coef + 1e-6 * rng.standard_normal(N)
     s = LeastSquares()
-    got = s.solve(theta, b).ravel()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        got = s.solve(theta, b).ravel()
     d = s.diagnostics_
     assert d["path"] == path
+    # The user is told when cond passes the limit (1e10), and only then.
+    warned = [w for w in caught if issubclass(w.category, IllConditionedWarning)]
+    assert len(warned) == (d["cond"] > 1e10)
     if path == "tsqr":
         assert d["cond"] >= 1e7
     q, r = np.linalg.qr(theta / np.linalg.norm(theta, axis=0))
