@@ -10,7 +10,6 @@ never held.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -20,7 +19,7 @@ from ._validation import as_2d, check_consistent_length
 from .basis import ActiveBasis
 from .exceptions import DataError
 from .formulations import Piece
-from .streaming import DaskSource, SerialSource
+from .streaming import BlockBuffers, DaskSource, SerialSource
 
 __all__ = [
     "chunk_source",
@@ -53,13 +52,7 @@ def piece_source(
     # above, blocks are balanced across the threads.
     threads = 1 if total < 2 * 65_536 else SerialSource.default_threads()
     chunk = max(min(chunk, -(-total // threads)), min(chunk, 4096))
-    local = threading.local()  # one block buffer per thread: no fresh pages per block
-
-    def buffer(rows: int) -> np.ndarray:
-        buf = getattr(local, "buf", None)
-        if buf is None or buf.shape[0] < rows:
-            buf = local.buf = np.empty((max(rows, chunk), width))
-        return buf[:rows]
+    buffers = BlockBuffers()  # this fit's, freed with it
 
     def make(p: Piece, a: int, b: int) -> np.ndarray:
         if p.regressors is not None:
@@ -69,13 +62,7 @@ def piece_source(
         if p.keep is not None:
             kb = p.keep[a:b]
             zb, cols = zb[kb], [c[kb] for c in cols]
-        M = buffer(zb.shape[0])
-        basis.transform(zb, out=M[:, :L])
-        o = L
-        for c in cols:
-            M[:, o : o + c.shape[1]] = c
-            o += c.shape[1]
-        return M
+        return _fill(buffers.get(zb.shape[0], width, capacity=chunk), basis, zb, cols)
 
     def factory() -> Iterator[Callable[[], np.ndarray]]:
         for p in pieces:
@@ -83,6 +70,19 @@ def piece_source(
                 yield lambda p=p, a=a: make(p, a, a + chunk)
 
     return SerialSource(factory, width, threads=threads)
+
+
+def _fill(
+    M: np.ndarray, basis: ActiveBasis, z: np.ndarray, cols: Sequence[np.ndarray]
+) -> np.ndarray:
+    """Write ``[basis(z) | cols...]`` into the block ``M`` (rows of ``z``) and return it."""
+    L = basis.n_columns
+    basis.transform(z, out=M[:, :L])
+    o = L
+    for c in cols:
+        M[:, o : o + c.shape[1]] = c
+        o += c.shape[1]
+    return M
 
 
 def output_source(pieces: Sequence[Piece], basis: ActiveBasis, chunk: int) -> SerialSource:
@@ -155,14 +155,8 @@ def dask_source(X: Any, U: Any, T: Any, Y: Any, basis: ActiveBasis) -> tuple[Das
     L = basis.n_columns
 
     def build(buf: np.ndarray, *blocks: np.ndarray) -> np.ndarray:
-        z = np.hstack(blocks[: 1 + (m > 0)])
-        M = buf[: z.shape[0]]
-        basis.transform(np.asarray(z, dtype=np.float64), out=M[:, :L])
-        o = L
-        for b in blocks[1 + (m > 0) :]:
-            M[:, o : o + b.shape[1]] = b
-            o += b.shape[1]
-        return M
+        z = np.asarray(np.hstack(blocks[: 1 + (m > 0)]), dtype=np.float64)
+        return _fill(buf[: z.shape[0]], basis, z, blocks[1 + (m > 0) :])
 
     delayed_parts = [p.to_delayed().ravel() for p in parts]
     inputs = list(zip(*delayed_parts, strict=True))

@@ -38,6 +38,7 @@ from ._linalg import SolveResult, numerical_rank, solve_triangular_factor
 from .exceptions import DataError, SingularMatrixError
 
 __all__ = [
+    "BlockBuffers",
     "BlockSource",
     "DaskSource",
     "SerialSource",
@@ -135,20 +136,29 @@ TASK_BLOCK_BYTES = 1 << 24
 #: Most rows of one sub-block inside a Dask task.
 TASK_BLOCK_ROWS = 16_384
 
-_TASK_BUFFERS = threading.local()
 
+class BlockBuffers:
+    """One reusable block buffer per thread, for sources whose blocks are reduced at once.
 
-def _task_buffer(rows: int, width: int) -> np.ndarray:
-    """This thread's block buffer of at least ``rows x width`` (kept between tasks).
-
-    A fresh block per task is a fresh mapping whose pages are faulted in and
-    zeroed at every task; one buffer per worker thread is not.
+    A fresh block is a fresh mapping whose pages are faulted in and zeroed on
+    every use; a buffer kept per thread is not. A block built in it is valid
+    until its thread's next block, so it must be reduced at once (or copied).
     """
-    buf = getattr(_TASK_BUFFERS, "buf", None)
-    if buf is None or buf.shape[1] != width or buf.shape[0] < rows:
-        _TASK_BUFFERS.buf = None  # free the old one before the new one is made
-        buf = _TASK_BUFFERS.buf = np.empty((rows, width))
-    return buf
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def get(self, rows: int, width: int, capacity: int = 0) -> np.ndarray:
+        """This thread's buffer as ``rows x width``, grown to ``max(rows, capacity)`` rows."""
+        buf = getattr(self._local, "buf", None)
+        if buf is None or buf.shape[1] != width or buf.shape[0] < rows:
+            self._local.buf = None  # free the old one before the new one is made
+            buf = self._local.buf = np.empty((max(rows, capacity), width))
+        return buf[:rows]
+
+
+#: The Dask tasks' buffers, kept by each worker thread between tasks.
+_TASK_BUFFERS = BlockBuffers()
 
 
 def task_rows(width: int) -> int:
@@ -179,7 +189,7 @@ class _BlockTask:
 
     def __call__(self, *raw: Any) -> Any:
         rows = self.rows
-        buf = _task_buffer(rows, self.width)
+        buf = _TASK_BUFFERS.get(rows, self.width)
         acc: Any = None
         for a in range(0, len(raw[0]), rows):
             r = self.fn(self.build(buf, *(np.asarray(p[a : a + rows]) for p in raw)))
