@@ -47,3 +47,19 @@ def duffing():
     t = np.linspace(0, 40, 8001)
     u = 0.8 * np.sin(0.7 * t) + 0.5 * np.sin(2.3 * t)
     return Duffing(), Duffing().simulate(t, u, x0=[0.5, 0.0])
+
+
+def _duffing_map(u, x0=(0.0, 0.0)):
+    """A discrete Duffing-like map with a cubic in its output state; y = x1."""
+    x = np.array(x0, float)
+    y = np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = x[0]
+        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
+    return y
+
+
+@pytest.fixture(scope="session")
+def duffing_map():
+    """``y = duffing_map(u, x0=(0, 0))``: the input-output tests' discrete system."""
+    return _duffing_map

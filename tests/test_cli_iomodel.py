@@ -24,15 +24,6 @@ def run(*args, check=None):
     return proc
 
 
-def _system(u):
-    x = np.zeros(2)
-    y = np.empty(len(u))
-    for k in range(len(u)):
-        y[k] = x[0]
-        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
-    return y
-
-
 def _csv(path, cols, names):
     rows = np.column_stack(cols)
     path.write_text(
@@ -42,11 +33,11 @@ def _csv(path, cols, names):
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
+def files(tmp_path_factory, duffing_map):
     d = tmp_path_factory.mktemp("io")
     rng = np.random.default_rng(5)
     u = 0.3 * rng.normal(size=4000)
-    y = _system(u)
+    y = duffing_map(u)
     t = 4.0 * np.arange(4000)
     return {
         "dir": d,
@@ -197,10 +188,10 @@ def test_a_small_file_declaring_a_huge_basis_is_refused_before_building(fitted, 
         load_model(path)
 
 
-def test_python_api_save_load_of_the_lagged_form(tmp_path):
+def test_python_api_save_load_of_the_lagged_form(tmp_path, duffing_map):
     rng = np.random.default_rng(2)
     u = 0.3 * rng.normal(size=1500)
-    y = _system(u)
+    y = duffing_map(u)
     model = TaylorIOModel(structure="lagged", lags=(3, 3), max_iter=5).fit(u, y)
     save_model(model, tmp_path / "lag.json")
     again = load_model(tmp_path / "lag.json")

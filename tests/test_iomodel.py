@@ -7,16 +7,6 @@ from taylorid import DataError, TaylorIOModel, metrics
 from taylorid.subspace import StabilityWarning
 
 
-def _duffing_discrete(u, x0=(0.0, 0.0)):
-    """A discrete Duffing-like map with a cubic in its output state; y = x1."""
-    x = np.array(x0, float)
-    y = np.empty(len(u))
-    for k in range(len(u)):
-        y[k] = x[0]
-        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
-    return y
-
-
 def _narx(u, y0=(0.0, 0.0)):
     """y[k] = 1.2 y[k-1] - 0.5 y[k-2] + 0.5 u[k-1] - 0.2 y[k-1]^3 + 0.1 u[k-1] y[k-2]."""
     y = np.zeros(len(u))
@@ -30,10 +20,10 @@ def _narx(u, y0=(0.0, 0.0)):
 
 
 @pytest.fixture(scope="module")
-def duffing():
+def duffing(duffing_map):
     rng = np.random.default_rng(7)
     u = 0.3 * rng.normal(size=5000)  # bounded, also at 1.5 times the input; the cubic 8 %
-    return u, _duffing_discrete(u)
+    return u, duffing_map(u)
 
 
 @pytest.fixture(scope="module")
