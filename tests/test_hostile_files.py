@@ -142,11 +142,19 @@ def test_binary_garbage_is_refused_with_one_line(tmp_path):
         read_table(p)
 
 
-def test_bad_utf8_after_the_first_line_names_the_line(tmp_path):
+@pytest.mark.parametrize(
+    ("blob", "where"),
+    [
+        (b"t,x\n0,1\n1,2\n2,\xc2", r"line 4, byte 3 \(unexpected end of data\)"),
+        # a line longer than the pieces the locator reads, a character cut between two
+        (b"t,x\n0,1\n" + b"9" * 65_535 + b"\xe2\x82\xac\xff\n", r"line 3, byte 65539 \(invalid"),
+        (b"\xef\xbb\xbft,\xffx\n0,1\n", r"line 1, byte 6 \(invalid start byte\)"),  # BOM counted
+    ],
+)
+def test_bad_utf8_names_the_line_and_byte(tmp_path, blob, where):
     p = tmp_path / "d.csv"
-    p.write_bytes(b"t,x\n0,1\n1,2\n2,\xc2")
-    needle = r"d.csv is not UTF-8 text: line 4, byte 3 \(unexpected end of data\)"
-    with pytest.raises(DataError, match=needle):
+    p.write_bytes(blob)
+    with pytest.raises(DataError, match=r"d.csv is not UTF-8 text: " + where):
         read_table(p)
 
 

@@ -9,6 +9,7 @@ file, column and row of anything it cannot read. Model files are
 
 from __future__ import annotations
 
+import codecs
 import csv
 import datetime as _dt
 import math
@@ -124,7 +125,7 @@ def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             first = fh.readline(1 << 20)
     except UnicodeDecodeError:
-        raise DataError(f"{path.name} is not UTF-8 text; is it a binary file?") from None
+        raise DataError(f"{path.name} is not UTF-8 text: {_bad_utf8(path)}") from None
     if not first.strip():
         raise DataError(f"{path.name} is empty (its first line is blank).")
     if "\x00" in first:
@@ -202,18 +203,34 @@ def _read_text_careful(path: Path, delim: str | None, header: bool, names: list[
     return np.column_stack([np.asarray(c, dtype=np.float64) for c in cols])
 
 
-def _bad_utf8(path: Path) -> str:
-    """Where a text file first stops being UTF-8 (decoding is buffered: find the line)."""
+def _bad_utf8(path: Path, piece: int = 1 << 16) -> str:
+    """Where a text file first stops being UTF-8: line and byte, read in bounded pieces.
+
+    Text decoding is buffered, so the reader's error does not say where; this
+    decodes the bytes again a piece at a time (a long line is never held whole).
+    """
+    decoder = codecs.getincrementaldecoder("utf-8")()  # a BOM is UTF-8 too: bytes count from 1
+    line, col = 1, 0  # the line being read, and its bytes before this piece
     with open(path, "rb") as fh:
-        for r, line in enumerate(fh):
+        while True:
+            chunk = fh.read(piece)
+            pending = len(decoder.getstate()[0])  # bytes of a character cut by the last piece
             try:
-                line.decode("utf-8-sig" if r == 0 else "utf-8")
+                decoder.decode(chunk, final=not chunk)
             except UnicodeDecodeError as exc:
+                at = exc.start - pending  # the bad byte's offset in `chunk` (< 0: cut before it)
+                before = chunk[: max(at, 0)]
+                n = before.count(b"\n")
+                byte = at - (before.rfind(b"\n") + 1) if n else col + at
                 return (
-                    f"line {r + 1}, byte {exc.start + 1} ({exc.reason}); is it a binary file, "
+                    f"line {line + n}, byte {byte + 1} ({exc.reason}); is it a binary file, "
                     f"or text in another encoding?"
                 )
-    return "a byte sequence that is not UTF-8."
+            if not chunk:
+                return "a byte sequence that is not UTF-8."
+            n = chunk.count(b"\n")
+            line += n
+            col = len(chunk) - (chunk.rfind(b"\n") + 1) if n else col + len(chunk)
 
 
 def _seconds(
