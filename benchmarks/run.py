@@ -262,6 +262,16 @@ def _repeats(method: str, n: int) -> int:
     return 30 if n <= 10_000 else 10 if n <= 100_000 else 3
 
 
+def _best_of(k: int, fn):
+    """The least time of ``k`` calls of ``fn()``, and the last call's result."""
+    best, out = np.inf, None
+    for _ in range(k):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def _report(
     method: str, n: int, seconds: float, extra_mb: float, coef, ref_file, floor_s=None
 ) -> dict:
@@ -330,19 +340,14 @@ def _dask_cluster(x, u, xd, floor, colocated=False):
 
         th = threading.Thread(target=sample)
         th.start()
-        seconds = np.inf
-        for _ in range(_repeats("dask-cluster", len(x))):
-            t0 = time.perf_counter()
-            m = ti.TaylorModel(degrees=DEGREES).fit(arrs[0], arrs[1], x_dot=arrs[2])
-            seconds = min(seconds, time.perf_counter() - t0)
+        k = _repeats("dask-cluster", len(x))
+        seconds, m = _best_of(
+            k, lambda: ti.TaylorModel(degrees=DEGREES).fit(*arrs[:2], x_dot=arrs[2])
+        )
         done.set()
         th.join()
         extra = sum(pk - b for pk, b in zip(peak, base, strict=True)) / 2**20
-        floor_s = np.inf
-        for _ in range(_repeats("dask-cluster", len(x))):  # the floor, workers idle
-            t0 = time.perf_counter()
-            floor()
-            floor_s = min(floor_s, time.perf_counter() - t0)
+        floor_s, _ = _best_of(k, floor)  # the floor, workers idle
         return m.coef_, seconds, extra, floor_s
 
 
