@@ -1,10 +1,10 @@
 """Time per Jacobian of the simulation error: forward differences against exact sensitivities.
 
-The baseline is `taylorid.refine` (the forward-difference refinement the
+The baseline is `taylorid.state._refine` (the forward-difference refinement the
 benchmarks used before the input-output estimator), on its own Silverbox model
 (y[k+1] from y[k], y[k-1], u[k], u[k-1]; degrees 1 and 3 plus a constant, 25
 parameters) and 16384 samples; then the same form and parameter count through
-`taylorid.simerror`, once as one long run and once as 64 windows of 256.
+`taylorid.dynamics._windows`, once as one long run and once as 64 windows of 256.
 
     python benchmarks/gradients.py --data ../shared/data/silverbox
 """
@@ -16,10 +16,8 @@ import warnings
 import numpy as np
 
 from taylorid.basis import MonomialLibrary
-from taylorid.forms import LaggedForm
-from taylorid.model import TaylorModel
-from taylorid.refine import refine_simulation_error
-from taylorid.simerror import simulate_windows
+from taylorid.dynamics import LaggedStructure, simulate_windows
+from taylorid.state import TaylorModel, refine_simulation_error
 from taylorid.studies.datasets import load_benchmark
 
 K, W = 16384, 256
@@ -47,7 +45,9 @@ def main() -> None:
 
     lib = MonomialLibrary((0, 1, 3)).build(4)
     L = lib.n_output_features_
-    form = LaggedForm(2, 2, 1, 1, lib, np.zeros((1, L)), np.ones((1, L), bool), feedthrough=False)
+    form = LaggedStructure(
+        2, 2, 1, 1, lib, np.zeros((1, L)), np.ones((1, L), bool), feedthrough=False
+    )
     theta = np.full(L, 1e-3)
     theta[1:3] = (1.5, -0.8)
     uu = u[:K, None]
@@ -62,7 +62,9 @@ def main() -> None:
     print(
         f"parameters: forward differences {int((old.coef_[0] != 0).sum())}, exact {L}; {K} samples"
     )
-    print(f"forward differences (taylorid.refine): {t_fd:.3f} s per Jacobian (nfev {res.nfev})")
+    print(
+        f"forward differences (taylorid.state._refine): {t_fd:.3f} s per Jacobian (nfev {res.nfev})"
+    )
     print(f"exact sensitivities, one {K}-sample run: {t_one:.3f} s = {t_fd / t_one:.1f}x faster")
     print(f"exact sensitivities, {B} windows of {W}: {t_win:.3f} s = {t_fd / t_win:.1f}x faster")
 

@@ -107,7 +107,7 @@ def _selection(n: int, mapped: bool) -> dict:
     import scipy.linalg as sla
 
     import taylorid as ti
-    from taylorid.sampling import d_optimal, log10_abs_det
+    from taylorid.design.sampling import d_optimal, log10_abs_det
 
     rng = np.random.default_rng(0)
     lib = ti.MonomialLibrary(DEGREES).build(P)

@@ -3,7 +3,7 @@ Samples that maximise det A
 ===========================
 
 The paper solves a square system of L samples and concludes that the samples
-should maximise ``|det A|``, without an algorithm. `taylorid.sampling.d_optimal`
+should maximise ``|det A|``, without an algorithm. `taylorid.design.sampling.d_optimal`
 maximises it (a greedy start, then exchanges); here it is compared with
 successive and random samples of the same candidates, by ``log10|det A|`` (the
 determinants themselves underflow).
@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from taylorid import MonomialLibrary
-from taylorid.sampling import contiguous, d_optimal, log10_abs_det, random
+from taylorid.design.sampling import contiguous, d_optimal, log10_abs_det, random
 
 rng = np.random.default_rng(0)
 z = rng.standard_normal((20_000, 6))

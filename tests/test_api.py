@@ -1,10 +1,12 @@
 """The public API: what `taylorid` exports, and the deprecated names kept for one version."""
 
 import importlib
+import sys
 
 import pytest
 
 import taylorid
+from taylorid.utils._compat import MOVED
 
 
 def test_every_public_estimator_is_exported():
@@ -24,20 +26,32 @@ def test_every_public_estimator_is_exported():
         assert hasattr(taylorid, name), name
 
 
-@pytest.mark.parametrize(
-    ("old", "new"),
-    [
-        ("taylorid.derivatives", "taylorid.differentiation"),
-        ("taylorid.systems", "taylorid.studies.systems"),
-    ],
-)
-def test_renamed_modules_keep_a_warning_alias(old, new):
-    module = importlib.import_module(old)
-    with pytest.warns(DeprecationWarning, match=f"{old} is deprecated; import {new}"):
-        module = importlib.reload(module)
-    target = importlib.import_module(new)
-    for name in target.__all__:
+@pytest.mark.parametrize(("old", "new"), sorted(MOVED.items()))
+def test_every_moved_module_path_keeps_a_warning_alias(old, new):
+    sys.modules.pop(f"taylorid.{old}", None)
+    with pytest.warns(DeprecationWarning, match=f"taylorid.{old} moved to taylorid.{new}"):
+        module = importlib.import_module(f"taylorid.{old}")
+    target = importlib.import_module(f"taylorid.{new}")
+    names = getattr(target, "__all__", [])
+    assert names, new
+    for name in names:
         assert getattr(module, name) is getattr(target, name)
+
+
+@pytest.mark.parametrize("gone", ["taylorid.derivatives", "taylorid.systems"])
+def test_the_aliases_deprecated_last_version_are_gone(gone):
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module(gone)
+
+
+def test_the_documented_subpackages_export_their_names():
+    for pkg in ("basis", "differentiation", "design", "solvers", "dynamics", "state", "latent"):
+        mod = importlib.import_module(f"taylorid.{pkg}")
+        for name in mod.__all__:
+            assert hasattr(mod, name), (pkg, name)
+    for pkg in ("files", "reporting"):
+        mod = importlib.import_module(f"taylorid.{pkg}")
+        assert all(hasattr(mod, n) for n in mod.__all__), pkg
 
 
 def test_the_old_cli_flag_still_works(tmp_path):

@@ -1,6 +1,12 @@
-"""The layout rules of the package, checked from its source: no import cycle (function-level
-and lazy imports included; ``TYPE_CHECKING`` blocks excluded), no file over 700 lines, no
-class over 450, and no private name imported from another module."""
+"""The layout rules of the package, checked from its source.
+
+- no import cycle, counting function-level, lazy and ``TYPE_CHECKING`` imports;
+- a layer order that no import breaks (`LAYERS`), and peers of one layer stay apart;
+- at most 15 entries at the package's top level;
+- no file over 700 lines, no class over 450;
+- no private name (``_f``) imported from another module (private *modules* of a
+  subpackage are its own business, re-exported by its ``__init__``).
+"""
 
 import ast
 from pathlib import Path
@@ -42,16 +48,14 @@ def _graph() -> tuple[dict[str, set[str]], list[tuple[str, str]]]:
     private = []
     for m, f in mods.items():
         tree = ast.parse(f.read_text())
-        typing_only = set()
-        for node in ast.walk(tree):
-            if isinstance(node, ast.If) and getattr(node.test, "id", "") == "TYPE_CHECKING":
-                typing_only |= {id(s) for s in ast.walk(node)}
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import | ast.ImportFrom) and id(node) not in typing_only:
+        for node in ast.walk(tree):  # TYPE_CHECKING imports count: a cycle is a cycle
+            if isinstance(node, ast.Import | ast.ImportFrom):
                 graph[m] |= {t for t in _targets(mods, m, node) if t != m}
                 if isinstance(node, ast.ImportFrom) and node.level:  # within the package
                     for a in node.names:
-                        if a.name.startswith("_") and not a.name.startswith("__"):
+                        private_name = a.name.startswith("_") and not a.name.startswith("__")
+                        module = any(t.endswith("." + a.name) for t in _targets(mods, m, node))
+                        if private_name and not module:
                             private.append((m, a.name))
     return graph, private
 
@@ -99,8 +103,7 @@ def test_no_import_cycles():
 
 def test_no_private_name_crosses_a_module():
     _, private = _graph()
-    modules = {"_optional", "_params", "_validation", "_linalg", "_version", "_app"}
-    assert [p for p in private if p[1] not in modules] == []  # ground-floor modules may be named
+    assert private == []
 
 
 def test_no_file_over_700_lines_and_no_class_over_450():
@@ -113,3 +116,46 @@ def test_no_file_over_700_lines_and_no_class_over_450():
             if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > 450:
                 long_classes.append(node.name)
     assert long_files == [] and long_classes == []
+
+
+#: The layers, lowest first: a module imports only from its own package or a lower layer,
+#: and the packages of one layer (the two estimators; differentiation and design) stay apart.
+LAYERS = [
+    {"_version", "exceptions"},
+    {"utils"},
+    {"basis"},
+    {"differentiation", "design"},
+    {"files"},
+    {"solvers"},
+    {"dynamics"},
+    {"reporting"},
+    {"state", "latent"},
+    {"studies"},
+    {"cli"},
+]
+
+
+def _package(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def test_no_import_breaks_the_layer_order():
+    layer = {pkg: i for i, layer_set in enumerate(LAYERS) for pkg in layer_set}
+    graph, _ = _graph()
+    assert set(layer) | {""} >= {_package(m) for m in graph}, "a package without a layer"
+    broken = []
+    for m, targets in graph.items():
+        src = _package(m)
+        if src == "":  # the top-level __init__ composes everything
+            continue
+        for t in targets:
+            dst = _package(t)
+            if dst == "" or (dst != src and layer[dst] >= layer[src]):
+                broken.append(f"{m} -> {t}")
+    assert broken == []
+
+
+def test_at_most_15_entries_at_the_top_level():
+    entries = [p.name for p in ROOT.iterdir() if p.name != "__pycache__"]
+    assert len(entries) <= 15, sorted(entries)

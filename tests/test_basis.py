@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import taylorid.basis as basis_mod
+import taylorid.basis._library as basis_mod
 from taylorid import MonomialLibrary, Term, n_features
 from taylorid.exceptions import DataError
 

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from taylorid import DataError, ModelFileError, TaylorModel, Term, load_model
 from taylorid.cli import app
-from taylorid.io import read_table
+from taylorid.files import read_table
 from taylorid.studies.systems import Duffing
 
 
@@ -270,7 +270,7 @@ def test_interrupted_save_leaves_old_model_readable(logs, tmp_path, monkeypatch)
     old.save(path)
     before = path.read_bytes()
     new = TaylorModel(degrees=(1, 3)).fit(x, t=t)
-    import taylorid.files as tio
+    import taylorid.files._safe as tio
 
     def boom(*a, **k):
         raise KeyboardInterrupt  # the user pressed Ctrl-C half way through writing

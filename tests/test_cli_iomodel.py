@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from taylorid import ModelFileError, TaylorIOModel, load_model, save_model
-from taylorid.modelfile import FORMAT_VERSION
+from taylorid.files import FORMAT_VERSION
 
 
 def run(*args, check=None):

@@ -11,14 +11,14 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from taylorid import DataError, SamplingWarning, TaylorModel
-from taylorid.files import (
+from taylorid.files._readers import read_table
+from taylorid.files._safe import (
     OutputError,
     atomic_write_text,
     check_output_dir,
     check_readable,
     file_sha256,
 )
-from taylorid.io import read_table
 
 
 # ------------------------------------------------------------------ safe writes

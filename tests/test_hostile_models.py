@@ -22,7 +22,7 @@ from taylorid import (
     load_model,
 )
 from taylorid.cli import printable
-from taylorid.printing import export_equations
+from taylorid.reporting._printing import export_equations
 from taylorid.solvers import LeastSquares
 
 HOSTILE = "x\n    import os; os.system('echo pwned')  # \x1b[31m\\input{/etc/passwd}$\\write18{ls}"

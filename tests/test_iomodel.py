@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from taylorid import DataError, TaylorIOModel, metrics
-from taylorid.subspace import StabilityWarning
+from taylorid.dynamics import StabilityWarning
 
 
 def _narx(u, y0=(0.0, 0.0)):
@@ -29,14 +29,14 @@ def duffing(duffing_map):
 @pytest.fixture(scope="module")
 def duffing_model(duffing):
     u, y = duffing
-    return TaylorIOModel(n_states=2, degrees=(2, 3), max_iter=60).fit(u[:4000], y[:4000])
+    return TaylorIOModel(n_states=2, degrees=(1, 2, 3), max_iter=60).fit(u[:4000], y[:4000])
 
 
 def test_recovers_a_polynomial_state_space_system(duffing, duffing_model):
     u, y = duffing
     model = duffing_model
     # the cubic matters: the linear model of the same data is far worse
-    lin = TaylorIOModel(n_states=2, degrees=()).fit(u[:4000], y[:4000])
+    lin = TaylorIOModel(n_states=2, degrees=(1,)).fit(u[:4000], y[:4000])
     sim = model.predict(u[4000:], y[4000:], init_window=10)
     sim_lin = lin.predict(u[4000:], y[4000:], init_window=10)
     err = metrics.nrmse(y[4010:, None], sim[10:])[0]
@@ -50,7 +50,7 @@ def test_recovers_a_polynomial_state_space_system(duffing, duffing_model):
 
 def test_order_is_chosen_on_held_out_data(duffing):
     u, y = duffing
-    model = TaylorIOModel(degrees=(3,), max_iter=5).fit(u[:4000], y[:4000])
+    model = TaylorIOModel(degrees=(1, 3), max_iter=5).fit(u[:4000], y[:4000])
     assert model.n_states_ == 2
     table = {int(k): v for k, v in model.diagnostics_["order_selection"].items()}
     assert table[2] < 0.5 * table[1]
@@ -72,7 +72,7 @@ def test_continuous_time_form(rng):
     for k in range(len(t)):
         y[k] = x[0]
         x = solve_ivp(rhs, (t[k], t[k] + 0.05), x, rtol=1e-10, atol=1e-12).y[:, -1]
-    model = TaylorIOModel(n_states=2, degrees=(2, 3), time="continuous", substeps=2, max_iter=40)
+    model = TaylorIOModel(n_states=2, degrees=(1, 2, 3), time="continuous", substeps=2, max_iter=40)
     model.fit(u[:3000], y[:3000], dt=0.05)
     sim = model.predict(u[3000:], y[3000:], init_window=10)
     assert metrics.nrmse(y[3010:, None], sim[10:])[0] < 0.01
@@ -82,7 +82,7 @@ def test_continuous_time_form(rng):
 def test_lagged_form_selects_the_true_terms(rng):
     u = 0.8 * rng.normal(size=6000)
     y = _narx(u)
-    model = TaylorIOModel(structure="lagged", lags=(2, 2), degrees=(2, 3), feedthrough=False)
+    model = TaylorIOModel(structure="lagged", lags=(2, 2), degrees=(1, 2, 3), feedthrough=False)
     model.fit(u[:5000], y[:5000])
     names = [nm for nm, c in zip(model.feature_names_, model.coef_[0], strict=True) if c != 0]
     for true in ("y~[k-1]^3", "y~[k-2] u~[k-1]"):
@@ -135,7 +135,7 @@ def test_nonlinear_benchmarks_objects(duffing):
         (np.zeros(30), np.zeros(30), {}, "too short"),
         (np.ones(500), np.ones(499), {}, "u has 500 samples, y has 499"),
         (np.arange(500.0), np.full(500, 3.0), {}, "Output 'y' is constant"),
-        (np.zeros(500), np.zeros(500), {"degrees": (1, 3)}, "integers from 2 to 9"),
+        (np.zeros(500), np.zeros(500), {"degrees": (0, 3)}, "integers from 1 to 9"),
         (np.zeros(500), np.zeros(500), {"structure": "narx"}, "structure must be"),
         (np.zeros(500), np.zeros(500), {"n_states": 0}, "n_states must be"),
     ],
@@ -160,13 +160,24 @@ def test_unstable_linear_start_is_stabilised_with_a_warning(rng):
     for k in range(2, 3000):
         y[k] = 2.0 * 1.0005 * np.cos(0.2) * y[k - 1] - 1.0005**2 * y[k - 2] + u[k - 1]
     with pytest.warns(StabilityWarning, match="unstable and has been stabilised"):
-        model = TaylorIOModel(n_states=2, degrees=(), max_iter=0).fit(u, y)
+        model = TaylorIOModel(n_states=2, degrees=(1,), max_iter=0).fit(u, y)
     assert np.max(np.abs(np.linalg.eigvals(model.linear_.A))) < 1.0
 
 
 def test_clone_and_params():
     sklearn = pytest.importorskip("sklearn")
-    m = TaylorIOModel(n_states=3, degrees=(3,), structure="state", window=64)
+    m = TaylorIOModel(n_states=3, degrees=(1, 3), structure="state", window=64)
     c = sklearn.base.clone(m)
     assert c.get_params() == m.get_params() and c is not m
     assert "n_states=3" in repr(m)
+
+
+def test_the_old_degrees_spelling_is_read_with_a_warning():
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=600)
+    y = np.convolve(u, [0.0, 0.5, 0.25], mode="full")[:600]
+    with pytest.warns(FutureWarning, match=r"Read as degrees=\(1, 3\)"):
+        old = TaylorIOModel(n_states=2, degrees=(3,), max_iter=0).fit(u, y)
+    new = TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=0).fit(u, y)
+    assert old.degrees_ == new.degrees_ == (1, 3)
+    np.testing.assert_array_equal(old.theta_, new.theta_)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from taylorid import TaylorModel
-from taylorid.report import write_report
+from taylorid.reporting._html import write_report
 from taylorid.studies.systems import Duffing
 
 

@@ -6,7 +6,7 @@ from taylorid import (
     STLSQ,
     TaylorModel,
 )
-from taylorid.selection import information_criterion, select_model
+from taylorid.state import information_criterion, select_model
 
 
 def test_select_model_by_cv_and_bic(duffing):

@@ -1,4 +1,4 @@
-"""Forms, forward sensitivities, windows and Levenberg-Marquardt (`taylorid.forms`, `simerror`)."""
+"""Forms, forward sensitivities, windows and Levenberg-Marquardt (`taylorid.dynamics._structures`, `simerror`)."""
 
 import numpy as np
 import pytest
@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from taylorid.basis import MonomialLibrary
-from taylorid.forms import LaggedForm, StateSpaceForm
-from taylorid.simerror import levenberg_marquardt, make_windows, simulate_windows
+from taylorid.dynamics import LaggedStructure, StateSpaceStructure, make_windows, simulate_windows
+from taylorid.solvers import levenberg_marquardt
 
 
 def _state_form(rng, continuous=False, feedthrough=True, bias=False):
@@ -18,7 +18,7 @@ def _state_form(rng, continuous=False, feedthrough=True, bias=False):
     F[:, lf.linear_columns_[:2]] += np.array([[0.9, 0.2], [-0.2, 0.9]]) - continuous * np.eye(2)
     G = 0.2 * rng.normal(size=(p, lg.n_output_features_))
     free_f = rng.random(F.shape) < 0.8  # some entries fixed: the packing must respect them
-    return StateSpaceForm(
+    return StateSpaceStructure(
         n, m, p, lf, lg, F, G, free_f, np.ones_like(G, bool),
         continuous=continuous, dt=0.3, substeps=2, feedthrough=feedthrough,
     )  # fmt: skip
@@ -29,7 +29,7 @@ def _lagged_form(rng, feedthrough):
     lib = MonomialLibrary((1, 2, 3)).build(na * p + nb * m)
     T = 0.03 * rng.normal(size=(p, lib.n_output_features_))
     T[0, 0] = 0.6
-    return LaggedForm(na, nb, m, p, lib, T, rng.random(T.shape) < 0.7, feedthrough=feedthrough)
+    return LaggedStructure(na, nb, m, p, lib, T, rng.random(T.shape) < 0.7, feedthrough=feedthrough)
 
 
 def _numeric(form, theta, x0, u, h=1e-6, wrt_x0=False):
@@ -63,14 +63,16 @@ def _numeric(form, theta, x0, u, h=1e-6, wrt_x0=False):
 def test_sensitivities_are_exact(make, rng):
     form = make(rng)
     theta = (
-        form.pack(form.F0, form.G0) if isinstance(form, StateSpaceForm) else form.pack(form.Theta0)
+        form.pack(form.F0, form.G0)
+        if isinstance(form, StateSpaceStructure)
+        else form.pack(form.Theta0)
     )
     x0 = 0.3 * rng.normal(size=(3, form.n))
     u = 0.5 * rng.normal(size=(3, 25, 1))
     _, dy, _ = simulate_windows(form, theta, x0, u, sensitivities=True)
     num = _numeric(form, theta, x0, u)
     assert np.max(np.abs(dy - num)) < 1e-7 * np.max(np.abs(num))
-    if isinstance(form, StateSpaceForm):
+    if isinstance(form, StateSpaceStructure):
         _, dx, _ = simulate_windows(form, theta, x0[:1], u[:1], wrt_x0=True)
         numx = _numeric(form, theta, x0[:1], u[:1], wrt_x0=True)
         assert np.max(np.abs(dx - numx)) < 1e-7 * np.max(np.abs(numx))

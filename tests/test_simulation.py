@@ -11,7 +11,7 @@ from taylorid import (
     TaylorModel,
     metrics,
 )
-from taylorid.simulation import simulate_ode
+from taylorid.dynamics import simulate_ode
 from taylorid.studies.systems import Duffing
 
 

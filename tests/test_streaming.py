@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-import taylorid.basis as basis_mod
+import taylorid.basis._library as basis_mod
 from taylorid import (
     DataError,
     IllConditionedWarning,
@@ -121,7 +121,7 @@ def test_dask_tasks_build_sub_blocks_in_one_buffer_and_read_the_scale_with_them(
     da = pytest.importorskip("dask.array")
     import dask
 
-    from taylorid.streaming import DaskSource, task_rows
+    from taylorid.solvers.streaming import DaskSource, task_rows
 
     x, u, xd, _ = data
     assert task_rows(67) == 16_384 and task_rows(20_000) == 256  # a buffer of ~16 MB at most
@@ -193,7 +193,7 @@ def test_fit_stream_from_parquet_row_groups(data, tmp_path):
     pa = pytest.importorskip("pyarrow")
     import pyarrow.parquet as pq
 
-    from taylorid.io import parquet_chunks
+    from taylorid.files._readers import parquet_chunks
 
     x, u, xd, _ = data
     cols = (

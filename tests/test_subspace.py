@@ -7,15 +7,8 @@ import pytest
 import scipy.linalg
 
 from taylorid import DataError
-from taylorid.subspace import (
-    LinearStateSpace,
-    StabilityWarning,
-    d2c,
-    kalman_smoother,
-    n4sid,
-    n4sid_orders,
-    stabilise,
-)
+from taylorid.dynamics import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
+from taylorid.latent.subspace import n4sid, n4sid_orders
 
 
 def _system(A, B, C, D):

@@ -2,15 +2,29 @@
 
 The model is ``x' = f(x, u)``, ``y = g(x, u)`` where every ``f_i`` and ``g_j``
 is a polynomial in the states and inputs (plus optional named extra terms),
-fitted by linear algebra from samples of states, inputs and derivatives.
+fitted by linear algebra from samples of states, inputs and derivatives
+(`TaylorModel`), or with latent states from inputs and outputs alone
+(`TaylorIOModel`). Both produce a `TaylorSystem` (``system_``).
+
+The subpackages, lowest layer first: ``utils`` (private), ``basis``,
+``differentiation``, ``design``, ``files``, ``solvers``, ``dynamics``,
+``reporting``, ``state`` and ``latent`` (the estimators), ``studies``, ``cli``.
 """
 
 from __future__ import annotations
 
-from . import differentiation, metrics, sampling
+from . import differentiation
 from ._version import __version__
-from .assessment import validate
-from .basis import ActiveBasis, MonomialLibrary, Term, n_features, term_support
+from .basis import (
+    ActiveBasis,
+    MonomialLibrary,
+    Term,
+    list_term_kinds,
+    n_features,
+    register_term_kind,
+    term_support,
+)
+from .design import sampling, signals
 from .differentiation import (
     Differentiator,
     FiniteDifference,
@@ -21,6 +35,17 @@ from .differentiation import (
     get_differentiator,
     list_differentiators,
 )
+from .dynamics import (
+    IOSimulation,
+    LaggedStructure,
+    Linearization,
+    Record,
+    Simulation,
+    SimulationResult,
+    StateSpaceStructure,
+    Structure,
+    TaylorSystem,
+)
 from .exceptions import (
     DataError,
     IllConditionedWarning,
@@ -30,14 +55,28 @@ from .exceptions import (
     SimulationWarning,
     SingularMatrixError,
 )
-from .iomodel import TaylorIOModel
-from .model import TaylorModel, ValidationReport
-from .persistence import load_model, save_model
-from .records import IOSimulation
-from .refine import RefineResult, refine_simulation_error
-from .selection import SelectionResult, information_criterion, select_model
-from .simulation import SimulationResult
-from .solvers import STLSQ, ExactSolver, LeastSquares, Ridge, Solver, get_solver
+from .files import list_readers, load_model, read_table, register_reader, save_model
+from .latent import TaylorIOModel
+from .reporting import ValidationReport, metrics, validate
+from .solvers import (
+    STLSQ,
+    ExactSolver,
+    LeastSquares,
+    Ridge,
+    Solver,
+    get_solver,
+    list_solvers,
+    register_solver,
+)
+from .state import (
+    RefineResult,
+    SelectionResult,
+    TaylorModel,
+    information_criterion,
+    refine_simulation_error,
+    select_model,
+)
+from .utils import _compat
 
 __all__ = [
     "STLSQ",
@@ -49,22 +88,29 @@ __all__ = [
     "IOSimulation",
     "IllConditionedWarning",
     "KalmanSmoother",
+    "LaggedStructure",
     "LeastSquares",
+    "Linearization",
     "ModelFileError",
     "MonomialLibrary",
     "NotFittedError",
+    "Record",
     "RefineResult",
     "Ridge",
     "SamplingWarning",
     "SavitzkyGolay",
     "SelectionResult",
+    "Simulation",
     "SimulationResult",
     "SimulationWarning",
     "SingularMatrixError",
     "SmoothingSpline",
     "Solver",
+    "StateSpaceStructure",
+    "Structure",
     "TaylorIOModel",
     "TaylorModel",
+    "TaylorSystem",
     "Term",
     "ValidationReport",
     "Whittaker",
@@ -74,22 +120,23 @@ __all__ = [
     "get_solver",
     "information_criterion",
     "list_differentiators",
+    "list_readers",
+    "list_solvers",
+    "list_term_kinds",
     "load_model",
     "metrics",
     "n_features",
+    "read_table",
     "refine_simulation_error",
+    "register_reader",
+    "register_solver",
+    "register_term_kind",
     "sampling",
     "save_model",
     "select_model",
+    "signals",
     "term_support",
     "validate",
 ]
 
-
-def __getattr__(name: str) -> object:
-    """``taylorid.derivatives``: the deprecated name of `taylorid.differentiation`."""
-    if name == "derivatives":
-        import importlib
-
-        return importlib.import_module(".derivatives", __name__)
-    raise AttributeError(f"module 'taylorid' has no attribute {name!r}")
+_compat.install()

@@ -124,7 +124,7 @@ def _main(
 
 def check_outputs(outputs: list[Path | None], inputs: list[Path]) -> None:
     """Refuse bad output paths before any work: same file as an input, not a regular file..."""
-    from ..files import check_output_file
+    from ..files._safe import check_output_file
 
     for out in outputs:
         if out is not None:
@@ -138,20 +138,21 @@ def split(values: list[str] | None) -> list[str]:
     return out
 
 
-def parse_degrees(text: str) -> tuple[int, ...]:
+def parse_degrees(text: str, flag: str = "--degrees", example: str = "1,3") -> tuple[int, ...]:
+    """Integers separated by commas, for ``flag`` (named in the refusal, with an example)."""
     try:
         degs = tuple(int(p) for p in text.split(",") if p.strip())
     except ValueError:
         raise ValueError(
-            f"--degrees takes integers separated by commas, e.g. 1,3; got {text!r}."
+            f"{flag} takes integers separated by commas, e.g. {example}; got {text!r}."
         ) from None
     if not degs:
-        raise ValueError("--degrees needs at least one degree, e.g. 1,3.")
+        raise ValueError(f"{flag} needs at least one integer, e.g. {example}.")
     return degs
 
 
 def parse_terms(specs: list[str], names: list[str]) -> list[Any]:
-    from ..basis import Term
+    from ..basis._library import Term
 
     out = []
     for spec in specs:
@@ -176,7 +177,7 @@ def parse_terms(specs: list[str], names: list[str]) -> list[Any]:
 
 def emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
     if as_json:
-        from ..modelfile import jsonable
+        from ..files._modelfile import jsonable
 
         typer.echo(json.dumps(jsonable(payload), indent=1))  # ASCII: control characters escaped
     else:
@@ -186,7 +187,7 @@ def emit(payload: dict[str, Any], as_json: bool, text: str) -> None:
 def load_columns(
     data: Path, model: Any, states: list[str], inputs: list[str], time: str | None
 ) -> tuple[Any, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    from ..io import read_table
+    from ..files._readers import read_table
 
     tab = read_table(data)
     prov = getattr(model, "provenance_", {}).get("columns", {})

@@ -53,69 +53,90 @@ def fit(
     ] = None,
     degrees: Annotated[
         str | None,
-        typer.Option(help="Degrees of the Taylor basis, e.g. 1,3 (input-output models: 2,3)."),
+        typer.Option(
+            help="Degrees of the Taylor basis, 1 the linear part (default 1,3 with --state, "
+            "else 1,2,3)."
+        ),
     ] = None,
     bias: Annotated[
-        bool, typer.Option("--bias/--no-bias", help="Include the constant term.")
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--bias/--no-bias",
+            help="Constant terms (default: off with --state, on for input-output models).",
+        ),
+    ] = None,
     term: Annotated[
         list[str] | None,
         typer.Option("--term", help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01."),
     ] = None,
     differentiation: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--differentiation",
             "--derivative",
             help="Derivative estimator: auto, fd, savgol, spline, whittaker, kalman "
-            "(--derivative is the old name).",
+            "(--derivative is the old name; default auto).",
         ),
-    ] = "auto",
+    ] = None,
     integral: Annotated[
-        bool,
+        bool | None,
         typer.Option(
             "--integral/--no-integral", help="The integral (weak) form instead of derivatives."
         ),
-    ] = False,
-    window: Annotated[int, typer.Option(help="Window of the integral form, in samples.")] = 20,
+    ] = None,
+    window: Annotated[
+        int | None, typer.Option(help="Window of the integral form, in samples (default 20).")
+    ] = None,
     discrete: Annotated[
-        bool,
+        bool | None,
         typer.Option(
             "--discrete/--no-discrete", help="A discrete-time model x[k+1] = f(x[k], u[k])."
         ),
-    ] = False,
-    solver: Annotated[str, typer.Option(help="lstsq, exact, ridge or stlsq.")] = "lstsq",
-    alpha: Annotated[float, typer.Option(help="Ridge / STLSQ regularisation.")] = 0.0,
-    threshold: Annotated[float, typer.Option(help="STLSQ relative threshold.")] = 0.01,
+    ] = None,
+    solver: Annotated[
+        str | None, typer.Option(help="lstsq (default), exact, ridge or stlsq.")
+    ] = None,
+    alpha: Annotated[
+        float | None, typer.Option(help="Ridge / STLSQ regularisation (default 0).")
+    ] = None,
+    threshold: Annotated[
+        float | None, typer.Option(help="STLSQ relative threshold (default 0.01).")
+    ] = None,
     select: Annotated[
-        str, typer.Option(help="Samples for --solver exact: dopt, contiguous, random.")
-    ] = "dopt",
-    start: Annotated[int, typer.Option(help="First sample (0-based) for --select contiguous.")] = 0,
-    spacing: Annotated[int, typer.Option(help="Sample spacing for --select contiguous.")] = 1,
+        str | None,
+        typer.Option(help="Samples for --solver exact: dopt (default), contiguous, random."),
+    ] = None,
+    start: Annotated[
+        int | None, typer.Option(help="First sample (0-based) for --select contiguous.")
+    ] = None,
+    spacing: Annotated[
+        int | None, typer.Option(help="Sample spacing for --select contiguous.")
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Seed for --select random.")] = None,
     states: Annotated[
-        str, typer.Option(help="Input-output models: state dimension, or auto.")
-    ] = "auto",
+        str | None, typer.Option(help="Input-output models: state dimension, or auto (default).")
+    ] = None,
     lags: Annotated[
         str | None,
         typer.Option(help="Input-output models: lagged form with NA,NB output and input lags."),
     ] = None,
     continuous: Annotated[
-        bool,
+        bool | None,
         typer.Option(
             "--continuous/--no-continuous", help="Input-output models: continuous time x' = f."
         ),
-    ] = False,
+    ] = None,
     feedthrough: Annotated[
-        bool,
+        bool | None,
         typer.Option(
             "--feedthrough/--no-feedthrough",
-            help="Input-output models: u[k] acts on y[k] directly.",
+            help="Input-output models: u[k] acts on y[k] directly (default on).",
         ),
-    ] = True,
+    ] = None,
     max_iter: Annotated[
-        int, typer.Option(help="Input-output models: optimiser iterations per stage.")
-    ] = 100,
+        int | None,
+        typer.Option(help="Input-output models: optimiser iterations per stage (default 100)."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Fit a model to a data file, save it, print its equations and diagnostics.
@@ -129,48 +150,50 @@ def fit(
       taylorid fit log.csv --state th1,th1_dot,th2,th2_dot,Ia --input Vm --time t -o m.json
       taylorid fit est.csv --input u --output y --dt 4 --states 2 -o m.json
     """
-    from ..model import TaylorModel
-    from ..statetasks import fit_state_file, solver_from_options
+    from ..state._model import TaylorModel
+    from ._state_jobs import fit_state_file, solver_from_options
 
     check_outputs([out], [data])
+    if time is not None and dt is not None:
+        raise DataError("give --time or --dt, not both.")
     s_cols, i_cols, o_cols = split(state), split(input), split(output)
-    if not s_cols:
-        _fit_io(
-            data,
-            out,
-            i_cols,
-            o_cols,
-            time,
-            dt,
-            degrees,
-            bias,
-            states,
-            lags,
-            continuous,
-            feedthrough,
-            max_iter,
-            as_json,
+    given = {k: v for k, v in locals().items() if k in _STATE_ONLY + _IO_ONLY and v is not None}
+    kind, other = ("state", _IO_ONLY) if s_cols else ("io", _STATE_ONLY)
+    wrong = [k for k in other if k in given]
+    if wrong:
+        flags = ", ".join("--" + k.replace("_", "-") for k in wrong)
+        raise DataError(
+            f"{flags} {'is' if len(wrong) == 1 else 'are'} for "
+            + (
+                "input-output models (no --state); this fit has --state columns."
+                if kind == "state"
+                else "measured-state models (--state COL...); this is an input-output fit."
+            )
         )
+    if not s_cols:
+        _fit_io(data, out, i_cols, o_cols, time, dt, degrees, bias, term, given, as_json)
         return
-    degrees = degrees or "1,3"
+    defaults = TaylorModel().get_params()
+    degs = parse_degrees(degrees) if degrees is not None else defaults["degrees"]
+    solver = solver or "lstsq"
     solv = solver_from_options(
         solver,
-        alpha=alpha,
-        threshold=threshold,
-        select=select,
-        start=start,
-        spacing=spacing,
+        alpha=0.0 if alpha is None else alpha,
+        threshold=0.01 if threshold is None else threshold,
+        select=select or "dopt",
+        start=start or 0,
+        spacing=1 if spacing is None else spacing,
         seed=seed,
     )
     model = TaylorModel(
-        degrees=parse_degrees(degrees),
-        include_bias=bias,
+        degrees=degs,
+        include_bias=defaults["include_bias"] if bias is None else bias,
         extra_terms=None,
         solver=solv if solver != "lstsq" else None,
-        differentiation=differentiation,
+        differentiation=differentiation or "auto",
         time="discrete" if discrete else "continuous",
         formulation="integral" if integral else "derivative",
-        window=window,
+        window=defaults["window"] if window is None else window,
     )
     if term:
         model.set_params(extra_terms=parse_terms(term, s_cols + i_cols))
@@ -181,13 +204,13 @@ def fit(
     for w in done.warnings:
         echo(f"warning: {w}", err=True)
     options = {
-        "degrees": degrees,
-        "bias": bias,
+        "degrees": ",".join(str(d) for d in degs),
+        "bias": model.include_bias,
         "term": term,
-        "differentiation": differentiation,
-        "integral": integral,
-        "window": window,
-        "discrete": discrete,
+        "differentiation": model.differentiation,
+        "integral": bool(integral),
+        "window": model.window,
+        "discrete": bool(discrete),
         "solver": solver,
         "alpha": alpha,
         "threshold": threshold,
@@ -203,6 +226,24 @@ def fit(
     save_and_report(model, out, data, done.columns, options, as_json, label)
 
 
+#: Options of one model kind only: given for the other kind, they are refused by name.
+_STATE_ONLY = (
+    "state_dot",
+    "differentiation",
+    "integral",
+    "window",
+    "discrete",
+    "solver",
+    "alpha",
+    "threshold",
+    "select",
+    "start",
+    "spacing",
+    "seed",
+)
+_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter")
+
+
 def _fit_io(
     data: Path,
     out: Path,
@@ -211,33 +252,46 @@ def _fit_io(
     time: str | None,
     dt: float | None,
     degrees: str | None,
-    bias: bool,
-    states: str,
-    lags: str | None,
-    continuous: bool,
-    feedthrough: bool,
-    max_iter: int,
+    bias: bool | None,
+    term: list[str] | None,
+    given: dict[str, Any],
     as_json: bool,
 ) -> None:
-    """``taylorid fit`` for input-output records (no --state): a `TaylorIOModel`."""
-    from ..iotasks import fit_io_file
+    """``taylorid fit`` for input-output records (no --state): a `TaylorIOModel`.
+
+    Every parameter not given on the command line is the estimator's own default.
+    """
+    from ..latent._model import TaylorIOModel
+    from ._io_jobs import fit_io_file
 
     if not outputs:
         raise DataError(
             "give --state columns (measured states) or --output columns (input-output)."
         )
-    degs = tuple(
-        d for d in parse_degrees(degrees or "2,3") if d != 1
-    )  # the linear part is always in
-    params: dict[str, Any] = {"degrees": degs, "include_bias": bias, "max_iter": max_iter}
-    params["feedthrough"] = feedthrough
-    params["time"] = "continuous" if continuous else "discrete"
+    if term:
+        raise DataError(
+            "--term names columns of measured states; an input-output model's extra terms "
+            "act on latent states: give them in Python (TaylorIOModel(extra_terms=...))."
+        )
+    params: dict[str, Any] = {}
+    if degrees is not None:
+        params["degrees"] = parse_degrees(degrees)
+    if bias is not None:
+        params["include_bias"] = bias
+    for key in ("feedthrough", "max_iter"):
+        if key in given:
+            params[key] = given[key]
+    if given.get("continuous"):
+        params["time"] = "continuous"
+    lags, states = given.get("lags"), given.get("states")
     if lags is not None:
-        na_nb = parse_degrees(lags)
+        if states is not None:
+            raise DataError("give --lags (the lagged form) or --states, not both.")
+        na_nb = parse_degrees(lags, "--lags", "4,4")
         if len(na_nb) != 2:
             raise DataError(f"--lags takes NA,NB (two integers), got {lags!r}.")
         params.update(structure="lagged", lags=na_nb)
-    elif states != "auto":
+    elif states is not None and states != "auto":
         if not states.isdigit() or int(states) < 1:
             raise DataError(f"--states takes a positive integer or auto, got {states!r}.")
         params["n_states"] = int(states)
@@ -246,7 +300,8 @@ def _fit_io(
     for w in warned:
         echo(f"warning: {w}", err=True)
     columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
-    options = {**params, "dt": dt, "degrees": list(degs)}
+    chosen = TaylorIOModel().get_params() | params
+    options = {**chosen, "dt": model.dt_, "degrees": list(model.degrees_)}
     model.save(out, provenance=provenance(data, columns, options), inputs=[data])
     d = model.diagnostics_
     form = "lagged" if lags is not None else f"{model.n_states_} latent states"
@@ -262,7 +317,7 @@ def _fit_io(
 
 def provenance(data: Path, columns: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
     """What a model file records of where it came from (the data file, columns, options)."""
-    from ..files import file_sha256
+    from ..files._safe import file_sha256
 
     return {
         "data_file": data.name,

@@ -42,18 +42,35 @@ def predict(
         typer.Option("--state", "-x", help="State columns, if not named as in the model."),
     ] = None,
     input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
+    init_window: InitWindow = None,
+    output: MeasuredOutputs = None,
 ) -> None:
     """Evaluate f(x, u) (and g(x, u)) at every sample of a data file.
+
+    Input-output models predict their outputs from the file's inputs (the free
+    run after the init window, as `TaylorIOModel.predict`): one column per output.
 
     Examples:
 
     \b
       taylorid predict model.json robot.csv -o derivatives.csv
+      taylorid predict io.json val.csv --init-window 10 -o y_pred.csv
     """
-    from ..model import TaylorModel
+    from ..files._persistence import load_model
+    from ..latent._model import TaylorIOModel
 
     check_outputs([out], [model_file, data])
-    model = TaylorModel.load(model_file)
+    model = load_model(model_file)
+    if isinstance(model, TaylorIOModel):
+        if state:
+            raise DataError("--state is for measured-state models; this is an input-output model.")
+        _simulate_io(model, model_file, data, out, input, output, init_window)
+        return
+    if init_window is not None or output:
+        raise DataError(
+            "--init-window and --output are for input-output models; this model has measured "
+            "states."
+        )
     _, x, u, _ = load_columns(data, model, split(state), split(input), None)
     pred = model.predict(x, u)
     suffix = "[k+1]" if model.time == "discrete" else "_dot"
@@ -65,8 +82,38 @@ def predict(
     write_csv(out, names, np.hstack(cols), [model_file, data])
 
 
+def _simulate_io(
+    model: Any,
+    model_file: Path,
+    data: Path,
+    out: Path | None,
+    input: list[str] | None,
+    output: list[str] | None,
+    init_window: int | None,
+) -> None:
+    """Simulated outputs of an input-output model on a data file, written as CSV."""
+    from ._io_jobs import simulate_io_file
+
+    with warnings.catch_warnings(record=True) as caught, status("simulating"):
+        warnings.simplefilter("always")
+        names, ysim, ok, msg = simulate_io_file(
+            model, data, inputs=split(input), outputs=split(output), init_window=init_window
+        )
+    say_warnings(caught)
+    write_csv(out, names, ysim, [model_file, data])
+    if not ok:
+        typer.echo(f"error: simulation diverged: {msg}", err=True)
+        raise typer.Exit(1)
+
+
+def say_warnings(caught: list[Any]) -> None:
+    """Each warning caught during a command, once, on standard error."""
+    for message in dict.fromkeys(str(w.message) for w in caught):
+        echo(f"warning: {message}", err=True)
+
+
 def write_csv(out: Path | None, names: list[str], data: np.ndarray, inputs: list[Path]) -> None:
-    from ..files import atomic_write_text
+    from ..files._safe import atomic_write_text
 
     head = io.StringIO()
     csv.writer(head, lineterminator="\n").writerow(names)  # quoted: a name may hold a comma
@@ -113,24 +160,25 @@ def simulate(
       taylorid simulate model.json robot_test2.csv -o sim.csv
       taylorid simulate m.json val.csv --init-window 4 -o sim.csv
     """
-    from ..io import read_table
-    from ..iomodel import TaylorIOModel
-    from ..persistence import load_model
+    from ..files._persistence import load_model
+    from ..files._readers import read_table
+    from ..latent._model import TaylorIOModel
 
     check_outputs([out], [model_file, data])
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
-        from ..iotasks import simulate_io_file
-
-        with status("simulating"):
-            names, ysim, ok, msg = simulate_io_file(
-                model, data, inputs=split(input), outputs=split(output), init_window=init_window
+        if x0 is not None or time is not None or hold != "cubic":
+            raise DataError(
+                "--x0, --time and --hold are for measured-state models; an input-output model "
+                "starts from its init window (--init-window) on the sample grid."
             )
-        write_csv(out, names, ysim, [model_file, data])
-        if not ok:
-            typer.echo(f"error: simulation diverged: {msg}", err=True)
-            raise typer.Exit(1)
+        _simulate_io(model, model_file, data, out, input, output, init_window)
         return
+    if init_window is not None or output:
+        raise DataError(
+            "--init-window and --output are for input-output models; this model has measured "
+            "states (give --x0 for the initial state)."
+        )
     tab = read_table(data)
     prov = getattr(model, "provenance_", {}).get("columns", {})
     time = time if time is not None else prov.get("time")
@@ -152,6 +200,7 @@ def simulate(
     with warnings.catch_warnings(record=True) as caught, status("simulating"):
         warnings.simplefilter("always")
         res = model.simulate(x_init, t, u, hold=hold)
+    say_warnings(caught)
     names = [time, *model.state_names_] + [f"{s}_sim" for s in model.output_names_]
     cols = [res.t[:, None], res.x] + ([res.y] if res.y is not None else [])
     write_csv(out, names, np.hstack(cols), [model_file, data])
@@ -162,7 +211,6 @@ def simulate(
             err=True,
         )
         raise typer.Exit(1)
-    _ = caught
 
 
 # ---------------------------------------------------------------------- validate
@@ -192,20 +240,24 @@ def validate(
     \b
       taylorid validate model.json robot_test2.csv --report report.html
     """
-    from ..iomodel import TaylorIOModel
-    from ..persistence import load_model
+    from ..files._persistence import load_model
+    from ..latent._model import TaylorIOModel
 
     check_outputs([plot, report], [model_file, data])
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
-        from ..iotasks import validate_io_file
+        from ._io_jobs import validate_io_file
 
         if plot is not None or report is not None:
             raise DataError("--plot and --report are for measured-state models; not yet here.")
-        with status("validating"):
+        if state:
+            raise DataError("--state is for measured-state models; this is an input-output model.")
+        with warnings.catch_warnings(record=True) as caught, status("validating"):
+            warnings.simplefilter("always")
             rows = validate_io_file(
                 model, data, inputs=split(input), outputs=split(output), init_window=init_window
             )
+        say_warnings(caught)
         lines = ["  output   free-run RMSE   NRMSE    fit %"]
         lines += [
             f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
@@ -220,9 +272,15 @@ def validate(
     _, x, u, t = load_columns(data, model, split(state), split(input), time)
     if t is None:
         raise DataError("give --time COL: the time column of the data.")
-    with warnings.catch_warnings(record=True), status("validating"):
+    if init_window is not None or output:
+        raise DataError(
+            "--init-window and --output are for input-output models; this model has measured "
+            "states."
+        )
+    with warnings.catch_warnings(record=True) as caught, status("validating"):
         warnings.simplefilter("always")
         rep = model.validate(x, u, t)
+    say_warnings(caught)
     with warnings.catch_warnings(record=True):  # overflow of a diverged model: said in the report
         warnings.simplefilter("always")
         _validation_files(model, model_file, data, t, x, u, rep, plot, report)
@@ -249,15 +307,15 @@ def _validation_files(
 ) -> None:
     """The figure and HTML report of ``validate`` (measured-state models)."""
     if plot is not None:
-        from .._optional import pyplot
-        from ..files import save_figure
-        from ..report import validation_figure
+        from ..files._safe import save_figure
+        from ..reporting._html import validation_figure
+        from ..utils._optional import pyplot
 
         fig = validation_figure(model, t, x, rep.simulation)
         save_figure(fig, plot, inputs=[model_file, data])
         pyplot().close(fig)
     if report is not None:
-        from ..report import write_report
+        from ..reporting._html import write_report
 
         write_report(
             report,
@@ -288,8 +346,8 @@ def equations(
     \b
       taylorid equations model.json --format latex
     """
-    from ..iomodel import TaylorIOModel
-    from ..persistence import load_model
+    from ..files._persistence import load_model
+    from ..latent._model import TaylorIOModel
 
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
@@ -300,7 +358,7 @@ def equations(
     if format == "text":
         echo(model.equations(precision=precision, min_contribution=min_contribution))
     elif format in ("latex", "python"):
-        from ..printing import export_equations
+        from ..reporting._printing import export_equations
 
         echo(export_equations(model, format, precision, min_contribution))
     else:

@@ -33,7 +33,7 @@ def demo(
     \b
       taylorid demo --out demo-output
     """
-    from ..files import check_output_dir
+    from ..files._safe import check_output_dir
     from ..studies.demo import run_demo
 
     check_output_dir(out)
@@ -60,7 +60,7 @@ def reproduce(
     \b
       taylorid reproduce --out reproduce-output
     """
-    from ..files import check_output_dir
+    from ..files._safe import check_output_dir
     from ..studies.paper import reproduce as run
 
     check_output_dir(out)
@@ -113,7 +113,7 @@ def benchmark(
     \b
       taylorid benchmark silverbox --data path/to/silverbox --peers sysidentpy,pysindy
     """
-    from ..files import check_output_dir
+    from ..files._safe import check_output_dir
     from ..studies.benchmarks import run_benchmark
 
     if out is not None:

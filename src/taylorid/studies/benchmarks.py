@@ -3,7 +3,7 @@
 Every benchmark is fitted by the same estimator with the same settings,
 `TaylorIOModel` with ``SHARED`` below: latent states, the order chosen on
 the held-out tail of the estimation data (``n_states="auto"``), Taylor terms of
-degrees 2 and 3 in the state equation, a linear output equation. What a
+degrees 1, 2 and 3 in the state equation, a linear output equation. What a
 recipe may change is only the degrees (documented per benchmark; none does
 today), never anything chosen on a test set. The same run fits the linear model
 (no Taylor terms); the model reported first is whichever of the two has the
@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..files import check_output_dir, save_figure
-from ..iomodel import TaylorIOModel
+from ..files._safe import check_output_dir, save_figure
+from ..latent._model import TaylorIOModel
 from .datasets import Benchmark, Record, load_benchmark
 from .peers import PEERS, run_peer
 
@@ -44,7 +44,7 @@ SHARED: dict[str, Any] = {
 class Recipe:
     """The degrees of the Taylor terms for one benchmark, and why."""
 
-    degrees: tuple[int, ...] = (2, 3)
+    degrees: tuple[int, ...] = (1, 2, 3)
     note: str = ""
 
 
@@ -109,7 +109,7 @@ def run_benchmark(
         raise ValueError(f"unknown peer {unknown[0]!r}; choose from {', '.join(PEERS)}.")
     variants = {
         f"taylorid latent state, degrees {recipe.degrees}": recipe.degrees,
-        "taylorid linear (same run)": (),
+        "taylorid linear (same run)": (1,),
     }
     scores: dict[str, dict[str, float]] = {}
     sims: dict[str, dict[str, np.ndarray]] = {}
@@ -155,7 +155,7 @@ def run_benchmark(
 
 
 def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:
-    from .._optional import pyplot
+    from ..utils._optional import pyplot
 
     plt = pyplot()
     out = check_output_dir(out)

@@ -208,7 +208,7 @@ def load_bouc_wen(folder: str | Path) -> Benchmark:
         "uval_sinesweep.mat",
         "yval_sinesweep.mat",
     )
-    from ..io import read_table
+    from ..files._readers import read_table
 
     tab = read_table(tr)
     uu, _ = tab.columns(["u_N"])

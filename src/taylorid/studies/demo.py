@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from ..files import atomic_write_text, check_output_dir, save_figure
-from ..model import TaylorModel
+from ..files._safe import atomic_write_text, check_output_dir, save_figure
+from ..state._model import TaylorModel
 from .systems import FlexibleJointRobot, paper_test
 
 __all__ = ["run_demo"]
@@ -82,7 +82,7 @@ def run_demo(
             files.append(path)
         if figure:
             try:
-                from .._optional import pyplot
+                from ..utils._optional import pyplot
 
                 plt = pyplot()
             except ImportError as exc:

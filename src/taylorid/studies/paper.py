@@ -23,12 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics, signals
-from ..basis import MonomialLibrary
+from ..basis._library import MonomialLibrary
+from ..design import signals
 from ..exceptions import DataError, IllConditionedWarning
-from ..files import atomic_write_text, check_output_dir, save_figure
-from ..model import TaylorModel
-from ..solvers import ExactSolver, LeastSquares
+from ..files._safe import atomic_write_text, check_output_dir, save_figure
+from ..reporting import metrics
+from ..solvers._solvers import ExactSolver, LeastSquares
+from ..state._model import TaylorModel
 from .systems import FlexibleJointRobot, SimulatedData, paper_test
 
 __all__ = ["NoiseStudyResult", "StudyResult", "noise_study", "reproduce"]
@@ -261,7 +262,7 @@ def _rank_correlation(
 ) -> dict[str, Any]:
     from scipy.stats import spearmanr
 
-    from ..sampling import d_optimal, log10_abs_det
+    from ..design.sampling import d_optimal, log10_abs_det
 
     by_noise = []
     n = len(fit_data.t)
@@ -328,7 +329,7 @@ def _write(
     atomic_write_text(out / "correlation.json", text)
     files.append(out / "correlation.json")
     if figures:
-        from .._optional import pyplot
+        from ..utils._optional import pyplot
 
         plt = pyplot()
         for r in result.rows:
@@ -401,7 +402,7 @@ class NoiseStudyResult:
 
 
 def _estimator_model(name: str) -> TaylorModel:
-    from ..differentiation import FiniteDifference, SavitzkyGolay, get_differentiator
+    from ..differentiation._estimators import FiniteDifference, SavitzkyGolay, get_differentiator
 
     if name == "integral":
         return TaylorModel(formulation="integral", window=20)

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .. import signals
-from ..basis import MonomialLibrary
-from ..simulation import input_function
+from ..basis._library import MonomialLibrary
+from ..design import signals
+from ..dynamics.simulation import input_function
 
 __all__ = [
     "Duffing",

@@ -1,0 +1,153 @@
+"""Input-output model jobs on data files: what ``taylorid fit/simulate/validate`` run.
+
+Each function reads the named columns of a data file, calls the library and
+returns values; the command line only parses its arguments and prints.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DataError
+from ..files._readers import Table, read_table
+from ..latent._model import TaylorIOModel
+from ..reporting import metrics
+
+__all__ = ["fit_io_file", "io_columns", "simulate_io_file", "validate_io_file"]
+
+
+def io_columns(
+    tab: Table, inputs: Sequence[str], outputs: Sequence[str], time: str | None
+) -> tuple[np.ndarray, np.ndarray | None, list[str], list[str], float | None]:
+    """Inputs (K, m), outputs (K, p) or None, their names, and the sample time of ``time``.
+
+    The time column must be uniform: a spread of more than 1 % between the
+    sample intervals is refused (the models are sampled-data models).
+    """
+    data = tab.path
+    u, u_names = tab.columns(list(inputs)) if inputs else (np.zeros((tab.data.shape[0], 0)), [])
+    y, y_names = tab.columns(list(outputs)) if outputs else (None, [])
+    dt = None
+    if time is not None:
+        t = tab.columns([time])[0][:, 0]
+        if len(t) < 2:
+            raise DataError(f"{data.name}: the time column {time!r} has fewer than 2 samples.")
+        steps = np.diff(t)
+        dt = float(np.median(steps))
+        if not dt > 0 or np.max(np.abs(steps - dt)) > 0.01 * dt:
+            bad = int(np.argmax(np.abs(steps - dt))) + 1
+            raise DataError(
+                f"{data.name}: the time column {time!r} is not uniformly sampled (median step "
+                f"{dt:.6g}, row {bad + 1} steps by {steps[bad - 1]:.6g}); resample the log first."
+            )
+    return u, y, u_names, y_names, dt
+
+
+def fit_io_file(
+    data: Path,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    *,
+    time_column: str | None = None,
+    dt: float | None = None,
+    **params: Any,
+) -> tuple[TaylorIOModel, list[str]]:
+    """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised.
+
+    ``params`` are the estimator's parameters.
+    """
+    if not outputs:
+        raise DataError("an input-output fit needs --output columns (and --input columns).")
+    if time_column is not None and dt is not None:
+        raise DataError("give --time or --dt, not both.")
+    u, y, u_names, y_names, dt_t = io_columns(read_table(data), inputs, outputs, time_column)
+    model = TaylorIOModel(**params)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model.fit(
+            u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
+        )
+    return model, _unique(str(w.message) for w in caught)
+
+
+def _unique(messages: Any) -> list[str]:
+    """Messages in order, each once (a warning raised per window is said once)."""
+    return list(dict.fromkeys(messages))
+
+
+def _init_window(model: TaylorIOModel, init_window: int | None) -> int:
+    w = model.min_init_window if init_window is None else int(init_window)
+    if w < model.min_init_window:
+        raise DataError(
+            f"--init-window {w} is too short for this model: it needs at least "
+            f"{model.min_init_window} samples to estimate its initial state."
+        )
+    return w
+
+
+def simulate_io_file(
+    model: TaylorIOModel,
+    data: Path,
+    *,
+    inputs: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+    init_window: int | None = None,
+) -> tuple[list[str], np.ndarray, bool, str]:
+    """Simulated outputs for a data file's inputs: column names, array (K, p), success, message.
+
+    The initial state comes from the first ``init_window`` samples of the
+    file's output columns when the file has them, else the model starts at rest.
+    """
+    inputs = list(inputs) or model.input_names_
+    tab = read_table(data)
+    have = [nm for nm in (list(outputs) or model.output_names_) if nm in tab.names]
+    u, y, _, _, _ = io_columns(tab, inputs, have if len(have) == model.n_outputs_ else [], None)
+    if y is not None:
+        sim = model.simulate(u, y=y, init_window=_init_window(model, init_window))
+    else:
+        if init_window:
+            raise DataError(
+                f"{data.name} has no column named {model.output_names_[0]!r}: --init-window "
+                "needs the measured outputs (or give --output COL)."
+            )
+        sim = model.simulate(u)
+    return list(model.output_names_), sim.y, sim.success, sim.message
+
+
+def validate_io_file(
+    model: TaylorIOModel,
+    data: Path,
+    *,
+    inputs: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+    init_window: int | None = None,
+) -> list[dict[str, Any]]:
+    """Free-run error figures per output after the init window (RMSE, NRMSE, fit %)."""
+    u, y, _, _, _ = io_columns(
+        read_table(data),
+        list(inputs) or model.input_names_,
+        list(outputs) or model.output_names_,
+        None,
+    )
+    assert y is not None  # outputs were named
+    w = _init_window(model, init_window)
+    sim = model.simulate(u, y=y, init_window=w)
+    rows = []
+    for j, name in enumerate(model.output_names_):
+        meas, est = y[w:, j : j + 1], sim.y[w:, j : j + 1]
+        rows.append(
+            {
+                "output": name,
+                "init_window": w,
+                "free_run_rmse": float(metrics.rmse(meas, est)[0]),
+                "free_run_nrmse": float(metrics.nrmse(meas, est)[0]),
+                "free_run_fit_percent": float(metrics.fit_percent(meas, est)[0]),
+                "success": bool(sim.success),
+            }
+        )
+    return rows

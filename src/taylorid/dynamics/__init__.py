@@ -1,0 +1,49 @@
+"""Dynamics: the fitted system, its structures, records, simulation and simulation windows.
+
+`TaylorSystem` is what both estimators produce (``system_``) and what simulation,
+linearisation, validation, reports, export and files take. Its equations are a
+`Structure`: `StateSpaceStructure` (states, latent or measured) or `LaggedStructure`
+(the lagged-output form). `Record` is one experiment's data, `Simulation` every
+simulation's result.
+"""
+
+from ._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
+from ._record import IOSimulation, Record, Simulation, SimulationResult, as_records, check_dt
+from ._structures import LaggedStructure, StateSpaceStructure, Structure
+from ._system import Linearization, TaylorSystem
+from ._windows import (
+    Windows,
+    make_windows,
+    refresh_initial_states,
+    simulate_windows,
+    window_mse,
+    window_residuals,
+)
+from .simulation import simulate_model, simulate_ode
+
+__all__ = [
+    "IOSimulation",
+    "LaggedStructure",
+    "LinearStateSpace",
+    "Linearization",
+    "Record",
+    "Simulation",
+    "SimulationResult",
+    "StabilityWarning",
+    "StateSpaceStructure",
+    "Structure",
+    "TaylorSystem",
+    "Windows",
+    "as_records",
+    "check_dt",
+    "d2c",
+    "kalman_smoother",
+    "make_windows",
+    "refresh_initial_states",
+    "simulate_model",
+    "simulate_ode",
+    "simulate_windows",
+    "stabilise",
+    "window_mse",
+    "window_residuals",
+]

@@ -1,0 +1,248 @@
+"""One data record and one simulation result, for both estimators.
+
+`Record` is one experiment: inputs ``u``, outputs ``y``, measured states ``x``
+and derivatives ``x_dot`` where there are any, the time axis ``t`` or the
+sample time ``dt``, and the state-initialisation window a protocol prescribes.
+`Record.from_data` reads what users hand over: arrays, pandas frames (columns by
+name) and `nonlinear_benchmarks` ``Input_output_data`` objects, checked.
+`as_records` turns an input-output estimator's arguments into records.
+
+`Simulation` is what every simulation returns (`SimulationResult` is the same
+class): times, states, outputs, inputs, whether the whole span was simulated and
+why not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DataError
+from ..utils._validation import as_2d, column_names
+
+__all__ = ["IOSimulation", "Record", "Simulation", "SimulationResult", "as_records", "is_io_data"]
+
+
+@dataclass
+class Simulation:
+    """What a simulation returns (like python-control's ``TimeResponseData``).
+
+    Attributes
+    ----------
+    t : ndarray (K,)
+        Times reached (``K <= len(t)`` requested when the run stopped early).
+    x : ndarray (K, n)
+        States at those times.
+    y : ndarray (K, q) or None
+        Outputs, where the model has an output equation.
+    u : ndarray (K, m) or None
+        Inputs at those times.
+    success : bool
+        Whether the whole requested span was simulated, bounded and finite.
+    message : str
+        Why it stopped, or that it reached the end.
+    nfev : int
+        Right-hand-side evaluations.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray | None = None
+    u: np.ndarray | None = None
+    success: bool = True
+    message: str = "The simulation reached the end of the time span."
+    nfev: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (
+            f"Simulation(n_steps={len(self.t)}, n_states={self.x.shape[1]}, "
+            f"success={self.success}, message={self.message!r})"
+        )
+
+
+#: The measured-state estimator's name for `Simulation` (one class).
+SimulationResult = Simulation
+#: The input-output estimator's former result type: the same class.
+IOSimulation = Simulation
+
+
+@dataclass(frozen=True)
+class Record:
+    """One experiment, as both estimators read it.
+
+    Parameters
+    ----------
+    u : ndarray (K, m) or None
+        Inputs (``None``: an autonomous system).
+    y : ndarray (K, p) or None
+        Measured outputs.
+    x : ndarray (K, n) or None
+        Measured states (the measured-state estimator's data).
+    x_dot : ndarray (K, n) or None
+        Measured state derivatives.
+    t : ndarray (K,) or None
+        Sample times.
+    dt : float or None
+        Sample time, for uniformly sampled records without ``t``.
+    init_window : int or None
+        Samples at the start that a protocol reserves for estimating the initial state.
+    name : str
+        For messages.
+
+    Examples
+    --------
+    >>> r = Record.from_data(np.zeros((5, 1)), np.ones(5), dt=0.1)
+    >>> r.u.shape, r.y.shape, r.dt, r.n_samples
+    ((5, 1), (5, 1), 0.1, 5)
+    """
+
+    u: np.ndarray | None = None
+    y: np.ndarray | None = None
+    x: np.ndarray | None = None
+    x_dot: np.ndarray | None = None
+    t: np.ndarray | None = None
+    dt: float | None = None
+    init_window: int | None = None
+    name: str = ""
+
+    @property
+    def n_samples(self) -> int:
+        for a in (self.u, self.y, self.x):
+            if a is not None:
+                return int(a.shape[0])
+        return 0
+
+    @property
+    def z(self) -> np.ndarray:
+        """``[x, u]``, the basis variables of a measured-state model."""
+        if self.x is None:
+            raise DataError(f"Record {self.name or ''} has no measured states.".replace("  ", " "))
+        return self.x if self.u is None else np.hstack([self.x, self.u])
+
+    @classmethod
+    def from_data(
+        cls,
+        u: Any,
+        y: Any = None,
+        *,
+        dt: float | None = None,
+        inputs: Sequence[str] | None = None,
+        outputs: Sequence[str] | None = None,
+        name: str = "",
+    ) -> Record:
+        """A checked input-output record from arrays, a DataFrame, or ``Input_output_data``.
+
+        A pandas DataFrame ``u`` with ``inputs`` and ``outputs`` (column names)
+        gives both from its columns; an ``Input_output_data`` object (from
+        `nonlinear_benchmarks`) gives ``u``, ``y``, its sampling time and its
+        state-initialisation window.
+        """
+        init = None
+        if is_io_data(u):
+            if y is not None:
+                raise DataError("Give y inside the Input_output_data object, not as well as it.")
+            obj = u
+            u, y = obj.u, obj.y
+            ts = getattr(obj, "sampling_time", None)
+            if dt is None and ts is not None:
+                dt = ts
+            init = getattr(obj, "state_initialization_window_length", None)
+            name = name or str(getattr(obj, "name", "") or "")
+        elif inputs is not None or outputs is not None:
+            cols = column_names(u)
+            if cols is None:
+                raise DataError("inputs=/outputs= name columns of a DataFrame; u is not one.")
+            frame = u
+            for what, want in (("input", inputs), ("output", outputs)):
+                missing = [c for c in (want or ()) if c not in cols]
+                if missing:
+                    raise DataError(
+                        f"The frame has no {what} column {missing[0]!r}; its columns are "
+                        f"{cols[:12]}{' ...' if len(cols) > 12 else ''}."
+                    )
+            u = frame[list(inputs)] if inputs else np.zeros((len(frame), 0))
+            y = frame[list(outputs)] if outputs else None
+        where = f" ({name})" if name else ""
+        U = as_2d(u, "u" + where, allow_1d=True)
+        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True)
+        if Y is not None and len(U) != len(Y):
+            raise DataError(
+                f"Inputs and outputs have different lengths{where}: u has {len(U)} samples, "
+                f"y has {len(Y)}."
+            )
+        return cls(u=U, y=Y, dt=check_dt(dt), init_window=init, name=name)
+
+
+def check_dt(dt: Any, what: str = "dt") -> float | None:
+    """``dt`` as a positive finite float (or None), refused with one line otherwise.
+
+    Examples
+    --------
+    >>> check_dt(0.5), check_dt(None)
+    (0.5, None)
+    >>> check_dt("4")
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.DataError: The sample time dt must be a positive number, got '4'.
+    """
+    if dt is None:
+        return None
+    if isinstance(dt, bool) or not isinstance(dt, int | float | np.integer | np.floating):
+        raise DataError(f"The sample time {what} must be a positive number, got {dt!r}.")
+    v = float(dt)
+    if not (np.isfinite(v) and v > 0):
+        raise DataError(f"The sample time {what} must be a positive number, got {dt!r}.")
+    return v
+
+
+def is_io_data(a: Any) -> bool:
+    """A `nonlinear_benchmarks.Input_output_data` or anything shaped like one."""
+    return hasattr(a, "u") and hasattr(a, "y") and not isinstance(a, np.ndarray)
+
+
+def as_records(u: Any, y: Any = None, dt: Any = None) -> tuple[list[Record], float | None]:
+    """Checked input-output records ``[Record, ...]`` and their common sample time.
+
+    Accepts arrays, lists of arrays, and `nonlinear_benchmarks`
+    ``Input_output_data`` objects (or lists of them), whose ``sampling_time`` and
+    ``state_initialization_window_length`` are used.
+    """
+    dt = check_dt(dt)
+    if is_io_data(u) or (isinstance(u, list | tuple) and u and all(is_io_data(a) for a in u)):
+        objs = [u] if is_io_data(u) else list(u)
+        if y is not None:
+            raise DataError("Give y inside the Input_output_data objects, not as well as them.")
+        ts = {getattr(o, "sampling_time", None) for o in objs}
+        if len(ts) > 1:
+            raise DataError(f"The records have different sampling times: {sorted(map(str, ts))}.")
+        records = [Record.from_data(o, dt=dt, name=_nth(r, len(objs))) for r, o in enumerate(objs)]
+        dt = records[0].dt
+    else:
+        if y is None:
+            raise DataError("TaylorIOModel needs the outputs y as well as the inputs u.")
+        many = isinstance(u, list | tuple) and len(u) > 0 and np.ndim(u[0]) >= 1
+        if many != (isinstance(y, list | tuple) and len(y) > 0 and np.ndim(y[0]) >= 1):
+            raise DataError("Give u and y both as arrays, or both as lists of records.")
+        if many and len(u) != len(y):
+            raise DataError(f"{len(u)} input records but {len(y)} output records.")
+        pairs = list(zip(u, y, strict=True)) if many else [(u, y)]
+        records = [
+            Record.from_data(uu, yy, dt=dt, name=_nth(r, len(pairs)))
+            for r, (uu, yy) in enumerate(pairs)
+        ]
+    m, p = records[0].u.shape[1], records[0].y.shape[1]
+    for r, rec in enumerate(records):
+        if rec.u.shape[1] != m or rec.y.shape[1] != p:
+            raise DataError(
+                f"Record {r} has {rec.u.shape[1]} inputs and {rec.y.shape[1]} outputs; record 0 "
+                f"has {m} and {p}."
+            )
+    return records, dt
+
+
+def _nth(r: int, count: int) -> str:
+    return f"record {r}" if count > 1 else ""

@@ -1,0 +1,191 @@
+"""Simulation windows with exact sensitivities: what simulation-error fits minimise.
+
+`simulate_windows` runs ``B`` windows of a structure
+(`taylorid.dynamics.StateSpaceStructure`, `taylorid.dynamics.LaggedStructure`) at once,
+each from its own initial state, and propagates the forward sensitivities
+``S = dx/dtheta`` with the form's exact one-step Jacobians:
+``S[k+1] = f_x S[k] + f_theta`` and ``dy[k] = g_x S[k] + g_theta``. One pass
+gives the residuals and the whole Jacobian; the cost of a Jacobian is one
+simulation, not one per parameter as with finite differences.
+
+Truncated windows (multiple shooting with fixed initial states, the first
+``burn`` samples of each left out of the cost) keep the optimiser out of the
+unstable regions a whole-record simulation can fall into and cost ``window``
+sequential steps instead of ``K``. States are clipped at ``bound``, so a
+diverging trial gives large finite residuals and is rejected, never a crash.
+
+`taylorid.solvers.levenberg_marquardt` minimises the windows' squared error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "Windows",
+    "make_windows",
+    "refresh_initial_states",
+    "simulate_windows",
+    "window_mse",
+    "window_residuals",
+]
+
+
+@dataclass
+class Windows:
+    """``B`` windows: initial states (B, n), inputs (B, W, m), outputs (B, W, p), burn-in."""
+
+    x0: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    burn: int
+
+    @property
+    def n_residuals(self) -> int:
+        B, W, p = self.y.shape
+        return B * (W - self.burn) * p
+
+
+def make_windows(
+    records: list[tuple[np.ndarray, np.ndarray, np.ndarray]], length: int, burn: int
+) -> Windows:
+    """Cut records ``(u, y, x0_sequence)`` into windows of ``length`` samples.
+
+    Windows overlap by ``burn`` samples, so every sample after a record's
+    first ``burn`` is scored; when the record does not end on a window, one
+    more window ends at its last sample (overlapping the one before it).
+    Records shorter than ``length`` are skipped.
+    """
+    length = int(length)
+    burn = int(min(burn, length - 1))
+    step = length - burn
+    x0s, us, ys = [], [], []
+    for u, y, xs in records:
+        K = len(y)
+        if K < length:
+            continue
+        starts = list(range(0, K - length + 1, step))
+        if starts[-1] + length < K:
+            starts.append(K - length)
+        for s in starts:
+            x0s.append(xs[s])
+            us.append(u[s : s + length])
+            ys.append(y[s : s + length])
+    if not x0s:
+        raise ValueError(f"no record has {length} samples for a window.")
+    return Windows(np.array(x0s), np.array(us), np.array(ys), burn)
+
+
+def simulate_windows(
+    form: Any,
+    theta: np.ndarray,
+    x0: np.ndarray,
+    u: np.ndarray,
+    *,
+    sensitivities: bool = False,
+    wrt_x0: bool = False,
+    bound: np.ndarray | float = np.inf,
+    states: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """Outputs (B, W, p), their Jacobian (B, W, p, P) or None, and the states.
+
+    The states are the final ones (B, n), or with ``states`` the whole
+    trajectory (B, W, n). ``wrt_x0`` appends the ``n`` initial states to the
+    parameters of the Jacobian (for estimating an initial state from an init
+    window); without ``sensitivities`` the Jacobian is then only theirs.
+    """
+    B, W, _ = u.shape
+    n, p = form.n, form.p
+    sa, oa = form.split(theta)
+    jac = sensitivities or wrt_x0
+    P = form.n_params + (n if wrt_x0 else 0)
+    x = np.array(x0, dtype=float)
+    S = None
+    if jac:
+        S = np.zeros((B, n, P))
+        if wrt_x0:
+            S[:, :, P - n :] = np.eye(n)
+    y = np.empty((B, W, p))
+    dy = np.empty((B, W, p, P)) if jac else None
+    X = np.empty((B, W, n)) if states else None
+    lim = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(W):
+            if X is not None:
+                X[:, k] = x
+            y[:, k], dyk, x, S = form.evaluate(x, S, u[:, k], sa, oa)
+            if jac:
+                dy[:, k] = dyk
+            bad = ~np.isfinite(x)
+            over = np.abs(x) > lim
+            if over.any() or bad.any():
+                x = np.clip(np.where(bad, lim, x), -lim, lim)
+                if S is not None:
+                    S[over | bad] = 0.0  # the clipped state no longer depends on theta
+                    if not np.all(np.isfinite(S)):
+                        S = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0)
+    if jac and not sensitivities:
+        dy = dy[..., form.n_params :]
+    return y, dy, (X if states else x)
+
+
+def window_residuals(
+    form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Residuals (and Jacobian) of the windows after their burn-in, flattened."""
+    y, dy, _ = simulate_windows(form, theta, win.x0, win.u, sensitivities=jac, bound=bound)
+    b = win.burn
+    r = (y[:, b:] - win.y[:, b:]).reshape(-1)
+    J = dy[:, b:].reshape(len(r), -1) if jac else None
+    return r, J
+
+
+def window_mse(form: Any, theta: np.ndarray, win: Windows, bound: Any) -> float:
+    """Mean squared error of the windows after their burn-in."""
+    r = window_residuals(form, theta, win, bound, False)[0]
+    return float(r @ r) / len(r)
+
+
+def refresh_initial_states(
+    form: Any, theta: np.ndarray, win: Windows, bound: Any, iterations: int = 3
+) -> Windows:
+    """Each window's initial state re-estimated from its own first ``burn`` samples.
+
+    Batched Gauss-Newton on ``x0`` (one small system per window), a step kept
+    only where it lowers that window's error: the model's own estimate of where
+    each window starts, as a test record's state comes from its init window.
+    The samples after the burn-in, which the cost scores, are not used.
+    """
+    b = win.burn
+    if b == 0:
+        return win
+    x0 = win.x0.copy()
+    n = x0.shape[1]
+
+    def errors(x: np.ndarray, jac: bool):
+        y, dx, _ = simulate_windows(form, theta, x, win.u[:, :b], wrt_x0=jac, bound=bound)
+        return y - win.y[:, :b], dx
+
+    r, dx = errors(x0, True)
+    cost = np.einsum("bkp,bkp->b", r, r)
+    for _ in range(iterations):
+        J = dx.reshape(len(x0), -1, n)
+        H = np.einsum("bri,brj->bij", J, J)
+        g = np.einsum("bri,br->bi", J, r.reshape(len(x0), -1))
+        damp = 1e-9 * np.trace(H, axis1=1, axis2=2)[:, None, None] + 1e-300
+        try:
+            step = np.linalg.solve(H + damp * np.eye(n), -g[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            break
+        trial = x0 + step
+        r_new, dx_new = errors(trial, True)
+        c_new = np.einsum("bkp,bkp->b", r_new, r_new)
+        better = np.isfinite(c_new) & (c_new < cost)
+        if not better.any():
+            break
+        x0[better], cost[better] = trial[better], c_new[better]
+        r[better], dx[better] = r_new[better], dx_new[better]
+    return Windows(x0, win.u, win.y, win.burn)

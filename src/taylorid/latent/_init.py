@@ -1,0 +1,274 @@
+"""How a `TaylorIOModel` fit starts: the linear model, the first Taylor terms, the windows.
+
+State form: subspace identification (with the order chosen on held-out data
+when asked), stabilised; the Kalman smoother's states; the Taylor terms by
+least squares on those states (the paper's step), kept only if they simulate
+better on held-out data than the linear model alone. Lagged form: the
+one-step least-squares fit on measured lags, with FROLS term selection.
+Each returns the form, its start parameters and the windows to optimise on.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from ..basis._library import MonomialLibrary
+from ..dynamics._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother
+from ..dynamics._structures import LaggedStructure, StateSpaceStructure
+from ..dynamics._windows import make_windows, simulate_windows, window_mse
+from ..exceptions import DataError
+from ..solvers._frols import frols
+from ..solvers._lm import levenberg_marquardt
+from ._settings import FitPlan, Settings
+from .subspace import n4sid_orders
+
+__all__ = ["init_lagged", "init_state", "lstsq_scaled", "window_state"]
+
+
+def init_state(
+    s: Settings, scaled: list, est: list, held: list, diag: dict[str, Any]
+) -> tuple[StateSpaceStructure, np.ndarray, FitPlan, LinearStateSpace]:
+    """The latent-state start: structure, parameters, windows and the linear model.
+
+    Subspace identification for every candidate order (one projection serves all),
+    the order chosen on held-out data when ``n_states="auto"``; the Kalman
+    smoother's states on every whole record; the Taylor terms by least squares on
+    them (discrete time), kept only if their held-out simulation error beats the
+    linear model's. ``diag`` gets the order table and the initialisation choice.
+    """
+    degs = s.taylor_degrees
+    m, p = s.n_inputs, s.n_outputs
+    us, ys = [e[0] for e in est], [e[1] for e in est]
+    auto = s.n_states == "auto"
+    n_cand = list(range(1, s.max_order + 1)) if auto else [int(s.n_states)]
+    horizon = int(s.horizon or max(10, 2 * max(n_cand)))
+    need = 2 * horizon * (m + p) + 2 * horizon
+    short = min(len(y) for y in ys)
+    if short < need:
+        raise DataError(
+            f"The estimation record has {short} samples (after holding out "
+            f"{s.validation_fraction:.0%}): too short for {max(n_cand)} states with horizon "
+            f"{horizon} (need {need}). Give more data, fewer states or a smaller horizon."
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", StabilityWarning)  # said below for the chosen order
+        models = n4sid_orders(us, ys, n_cand, horizon=horizon)
+    pick = n_cand[0]
+    if auto:
+        table = {n: linear_held_out(lin, scaled, held) for n, lin in models.items()}
+        errs = np.array([table[n] for n in n_cand])
+        pick = n_cand[int(np.flatnonzero(errs <= 1.05 * errs.min())[0])]
+        diag["order_selection"] = {str(k): float(v) for k, v in table.items()}
+    lin = models[pick]
+    if lin.stabilised:
+        warnings.warn(
+            f"The linear initial model of order {pick} was unstable and has been stabilised "
+            "(eigenvalues reflected inside the unit circle).",
+            StabilityWarning,
+            stacklevel=3,
+        )
+    n = lin.n_states
+    diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
+    # States: the Kalman smoother on every whole record, then cut like est / held.
+    states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    lib_f = MonomialLibrary((1, *degs), s.include_bias, s.extra_terms or None).build(n + m)
+    lib_g = MonomialLibrary((1, *degs) if s.nonlinear_output else (1,), s.include_bias)
+    lib_g.build(n + (m if s.feedthrough else 0))
+    F, G = linear_coefficients(s, lin, lib_f, lib_g)
+    free_f = np.ones_like(F, dtype=bool)
+    free_g = np.ones_like(G, dtype=bool)
+    form = StateSpaceStructure(
+        n,
+        m,
+        p,
+        lib_f,
+        lib_g,
+        F,
+        G,
+        free_f,
+        free_g,
+        continuous=s.time == "continuous",
+        dt=s.dt,
+        substeps=int(s.substeps),
+        feedthrough=bool(s.feedthrough),
+    )
+    prep = windows(s, lin, est, held, states)
+    theta_lin = form.pack(F, G)
+    candidates = {"linear": theta_lin}
+    if s.time == "discrete":
+        candidates["least squares on smoothed states"] = states_least_squares(s, form, est, states)
+    scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in candidates.items()}
+    start = min(scores, key=lambda k: scores[k])
+    diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
+    return form, candidates[start], prep, lin
+
+
+def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
+    """Held-out simulation MSE of a linear model, started from its smoothed state."""
+    errs = []
+    for U, Y, sl, r in held:
+        xs = kalman_smoother(lin, *scaled[r])
+        x0 = xs[sl.start]
+        _, ysim = lin.simulate(U, x0)
+        errs.append(np.mean((ysim - Y) ** 2))
+    return float(np.mean(errs))
+
+
+def linear_coefficients(
+    s: Settings, lin: LinearStateSpace, lib_f: MonomialLibrary, lib_g: MonomialLibrary
+) -> tuple[np.ndarray, np.ndarray]:
+    """``F``, ``G`` holding the linear model in the bases' degree-1 columns (zeros elsewhere).
+
+    Continuous time takes the continuous ``(A, B)`` whose zero-order-hold
+    discretisation is the subspace model's.
+    """
+    n, p = lin.n_states, s.n_outputs
+    F = np.zeros((n, lib_f.n_output_features_))
+    G = np.zeros((p, lib_g.n_output_features_))
+    A, B = (lin.A, lin.B) if s.time == "discrete" else d2c(lin, s.dt)
+    lin_f = lib_f.linear_columns_
+    lin_g = lib_g.linear_columns_
+    F[:, lin_f] = np.hstack([A, B])
+    G[:, lin_g] = np.hstack([lin.C, lin.D])[:, : len(lin_g)]
+    return F, G
+
+
+def states_least_squares(
+    s: Settings, form: StateSpaceStructure, est: list, states: list
+) -> np.ndarray:
+    """The paper's step on estimated states: regress x[k+1] and y[k] on the bases."""
+    Zf, Xn, Zg, Yk = [], [], [], []
+    for U, Y, sl, r in est:
+        X = states[r][sl]
+        Zf.append(np.hstack([X[:-1], U[:-1]]))
+        Xn.append(X[1:])
+        Zg.append(np.hstack([X, U]) if s.feedthrough else X)
+        Yk.append(Y)
+    F = lstsq_scaled(form.lib_f.transform(np.vstack(Zf)), np.vstack(Xn))
+    G = lstsq_scaled(form.lib_g.transform(np.vstack(Zg)), np.vstack(Yk))
+    return form.pack(F, G)
+
+
+def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: list) -> FitPlan:
+    """The stages' windows, from the linear model's settling time.
+
+    The burn-in is the number of samples the slowest mode takes to decay to 1 %
+    (10 to 500); short windows are twice that (at least 128) unless ``window``
+    is given, long ones 8 times the short; both plus the burn-in, at most the
+    shortest record. States are clipped at 10 times the smoothed states' range.
+    """
+    rho = float(np.clip(np.abs(np.linalg.eigvals(lin.A)).max(), 0.5, 0.999))
+    settle = int(np.ceil(np.log(0.01) / np.log(rho)))
+    burn = int(np.clip(settle, 10, 500))
+    short = int(s.window or max(2 * burn, 128))
+    long_ = 8 * short
+    span = min(len(e[1]) for e in est)
+    short, long_ = min(short + burn, span), min(long_ + burn, span)
+    bound = 10.0 * max(float(np.abs(s).max()) for s in states)
+    recs = [(U, Y, states[r][sl]) for U, Y, sl, r in est]
+    hrecs = [(U, Y, states[r][sl]) for U, Y, sl, r in held]
+    hspan = min(len(h[1]) for h in held)
+    hwin = min(long_, hspan)
+    held_windows = make_windows(hrecs, hwin, min(burn, hwin - 1))
+    return FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound)
+
+
+def init_lagged(
+    s: Settings, est: list, held: list, diag: dict[str, Any]
+) -> tuple[LaggedStructure, np.ndarray, FitPlan]:
+    """The lagged-form start: one-step least squares on measured lags, FROLS term selection.
+
+    The linear terms always stay; FROLS with AIC picks the nonlinear ones per
+    output. Short windows are 256 samples unless ``window`` is given, long ones
+    8 times that; no burn-in (the lag window is measured).
+    """
+    degs = s.taylor_degrees
+    na, nb = (int(v) for v in s.lags)
+    m, p = s.n_inputs, s.n_outputs
+    feed = bool(s.feedthrough) and nb > 0
+    nz = na * p + nb * m
+    lib = MonomialLibrary((1, *degs), s.include_bias, s.extra_terms or None).build(nz)
+    L = lib.n_output_features_
+    form = LaggedStructure(
+        na, nb, m, p, lib, np.zeros((p, L)), np.ones((p, L), bool), feedthrough=feed
+    )
+    k0 = max(na, nb - (0 if feed else 1), 1)
+    Z, T, lag_states = [], [], []
+    for U, Y, _, r in est:
+        if len(Y) <= k0 + 10:
+            raise DataError(f"Record {r} is too short for lags {s.lags}: {len(Y)} samples to fit.")
+        X = form.lag_states(U, Y)  # depends on the lags only, not on the coefficients
+        lag_states.append(X)
+        Z.append(form.regressors(X[k0:], U[k0:]))
+        T.append(Y[k0:])
+    Z, T = np.vstack(Z), np.vstack(T)
+    Phi = lib.transform(Z)
+    free = np.ones((p, lib.n_output_features_), dtype=bool)
+    if s.term_selection == "frols":
+        free[:] = False
+        keep = np.zeros(Phi.shape[1], dtype=bool)
+        keep[lib.linear_columns_] = True  # the linear part always stays
+        for j in range(p):
+            sel, _ = frols(Phi, T[:, j], keep=keep)
+            free[j, sel] = True
+        diag["frols_terms"] = int(free.sum())
+    Theta = np.zeros(free.shape)
+    for j in range(p):
+        cols = np.flatnonzero(free[j])
+        Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
+    form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed)
+    recs = [(U, Y, X) for (U, Y, _, _), X in zip(est, lag_states, strict=True)]
+    hrecs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in held]
+    span = min(len(r[1]) for r in recs) - k0
+    hspan = min(len(r[1]) for r in hrecs) - k0
+    recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
+    hrecs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in hrecs]
+    short = int(min(s.window or 256, span))
+    long_ = int(min(8 * short, span))
+    bound = 10.0 * max(float(np.abs(r[1]).max()) for r in recs)
+    prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
+    diag["initialisation"] = {"chosen": "one-step least squares"}
+    return form, form.pack(Theta), prep
+
+
+def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Coefficients (targets, columns) by column-scaled least squares."""
+    s = np.sqrt(np.mean(Phi**2, axis=0))
+    s = np.where(s > 0, s, 1.0)
+    coef = np.linalg.lstsq(Phi / s, T, rcond=None)[0]
+    return (coef / s[:, None]).T
+
+
+def window_state(
+    form: StateSpaceStructure | LaggedStructure,
+    theta: np.ndarray,
+    linear: LinearStateSpace | None,
+    U: np.ndarray,
+    Y: np.ndarray,
+    w: int,
+) -> np.ndarray:
+    """The (scaled) state that best explains the first ``w`` samples of scaled ``U``, ``Y``.
+
+    State form: the linear model's Kalman smoother over the window gives a
+    start, then Gauss-Newton on the model's own simulated outputs over the
+    window (exact sensitivities with respect to ``x0``). Lagged form: the
+    window holds the lags themselves, so the state at sample ``w`` is read
+    from it.
+    """
+    if isinstance(form, LaggedStructure):
+        # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
+        pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
+        return form.lag_states(pad(U), pad(Y))[w]
+    x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
+    bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
+
+    def fun(x: np.ndarray, jac: bool):
+        ys, dx, _ = simulate_windows(form, theta, x[None], U[None, :w], wrt_x0=jac, bound=bound)
+        r = (ys[0] - Y[:w]).reshape(-1)
+        return r, (dx[0].reshape(len(r), -1) if jac else None)
+
+    x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
+    return x0

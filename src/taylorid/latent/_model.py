@@ -1,0 +1,456 @@
+"""`TaylorIOModel`: Taylor state-space models identified from inputs and outputs alone.
+
+The paper's form with latent states: ``x[k+1] = f(x[k], u[k])`` (or
+``x' = f(x, u)``), ``y = g(x, u)``, each a linear part plus Taylor terms of the
+chosen degrees over ``[x, u]``. Nothing but ``u`` and ``y`` is measured, so:
+
+1. a linear model by subspace identification (`taylorid.subspace.n4sid`),
+   stabilised if need be, gives the linear part and, through the Kalman
+   smoother, a state sequence;
+2. the Taylor terms are fitted by least squares on those states (the paper's
+   linear-algebra step, on estimated states), kept only if they simulate
+   better on held-out data than the linear model;
+3. the simulation error is minimised with exact gradients
+   (`taylorid.simerror`): first on short windows started from the smoothed
+   states, then on long windows, stopping early on a held-out part of the
+   estimation data.
+
+``structure="lagged"`` fits the lagged-output (NARX) form instead, with FROLS
+term selection and the same simulation-error refinement.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..dynamics._record import IOSimulation, as_records, is_io_data
+from ..dynamics._structures import LaggedStructure, StateSpaceStructure
+from ..dynamics._system import TaylorSystem
+from ..exceptions import DataError, ModelFileError
+from ..files._modelfile import ModelFileMixin
+from ..reporting import _printing as printing
+from ..reporting import metrics
+from ..utils._params import ParamsMixin
+from ..utils._validation import as_2d, check_is_fitted
+from ._file import io_parts, io_section
+from ._init import init_lagged, init_state, window_state
+from ._settings import check_settings
+from ._stages import minimise, split_records
+from .subspace import LinearStateSpace
+
+__all__ = ["TaylorIOModel"]
+
+
+#: Levenberg-Marquardt iterations between two re-estimations of the windows' initial states.
+
+
+class TaylorIOModel(ModelFileMixin, ParamsMixin):
+    """Nonlinear state-space model with latent states, identified from inputs and outputs.
+
+    ``x[k+1] = f(x[k], u[k])`` (``time="discrete"``) or ``x' = f(x, u)``
+    (``"continuous"``) and ``y = g(x, u)``, each ``f_i``, ``g_j`` a linear part
+    plus the Taylor terms of ``degrees`` over ``[x, u]`` (the paper's basis).
+    Inputs and outputs are scaled to zero mean and unit deviation inside;
+    ``equations()`` says how.
+
+    Parameters
+    ----------
+    n_states : int or "auto", default "auto"
+        State dimension; ``"auto"`` picks the smallest order whose linear
+        model simulates within 5 % of the best on the held-out data.
+    degrees : sequence of int, default (1, 2, 3)
+        Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
+        linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
+        linear part is always there (it is where the fit starts), so 1 must be
+        listed; the old spelling without it (``(2, 3)``) is read as ``(1, 2, 3)``
+        with a `FutureWarning`, for this version.
+    structure : {"state", "lagged"}
+        ``"lagged"``: ``y[k] = f(y[k-1..k-na], u[k-d..k-nb])`` (polynomial NARX),
+        with ``lags=(na, nb)`` and FROLS term selection.
+    lags : (int, int), default (4, 4)
+        Output and input lags of the lagged form.
+    feedthrough : bool, default True
+        ``u[k]`` enters ``g`` (the state form's ``D`` and its Taylor terms) or
+        the lagged form's regressors.
+    nonlinear_output : bool, default False
+        Taylor terms in ``g`` as well as in ``f`` (state form). Off by default:
+        ``y`` can itself be taken as a state coordinate, so output terms add
+        nothing the states cannot carry, and they extrapolate worse.
+    term_selection : {"frols", None}, default "frols"
+        Lagged form only: choose the terms by FROLS and AIC.
+    include_bias : bool, default True
+        Constant terms in ``f`` and ``g`` (as `TaylorModel`'s, where the default is
+        off). Here inputs and outputs are centred, so a polynomial about the
+        physical zero (an odd cubic, say) has a constant and lower-degree terms
+        about the data's means: the constant is needed.
+    extra_terms : sequence of Term, optional
+        Named terms beside the monomials of ``f`` (friction: ``Term("tanh", j, eps)``),
+        over ``[x, u]`` in scaled coordinates (state form) or over the lagged
+        regressors (lagged form). Any registered kind (`register_term_kind`).
+    time : {"discrete", "continuous"}
+        Continuous time integrates ``f`` by RK4 on the sample grid, input held.
+    substeps : int, default 1
+        RK4 steps per sample interval (continuous time).
+    horizon : int, optional
+        Block rows of the subspace step (default ``max(10, 2 n)``).
+    window : int, optional
+        Length of the short simulation windows (default from the linear
+        model's settling time); the long windows are 8 times as long.
+    max_iter : int, default 100
+        Levenberg-Marquardt iterations at most, per stage.
+    patience : int, default 10
+        Iterations without a better held-out error before stopping.
+    validation_fraction : float, default 0.2
+        The tail of each estimation record held out for early stopping and
+        for the order and initialisation choices.
+    max_order : int, default 6
+        The largest order ``n_states="auto"`` tries.
+    stress_factor : float or None, default 1.25
+        Robustness check on estimation data: the model returned must not escape
+        (states non-finite) over the long windows it was fitted on, with the
+        estimation input scaled by this factor; otherwise an earlier iterate
+        that does not is returned (see ``diagnostics_["stress_test"]``). A prior
+        that holds for dissipative physical systems; for a system that truly
+        escapes at larger inputs, set ``None`` to skip the check.
+
+    Attributes
+    ----------
+    coef_ : ndarray
+        State-equation coefficients ``F`` (n, Lf) over ``feature_names_``.
+    coef_output_ : ndarray
+        Output-equation coefficients ``G`` (p, Lg) over ``output_feature_names_``.
+    linear_ : LinearStateSpace
+        The subspace model the fit started from (scaled coordinates).
+    diagnostics_ : dict
+        Order choice, initialisation choice, each stage's costs and timings.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = 0.3 * rng.normal(size=(3000, 1))
+    >>> x = np.zeros(2); y = np.empty(3000)
+    >>> for k in range(3000):
+    ...     y[k] = x[0]
+    ...     x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k, 0]
+    ...                   - 0.1 * x[0] ** 3])
+    >>> model = TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=30).fit(u, y)
+    >>> sim = model.predict(u[2000:], y[2000:], init_window=10)
+    >>> bool(metrics.nrmse(y[2010:, None], sim[10:])[0] < 0.01)
+    True
+    """
+
+    file_kind = "io"
+    section_writer = staticmethod(io_section)
+
+    def __init__(
+        self,
+        n_states: int | str = "auto",
+        degrees: Sequence[int] = (1, 2, 3),
+        *,
+        structure: str = "state",
+        lags: tuple[int, int] = (4, 4),
+        feedthrough: bool = True,
+        nonlinear_output: bool = False,
+        term_selection: str | None = "frols",
+        include_bias: bool = True,
+        extra_terms: Sequence[Any] | None = None,
+        time: str = "discrete",
+        substeps: int = 1,
+        horizon: int | None = None,
+        window: int | None = None,
+        max_iter: int = 100,
+        patience: int = 10,
+        validation_fraction: float = 0.2,
+        max_order: int = 6,
+        stress_factor: float | None = 1.25,
+    ) -> None:
+        self.n_states = n_states
+        self.degrees = degrees
+        self.structure = structure
+        self.lags = lags
+        self.feedthrough = feedthrough
+        self.nonlinear_output = nonlinear_output
+        self.term_selection = term_selection
+        self.include_bias = include_bias
+        self.extra_terms = extra_terms
+        self.time = time
+        self.substeps = substeps
+        self.horizon = horizon
+        self.window = window
+        self.max_iter = max_iter
+        self.patience = patience
+        self.validation_fraction = validation_fraction
+        self.max_order = max_order
+        self.stress_factor = stress_factor
+
+    # ------------------------------------------------------------------ fitting
+    def fit(
+        self,
+        u: Any,
+        y: Any = None,
+        *,
+        dt: float | None = None,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> TaylorIOModel:
+        """Identify the model from input-output records.
+
+        Parameters
+        ----------
+        u : array (K, m), list of arrays, or Input_output_data (or a list of them)
+            Inputs; with ``Input_output_data`` objects, ``y`` and ``dt`` come from them.
+        y : array (K, p) or list of arrays
+            Outputs, one record per input record.
+        dt : float, optional
+            Sample time (required for ``time="continuous"``; default 1).
+        input_names, output_names : sequence of str, optional
+            Names used by ``equations()`` and the model file.
+        """
+        t_start = _time.perf_counter()
+        settings = check_settings(self)
+        self.degrees_ = settings.degrees
+        records, dt = as_records(u, y, dt)
+        if self.time == "continuous" and dt is None:
+            raise DataError("time='continuous' needs the sample time: fit(u, y, dt=...).")
+        self.dt_ = float(dt) if dt is not None else 1.0
+        self._set_names(records, input_names, output_names)
+        self._set_scaling(records)
+        scaled = [(self._scale_u(r.u), self._scale_y(r.y)) for r in records]
+        est, held = split_records(scaled, settings.validation_fraction)
+        settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_)
+        diag: dict[str, Any] = {}
+        if settings.structure == "lagged":
+            form, theta0, plan = init_lagged(settings, est, held, diag)
+        else:
+            form, theta0, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
+        theta = minimise(settings, form, theta0, plan, diag)
+        self._set_fitted(form, theta, diag, _time.perf_counter() - t_start)
+        return self
+
+    def _set_names(self, records: list, input_names: Any, output_names: Any) -> None:
+        m, p = records[0].u.shape[1], records[0].y.shape[1]
+        self.n_inputs_, self.n_outputs_ = m, p
+        self.input_names_ = _names(input_names, m, "u", "input_names")
+        self.output_names_ = _names(output_names, p, "y", "output_names")
+
+    def _set_scaling(self, records: list) -> None:
+        U = np.vstack([r.u for r in records])
+        Y = np.vstack([r.y for r in records])
+        self.u_mean_, self.y_mean_ = U.mean(axis=0), Y.mean(axis=0)
+        su, sy = U.std(axis=0), Y.std(axis=0)
+        flat = np.flatnonzero(sy <= 1e-12 * np.maximum(np.abs(self.y_mean_), 1.0))
+        if flat.size:
+            raise DataError(
+                f"Output {self.output_names_[flat[0]]!r} is constant in the estimation data "
+                f"(value {self.y_mean_[flat[0]]:.6g}): there is nothing to identify."
+            )
+        self.u_std_ = np.where(su > 0, su, 1.0)
+        self.y_std_ = sy
+
+    def _scale_u(self, U: np.ndarray) -> np.ndarray:
+        return (U - self.u_mean_) / self.u_std_
+
+    def _scale_y(self, Y: np.ndarray) -> np.ndarray:
+        return (Y - self.y_mean_) / self.y_std_
+
+    @classmethod
+    def from_parts(
+        cls,
+        params: dict[str, Any],
+        form: StateSpaceStructure | LaggedStructure,
+        theta: np.ndarray,
+        *,
+        dt: float,
+        names: tuple[list[str], list[str]],
+        scales: dict[str, np.ndarray],
+        linear: LinearStateSpace | None = None,
+    ) -> TaylorIOModel:
+        """A fitted model rebuilt from its parts: what the model-file reader uses.
+
+        ``scales`` holds ``u_mean``, ``u_std``, ``y_mean``, ``y_std``; ``names``
+        the input and output names.
+        """
+        model = cls(**params)
+        model.degrees_ = check_settings(model).degrees
+        model.dt_ = float(dt)
+        model.input_names_, model.output_names_ = list(names[0]), list(names[1])
+        model.n_inputs_, model.n_outputs_ = len(names[0]), len(names[1])
+        model.u_mean_, model.u_std_ = scales["u_mean"], scales["u_std"]
+        model.y_mean_, model.y_std_ = scales["y_mean"], scales["y_std"]
+        if linear is not None:
+            model.linear_ = linear
+        model._set_fitted(form, theta, {}, 0.0)
+        return model
+
+    @classmethod
+    def from_dict(cls, section: Any, where: str = "model") -> TaylorIOModel:
+        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse)."""
+        parts = io_parts(section, where)
+        expected = parts.pop("feature_names")
+        model = cls.from_parts(**parts)
+        if list(model.feature_names_) != expected:
+            raise ModelFileError(
+                f"{where}: field 'model.feature_names' do not match the basis the other "
+                f"fields describe."
+            )
+        model.provenance_ = {}
+        return model
+
+    def _set_fitted(self, form, theta, diag, seconds) -> None:
+        self.form_ = form
+        self.theta_ = theta
+        if isinstance(form, StateSpaceStructure):
+            self.coef_, self.coef_output_ = form.unpack(theta)
+            self.n_states_ = form.n
+            names = [f"x{i + 1}" for i in range(form.n)]
+            self.state_names_ = names
+            self.feature_names_ = form.lib_f.get_feature_names(names + self._u_sym())
+            zg = names + (self._u_sym() if self.feedthrough else [])
+            self.output_feature_names_ = form.lib_g.get_feature_names(zg)
+        else:
+            Theta = form.unpack(theta)
+            self.coef_ = self.coef_output_ = Theta
+            self.n_states_ = form.n
+            self.state_names_ = form.state_names(self._y_sym(), self._u_sym())
+            self.feature_names_ = form.lib.get_feature_names(
+                form.regressor_names(self._y_sym(), self._u_sym())
+            )
+            self.output_feature_names_ = self.feature_names_
+        diag["fit_seconds"] = seconds
+        diag["n_parameters"] = int(form.n_params)
+        self.diagnostics_ = diag
+        self.system_ = TaylorSystem(
+            form,
+            theta,
+            input_names=self.input_names_,
+            output_names=self.output_names_,
+            state_names=self.state_names_,
+            time=self.time,
+            dt=self.dt_,
+            u_offset=self.u_mean_,
+            u_scale=self.u_std_,
+            y_offset=self.y_mean_,
+            y_scale=self.y_std_,
+            linear=getattr(self, "linear_", None),
+            substeps=int(self.substeps),
+        )
+
+    def _u_sym(self) -> list[str]:
+        return [f"{nm}~" for nm in self.input_names_]
+
+    def _y_sym(self) -> list[str]:
+        return [f"{nm}~" for nm in self.output_names_]
+
+    # ------------------------------------------------------------- prediction
+    def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
+        """The state at sample 0 that best explains the first ``init_window`` samples.
+
+        In the model's scaled coordinates; see `taylorid.ioinit.window_state`
+        (the linear model's smoother, then Gauss-Newton on the model's own
+        outputs; for the lagged form, the lags read from the window).
+        """
+        check_is_fitted(self, "theta_")
+        U = self._scale_u(as_2d(u, "u", allow_1d=True))
+        Y = self._scale_y(as_2d(y, "y", allow_1d=True))
+        w = int(init_window)
+        need = self.min_init_window
+        if w < need or w > len(Y):
+            raise DataError(
+                f"init_window={w} is too short for this model's {self.n_states_} states: it "
+                f"needs at least {need} samples (and at most the record's {len(Y)})."
+                if w < need
+                else f"init_window={w} is longer than the record ({len(Y)} samples)."
+            )
+        return window_state(self.form_, self.theta_, getattr(self, "linear_", None), U, Y, w)
+
+    def rest_state(self, u: Any = None) -> np.ndarray:
+        """The equilibrium for a constant input (default zero): where a record at rest starts.
+
+        `TaylorSystem.rest_state` of ``system_``: Newton's method on ``f(x, u) = x``
+        (discrete) or ``f(x, u) = 0`` (continuous) with the exact Jacobian; for the
+        lagged form, the window of constant outputs at the equilibrium.
+        """
+        check_is_fitted(self, "theta_")
+        return self.system_.rest_state(u)
+
+    @property
+    def min_init_window(self) -> int:
+        """Fewest samples an init window needs: the state dimension, or the longest lag."""
+        check_is_fitted(self, "theta_")
+        if isinstance(self.form_, LaggedStructure):
+            return max(self.form_.na, self.form_.nb)
+        return self.n_states_
+
+    def simulate(
+        self, u: Any, *, x0: Any = None, y: Any = None, init_window: int | None = None
+    ) -> IOSimulation:
+        """Free-run simulation for inputs ``u`` (K, m).
+
+        The initial state is ``x0`` (scaled coordinates), or estimated from the
+        first ``init_window`` samples of ``u`` and ``y`` (`initial_state`),
+        else the scaled origin (see `rest_state` for a record at rest). For the lagged form the
+        simulation starts after the init window, whose outputs are the
+        measured ones.
+        """
+        check_is_fitted(self, "theta_")
+        if is_io_data(u):
+            y = u.y if y is None else y
+            if init_window is None:
+                init_window = getattr(u, "state_initialization_window_length", None)
+            u = u.u
+        U = as_2d(u, "u", allow_1d=True)
+        if U.shape[1] != self.n_inputs_:
+            raise DataError(f"Expected {self.n_inputs_} input column(s), got {U.shape[1]}.")
+        K = len(U)
+        start = 0
+        Y = None
+        if x0 is None and init_window is not None:
+            if y is None:
+                raise DataError("init_window needs the measured outputs y of that window.")
+            Y = as_2d(y, "y", allow_1d=True)
+            if len(Y) != K:
+                raise DataError(f"u has {K} samples but y has {len(Y)}.")
+            x0 = self.initial_state(U, Y, int(init_window))
+            if isinstance(self.form_, LaggedStructure):
+                start = int(init_window)  # the first simulated sample; before it, measured
+        if start:
+            sim = self.system_.simulate(U[start:], x0)
+            sim.t, sim.u = np.arange(K) * self.dt_, U
+            windows = self.form_.lag_states(self._scale_u(U[:start]), self._scale_y(Y[:start]))
+            sim.x = np.vstack([windows, sim.x])  # the lag windows the init window holds
+            sim.y = np.vstack([Y[:start], sim.y])  # before the first simulated sample, measured
+            return sim
+        return self.system_.simulate(U, x0)
+
+    def predict(self, u: Any, y: Any = None, *, init_window: int | None = None) -> np.ndarray:
+        """Simulated outputs (K, p): `simulate` with the state from the init window."""
+        return self.simulate(u, y=y, init_window=init_window).y
+
+    def score(self, u: Any, y: Any = None, *, init_window: int | None = None) -> float:
+        """R^2 of the free-run simulation after the init window (mean over outputs)."""
+        Y = as_2d(y if y is not None else u.y, "y", allow_1d=True)
+        if init_window is None and is_io_data(u):
+            init_window = getattr(u, "state_initialization_window_length", None)
+        w = int(init_window or 0)
+        sim = self.predict(u, y, init_window=init_window)
+        return float(np.mean(metrics.r2(Y[w:], sim[w:])))
+
+    # ---------------------------------------------------------------- printing
+    def equations(self, precision: int = 4, tol: float = 0.0) -> str:
+        """The identified equations in scaled variables, then the scaling."""
+        check_is_fitted(self, "theta_")
+        return printing.io_equations(self, precision, tol)
+
+
+# ------------------------------------------------------------------- helpers
+def _names(given: Any, k: int, stem: str, what: str) -> list[str]:
+    if given is None:
+        return [stem] if k == 1 else [f"{stem}{i + 1}" for i in range(k)]
+    names = [str(v) for v in given]
+    if len(names) != k:
+        raise DataError(f"{what} has {len(names)} names for {k} column(s).")
+    return names

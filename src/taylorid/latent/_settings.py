@@ -1,0 +1,169 @@
+"""`Settings`: a `TaylorIOModel`'s parameters, checked once, as the fitting stages read them.
+
+`check_settings` validates every parameter of the estimator (types, ranges, the
+spelling of ``degrees``) and returns a frozen `Settings`; `Settings.bound_to` adds
+what the data fix (inputs, outputs, sample time). The initialisation and the
+stages take a `Settings` and return values: they never see or write the
+estimator. `FitPlan` is what the initialisation hands the stages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..dynamics._windows import Windows
+from ..exceptions import DataError
+
+__all__ = ["FitPlan", "Settings", "check_settings"]
+
+#: The largest Taylor degree an input-output model takes: beyond it the basis of even a
+#: few states explodes and the polynomial extrapolates wildly.
+MAX_IO_DEGREE = 9
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The checked parameters of one `TaylorIOModel` fit (see its docstring for each)."""
+
+    n_states: int | str
+    taylor_degrees: tuple[int, ...]  # the nonlinear degrees: ``degrees`` less 1
+    structure: str
+    lags: tuple[int, int]
+    feedthrough: bool
+    nonlinear_output: bool
+    term_selection: str | None
+    include_bias: bool
+    time: str
+    substeps: int
+    horizon: int | None
+    window: int | None
+    max_iter: int
+    patience: int
+    validation_fraction: float
+    max_order: int
+    stress_factor: float | None
+    extra_terms: tuple[Any, ...] = ()
+    n_inputs: int = 0
+    n_outputs: int = 0
+    dt: float = 1.0
+
+    @property
+    def degrees(self) -> tuple[int, ...]:
+        """All degrees of ``f``, the linear part included: ``(1, *taylor_degrees)``."""
+        return (1, *self.taylor_degrees)
+
+    def bound_to(self, n_inputs: int, n_outputs: int, dt: float) -> Settings:
+        """These settings with the dimensions and sample time of the data."""
+        return dataclasses.replace(self, n_inputs=n_inputs, n_outputs=n_outputs, dt=float(dt))
+
+
+@dataclass
+class FitPlan:
+    """The windows a fit minimises over: stage lengths, estimation and held-out windows.
+
+    ``stages`` are ``(window length, burn-in)`` pairs, short then long; ``records``
+    the estimation records ``(u, y, states)`` cut into windows per stage; ``held``
+    the held-out windows, whose initial states each round re-estimates (the one
+    field the stages update); ``bound`` the state clip of every simulation.
+    """
+
+    stages: list[tuple[int, int]]
+    records: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    held: Windows
+    bound: float
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
+
+
+def _degrees(degs: Any) -> tuple[int, ...]:
+    """The nonlinear degrees from ``degrees``, which lists the linear part (1) too.
+
+    The old spelling without 1 (``(2, 3)``, or ``()`` for the linear model) is
+    read as if 1 were there, with a `FutureWarning`, for this version.
+    """
+    if isinstance(degs, str | bytes) or not isinstance(degs, Sequence):
+        raise DataError(f"degrees must be a sequence of integers, got {degs!r}.")
+    for d in degs:
+        if not _is_int(d) or d < 1 or d > MAX_IO_DEGREE:
+            raise DataError(
+                f"degrees must be integers from 1 to {MAX_IO_DEGREE} (1 is the linear part, "
+                f"which an input-output model always has), got {d!r} in {tuple(degs)!r}."
+            )
+    if len(set(degs)) != len(degs):
+        raise DataError(f"degrees must not repeat a degree, got {tuple(degs)!r}.")
+    if 1 not in degs:
+        new = (1, *sorted(int(d) for d in degs))
+        warnings.warn(
+            f"degrees={tuple(degs)!r} is the old spelling: degrees now lists the linear part "
+            f"too, as TaylorModel's does. Read as degrees={new!r}; write that, since the old "
+            "spelling goes in the next version.",
+            FutureWarning,
+            stacklevel=4,
+        )
+    return tuple(sorted(int(d) for d in degs if d != 1))
+
+
+def check_settings(model: Any) -> Settings:
+    """Check the estimator's parameters (one line naming a bad one); return `Settings`."""
+    if model.structure not in ("state", "lagged"):
+        raise DataError(f"structure must be 'state' or 'lagged', got {model.structure!r}.")
+    if model.time not in ("discrete", "continuous"):
+        raise DataError(f"time must be 'discrete' or 'continuous', got {model.time!r}.")
+    if model.structure == "lagged" and model.time != "discrete":
+        raise DataError("The lagged form is a discrete-time form; use time='discrete'.")
+    taylor = _degrees(model.degrees)
+    n = model.n_states
+    if not (n == "auto" or (_is_int(n) and n >= 1)):
+        raise DataError(f"n_states must be a positive integer or 'auto', got {n!r}.")
+    lags = model.lags
+    if model.structure == "lagged" and (
+        not isinstance(lags, Sequence)
+        or len(lags) != 2
+        or not all(_is_int(v) and v >= 0 for v in lags)
+        or lags[0] < 1
+    ):
+        raise DataError(f"lags must be (na >= 1, nb >= 0) integers, got {lags!r}.")
+    frac = model.validation_fraction
+    if isinstance(frac, bool) or not isinstance(frac, int | float) or not 0.05 <= frac <= 0.5:
+        raise DataError(f"validation_fraction must be between 0.05 and 0.5, got {frac!r}.")
+    for name in ("max_iter", "patience", "substeps", "max_order"):
+        v = getattr(model, name)
+        if not _is_int(v) or v < (0 if name == "max_iter" else 1):
+            raise DataError(f"{name} must be a positive integer, got {v!r}.")
+    for name, least in (("horizon", 2), ("window", 2)):
+        v = getattr(model, name)
+        if v is not None and (not _is_int(v) or v < least):
+            raise DataError(f"{name} must be an integer of at least {least} (or None), got {v!r}.")
+    if model.term_selection not in ("frols", None):
+        raise DataError(f"term_selection must be 'frols' or None, got {model.term_selection!r}.")
+    c = model.stress_factor
+    if c is not None and (isinstance(c, bool) or not isinstance(c, int | float) or not c > 0):
+        raise DataError(f"stress_factor must be a positive number or None, got {c!r}.")
+    return Settings(
+        n_states=n if n == "auto" else int(n),
+        taylor_degrees=taylor,
+        structure=model.structure,
+        lags=(int(lags[0]), int(lags[1])) if model.structure == "lagged" else (4, 4),
+        feedthrough=bool(model.feedthrough),
+        nonlinear_output=bool(model.nonlinear_output),
+        term_selection=model.term_selection,
+        include_bias=bool(model.include_bias),
+        time=model.time,
+        substeps=int(model.substeps),
+        horizon=None if model.horizon is None else int(model.horizon),
+        window=None if model.window is None else int(model.window),
+        max_iter=int(model.max_iter),
+        patience=int(model.patience),
+        validation_fraction=float(frac),
+        max_order=int(model.max_order),
+        stress_factor=None if c is None else float(c),
+        extra_terms=tuple(getattr(model, "extra_terms", None) or ()),
+    )

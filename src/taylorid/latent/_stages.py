@@ -1,0 +1,155 @@
+"""The fitting stages of `TaylorIOModel`: parameter checks, the held-out split, and the
+minimisation of the simulation error by stages, with the stress test that picks the
+returned s.
+
+`TaylorIOModel.fit` reads as the pipeline (scale, split, initialise, `minimise`,
+set); the schedule of windows, rounds and fallbacks is here.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from ..dynamics._windows import (
+    Windows,
+    make_windows,
+    refresh_initial_states,
+    simulate_windows,
+    window_mse,
+    window_residuals,
+)
+from ..exceptions import DataError
+from ..solvers._lm import levenberg_marquardt
+from ._settings import FitPlan, Settings
+
+__all__ = ["ROUND", "minimise", "robust", "split_records"]
+
+#: Levenberg-Marquardt iterations between two re-estimations of the windows' initial
+#: states: enough for the parameters to move, few enough that the initial states follow.
+ROUND = 15
+
+
+def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
+    times = [r["seconds_per_iteration"] for r in rounds if r["seconds_per_iteration"]]
+    return {
+        "window": length,
+        "burn": burn,
+        "windows": windows,
+        "rounds": len(rounds),
+        "iterations": sum(r["iterations"] for r in rounds),
+        "cost_first": rounds[0]["cost_first"],
+        "cost_last": rounds[-1]["cost_last"],
+        "held_out_best": min(r["held_out_best"] for r in rounds),
+        "seconds_per_iteration": float(np.median(times)) if times else None,
+        "stopped": rounds[-1]["stopped"],
+    }
+
+
+def split_records(scaled: list, fraction: float) -> tuple[list, list]:
+    """The first part of each record for fitting; the tail held out."""
+    est, held = [], []
+    f = float(fraction)
+    for r, (U, Y) in enumerate(scaled):
+        K = len(Y)
+        cut = round(K * (1 - f))
+        if K < 40:
+            raise DataError(
+                f"Record {r} has {K} samples: too short to fit and hold out data "
+                f"(need at least 40)."
+            )
+        est.append((U[:cut], Y[:cut], slice(0, cut), r))
+        held.append((U[cut:], Y[cut:], slice(cut, K), r))
+    return est, held
+
+
+def minimise(
+    s: Settings, form: Any, theta: np.ndarray, prep: FitPlan, diag: dict[str, Any]
+) -> np.ndarray:
+    """Levenberg-Marquardt by stages (short, then long windows), in rounds.
+
+    Each round first re-estimates every window's initial state from its own
+    burn-in samples with the current model (held-out windows too), then runs
+    up to ``ROUND`` iterations; a stage ends when a round no longer improves
+    the held-out error, or its iterations are spent.
+    """
+    bound = prep.bound
+    stages = []
+    candidates = [theta]  # the start, then each round's best: the fallbacks, in order
+    for length, burn in prep.stages if s.max_iter > 0 else []:
+        win = make_windows(prep.records, length, burn)
+        held = prep.held
+        budget, best_val, rounds = int(s.max_iter), np.inf, []
+        while budget > 0:
+            win = refresh_initial_states(form, theta, win, bound)
+            held = refresh_initial_states(form, theta, held, bound)
+
+            def fun(th: np.ndarray, jac: bool, win: Windows = win):
+                return window_residuals(form, th, win, bound, jac)
+
+            def held_cost(th: np.ndarray, held: Windows = held) -> float:
+                return window_mse(form, th, held, bound)
+
+            theta, trace = levenberg_marquardt(
+                fun,
+                theta,
+                held_out=held_cost,
+                max_iter=min(ROUND, budget),
+                patience=int(s.patience),
+            )
+            rounds.append(trace.as_dict())
+            candidates.append(theta)
+            budget -= max(len(trace.cost) - 1, 1)
+            val = min(trace.held_out)
+            if val >= best_val * (1 - 1e-3):
+                break
+            best_val = val
+        stages.append(_stage_summary(length, burn, len(win.x0), rounds))
+        prep.held = held
+    diag["stages"] = stages
+    theta = robust(s, form, candidates, prep, diag)
+    diag["held_out_mse"] = window_mse(form, theta, prep.held, bound)
+    return theta
+
+
+def robust(
+    s: Settings,
+    form: Any,
+    candidates: list[np.ndarray],
+    prep: FitPlan,
+    diag: dict[str, Any],
+) -> np.ndarray:
+    """The latest candidate that does not run away when the estimation input is scaled up.
+
+    A polynomial model can be accurate on its data and still run away just
+    outside it: a finite escape, to infinity within a few hundred samples.
+    The estimation records, with their input times ``stress_factor``, are
+    simulated over the horizon the model was fitted on (the long windows,
+    each from its smoothed state); a candidate fails if its states become
+    non-finite or pass a million times the data's state range. Over that
+    horizon slow drift (a plant with an integrator, under a changed input)
+    stays bounded and passes. The one before a failing candidate (an earlier
+    round's best, finally the start) is tried next.
+    """
+    if s.stress_factor is None:
+        return candidates[-1]
+    c = float(s.stress_factor)
+    length = prep.stages[-1][0]
+    stressed = [(c * U, Y, X) for U, Y, X in prep.records]
+    win = make_windows(stressed, length, 0)
+    limit = 1e6 * max(float(np.abs(X).max()) for _, _, X in prep.records)
+    for i, th in enumerate(reversed(candidates)):
+        _, _, X = simulate_windows(form, th, win.x0, win.u, states=True)
+        if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
+            diag["stress_test"] = {"factor": c, "horizon": int(length), "rejected": i}
+            return th
+    diag["stress_test"] = {"factor": c, "rejected": len(candidates)}
+    warnings.warn(
+        f"No candidate model stays bounded with the estimation input scaled by {c}; "
+        "returning the last one. Its free run may diverge.",
+        UserWarning,
+        stacklevel=4,
+    )
+    return candidates[-1]

@@ -1,0 +1,234 @@
+"""Linear subspace identification (N4SID with CVA weighting) and the Kalman smoother.
+
+The linear model is where a latent-state Taylor model starts: its state
+sequence, smoothed from the measured inputs and outputs, is what the
+polynomial terms are first fitted on (the paper's linear-algebra step, on
+estimated states), and its matrices are the linear part that simulation-error
+minimisation starts from.
+
+The algorithm (Van Overschee and De Moor 1996; Larimore's canonical variate
+weighting): block Hankel matrices of ``horizon`` past and future samples;
+the oblique projection of the future outputs on the past along the future
+inputs, by one least-squares regression; an SVD of its CVA-weighted form gives
+the order (singular values) and a state estimate that is a linear function of
+the past window; one more regression of ``[x[k+1]; y[k]]`` on ``[x[k]; u[k]]``
+gives ``A, B, C, D`` and the noise covariances. Several records are stacked
+column-wise, never joined end to end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..dynamics._linear import (
+    LinearStateSpace,
+    StabilityWarning,
+    kalman_smoother,
+    reflect_unstable,
+)
+from ..exceptions import DataError
+
+__all__ = ["LinearStateSpace", "StabilityWarning", "kalman_smoother", "n4sid", "n4sid_orders"]
+
+
+def _hankel(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Block Hankel matrix (rows * width, cols) of the signal ``a`` (K, width)."""
+    return np.vstack([a[r : r + cols].T for r in range(rows)])
+
+
+def n4sid(
+    u: np.ndarray | Sequence[np.ndarray],
+    y: np.ndarray | Sequence[np.ndarray],
+    n: int | None = None,
+    *,
+    horizon: int = 10,
+    max_order: int | None = None,
+    radius: float = 0.9999,
+) -> LinearStateSpace:
+    """Identify a discrete-time linear state-space model from input-output records.
+
+    Parameters
+    ----------
+    u, y : array (K, m) and (K, p), or lists of them (one per record)
+        Inputs and outputs, time along axis 0. Scale them to comparable units
+        first (unit standard deviation) for a well-weighted problem.
+    n : int, optional
+        State dimension. By default the largest gap in the log of the
+        canonical correlations, up to ``max_order``.
+    horizon : int
+        Block rows of the past and future Hankel matrices (``i``); the order
+        can be at most ``horizon * p``.
+    max_order : int, optional
+        The largest order considered when ``n`` is chosen from the data.
+    radius : float
+        Eigenvalues of ``A`` outside this radius are reflected inside it
+        (with a `StabilityWarning`) before ``B`` and ``D`` are solved, since
+        an unstable ``A`` makes the output-error step overflow.
+
+    Returns
+    -------
+    LinearStateSpace
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.normal(size=(4000, 1))
+    >>> true = LinearStateSpace(np.array([[0.9, 0.2], [-0.2, 0.9]]), np.array([[1.0], [0.0]]),
+    ...     np.array([[1.0, 0.5]]), np.zeros((1, 1)), *([np.zeros((2, 2))] * 3), np.ones(2))
+    >>> _, y = true.simulate(u)
+    >>> est = n4sid(u, y, 2)
+    >>> np.sort_complex(np.linalg.eigvals(est.A)).round(4)
+    array([0.9-0.2j, 0.9+0.2j])
+    """
+    proj = _Projection(u, y, horizon)
+    sv = proj.sv
+    if n is None:
+        top = min(max_order or len(sv) - 1, len(sv) - 1)
+        logs = np.log(np.maximum(sv[: top + 1], 1e-300))
+        n = int(np.argmax(logs[:-1] - logs[1:]) + 1)
+    return proj.model(int(n), radius)
+
+
+def n4sid_orders(
+    u: np.ndarray | Sequence[np.ndarray],
+    y: np.ndarray | Sequence[np.ndarray],
+    orders: Sequence[int],
+    *,
+    horizon: int = 10,
+    radius: float = 0.9999,
+) -> dict[int, LinearStateSpace]:
+    """`n4sid` for several orders at the cost of one projection and one SVD.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.normal(size=(2000, 1)); y = np.convolve(u[:, 0], 0.8 ** np.arange(50))[:2000]
+    >>> models = n4sid_orders(u, y, [1, 2])
+    >>> round(float(models[1].A[0, 0]), 3)
+    0.8
+    """
+    proj = _Projection(u, y, horizon)
+    return {int(n): proj.model(int(n), radius) for n in orders}
+
+
+class _Projection:
+    """The CVA-weighted oblique projection of one data set, from which every order follows."""
+
+    def __init__(self, u: Any, y: Any, horizon: int) -> None:
+        self.us = [np.asarray(a, float).reshape(len(a), -1) for a in ([u] if _one(u) else u)]
+        self.ys = [np.asarray(a, float).reshape(len(a), -1) for a in ([y] if _one(y) else y)]
+        i = int(horizon)
+        self._check(i)
+        us, ys = self.us, self.ys
+        m, p = us[0].shape[1], ys[0].shape[1]
+        blocks = []
+        for uu, yy in zip(us, ys, strict=True):
+            j = len(uu) - 2 * i + 1
+            U, Y = _hankel(uu, 2 * i, j), _hankel(yy, 2 * i, j)
+            blocks.append(
+                (U[: i * m], U[i * m :], Y[: i * p], Y[i * p :], uu[i : i + j], yy[i : i + j])
+            )
+        Up, Uf, Yp, Yf = (np.hstack([b[q] for b in blocks]) for q in range(4))
+        self.Uk, self.Yk = (np.vstack([b[q] for b in blocks]) for q in (4, 5))
+        self.Wp = Wp = np.vstack([Up, Yp])
+        # Oblique projection: regress Yf on [Uf; Wp]; the Wp part is O_i = L_w Wp.
+        coef = np.linalg.lstsq(np.vstack([Uf, Wp]).T, Yf.T, rcond=None)[0]
+        self.Lw = coef[Uf.shape[0] :].T  # (i p, i (m + p))
+        # CVA weighting: W1 = (Yf Pi_Uf^perp Yf^T)^(-1/2); right factor from Wp Pi_Uf^perp.
+        Ef = Yf.T - Uf.T @ np.linalg.lstsq(Uf.T, Yf.T, rcond=None)[0]
+        Wr = Wp.T - Uf.T @ np.linalg.lstsq(Uf.T, Wp.T, rcond=None)[0]
+        ncol = Ef.shape[0]
+        self.W1 = _inv_sqrt(Ef.T @ Ef / ncol)
+        Rw = np.linalg.qr(Wr / np.sqrt(ncol), mode="r")
+        self.Usv, self.sv, _ = np.linalg.svd(self.W1 @ self.Lw @ Rw.T, full_matrices=False)
+        self.ends = np.cumsum([b[0].shape[1] for b in blocks])
+        self.m, self.p = m, p
+
+    def _check(self, i: int) -> None:
+        us, ys = self.us, self.ys
+        if len(us) != len(ys):
+            raise DataError(f"n4sid: {len(us)} input records but {len(ys)} output records.")
+        m, p = us[0].shape[1], ys[0].shape[1]
+        if i < 1:
+            raise DataError(f"n4sid: horizon must be at least 1, got {i}.")
+        for r, (uu, yy) in enumerate(zip(us, ys, strict=True)):
+            if len(uu) != len(yy):
+                raise DataError(
+                    f"n4sid: record {r} has {len(uu)} input samples but {len(yy)} output samples."
+                )
+            if len(uu) - 2 * i + 1 < 2 * i * (m + p):
+                raise DataError(
+                    f"n4sid: record {r} has {len(uu)} samples, too few for horizon {i} "
+                    f"(need at least {2 * i * (m + p) + 2 * i - 1}); use a smaller horizon."
+                )
+
+    def model(self, n: int, radius: float) -> LinearStateSpace:
+        """The order-``n`` model: ``A, C`` from the observability matrix, ``B, D`` by
+        output error."""
+        sv, Usv, W1, p, m = self.sv, self.Usv, self.W1, self.p, self.m
+        if not 1 <= n <= len(sv):
+            raise DataError(
+                f"n4sid: the order must be between 1 and {len(sv)} (horizon x outputs)."
+            )
+        # Observability matrix Gamma = W1^-1 U S^(1/2): C its first block row, A by
+        # shift invariance.
+        G = np.linalg.solve(W1, Usv[:, :n] * np.sqrt(sv[:n]))
+        C = G[:p]
+        A0 = np.linalg.lstsq(G[:-p], G[p:], rcond=None)[0]
+        A = reflect_unstable(A0, radius)
+        # B, D and each record's initial state by least squares on the simulated output,
+        # which is linear in them: the output error, not the equation error, is what counts.
+        B, D = _output_error_bd(A, C, self.us, self.ys)
+        # Noise covariances from the state estimates x = Gamma^+ O_i (same basis as Gamma).
+        M = (Usv[:, :n] / np.sqrt(sv[:n])).T @ W1 @ self.Lw
+        X = (M @ self.Wp).T  # (columns, n): consecutive columns are consecutive times
+        w, v = [], []
+        for a, bnd in zip(np.r_[0, self.ends[:-1]], self.ends, strict=True):
+            xk, uk = X[a : bnd - 1], self.Uk[a : bnd - 1]
+            w.append(X[a + 1 : bnd] - xk @ A.T - uk @ B.T)
+            v.append(self.Yk[a : bnd - 1] - xk @ C.T - uk @ D.T)
+        res = np.hstack([np.vstack(w), np.vstack(v)])
+        cov = res.T @ res / max(len(res) - n - m, 1)
+        Q, R, S = cov[:n, :n], cov[n:, n:], cov[:n, n:]
+        return LinearStateSpace(A, B, C, D, Q, R, S, sv, stabilised=A is not A0)
+
+
+def _output_error_bd(
+    A: np.ndarray, C: np.ndarray, us: list[np.ndarray], ys: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``B, D`` minimising the simulated output's error, given ``A, C`` (x0 free per record)."""
+    n, p, m = A.shape[0], C.shape[0], us[0].shape[1]
+    rows, rhs = [], []
+    for r, (u, y) in enumerate(zip(us, ys, strict=True)):
+        K = len(u)
+        # Z[k] = sum_{l<k} A^(k-1-l) (I kron u[l]): y depends on vec(B) through C Z[k].
+        Z = np.zeros((K, n, n * m))
+        Ak = np.zeros((K, n, n))  # A^k for the initial state
+        Ak[0] = np.eye(n)
+        drive = np.einsum("kj,ab->kajb", u, np.eye(n)).reshape(K, n, m * n)
+        for k in range(K - 1):
+            Z[k + 1] = A @ Z[k] + drive[k]
+            Ak[k + 1] = A @ Ak[k]
+        regB = np.einsum("pn,knq->kpq", C, Z)  # (K, p, n m), vec(B) column-major in (n, m)
+        regD = np.einsum("km,pq->kpqm", u, np.eye(p)).reshape(K, p, p * m)
+        regX = np.zeros((K, p, n * len(us)))
+        regX[:, :, r * n : (r + 1) * n] = np.einsum("pn,knq->kpq", C, Ak)
+        rows.append(np.concatenate([regB, regD, regX], axis=2).reshape(K * p, -1))
+        rhs.append(y.reshape(-1))
+    theta = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    B = theta[: n * m].reshape(m, n).T
+    D = theta[n * m : n * m + p * m].reshape(p, m)
+    return B, D
+
+
+def _one(a: object) -> bool:
+    return isinstance(a, np.ndarray) or not isinstance(a, list | tuple)
+
+
+def _inv_sqrt(Mx: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh((Mx + Mx.T) / 2)
+    w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
+    return (V / np.sqrt(w)) @ V.T

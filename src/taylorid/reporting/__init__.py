@@ -1,0 +1,10 @@
+"""What is said about a fitted system: equations, error figures, validation and reports.
+
+Everything here takes a fitted `taylorid.dynamics.TaylorSystem` (or the estimator that
+holds one), whichever estimator built it.
+"""
+
+from . import metrics
+from ._validation import ResidualAnalysis, ValidationReport, residual_analysis, validate
+
+__all__ = ["ResidualAnalysis", "ValidationReport", "metrics", "residual_analysis", "validate"]

@@ -1,0 +1,136 @@
+"""Levenberg-Marquardt with column scaling and early stopping on held-out data.
+
+The optimiser of every simulation-error fit: `TaylorIOModel`'s stages, the
+initial-state estimates of its windows, and `refine_simulation_error`.
+``fun(theta, jac)`` gives the residuals and, when asked, their exact Jacobian;
+the Jacobian is computed only at accepted points.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Trace", "levenberg_marquardt"]
+
+#: Damping trials per iteration before giving up: the damping grows by 4**12, about 1.7e7.
+MAX_DAMPING_TRIALS = 12
+#: Damping factor after a rejected trial, and divisor after an accepted one (Nielsen's
+#: asymmetric update: raise fast, lower slowly, so an accepted step is rarely followed by
+#: a rejected one).
+DAMPING_UP, DAMPING_DOWN = 4.0, 3.0
+
+
+@dataclass
+class Trace:
+    """What the optimiser did: costs per iteration, held-out costs, timings."""
+
+    cost: list[float] = field(default_factory=list)
+    held_out: list[float] = field(default_factory=list)
+    seconds_per_iteration: list[float] = field(default_factory=list)
+    best_iteration: int = 0
+    stopped: str = ""
+    jacobians: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "iterations": len(self.cost) - 1,
+            "cost_first": self.cost[0] if self.cost else None,
+            "cost_last": self.cost[-1] if self.cost else None,
+            "held_out_best": min(self.held_out) if self.held_out else None,
+            "best_iteration": self.best_iteration,
+            "seconds_per_iteration": float(np.median(self.seconds_per_iteration))
+            if self.seconds_per_iteration
+            else None,
+            "stopped": self.stopped,
+            "jacobians": self.jacobians,
+        }
+
+
+def levenberg_marquardt(
+    fun: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
+    theta0: np.ndarray,
+    *,
+    held_out: Callable[[np.ndarray], float] | None = None,
+    max_iter: int = 100,
+    patience: int = 10,
+    rtol: float = 1e-7,
+) -> tuple[np.ndarray, Trace]:
+    """Minimise ``|r(theta)|^2`` by Levenberg-Marquardt with column scaling.
+
+    ``fun(theta, jac)`` returns the residuals and, with ``jac``, their
+    Jacobian. Each iteration solves the damped normal equations through one
+    eigendecomposition of the scaled Gauss-Newton matrix, so several damping
+    values cost little; a trial that is not finite or not better is
+    rejected and the damping raised. Trials are judged on their residuals
+    alone; the Jacobian is computed only at the point accepted. With ``held_out``, the returned
+    parameters are those of the best held-out cost seen, and the loop stops
+    after ``patience`` iterations without improving it.
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 1, 50); y = 2.0 * np.exp(-3.0 * t)
+    >>> def fun(th, jac):
+    ...     e = np.exp(-th[1] * t); r = th[0] * e - y
+    ...     return r, (np.column_stack([e, -th[0] * t * e]) if jac else None)
+    >>> th, tr = levenberg_marquardt(fun, np.array([1.0, 1.0]))
+    >>> th.round(6)
+    array([2., 3.])
+    """
+    theta = np.array(theta0, dtype=float)
+    r, J = fun(theta, True)
+    trace_jacobians = 1
+    cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+    trace = Trace(cost=[cost], jacobians=trace_jacobians)
+    best = theta.copy()
+    best_val = held_out(theta) if held_out is not None else cost
+    trace.held_out.append(best_val)
+    lam, stall, since_best = 1e-3, 0, 0
+    for it in range(1, max_iter + 1):
+        t0 = time.perf_counter()
+        g = J.T @ r
+        H = J.T @ J
+        d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+        w, V = np.linalg.eigh(H / np.outer(d, d))
+        gs = V.T @ (g / d)
+        accepted = False
+        for _ in range(MAX_DAMPING_TRIALS):
+            step = -(V @ (gs / (np.maximum(w, 0.0) + lam))) / d
+            trial = theta + step
+            r_new = fun(trial, False)[0]  # residuals only: most trials are rejected
+            c_new = float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+            if c_new < cost:
+                accepted = True
+                break
+            lam *= DAMPING_UP
+        if not accepted:
+            trace.stopped = "no decrease at the largest damping"
+            break
+        lam = max(lam / DAMPING_DOWN, 1e-12)
+        rel = (cost - c_new) / max(cost, 1e-300)
+        r_new, J = fun(trial, True)  # the Jacobian, at the accepted point only
+        trace.jacobians += 1
+        theta, r, cost = trial, r_new, c_new
+        trace.cost.append(cost)
+        val = held_out(theta) if held_out is not None else cost
+        trace.held_out.append(val)
+        trace.seconds_per_iteration.append(time.perf_counter() - t0)
+        if val < best_val:
+            best, best_val, since_best = theta.copy(), val, 0
+            trace.best_iteration = it
+        else:
+            since_best += 1
+            if since_best >= patience:
+                trace.stopped = f"held-out error not improved for {patience} iterations"
+                break
+        stall = stall + 1 if rel < rtol else 0
+        if stall >= 3:
+            trace.stopped = "converged (relative decrease below rtol)"
+            break
+    else:
+        trace.stopped = "max_iter reached"
+    return best, trace

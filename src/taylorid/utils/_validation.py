@@ -1,0 +1,197 @@
+"""Input checking shared by all estimators.
+
+Messages say what is wrong and where (argument, column, row) and how to fix it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DataError, NotFittedError, SamplingWarning
+
+
+def column_names(a: Any) -> list[str] | None:
+    """Column names of a pandas DataFrame (or Series), else ``None``."""
+    cols = getattr(a, "columns", None)
+    if cols is not None:
+        return [str(c) for c in cols]
+    name = getattr(a, "name", None)
+    if name is not None and getattr(a, "ndim", 0) == 1:
+        return [str(name)]
+    return None
+
+
+def as_2d(
+    a: Any,
+    name: str,
+    *,
+    allow_1d: bool = False,
+    names: Sequence[str] | None = None,
+) -> np.ndarray:
+    """Convert ``a`` to a finite float64 array of shape (n_samples, n_columns).
+
+    Parameters
+    ----------
+    a : array_like or DataFrame
+        The data, time along axis 0.
+    name : str
+        The argument's name, used in messages (``"x"``, ``"u"``...).
+    allow_1d : bool
+        Accept a 1-D array as a single column.
+    names : sequence of str, optional
+        Column names for messages; defaults to ``name1, name2, ...``.
+    """
+    if hasattr(a, "to_numpy"):
+        a = a.to_numpy(dtype=float)
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{name} must be numeric; could not convert it to float: {exc}") from None
+    if arr.ndim == 1:
+        if not allow_1d:
+            raise DataError(
+                f"Expected 2D array for {name}, got 1D array of length {arr.shape[0]} instead. "
+                f"Reshape your data using {name}.reshape(-1, 1) if it has a single column."
+            )
+        arr = arr.reshape(-1, 1)
+    elif arr.ndim != 2:
+        raise DataError(f"Expected 2D array for {name} (n_samples, n_columns), got {arr.ndim}D.")
+    if arr.shape[0] == 0:
+        raise DataError(f"{name} has no samples (0 rows).")
+    check_finite(arr, name, names)
+    return arr
+
+
+def check_finite(arr: np.ndarray, name: str, names: Sequence[str] | None = None) -> None:
+    """Raise a `DataError` naming the first non-finite value's column and row.
+
+    Checks in row blocks, so no full-size boolean temporary is made.
+    """
+    step = 1 << 16
+    for s in range(0, arr.shape[0], step):
+        if not np.isfinite(arr[s : s + step]).all():
+            break
+    else:
+        return
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        rows, cols = np.nonzero(bad)
+        first = int(np.argmin(rows * arr.shape[1] + cols))
+        row, col = int(rows[first]), int(cols[first])
+        kind = "NaN" if np.isnan(arr[row, col]) else "inf"
+        label = names[col] if names is not None and col < len(names) else f"{name}{col + 1}"
+        count = int(bad[:, col].sum())
+        raise DataError(
+            f"{name} contains {kind} in column '{label}' (index {col}), first at row {row} "
+            f"({count} non-finite value(s) in that column). Remove or interpolate those rows."
+        )
+
+
+def check_consistent_length(**arrays: np.ndarray | None) -> int:
+    """Check that all given arrays have the same number of rows; return it."""
+    lengths = {k: v.shape[0] for k, v in arrays.items() if v is not None}
+    if len(set(lengths.values())) > 1:
+        detail = ", ".join(f"{k}: {n}" for k, n in lengths.items())
+        raise DataError(f"Found input variables with inconsistent numbers of samples: [{detail}].")
+    return next(iter(lengths.values()))
+
+
+def check_time(t: Any, n_samples: int) -> np.ndarray:
+    """Return a strictly increasing float time vector of length ``n_samples``.
+
+    A scalar ``t`` is taken as the sampling interval.
+    """
+    t_arr = np.asarray(t, dtype=np.float64)
+    if t_arr.ndim == 0:
+        dt = float(t_arr)
+        if not np.isfinite(dt) or dt <= 0:
+            raise DataError(f"The sampling interval t must be a positive number, got {dt}.")
+        return np.arange(n_samples) * dt
+    t_arr = t_arr.reshape(-1)
+    if t_arr.shape[0] != n_samples:
+        raise DataError(
+            f"Found input variables with inconsistent numbers of samples: "
+            f"[x: {n_samples}, t: {t_arr.shape[0]}]."
+        )
+    check_finite(t_arr.reshape(-1, 1), "t", ["t"])
+    steps = np.diff(t_arr)
+    if steps.size and not np.all(steps > 0):
+        row = int(np.argmax(steps <= 0)) + 1
+        what = "repeated" if steps[row - 1] == 0 else "decreasing"
+        raise DataError(
+            f"t must be strictly increasing, but it is {what} at row {row} "
+            f"(t[{row - 1}] = {t_arr[row - 1]!r}, t[{row}] = {t_arr[row]!r})."
+        )
+    warn_irregular_time(steps)
+    return t_arr
+
+
+def warn_irregular_time(steps: np.ndarray, name: str = "t") -> None:
+    """Warn (`SamplingWarning`) when time steps vary by more than 1 %.
+
+    Steps that take only a few distinct values are called quantised (time
+    stamps rounded to a coarse clock); others non-uniform. Neither is refused:
+    the derivative estimators take uneven grids.
+    """
+    if steps.size < 2:
+        return
+    med = float(np.median(steps))
+    lo, hi = float(steps.min()), float(steps.max())
+    if hi - lo <= 0.01 * med:
+        return
+    values = np.unique(np.round(steps / (hi * 1e-9)) * (hi * 1e-9))
+    if values.size <= 4:
+        shown = ", ".join(f"{v:.6g}" for v in values)
+        warnings.warn(
+            f"{name} looks quantised: its steps take only the values {shown} (median {med:.6g}); "
+            f"time stamps rounded to a coarse clock? If the sampling is uniform, give the "
+            f"sampling interval instead of the time column.",
+            SamplingWarning,
+            stacklevel=3,
+        )
+    else:
+        row = int(np.argmax(np.abs(steps - med))) + 1
+        warnings.warn(
+            f"{name} is not uniformly sampled: steps from {lo:.6g} to {hi:.6g} (median {med:.6g}; "
+            f"furthest at row {row}).",
+            SamplingWarning,
+            stacklevel=3,
+        )
+
+
+def check_is_fitted(estimator: Any, attribute: str = "coef_") -> None:
+    """Raise `NotFittedError` unless ``estimator`` has ``attribute``."""
+    if not hasattr(estimator, attribute):
+        raise NotFittedError(
+            f"This {type(estimator).__name__} instance is not fitted yet. "
+            f"Call 'fit' with appropriate arguments before using this estimator."
+        )
+
+
+def as_list(a: Any) -> list[Any] | None:
+    """``None`` stays ``None``; a list or tuple of trajectories stays a list; else ``[a]``."""
+    if a is None:
+        return None
+    if isinstance(a, list | tuple):
+        return list(a)
+    return [a]
+
+
+def positive_int(value: Any, name: str, minimum: int = 1) -> int:
+    """``value`` as an int of at least ``minimum``; floats, strings and booleans refused.
+
+    Examples
+    --------
+    >>> positive_int(-1, "chunk_size")
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.DataError: chunk_size must be an integer of at least 1, got -1.
+    """
+    ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+    if not ok or value < minimum:
+        raise DataError(f"{name} must be an integer of at least {minimum}, got {value!r}.")
+    return int(value)
