@@ -1,10 +1,11 @@
 """Time per Jacobian of the simulation error: forward differences against exact sensitivities.
 
-The baseline is `taylorid.state._refine` (the forward-difference refinement the
-benchmarks used before the input-output estimator), on its own Silverbox model
-(y[k+1] from y[k], y[k-1], u[k], u[k-1]; degrees 1 and 3 plus a constant, 25
-parameters) and 16384 samples; then the same form and parameter count through
-`taylorid.dynamics._windows`, once as one long run and once as 64 windows of 256.
+A measured-state Silverbox model (y[k+1] from y[k], y[k-1], u[k], u[k-1];
+degrees 1 and 3 plus a constant, 25 parameters) on 16384 samples: its Jacobian by
+forward differences (one simulation per parameter, timed here as the baseline),
+then exactly by `refine_simulation_error`'s forward sensitivities, then the same
+lagged structure and parameter count through `taylorid.dynamics.simulate_windows`,
+once as one long run and once as 64 windows of 256.
 
     python benchmarks/gradients.py --data ../shared/data/silverbox
 """
@@ -17,7 +18,8 @@ import numpy as np
 
 from taylorid.basis import MonomialLibrary
 from taylorid.dynamics import LaggedStructure, simulate_windows
-from taylorid.state import TaylorModel, refine_simulation_error
+from taylorid.state import TaylorModel
+from taylorid.state._refine import _structure, simulate_sensitivities
 from taylorid.studies.datasets import load_benchmark
 
 K, W = 16384, 256
@@ -39,9 +41,21 @@ def main() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         old = TaylorModel(degrees=(1, 3), include_bias=True, time="discrete").fit(X, U)
-    records = [(X[0], U, X[:, 0], bench.ts)]
-    res, t = timed(lambda: refine_simulation_error(old, records, rows=[0], max_nfev=3))
-    t_fd = t / max(res.nfev, 1)
+    mask = np.zeros_like(old.coef_, dtype=bool)
+    mask[0] = old.coef_[0] != 0
+    structure = _structure(old, mask)
+    th = structure.pack(structure.F0, structure.G0)
+    P = len(th)
+
+    def forward_differences() -> None:
+        for j in range(P + 1):
+            e = np.zeros(P)
+            if j:
+                e[j - 1] = 1e-6
+            simulate_sensitivities(structure, th + e, X[0], U, bench.ts, jacobian=False)
+
+    _, t_fd = timed(forward_differences)
+    _, t_exact = timed(lambda: simulate_sensitivities(structure, th, X[0], U, bench.ts))
 
     lib = MonomialLibrary((0, 1, 3)).build(4)
     L = lib.n_output_features_
@@ -59,11 +73,11 @@ def main() -> None:
     _, t_win = timed(
         lambda: simulate_windows(form, theta, x0, uu[: B * W].reshape(B, W, 1), sensitivities=True)
     )
+    print(f"parameters: measured-state model {P}, lagged structure {L}; {K} samples")
+    print(f"forward differences, {P + 1} simulations: {t_fd:.3f} s per Jacobian")
     print(
-        f"parameters: forward differences {int((old.coef_[0] != 0).sum())}, exact {L}; {K} samples"
-    )
-    print(
-        f"forward differences (taylorid.state._refine): {t_fd:.3f} s per Jacobian (nfev {res.nfev})"
+        f"exact sensitivities (refine_simulation_error): {t_exact:.3f} s = "
+        f"{t_fd / t_exact:.1f}x faster"
     )
     print(f"exact sensitivities, one {K}-sample run: {t_one:.3f} s = {t_fd / t_one:.1f}x faster")
     print(f"exact sensitivities, {B} windows of {W}: {t_win:.3f} s = {t_fd / t_win:.1f}x faster")

@@ -1,4 +1,4 @@
-"""Forms, forward sensitivities, windows and Levenberg-Marquardt (`taylorid.dynamics._structures`, `simerror`)."""
+"""Structures, forward sensitivities, windows and Levenberg-Marquardt (`taylorid.dynamics`)."""
 
 import numpy as np
 import pytest
@@ -141,3 +141,35 @@ def test_levenberg_marquardt_rejects_non_finite_trials():
 
     theta, trace = levenberg_marquardt(fun, np.array([0.0]), max_iter=50)
     assert np.all(np.isfinite(trace.cost[1:])) and theta[0] == pytest.approx(2.0, abs=1e-6)
+
+
+def test_refinement_has_the_exact_jacobian_and_recovers_a_coefficient():
+    """refine_simulation_error: exact sensitivities through RK4 (no finite differences)."""
+    from taylorid import TaylorModel, refine_simulation_error
+    from taylorid.state._refine import _structure, simulate_sensitivities
+
+    t = np.arange(0.0, 8.0, 0.02)
+    u = np.sin(1.3 * t)[:, None]
+    a_true = -0.8
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(
+        lambda tt, xx: a_true * xx + np.sin(1.3 * tt), (0, t[-1]), [0.0], t_eval=t, rtol=1e-11
+    )
+    x = sol.y.T  # x' = a x + u
+    model = TaylorModel(degrees=(1,)).fit(x, u, x_dot=(a_true + 0.1) * x + u)  # biased start
+    mask = np.ones_like(model.coef_, dtype=bool)
+    structure = _structure(model, mask)
+    theta = structure.pack(structure.F0, structure.G0)
+    X, dX = simulate_sensitivities(structure, theta, x[0], u, 0.02, substeps=2)
+    h = 1e-6
+    for j in range(len(theta)):
+        e = np.zeros_like(theta)
+        e[j] = h
+        Xp, _ = simulate_sensitivities(structure, theta + e, x[0], u, 0.02, substeps=2)
+        Xm, _ = simulate_sensitivities(structure, theta - e, x[0], u, 0.02, substeps=2)
+        fd = (Xp - Xm)[:, 0] / (2 * h)
+        np.testing.assert_allclose(dX[:, 0, j], fd, rtol=1e-6, atol=1e-9)
+    res = refine_simulation_error(model, [(x[0], u, x[:, 0], 0.02)], max_nfev=20)
+    assert res.cost_after < 1e-3 * res.cost_before
+    assert abs(res.model.coef_[0, 0] - a_true) < 1e-3

@@ -24,6 +24,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..basis._library import MonomialLibrary
+from .simulation import rk4_sensitivity_step
 
 __all__ = ["LaggedStructure", "StateSpaceStructure", "Structure"]
 
@@ -128,8 +129,12 @@ class StateSpaceStructure:
             and not self.lib_g.terms_
         )
 
-    def _rate(self, x, u, F, S, basis=None):
-        """``F phi(x, u)`` and, given ``S``, its sensitivity ``f_x S + f_theta``."""
+    def rate_sensitivity(self, x, u, F, S, basis=None):  # noqa: ANN001, ANN201
+        """``F phi(x, u)`` (B, n) and, given ``S``, its sensitivity ``f_x S + f_theta``.
+
+        ``theta`` here is the free entries of ``F`` (then of ``G``); ``basis`` is
+        ``phi`` and its Jacobian at ``(x, u)`` when already evaluated.
+        """
         jac = S is not None
         phi, dphi = basis or self.lib_f.transform_jacobian(
             self._z(x, u, True), jacobian=jac, check=False
@@ -163,24 +168,23 @@ class StateSpaceStructure:
             dy = gx @ S
             _add_param_jacobian(dy, psi, self._rg, self._cg, len(self._rf))
         if not self.continuous:
-            xn, Sn = self._rate(x, u, F, S, basis_f)
+            xn, Sn = self.rate_sensitivity(x, u, F, S, basis_f)
             return y, dy, xn, Sn
         h = self.dt / self.substeps
-        for sub in range(self.substeps):
-            k1, d1 = self._rate(x, u, F, S, basis_f if sub == 0 else None)
-            k2, d2 = self._rate(x + 0.5 * h * k1, u, F, None if S is None else S + 0.5 * h * d1)
-            k3, d3 = self._rate(x + 0.5 * h * k2, u, F, None if S is None else S + 0.5 * h * d2)
-            k4, d4 = self._rate(x + h * k3, u, F, None if S is None else S + h * d3)
-            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-            if S is not None:
-                S = S + (h / 6.0) * (d1 + 2 * d2 + 2 * d3 + d4)
+        first = [basis_f]  # the basis at (x, u), evaluated above, serves the first stage
+
+        def rate(xs: np.ndarray, us: np.ndarray, Ss: np.ndarray | None) -> tuple:
+            return self.rate_sensitivity(xs, us, F, Ss, first.pop() if first else None)
+
+        for _ in range(self.substeps):  # the input held over the sample (zero-order hold)
+            x, S = rk4_sensitivity_step(rate, x, S, h, u, u, u)
         return y, dy, x, S
 
     # -------------------------------------------------------- point queries
     def rate(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``F phi(x, u)`` (B, n): the derivative (continuous) or the next state."""
         F, _ = self.unpack(theta)
-        return self._rate(x, u, F, None)[0]
+        return self.rate_sensitivity(x, u, F, None)[0]
 
     def output(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``G psi(x, u)`` (B, p)."""

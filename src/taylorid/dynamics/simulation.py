@@ -26,6 +26,7 @@ __all__ = [
     "HOLDS",
     "SimulationResult",
     "input_function",
+    "rk4_sensitivity_step",
     "rk4_step",
     "simulate_batch",
     "simulate_discrete",
@@ -255,8 +256,9 @@ def rk4_step(
 ) -> np.ndarray:
     """One classical Runge-Kutta step of ``x' = f(x, u)`` with the input at 0, h/2 and h.
 
-    ``x`` may be one state (n,) or a batch (B, n). The only RK4 of the package
-    (`simulate_ode` with ``method="rk4"`` and `simulate_batch` both take it).
+    ``x`` may be one state (n,) or a batch (B, n). The RK4 of plain simulation
+    (`simulate_ode` with ``method="rk4"`` and `simulate_batch` take it);
+    `rk4_sensitivity_step` is the same step carrying forward sensitivities.
 
     Examples
     --------
@@ -269,6 +271,41 @@ def rk4_step(
     k3 = f(x + 0.5 * h * k2, u_mid)
     k4 = f(x + h * k3, u_end)
     return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def rk4_sensitivity_step(
+    rate: Callable[[np.ndarray, np.ndarray, np.ndarray | None], tuple[np.ndarray, Any]],
+    x: np.ndarray,
+    S: np.ndarray | None,
+    h: float,
+    u_start: np.ndarray,
+    u_mid: np.ndarray,
+    u_end: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """One RK4 step of ``x' = f(x, u)`` and, given ``S``, of its sensitivity ``S' = f_x S + f_p``.
+
+    ``rate(x, u, S)`` returns ``f`` and ``f_x S + f_p`` (``None`` when ``S`` is).
+    Differentiating the step itself makes the sensitivity the exact derivative of
+    the discrete RK4 solution, which is what a simulation-error fit needs.
+
+    Examples
+    --------
+    >>> def rate(x, u, S):  # x' = -p x at p = 1: dx/dp = -t exp(-t)
+    ...     return -x, (None if S is None else -S - x[:, :, None])
+    >>> x, S = np.ones((1, 1)), np.zeros((1, 1, 1))
+    >>> for _ in range(10):
+    ...     x, S = rk4_sensitivity_step(rate, x, S, 0.1, None, None, None)
+    >>> bool(abs(S[0, 0, 0] + np.exp(-1.0)) < 1e-5)
+    True
+    """
+    k1, d1 = rate(x, u_start, S)
+    k2, d2 = rate(x + 0.5 * h * k1, u_mid, None if S is None else S + 0.5 * h * d1)
+    k3, d3 = rate(x + 0.5 * h * k2, u_mid, None if S is None else S + 0.5 * h * d2)
+    k4, d4 = rate(x + h * k3, u_end, None if S is None else S + h * d3)
+    x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    if S is not None:
+        S = S + (h / 6.0) * (d1 + 2 * d2 + 2 * d3 + d4)
+    return x, S
 
 
 def simulate_batch(
@@ -329,7 +366,7 @@ def _rk4(
             h = (t[k + 1] - t[k]) / substeps
             for s in range(substeps):
                 tau = t[k] + s * h
-                # Zero-order hold: the input of interval k throughout it.
+                # The input at the stage times, as ``hold`` interpolates it.
                 uk = u_of(tau)
                 um = u_of(tau + 0.5 * h)
                 ue = u_of(tau + h) if s < substeps - 1 else um

@@ -1,7 +1,8 @@
 """Levenberg-Marquardt with column scaling and early stopping on held-out data.
 
-The optimiser of every simulation-error fit: `TaylorIOModel`'s stages, the
-initial-state estimates of its windows, and `refine_simulation_error`.
+The optimiser of `TaylorIOModel`'s simulation-error stages and of the
+initial-state estimates of its windows (`refine_simulation_error` uses SciPy's
+trust region on the same exact Jacobians).
 ``fun(theta, jac)`` gives the residuals and, when asked, their exact Jacobian;
 the Jacobian is computed only at accepted points.
 """

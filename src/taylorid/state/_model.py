@@ -508,10 +508,13 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         ``y = g(x, u)`` where an output equation was fitted, else ``y = x``.
         """
         check_is_fitted(self)
-        key = tuple(
-            None if a is None else np.asarray(a).tobytes()
-            for a in (self.coef_, self.coef_output_, self.support_, self.state_scale_)
-        ) + (self.time, tuple(self.state_names_), tuple(self.input_names_))
+        arrays = (self.coef_, self.coef_output_, self.support_, self.state_scale_)
+        key = (
+            *(None if a is None else np.asarray(a).tobytes() for a in arrays),
+            self.time,
+            tuple(self.state_names_),
+            tuple(self.input_names_),
+        )
         cached = self.__dict__.get("_system_cache")
         if cached is not None and cached[0] == key:
             return cached[1]

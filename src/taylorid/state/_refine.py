@@ -1,16 +1,18 @@
-"""Refinement of a fitted model by the free-run simulation error.
+"""Refinement of a fitted `TaylorModel` by the free-run simulation error, with exact gradients.
 
 The linear-algebra fit minimises the equation error (derivatives), which is
 the right start but not the end: what a user sees is the free-run
 simulation. `refine_simulation_error` moves the coefficients of chosen
 equations to minimise ``sum (y_sim - y)^2`` with `scipy.optimize.least_squares`
-(trust region), warm-started from the linear solution. The simulation is
-classical RK4 on the sample grid (`taylorid.simulation.simulate_batch`:
-``substeps`` steps per sample, input linear between samples), run for all
-parameter perturbations at once, so one pass
-over the record gives the residuals and the forward-difference Jacobian.
-A state that leaves ``bound`` is clipped there, so a diverging trial gives
-large, finite residuals and the trust region shrinks instead of failing.
+(trust region), warm-started from the linear solution. The model is the
+``system_``'s state-space structure with the chosen coefficients free; the
+simulation is classical RK4 on the sample grid (``substeps`` steps per sample,
+the input linear between samples), or the map itself in discrete time, and it
+carries the forward sensitivities ``S = dx/dtheta`` through every RK4 stage
+(`taylorid.dynamics.rk4_sensitivity_step`), so one pass over a record gives
+the residuals and the exact Jacobian: no finite differences. A state that
+leaves ``bound`` is clipped there (its sensitivity zeroed), so a diverging trial
+gives large, finite residuals and the trust region shrinks instead of failing.
 """
 
 from __future__ import annotations
@@ -18,52 +20,23 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..dynamics.simulation import simulate_batch
+from ..basis._library import MonomialLibrary
+from ..dynamics._structures import StateSpaceStructure
+from ..dynamics.simulation import rk4_sensitivity_step
 
-if TYPE_CHECKING:
-    from ._model import TaylorModel
-
-__all__ = ["RefineResult", "batched_rk4", "refine_simulation_error"]
-
-
-def batched_rk4(
-    model: TaylorModel,
-    coefs: np.ndarray,
-    x0: np.ndarray,
-    u: np.ndarray | None,
-    dt: float,
-    *,
-    substeps: int = 1,
-    bound: np.ndarray | None = None,
-) -> np.ndarray:
-    """Simulate ``B`` coefficient sets at once: ``coefs`` (B, n, L), ``x0`` (B, n) -> (K, B, n).
-
-    The model's basis with each set of coefficients, through `simulate_batch`.
-    """
-    if u is None:
-        raise ValueError("batched_rk4 needs the input samples (or an empty (K, 0) array).")
-    B = x0.shape[0]
-    basis = model.basis_
-
-    def f(xb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-        z = np.hstack([xb, np.broadcast_to(ub, (B, ub.shape[-1]))])
-        return np.einsum("bnl,bl->bn", coefs, basis.points(z))
-
-    return simulate_batch(
-        f, x0, u, dt, discrete=model.time == "discrete", substeps=substeps, bound=bound
-    )
+__all__ = ["RefineResult", "refine_simulation_error", "simulate_sensitivities"]
 
 
 @dataclass
 class RefineResult:
     """Outcome of a refinement: the new model and the optimiser's account."""
 
-    model: TaylorModel
+    model: Any
     cost_before: float
     cost_after: float
     nfev: int
@@ -71,8 +44,63 @@ class RefineResult:
     message: str
 
 
+def simulate_sensitivities(
+    structure: StateSpaceStructure,
+    theta: np.ndarray,
+    x0: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    *,
+    substeps: int = 1,
+    bound: np.ndarray | None = None,
+    jacobian: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """States (K, n) and, with ``jacobian``, their sensitivities (K, n, P) from ``x0``.
+
+    ``u`` is (K, m), linear between samples for continuous structures (RK4 with
+    ``substeps`` steps per sample); a discrete structure is iterated as it is.
+    """
+    F, _ = structure.split(theta)
+    K, n, P = len(u), structure.n, structure.n_params
+    lim = np.full(n, np.inf) if bound is None else np.asarray(bound, dtype=float)
+    x = np.asarray(x0, dtype=float).reshape(1, n).copy()
+    S = np.zeros((1, n, P)) if jacobian else None
+    X = np.empty((K, n))
+    dX = np.empty((K, n, P)) if jacobian else None
+    h = dt / substeps
+
+    def rate(xs: np.ndarray, us: np.ndarray, Ss: np.ndarray | None) -> tuple:
+        return structure.rate_sensitivity(xs, us[None], F, Ss)
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(K):
+            X[k] = x[0]
+            if dX is not None:
+                dX[k] = S[0]
+            if k == K - 1:
+                break
+            uk, uk1 = u[k], u[k + 1]
+            if not structure.continuous:
+                x, S = rate(x, uk, S)
+            else:
+                for s in range(substeps):
+                    a = s / substeps
+                    ua = (1 - a) * uk + a * uk1
+                    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
+                    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
+                    x, S = rk4_sensitivity_step(rate, x, S, h, ua, um, ue)
+            bad = ~np.isfinite(x)
+            over = np.abs(x) > lim
+            if bad.any() or over.any():
+                x = np.clip(np.where(bad, lim, x), -lim, lim)
+                if S is not None:
+                    S[bad | over] = 0.0  # a clipped state no longer depends on theta
+                    S = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0)
+    return X, dX
+
+
 def refine_simulation_error(
-    model: TaylorModel,
+    model: Any,
     records: Sequence[tuple[np.ndarray, np.ndarray | None, np.ndarray, float]],
     *,
     output: int | np.ndarray = 0,
@@ -100,53 +128,47 @@ def refine_simulation_error(
     substeps : int
         RK4 steps per sample interval.
     max_nfev : int
-        Jacobian evaluations at most (each is one batched simulation).
+        Residual evaluations at most (each gives the exact Jacobian too).
     bound_factor : float
         States are clipped at this many times the training range.
+
+    Examples
+    --------
+    >>> import taylorid as ti
+    >>> t = np.arange(0, 20, 0.05)
+    >>> x = np.exp(-0.3 * t)[:, None]
+    >>> m = ti.TaylorModel(degrees=(1,), differentiation="fd").fit(x + 0.002, t=t)
+    >>> res = refine_simulation_error(m, [(x[0], None, x[:, 0], 0.05)])
+    >>> bool(res.cost_after < res.cost_before), round(float(res.model.coef_[0, 0]), 3)
+    (True, -0.3)
     """
     n = model.n_states_
     rows = list(range(n)) if rows is None else list(rows)
     base = np.array(model.coef_, dtype=float)
     mask = np.zeros_like(base, dtype=bool)
     mask[rows] = base[rows] != 0
+    structure = _structure(model, mask)
     theta0 = base[mask]
-    P = theta0.size
     cvec = np.zeros(n)
     if np.ndim(output) == 0:
         cvec[int(output)] = 1.0
     else:
         cvec = np.asarray(output, dtype=float)
     bound = bound_factor * np.where(model.state_scale_ > 0, model.state_scale_, 1.0)
-    step = 1e-6 * np.maximum(np.abs(theta0), 1e-3 * np.max(np.abs(theta0)))
+    m = model.n_inputs_
 
     def simulate_all(theta: np.ndarray, with_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        B = P + 1 if with_jac else 1
-        coefs = np.repeat(base[None], B, axis=0)
-        thetas = np.repeat(theta[None], B, axis=0)
-        if with_jac:
-            thetas[1:] += np.diag(step)
-        coefs[:, mask] = thetas
+        full = structure.pack(_scatter(base, mask, theta, model.support_), structure.G0)
         res, jac = [], []
         for x0, u, y, dt in records:
-            uu = (
-                np.zeros((len(y), 0))
-                if u is None
-                else np.asarray(u, dtype=float).reshape(len(y), -1)
+            y = np.asarray(y, dtype=float).reshape(-1)
+            uu = np.zeros((len(y), 0)) if u is None else np.asarray(u, float).reshape(len(y), m)
+            X, dX = simulate_sensitivities(
+                structure, full, x0, uu, dt, substeps=substeps, bound=bound, jacobian=with_jac
             )
-            X = batched_rk4(
-                model,
-                coefs,
-                np.repeat(np.asarray(x0, float)[None], B, 0),
-                uu,
-                dt,
-                substeps=substeps,
-                bound=bound,
-            )
-            ysim = X[skip:] @ cvec  # (K', B)
-            r = ysim[:, 0] - y[skip:]
-            res.append(r)
+            res.append(X[skip:] @ cvec - y[skip:])
             if with_jac:
-                jac.append((ysim[:, 1:] - ysim[:, :1]) / step[None, :])
+                jac.append(np.einsum("i,kip->kp", cvec, dX[skip:]))
         return np.concatenate(res), (np.vstack(jac) if with_jac else None)
 
     cache: dict[str, Any] = {}
@@ -180,3 +202,31 @@ def refine_simulation_error(
         bool(sol.success),
         str(sol.message),
     )
+
+
+def _structure(model: Any, mask: np.ndarray) -> StateSpaceStructure:
+    """The model's state equation over its full library, the ``mask`` entries free."""
+    lib, support = model.library_, model.support_
+    n, m = model.n_states_, model.n_inputs_
+    F = np.zeros((n, lib.n_output_features_))
+    F[:, support] = model.coef_
+    free = np.zeros(F.shape, dtype=bool)
+    free[:, support] = mask
+    lib_g = MonomialLibrary((1,)).build(n + m)
+    G = np.zeros((n, n + m))
+    G[:, :n] = np.eye(n)  # unused: the refined output is c . x
+    none = np.zeros(G.shape, dtype=bool)
+    return StateSpaceStructure(
+        n, m, n, lib, lib_g, F, G, free, none, continuous=model.time == "continuous"
+    )
+
+
+def _scatter(
+    base: np.ndarray, mask: np.ndarray, theta: np.ndarray, support: np.ndarray
+) -> np.ndarray:
+    """``F`` over the full library with the refined entries ``theta`` in place."""
+    coef = base.copy()
+    coef[mask] = theta
+    F = np.zeros((base.shape[0], support.shape[0]))
+    F[:, support] = coef
+    return F
