@@ -16,7 +16,7 @@ import numpy as np
 from ..exceptions import DataError
 from ..files._readers import Table, read_table
 from ..latent._model import TaylorIOModel
-from ..reporting import metrics
+from ..reporting._validation import ValidationReport, validate_outputs
 
 __all__ = ["fit_io_file", "io_columns", "simulate_io_file", "validate_io_file"]
 
@@ -126,28 +126,12 @@ def validate_io_file(
     inputs: Sequence[str] = (),
     outputs: Sequence[str] = (),
     init_window: int | None = None,
-) -> list[dict[str, Any]]:
-    """Free-run error figures per output after the init window (RMSE, NRMSE, fit %)."""
+) -> ValidationReport:
+    """Free-run error figures per output after the init window (`validate_outputs`)."""
     u, y, _, _, _ = io_columns(
         read_table(data),
         list(inputs) or model.input_names_,
         list(outputs) or model.output_names_,
         None,
     )
-    assert y is not None  # outputs were named
-    w = _init_window(model, init_window)
-    sim = model.simulate(u, y=y, init_window=w)
-    rows = []
-    for j, name in enumerate(model.output_names_):
-        meas, est = y[w:, j : j + 1], sim.y[w:, j : j + 1]
-        rows.append(
-            {
-                "output": name,
-                "init_window": w,
-                "free_run_rmse": float(metrics.rmse(meas, est)[0]),
-                "free_run_nrmse": float(metrics.nrmse(meas, est)[0]),
-                "free_run_fit_percent": float(metrics.fit_percent(meas, est)[0]),
-                "success": bool(sim.success),
-            }
-        )
-    return rows
+    return validate_outputs(model, u, y, init_window=_init_window(model, init_window))

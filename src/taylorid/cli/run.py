@@ -254,19 +254,13 @@ def validate(
             raise DataError("--state is for measured-state models; this is an input-output model.")
         with warnings.catch_warnings(record=True) as caught, status("validating"):
             warnings.simplefilter("always")
-            rows = validate_io_file(
+            rep = validate_io_file(
                 model, data, inputs=split(input), outputs=split(output), init_window=init_window
             )
         say_warnings(caught)
-        lines = ["  output   free-run RMSE   NRMSE    fit %"]
-        lines += [
-            f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
-            f"{r['free_run_fit_percent']:>8.2f}"
-            for r in rows
-        ]
-        lines.append(f"(after an init window of {rows[0]['init_window']} samples)")
-        emit({"rows": rows, "success": rows[0]["success"]}, as_json, "\n".join(lines))
-        if not all(r["success"] for r in rows):
+        payload = {"rows": rep.rows, "success": rep.simulation.success}
+        emit(payload, as_json, str(rep))
+        if not rep.simulation.success:
             raise typer.Exit(1)
         return
     _, x, u, t = load_columns(data, model, split(state), split(input), time)

@@ -129,7 +129,7 @@ class StateSpaceStructure:
             and not self.lib_g.terms_
         )
 
-    def rate_sensitivity(self, x, u, F, S, basis=None):  # noqa: ANN001, ANN201
+    def rate_sensitivity(self, x, u, F, S, basis=None):
         """``F phi(x, u)`` (B, n) and, given ``S``, its sensitivity ``f_x S + f_theta``.
 
         ``theta`` here is the free entries of ``F`` (then of ``G``); ``basis`` is

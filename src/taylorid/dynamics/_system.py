@@ -21,6 +21,7 @@ import numpy as np
 
 from ..exceptions import DataError
 from ..utils._optional import require
+from ._equations import render_equations
 from ._linear import LinearStateSpace
 from ._record import Simulation
 from ._structures import LaggedStructure, StateSpaceStructure, Structure
@@ -372,6 +373,19 @@ class TaylorSystem:
         if self.output_equation and len(res.t):
             res.y = self.g(0.0, res.x, res.u if self.n_inputs else None)
         return res
+
+    # --------------------------------------------------------------- printing
+    def equations(
+        self, format: str = "text", precision: int = 4, *, tol: float = 0.0, shown: Any = None
+    ) -> str:
+        """The equations as ``"text"``, ``"latex"`` or ``"python"`` (a module with ``f``, ``g``).
+
+        Latent systems are written in their scaled coordinates (``u~``, ``y~``),
+        with the scaling; the Python module takes and gives the user's units.
+        ``tol`` hides text terms at or below it; ``shown(row, coef)`` may choose
+        the coefficients of each equation.
+        """
+        return render_equations(self, format, precision, tol=tol, shown=shown)
 
     # ----------------------------------------------------------------- copies
     def with_theta(self, theta: np.ndarray) -> TaylorSystem:

@@ -51,6 +51,8 @@ _KINDS = {
 class OutputError(DataError):
     """An output path that cannot or must not be written."""
 
+    __module__ = "taylorid.files"  # where users import it from
+
 
 def _kind(mode: int) -> str:
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")

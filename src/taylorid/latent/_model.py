@@ -32,7 +32,6 @@ from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..dynamics._system import TaylorSystem
 from ..exceptions import DataError, ModelFileError
 from ..files._modelfile import ModelFileMixin
-from ..reporting import _printing as printing
 from ..reporting import metrics
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted
@@ -443,7 +442,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def equations(self, precision: int = 4, tol: float = 0.0) -> str:
         """The identified equations in scaled variables, then the scaling."""
         check_is_fitted(self, "theta_")
-        return printing.io_equations(self, precision, tol)
+        return self.system_.equations("text", precision, tol=tol)
 
 
 # ------------------------------------------------------------------- helpers

@@ -5,6 +5,23 @@ holds one), whichever estimator built it.
 """
 
 from . import metrics
-from ._validation import ResidualAnalysis, ValidationReport, residual_analysis, validate
+from ._validation import (
+    ResidualAnalysis,
+    ValidationReport,
+    free_run_rows,
+    residual_analysis,
+    validate,
+    validate_outputs,
+    validate_states,
+)
 
-__all__ = ["ResidualAnalysis", "ValidationReport", "metrics", "residual_analysis", "validate"]
+__all__ = [
+    "ResidualAnalysis",
+    "ValidationReport",
+    "free_run_rows",
+    "metrics",
+    "residual_analysis",
+    "validate",
+    "validate_outputs",
+    "validate_states",
+]

@@ -1,5 +1,6 @@
-r"""A fitted `TaylorModel`'s equations as text, LaTeX or a Python module, and its
-coefficient table.
+r"""A fitted `TaylorModel`'s equations as text (with standard errors and the
+contribution filter), LaTeX or a Python module (through its `TaylorSystem`'s
+renderer), and its coefficient table.
 
 One term filter (`shown_terms`: zero, ``tol`` and ``min_contribution``) and
 one left-hand-side rule (`lhs`: ``x'`` in continuous time, ``x[k+1]`` in
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._equations import latex_text
 from ..exceptions import DataError
 from ..utils._validation import check_is_fitted
 
@@ -27,40 +29,10 @@ __all__ = [
     "coefficient_table",
     "equations",
     "export_equations",
-    "io_equations",
     "latex_text",
     "lhs",
     "shown_terms",
 ]
-
-_TEX = {
-    "\\": r"\textbackslash{}",
-    "{": r"\{",
-    "}": r"\}",
-    "$": r"\$",
-    "&": r"\&",
-    "#": r"\#",
-    "%": r"\%",
-    "_": r"\_",
-    "^": r"\textasciicircum{}",
-    "~": r"\textasciitilde{}",
-}
-
-
-def latex_text(name: str) -> str:
-    r"""``name`` as LaTeX math: ``\text{...}`` with TeX's special characters escaped.
-
-    Control characters are dropped.
-
-    Examples
-    --------
-    >>> print(latex_text("x_1"))
-    \text{x\_1}
-    >>> print(latex_text(r"\input{/etc/passwd}"))
-    \text{\textbackslash{}input\{/etc/passwd\}}
-    """
-    body = "".join(_TEX.get(c, c) for c in name if c.isprintable())
-    return "\\text{" + body + "}"
 
 
 def format_coef(c: float, precision: int) -> str:
@@ -161,156 +133,22 @@ def coefficient_table(model: Any) -> list[dict[str, Any]]:
     return rows
 
 
-def io_equations(model: Any, precision: int = 4, tol: float = 0.0) -> str:
-    """A `TaylorIOModel`'s equations in scaled variables (``u~``, ``y~``), then the scaling."""
-    lines = []
-    if model.structure == "lagged":
-        for j, nm in enumerate(model.output_names_):
-            lines.append(
-                f"{nm}~[k] = " + _poly(model.coef_[j], model.feature_names_, precision, tol)
-            )
-    else:
-        lhs = "[k+1]" if model.time == "discrete" else "'"
-        arg = "[k]" if model.time == "discrete" else ""
-        for i, nm in enumerate(model.state_names_):
-            lines.append(
-                f"{nm}{lhs} = "
-                + _poly(model.coef_[i], _at(model.feature_names_, arg), precision, tol)
-            )
-        for j, nm in enumerate(model.output_names_):
-            lines.append(
-                f"{nm}~{arg} = "
-                + _poly(
-                    model.coef_output_[j], _at(model.output_feature_names_, arg), precision, tol
-                )
-            )
-    for nm, mu, sd in zip(model.input_names_, model.u_mean_, model.u_std_, strict=True):
-        lines.append(f"{nm}~ = ({nm} {'-' if mu >= 0 else '+'} {abs(mu):.6g}) / {sd:.6g}")
-    for nm, mu, sd in zip(model.output_names_, model.y_mean_, model.y_std_, strict=True):
-        lines.append(f"{nm} = {mu:.6g} + {sd:.6g} {nm}~")
-    return "\n".join(lines)
-
-
-def _at(features: list[str], arg: str) -> list[str]:
-    """Append the time index to every variable of every feature name."""
-    if not arg:
-        return features
-    return [
-        " ".join(v.replace("^", arg + "^", 1) if "^" in v else v + arg for v in f.split(" "))
-        if f != "1"
-        else f
-        for f in features
-    ]
-
-
-def _poly(coef: np.ndarray, names: list[str], precision: int, tol: float) -> str:
-    terms = []
-    for c, nm in zip(coef, names, strict=True):
-        if c == 0 or abs(c) <= tol:
-            continue
-        sign = "-" if c < 0 else "+"
-        body = f"{abs(c):.{precision}f}" + ("" if nm == "1" else f" {nm}")
-        terms.append((sign, body))
-    if not terms:
-        return "0"
-    first = ("-" if terms[0][0] == "-" else "") + terms[0][1]
-    return " ".join([first] + [f"{s} {b}" for s, b in terms[1:]])
-
-
 def export_equations(
     model: Any, kind: str, precision: int = 4, min_contribution: float = 0.0
 ) -> str:
-    """The equations of ``model`` as ``kind`` ``"latex"`` (an aligned block) or ``"python"``."""
-    names = model.state_names_ + model.input_names_
-    lib = model.library_
-    rows = [r for r, keep in zip(lib.powers_, model.support_, strict=False) if keep]
-    terms = [
-        t
-        for t, keep in zip(lib.terms_, model.support_[lib.powers_.shape[0] :], strict=True)
-        if keep
-    ]
-    if any(t is None for t in terms):
-        raise ValueError("cannot export an unregistered extra term.")
+    """The equations of a fitted `TaylorModel` as ``kind`` ``"latex"`` or ``"python"``.
 
-    def mono(r: np.ndarray) -> str:
-        if kind == "python":
-            parts = [f"z[{i}]" + (f"**{e}" if e > 1 else "") for i, e in enumerate(r) if e]
-            return "*".join(parts) or "1.0"
-        parts = []
-        for i, e in enumerate(r):
-            if e:
-                parts.append(latex_text(names[i]) + (f"^{{{e}}}" if e > 1 else ""))
-        return " ".join(parts) or "1"
+    Its ``system_``'s renderer (`TaylorSystem.equations`), showing the terms that
+    `shown_terms` keeps at ``min_contribution``.
+    """
+    support = model.support_
 
-    def extra(tm: Any) -> str:
-        v = f"z[{tm.var}]" if kind == "python" else latex_text(names[tm.var])
-        if kind == "python":
-            return {
-                "sign": f"np.sign({v})",
-                "abs": f"np.abs({v})",
-                "abs_times": f"{v}*np.abs({v})",
-                "tanh": f"np.tanh({v}/{_py_float(tm.scale)})",
-                "sin": f"np.sin({v}/{_py_float(tm.scale)})",
-                "cos": f"np.cos({v}/{_py_float(tm.scale)})",
-            }[tm.kind]
-        return tm.label([latex_text(nm) for nm in names])
+    def shown(row: int, coef: np.ndarray) -> np.ndarray:
+        keep = np.zeros(coef.shape, dtype=bool)
+        keep[support] = shown_terms(model, coef[support], row, 0.0, min_contribution)
+        return keep
 
-    feats = [mono(r) for r in rows] + [extra(tm) for tm in terms]
-    n = model.n_states_
-    if kind == "python":
-        lines = [
-            "import numpy as np",
-            "",
-            "",
-            "def f(t, x, u):",
-            f'    """{"x[k+1]" if model.time == "discrete" else "dx/dt"} of the taylorid model."""',
-            f"    # x = {tuple(model.state_names_)!r}, u = {tuple(model.input_names_)!r}",
-            "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
-            "    return np.array([",
-        ]
-
-        def py_expr(coef: np.ndarray, row: int) -> str:
-            keep = shown_terms(model, coef, row, 0.0, min_contribution)
-            parts = [f"({_py_float(coef[j])})*{feats[j]}" for j in np.flatnonzero(keep)]
-            return " + ".join(parts) or "0.0"
-
-        for i in range(n):
-            lines.append(f"        {py_expr(model.coef_[i], i)},  # {model.state_names_[i]!r}")
-        lines.append("    ])")
-        if model.coef_output_ is not None:
-            lines += [
-                "",
-                "",
-                "def g(t, x, u):",
-                "    z = np.concatenate([np.atleast_1d(x), np.atleast_1d(u)]).astype(float)",
-                "    return np.array([",
-            ]
-            for i in range(model.n_outputs_):
-                expr = py_expr(model.coef_output_[i], n + i)
-                lines.append(f"        {expr},  # {model.output_names_[i]!r}")
-            lines.append("    ])")
-        return "\n".join(lines)
-    out = ["\\begin{aligned}"]
-    for coef, _, offset in _blocks(model):
-        for i in range(coef.shape[0]):
-            keep = shown_terms(model, coef[i], offset + i, 0.0, min_contribution)
-            terms_tex = []
-            for j in np.flatnonzero(keep):
-                c, ft = coef[i, j], feats[j]
-                mag = f"{abs(c):.{precision}g}"
-                terms_tex.append(
-                    ("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}")
-                )
-            rhs = " ".join(terms_tex).lstrip("+ ") if terms_tex else "0"
-            out.append(f"{lhs(model, offset + i, 'latex')} &= {rhs} \\\\")
-    out.append("\\end{aligned}")
-    return "\n".join(out)
-
-
-def _py_float(c: float) -> str:
-    """A float as a Python expression: ``repr`` for finite values, ``float('nan')`` else."""
-    c = float(c)
-    return repr(c) if np.isfinite(c) else f"float({str(c)!r})"
+    return model.system_.equations(kind, precision, shown=shown)
 
 
 class EquationsMixin:

@@ -9,6 +9,7 @@ rows and the simulations they came from.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -43,12 +44,88 @@ __all__ = [
     "MeasuredStateModel",
     "ResidualAnalysis",
     "ValidationReport",
+    "free_run_rows",
     "residual_analysis",
     "validate",
+    "validate_outputs",
+    "validate_states",
 ]
 
 
-def validate(
+def validate(model: Any, *args: Any, **kwargs: Any) -> ValidationReport:
+    """Validation figures of a fitted model on data, for either kind of model.
+
+    A measured-state model (``model.system_.kind == "measured"``): one-step and
+    free-run figures per state, ``validate(model, x, u, t, x_dot)``
+    (`validate_states`). An input-output model: free-run figures per output
+    after the init window, ``validate(model, u, y, init_window=...)``
+    (`validate_outputs`).
+
+    Examples
+    --------
+    >>> import taylorid as ti
+    >>> t = np.linspace(0, 10, 1001)
+    >>> x = np.column_stack([np.sin(t), np.cos(t)])
+    >>> rep = ti.validate(ti.TaylorModel(degrees=(1,)).fit(x, t=t), x, t=t)
+    >>> bool(rep.rows[0]["free_run_nrmse"] < 1e-3)
+    True
+    """
+    check_is_fitted(model)
+    if model.system_.kind == "latent":
+        return validate_outputs(model, *args, **kwargs)
+    return validate_states(model, *args, **kwargs)
+
+
+def free_run_rows(
+    names: Sequence[str], measured: np.ndarray, simulated: np.ndarray, key: str
+) -> list[dict[str, Any]]:
+    """RMSE, NRMSE and fit % of each column: the free-run figures of every validation."""
+    rows = []
+    for i, name in enumerate(names):
+        meas, est = measured[:, i], simulated[:, i]
+        rows.append(
+            {
+                key: name,
+                "free_run_nrmse": float(metrics.nrmse(meas, est)[0]),
+                "free_run_rmse": float(metrics.rmse(meas, est)[0]),
+                "free_run_fit_percent": float(metrics.fit_percent(meas, est)[0]),
+            }
+        )
+    return rows
+
+
+def validate_outputs(
+    model: Any, u: Any, y: Any = None, *, init_window: int | None = None
+) -> ValidationReport:
+    """Free-run figures per output of an input-output model after its init window.
+
+    The initial state comes from the first ``init_window`` samples (default the
+    fewest the model needs, `TaylorIOModel.min_init_window`); the figures are over
+    the samples after it.
+    """
+    if y is None and hasattr(u, "y"):
+        u, y = u.u, u.y
+    Y = as_2d(y, "y", allow_1d=True)
+    need = model.min_init_window
+    w = need if init_window is None else init_window
+    if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < need:
+        raise DataError(
+            f"init_window must be an integer of at least {need} for this model (its "
+            f"initial state needs {need} samples), got {init_window!r}."
+        )
+    w = int(w)
+    if w >= len(Y):
+        raise DataError(
+            f"init_window={w} leaves no samples to validate on: the record has {len(Y)}."
+        )
+    sim = model.simulate(u, y=Y, init_window=w)
+    rows = free_run_rows(model.output_names_, Y[w:], sim.y[w:], "output")
+    for r in rows:
+        r.update(init_window=w, success=bool(sim.success))
+    return ValidationReport(rows=rows, simulation=sim, n_samples=len(Y))
+
+
+def validate_states(
     model: MeasuredStateModel,
     x: Any,
     u: Any = None,
@@ -76,7 +153,7 @@ def validate(
             return v[k]
 
         reports = [
-            validate(model, x[k], nth(u, k), nth(t, k), nth(x_dot, k), **simulate_kwargs)
+            validate_states(model, x[k], nth(u, k), nth(t, k), nth(x_dot, k), **simulate_kwargs)
             for k in range(n_exp)
         ]
         rows = [dict(r, experiment=k) for k, rep in enumerate(reports) for r in rep.rows]
@@ -101,17 +178,9 @@ def validate(
         sim = model.simulate(X[0], tt, U, **simulate_kwargs)
     one = metrics.nrmse(measured, predicted)
     k = len(sim.t)
-    rows = []
-    for i, name in enumerate(model.state_names_):
-        rows.append(
-            {
-                "state": name,
-                "one_step_nrmse": float(one[i]),
-                "free_run_nrmse": float(metrics.nrmse(X[:k, i], sim.x[:, i])[0]),
-                "free_run_rmse": float(metrics.rmse(X[:k, i], sim.x[:, i])[0]),
-                "free_run_fit_percent": float(metrics.fit_percent(X[:k, i], sim.x[:, i])[0]),
-            }
-        )
+    rows = free_run_rows(model.state_names_, X[:k], sim.x, "state")
+    for row, nrmse in zip(rows, one, strict=True):
+        row["one_step_nrmse"] = float(nrmse)
     return ValidationReport(rows=rows, simulation=sim, n_samples=X.shape[0])
 
 
@@ -125,6 +194,17 @@ class ValidationReport:
     simulations: list[SimulationResult] | None = None
 
     def __str__(self) -> str:
+        if self.rows and "output" in self.rows[0]:
+            lines = ["  output   free-run RMSE   NRMSE    fit %"]
+            lines += [
+                f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
+                f"{r['free_run_fit_percent']:>8.2f}"
+                for r in self.rows
+            ]
+            lines.append(f"(after an init window of {self.rows[0]['init_window']} samples)")
+            if not self.simulation.success:
+                lines.append(f"free run: {self.simulation.message}")
+            return "\n".join(lines)
         multi = any("experiment" in r for r in self.rows)
         head = f"{'state':>8} {'one-step NRMSE':>15} {'free-run NRMSE':>15} {'fit %':>8}"
         lines = [("experiment " if multi else "") + head]

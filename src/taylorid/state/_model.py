@@ -24,7 +24,7 @@ from ..exceptions import DataError
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..reporting._printing import EquationsMixin
-from ..reporting._validation import ValidationReport, validate
+from ..reporting._validation import ValidationReport, validate_states
 from ..solvers._fitting import solve_equations
 from ..solvers._solvers import LeastSquares, Solver, get_solver
 from ..utils._params import ParamsMixin, clone
@@ -535,7 +535,7 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
 
         Several experiments (lists) give one row per state and experiment.
         """
-        return validate(self, x, u, t, x_dot, **simulate_kwargs)
+        return validate_states(self, x, u, t, x_dot, **simulate_kwargs)
 
 
 def _names(*specs: tuple[Sequence[str] | None, Any, Any, str]) -> tuple[list[str], ...]:

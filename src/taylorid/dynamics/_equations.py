@@ -1,0 +1,279 @@
+r"""A `TaylorSystem`'s equations as text, LaTeX or a Python module: one renderer, every kind.
+
+The rows of the structure's coefficient matrices over the names of the basis
+columns, with the left-hand side its sampling gives (``x'`` or ``x[k+1]``).
+Latent systems work in scaled coordinates: their inputs and outputs carry a
+``~`` (``u~ = (u - mean) / std``) and the scaling is written out, in the Python
+module as code, so ``f`` and ``g`` take and give the user's units.
+
+Names are data, never code: the Python module refers to variables by index
+(``z[0]``) and writes names only as ``repr`` literals inside comments; LaTeX
+names go through `latex_text`, which escapes every character TeX would act on.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DataError
+from ._structures import LaggedStructure
+
+__all__ = ["FORMATS", "latex_text", "render_equations"]
+
+FORMATS = ("text", "latex", "python")
+
+_TEX = {
+    "\\": r"\textbackslash{}",
+    "{": r"\{",
+    "}": r"\}",
+    "$": r"\$",
+    "&": r"\&",
+    "#": r"\#",
+    "%": r"\%",
+    "_": r"\_",
+    "^": r"\textasciicircum{}",
+    "~": r"\textasciitilde{}",
+}
+
+
+def latex_text(name: str) -> str:
+    r"""``name`` as LaTeX math: ``\text{...}`` with TeX's special characters escaped.
+
+    Control characters are dropped.
+
+    Examples
+    --------
+    >>> print(latex_text("x_1"))
+    \text{x\_1}
+    >>> print(latex_text(r"\input{/etc/passwd}"))
+    \text{\textbackslash{}input\{/etc/passwd\}}
+    """
+    body = "".join(_TEX.get(c, c) for c in name if c.isprintable())
+    return "\\text{" + body + "}"
+
+
+def _py_float(c: float) -> str:
+    """A float as a Python expression: ``repr`` for finite values, ``float('nan')`` else."""
+    c = float(c)
+    return repr(c) if np.isfinite(c) else f"float({str(c)!r})"
+
+
+def _scaled(system: Any) -> bool:
+    return system.kind == "latent"
+
+
+def _variables(system: Any) -> tuple[list[str], list[str]]:
+    """Names of the state and input variables as the equations write them."""
+    tilde = "~" if _scaled(system) else ""
+    return list(system.state_names), [f"{nm}{tilde}" for nm in system.input_names]
+
+
+def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
+    """``(left-hand side, coefficient row, library, equation index)`` of every equation."""
+    s = system.structure
+    F, G = s.split(system.theta)
+    xs, _ = _variables(system)
+    discrete = system.time == "discrete"
+    out = []
+    if isinstance(s, LaggedStructure):
+        return [(f"{nm}~[k]", F[j], s.lib, j) for j, nm in enumerate(system.output_names)]
+    for i, nm in enumerate(xs):
+        out.append((f"{nm}[k+1]" if discrete else f"{nm}'", F[i], s.lib_f, i))
+    if system.output_equation:
+        tilde = "~" if _scaled(system) else ""
+        arg = "[k]" if discrete and _scaled(system) else ""
+        for j, nm in enumerate(system.output_names):
+            out.append((f"{nm}{tilde}{arg}", G[j], s.lib_g, len(xs) + j))
+    return out
+
+
+def _column_names(system: Any, lib: Any) -> list[str]:
+    s = system.structure
+    xs, us = _variables(system)
+    if isinstance(s, LaggedStructure):
+        ys = [f"{nm}~" for nm in system.output_names]
+        return lib.get_feature_names(s.regressor_names(ys, us))
+    names = xs + us
+    return lib.get_feature_names(names[: lib.n_features_in_])
+
+
+def _at(features: list[str], arg: str) -> list[str]:
+    """Append the time index to every variable of every feature name."""
+    if not arg:
+        return features
+    return [
+        " ".join(v.replace("^", arg + "^", 1) if "^" in v else v + arg for v in f.split(" "))
+        if f != "1"
+        else f
+        for f in features
+    ]
+
+
+def _poly(coef: np.ndarray, names: list[str], precision: int, tol: float) -> str:
+    terms = []
+    for c, nm in zip(coef, names, strict=True):
+        if c == 0 or abs(c) <= tol:
+            continue
+        sign = "-" if c < 0 else "+"
+        body = f"{abs(c):.{precision}f}" + ("" if nm == "1" else f" {nm}")
+        terms.append((sign, body))
+    if not terms:
+        return "0"
+    first = ("-" if terms[0][0] == "-" else "") + terms[0][1]
+    return " ".join([first] + [f"{s} {b}" for s, b in terms[1:]])
+
+
+def _scaling_lines(system: Any) -> list[str]:
+    if not _scaled(system):
+        return []
+    lines = []
+    for nm, mu, sd in zip(system.input_names, system.u_offset, system.u_scale, strict=True):
+        lines.append(f"{nm}~ = ({nm} {'-' if mu >= 0 else '+'} {abs(mu):.6g}) / {sd:.6g}")
+    for nm, mu, sd in zip(system.output_names, system.y_offset, system.y_scale, strict=True):
+        lines.append(f"{nm} = {mu:.6g} + {sd:.6g} {nm}~")
+    return lines
+
+
+def _text(system: Any, precision: int, tol: float) -> str:
+    arg = "[k]" if system.time == "discrete" and not system.is_lagged else ""
+    if not _scaled(system):
+        arg = ""
+    lines = []
+    for lhs, coef, lib, _ in _rows(system):
+        names = _column_names(system, lib)
+        lines.append(f"{lhs} = " + _poly(coef, _at(names, arg), precision, tol))
+    return "\n".join(lines + _scaling_lines(system))
+
+
+def _monomial(powers: np.ndarray, names: list[str], kind: str) -> str:
+    if kind == "python":
+        parts = [f"z[{i}]" + (f"**{e}" if e > 1 else "") for i, e in enumerate(powers) if e]
+        return "*".join(parts) or "1.0"
+    parts = [
+        latex_text(names[i]) + (f"^{{{e}}}" if e > 1 else "") for i, e in enumerate(powers) if e
+    ]
+    return " ".join(parts) or "1"
+
+
+def _extra(term: Any, names: list[str], kind: str) -> str:
+    if term is None:
+        raise DataError("cannot export an unregistered extra term (a plain Python callable).")
+    if kind == "python":
+        v = f"z[{term.var}]"
+        s = _py_float(term.scale)
+        forms = {
+            "sign": f"np.sign({v})",
+            "abs": f"np.abs({v})",
+            "abs_times": f"{v}*np.abs({v})",
+            "tanh": f"np.tanh({v}/{s})",
+            "sin": f"np.sin({v}/{s})",
+            "cos": f"np.cos({v}/{s})",
+        }
+        if term.kind not in forms:
+            raise DataError(f"term kind {term.kind!r} has no Python form to export.")
+        return forms[term.kind]
+    return term.label([latex_text(nm) for nm in names])
+
+
+def _features(lib: Any, names: list[str], kind: str) -> list[str]:
+    return [_monomial(r, names, kind) for r in lib.powers_] + [
+        _extra(t, names, kind) for t in lib.terms_
+    ]
+
+
+def _latex_lhs(system: Any, row: int) -> str:
+    n = system.n_states
+    if row >= n:
+        name = system.output_names[row - n]
+        return latex_text(name) + (r"^{\sim}" if _scaled(system) else "")
+    base = latex_text(system.state_names[row])
+    return base + "[k+1]" if system.time == "discrete" else "\\dot{" + base + "}"
+
+
+def _latex(system: Any, precision: int, shown: Any) -> str:
+    xs, us = _variables(system)
+    names = xs + us
+    out = ["\\begin{aligned}"]
+    for _, coef, lib, row in _rows(system):
+        feats = _features(lib, names[: lib.n_features_in_], "latex")
+        keep = (coef != 0) if shown is None else shown(row, coef)
+        terms = []
+        for j in np.flatnonzero(keep):
+            c, ft = coef[j], feats[j]
+            mag = f"{abs(c):.{precision}g}"
+            terms.append(("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}"))
+        rhs = " ".join(terms).lstrip("+ ") if terms else "0"
+        out.append(f"{_latex_lhs(system, row)} &= {rhs} \\\\")
+    out.append("\\end{aligned}")
+    if _scaled(system):
+        out.append("% " + "; ".join(_scaling_lines(system)).replace("\n", " "))
+    return "\n".join(out)
+
+
+def _python(system: Any, shown: Any) -> str:
+    s = system.structure
+    xs, us = _variables(system)
+    feats_f = _features(s.lib_f, xs + us, "python")
+    feats_g = _features(s.lib_g, (xs + us)[: s.lib_g.n_features_in_], "python")
+    scaled = _scaled(system)
+    n = system.n_states
+
+    def expr(coef: np.ndarray, row: int, feats: list[str]) -> str:
+        keep = (coef != 0) if shown is None else shown(row, coef)
+        parts = [f"({_py_float(coef[j])})*{feats[j]}" for j in np.flatnonzero(keep)]
+        return " + ".join(parts) or "0.0"
+
+    rows = _rows(system)
+    lines = ["import numpy as np", ""]
+    if scaled:
+        for nm, v in (
+            ("U_MEAN", system.u_offset),
+            ("U_STD", system.u_scale),
+            ("Y_MEAN", system.y_offset),
+            ("Y_STD", system.y_scale),
+        ):
+            lines.append(f"{nm} = np.array([{', '.join(_py_float(c) for c in v)}])")
+        lines.append("")
+    u_expr = "(np.atleast_1d(u) - U_MEAN) / U_STD" if scaled else "np.atleast_1d(u)"
+    what = "x[k+1]" if system.time == "discrete" else "dx/dt"
+    lines += [
+        "",
+        "def f(t, x, u):",
+        f'    """{what} of the taylorid model."""',
+        f"    # x = {tuple(system.state_names)!r}, u = {tuple(system.input_names)!r}",
+        f"    z = np.concatenate([np.atleast_1d(x), {u_expr}]).astype(float)",
+        "    return np.array([",
+    ]
+    for lhs, coef, _, row in rows[:n]:
+        lines.append(f"        {expr(coef, row, feats_f)},  # {lhs!r}")
+    lines.append("    ])")
+    if system.output_equation:
+        zg = f"np.atleast_1d(x), {u_expr}" if s.lib_g.n_features_in_ > n else "np.atleast_1d(x)"
+        lines += ["", "", "def g(t, x, u):", f"    z = np.concatenate([{zg}]).astype(float)"]
+        lines.append("    return " + ("Y_MEAN + Y_STD * " if scaled else "") + "np.array([")
+        for lhs, coef, _, row in rows[n:]:
+            lines.append(f"        {expr(coef, row, feats_g)},  # {lhs!r}")
+        lines.append("    ])")
+    return "\n".join(lines)
+
+
+def render_equations(
+    system: Any, format: str = "text", precision: int = 4, *, tol: float = 0.0, shown: Any = None
+) -> str:
+    """The equations of ``system`` as ``format`` ``"text"``, ``"latex"`` or ``"python"``.
+
+    ``shown(row, coef)`` may say which coefficients of equation ``row`` (states,
+    then outputs) to write (default: the nonzero ones).
+    """
+    if format not in FORMATS:
+        raise DataError(f"format must be one of {', '.join(FORMATS)}; got {format!r}.")
+    if format == "text":
+        return _text(system, precision, tol)
+    if system.is_lagged:
+        raise DataError(
+            "the lagged (NARX) form prints as text only: its state is a window of past "
+            "samples, which LaTeX and Python exports of f and g do not write."
+        )
+    return _latex(system, precision, shown) if format == "latex" else _python(system, shown)
