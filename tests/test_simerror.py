@@ -161,7 +161,7 @@ def test_refinement_has_the_exact_jacobian_and_recovers_a_coefficient():
     mask = np.ones_like(model.coef_, dtype=bool)
     structure = _structure(model, mask)
     theta = structure.pack(structure.F0, structure.G0)
-    X, dX = simulate_sensitivities(structure, theta, x[0], u, 0.02, substeps=2)
+    _, dX = simulate_sensitivities(structure, theta, x[0], u, 0.02, substeps=2)
     h = 1e-6
     for j in range(len(theta)):
         e = np.zeros_like(theta)

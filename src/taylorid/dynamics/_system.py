@@ -25,6 +25,7 @@ from ._equations import render_equations
 from ._linear import LinearStateSpace
 from ._record import Simulation
 from ._structures import LaggedStructure, StateSpaceStructure, Structure
+from ._systemdict import system_from_dict, system_to_dict
 from ._windows import simulate_windows
 from .simulation import simulate_model
 
@@ -386,6 +387,16 @@ class TaylorSystem:
         the coefficients of each equation.
         """
         return render_equations(self, format, precision, tol=tol, shown=shown)
+
+    # ------------------------------------------------------------------ files
+    def to_dict(self) -> dict[str, Any]:
+        """The system as plain JSON values (`from_dict` reads it back, every field checked)."""
+        return system_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str = "system") -> TaylorSystem:
+        """A system from `to_dict`'s output; a `ModelFileError` names the first bad field."""
+        return cls(**system_from_dict(d, where))
 
     # ----------------------------------------------------------------- copies
     def with_theta(self, theta: np.ndarray) -> TaylorSystem:

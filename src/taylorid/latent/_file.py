@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from ..basis._library import MonomialLibrary
+from ..dynamics._linear import LinearStateSpace
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
-from .subspace import LinearStateSpace
+from ._init import lagged_basis, state_space_bases
 
 __all__ = ["io_parts", "io_section"]
 
@@ -112,7 +112,7 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
     linear = None
     if structure == "lagged":
         feed_eff = feed and nb > 0
-        lib = MonomialLibrary(degs, bias, terms or None).build(n_vars)
+        lib = lagged_basis(n_vars, tuple(degrees), bias, terms)
         L = lib.n_output_features_
         Theta = r.array("coef", (p, L))
         free = r.array("free", (p, L))
@@ -124,8 +124,7 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         theta = form.pack(Theta)
         params["lags"] = (na, nb)
     else:
-        lib_f = MonomialLibrary(degs, bias, terms or None).build(n + m)
-        lib_g = MonomialLibrary(degs if nlo else (1,), bias).build(n + (m if feed else 0))
+        lib_f, lib_g = state_space_bases(n, m, tuple(degrees), bias, terms, feed, nlo)
         F = r.array("coef", (n, lib_f.n_output_features_))
         G = r.array("coef_output", (p, lib_g.n_output_features_))
         sub = r.sub("linear")

@@ -25,7 +25,14 @@ from ..solvers._lm import levenberg_marquardt
 from ._settings import FitPlan, Settings
 from .subspace import n4sid_orders
 
-__all__ = ["init_lagged", "init_state", "lstsq_scaled", "window_state"]
+__all__ = [
+    "init_lagged",
+    "init_state",
+    "lagged_basis",
+    "lstsq_scaled",
+    "state_space_bases",
+    "window_state",
+]
 
 
 def init_state(
@@ -74,9 +81,9 @@ def init_state(
     diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
     # States: the Kalman smoother on every whole record, then cut like est / held.
     states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
-    lib_f = MonomialLibrary((1, *degs), s.include_bias, s.extra_terms or None).build(n + m)
-    lib_g = MonomialLibrary((1, *degs) if s.nonlinear_output else (1,), s.include_bias)
-    lib_g.build(n + (m if s.feedthrough else 0))
+    lib_f, lib_g = state_space_bases(
+        n, m, degs, s.include_bias, s.extra_terms, s.feedthrough, s.nonlinear_output
+    )
     F, G = linear_coefficients(s, lin, lib_f, lib_g)
     free_f = np.ones_like(F, dtype=bool)
     free_g = np.ones_like(G, dtype=bool)
@@ -104,6 +111,33 @@ def init_state(
     start = min(scores, key=lambda k: scores[k])
     diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
     return form, candidates[start], prep, lin
+
+
+def state_space_bases(
+    n: int,
+    m: int,
+    taylor_degrees: tuple[int, ...],
+    bias: bool,
+    terms: Any,
+    feedthrough: bool,
+    nonlinear_output: bool,
+) -> tuple[MonomialLibrary, MonomialLibrary]:
+    """The bases of ``f`` (over ``[x, u]``) and ``g`` (over ``[x, u]`` or ``x``).
+
+    The one place they are built: the fit and the model-file reader both call it,
+    so a file always gets the basis it was fitted with.
+    """
+    degs = (1, *taylor_degrees)
+    lib_f = MonomialLibrary(degs, bias, list(terms or ()) or None).build(n + m)
+    lib_g = MonomialLibrary(degs if nonlinear_output else (1,), bias)
+    return lib_f, lib_g.build(n + (m if feedthrough else 0))
+
+
+def lagged_basis(
+    n_vars: int, taylor_degrees: tuple[int, ...], bias: bool, terms: Any
+) -> MonomialLibrary:
+    """The basis of the lagged form over its ``n_vars`` regressors (fit and file reader)."""
+    return MonomialLibrary((1, *taylor_degrees), bias, list(terms or ()) or None).build(n_vars)
 
 
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
@@ -190,7 +224,7 @@ def init_lagged(
     m, p = s.n_inputs, s.n_outputs
     feed = bool(s.feedthrough) and nb > 0
     nz = na * p + nb * m
-    lib = MonomialLibrary((1, *degs), s.include_bias, s.extra_terms or None).build(nz)
+    lib = lagged_basis(nz, degs, s.include_bias, s.extra_terms)
     L = lib.n_output_features_
     form = LaggedStructure(
         na, nb, m, p, lib, np.zeros((p, L)), np.ones((p, L), bool), feedthrough=feed

@@ -1,0 +1,176 @@
+"""A `TaylorSystem` as plain JSON values, and back, every field checked.
+
+`system_to_dict` writes the structure (bases by degrees and registered term
+kinds, coefficient matrices and their free entries), the sampling, the names,
+the scalings and the linear model. `system_from_dict` checks every field with
+`taylorid.files.Fields` (type, shape, finiteness, printable names, a basis within
+budget before it is built) and refuses with one line naming the field; nothing
+is evaluated.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..basis._library import MonomialLibrary
+from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
+from ._linear import LinearStateSpace
+from ._structures import LaggedStructure, StateSpaceStructure
+
+__all__ = ["system_from_dict", "system_to_dict"]
+
+_LINEAR = ("A", "B", "C", "D", "Q", "R", "S")
+
+
+def _basis(lib: MonomialLibrary) -> dict[str, Any]:
+    return {
+        "degrees": [int(d) for d in lib.degrees_],
+        "n_vars": int(lib.n_features_in_),
+        "terms": terms_json(lib),
+    }
+
+
+def system_to_dict(system: Any) -> dict[str, Any]:
+    """The system's fields as plain lists, numbers and strings (`system_from_dict`'s inverse)."""
+    s = system.structure
+    d: dict[str, Any] = {
+        "time": system.time,
+        "dt": system.dt,
+        "substeps": int(system.substeps),
+        "input_names": list(system.input_names),
+        "output_names": list(system.output_names),
+        "state_names": list(system.state_names),
+        "u_offset": system.u_offset.tolist(),
+        "u_scale": system.u_scale.tolist(),
+        "y_offset": system.y_offset.tolist(),
+        "y_scale": system.y_scale.tolist(),
+        "state_scale": None if system.state_scale is None else system.state_scale.tolist(),
+        "output_equation": bool(system.output_equation),
+    }
+    if isinstance(s, LaggedStructure):
+        d.update(
+            structure="lagged",
+            lags=[int(s.na), int(s.nb)],
+            feedthrough=bool(s.feedthrough),
+            basis=_basis(s.lib),
+            coef=s.unpack(system.theta).tolist(),
+            free=s.free.astype(int).tolist(),
+        )
+    else:
+        F, G = s.unpack(system.theta)
+        d.update(
+            structure="state-space",
+            n_states=int(s.n),
+            feedthrough=bool(s.feedthrough),
+            basis_f=_basis(s.lib_f),
+            basis_g=_basis(s.lib_g),
+            coef=F.tolist(),
+            free=s.free_f.astype(int).tolist(),
+            coef_output=G.tolist(),
+            free_output=s.free_g.astype(int).tolist(),
+        )
+    if system.linear is not None:
+        d["linear"] = {k: getattr(system.linear, k).tolist() for k in _LINEAR}
+    return d
+
+
+def _read_basis(r: Fields, key: str) -> MonomialLibrary:
+    sub = r.sub(key)
+    n_vars = sub.integer("n_vars", 0, MAX_DIMENSION * MAX_DIMENSION)
+    degrees = sub.ints("degrees", None, 0, 64)
+    if not degrees or len(set(degrees)) != len(degrees):
+        raise sub.fail("degrees", f"must list distinct degrees; got {degrees}.")
+    sub.basis_budget("degrees", n_vars, degrees, False)
+    terms = sub.terms("terms", max(n_vars, 1))
+    return MonomialLibrary(tuple(degrees), False, terms or None).build(n_vars)
+
+
+def _mask(r: Fields, key: str, shape: tuple[int, int]) -> np.ndarray:
+    a = r.array(key, shape)
+    if not np.all((a == 0) | (a == 1)):
+        raise r.fail(key, "must hold only 0 and 1.")
+    return a.astype(bool)
+
+
+def system_from_dict(d: Any, where: str = "system") -> dict[str, Any]:
+    """The checked arguments of `TaylorSystem` from a dict written by `system_to_dict`."""
+    r = Fields(d, where, "system")
+    time = r.choice("time", ("continuous", "discrete"))
+    dt = None if r.m.get("dt") is None else r.number("dt", positive=True)
+    substeps = r.integer("substeps", 1, 1000)
+    ins, outs, states = r.names("input_names"), r.names("output_names"), r.names("state_names")
+    m, p, n = len(ins), len(outs), len(states)
+    if p < 1 or n < 1:
+        raise r.fail("output_names" if p < 1 else "state_names", "must name at least one.")
+    scales = {k: r.array(k, (w,)) for k, w in (("u_offset", m), ("u_scale", m))}
+    scales.update({k: r.array(k, (p,)) for k in ("y_offset", "y_scale")})
+    for k in ("u_scale", "y_scale"):
+        if np.any(scales[k] <= 0):
+            raise r.fail(k, "must hold positive scales.")
+    state_scale = None if r.m.get("state_scale") is None else r.array("state_scale", (n,))
+    structure = r.choice("structure", ("state-space", "lagged"))
+    feed = r.flag("feedthrough")
+    if structure == "lagged":
+        na, nb = r.ints("lags", 2, 0, MAX_DIMENSION)
+        if na < 1:
+            raise r.fail("lags", "must have at least one output lag.")
+        feed = feed and nb > 0
+        lib = _read_basis(r, "basis")
+        L = lib.n_output_features_
+        if lib.n_features_in_ != na * p + nb * m:
+            raise r.fail("basis", f"does not fit lags {[na, nb]} with {m} inputs, {p} outputs.")
+        form: Any = LaggedStructure(
+            na, nb, m, p, lib, r.array("coef", (p, L)), _mask(r, "free", (p, L)), feed
+        )
+        if form.n != n:
+            raise r.fail("state_names", f"name {n} states; lags {[na, nb]} give {form.n}.")
+        theta = form.pack(form.Theta0)
+    else:
+        if r.integer("n_states", 1, MAX_DIMENSION * MAX_DIMENSION) != n:
+            raise r.fail("n_states", f"must equal the {n} state names.")
+        lib_f, lib_g = _read_basis(r, "basis_f"), _read_basis(r, "basis_g")
+        if lib_f.n_features_in_ != n + m or lib_g.n_features_in_ not in (n, n + m):
+            raise r.fail("basis_f", f"must be over {n + m} variables (basis_g over {n} or so).")
+        Lf, Lg = lib_f.n_output_features_, lib_g.n_output_features_
+        form = StateSpaceStructure(
+            n,
+            m,
+            p,
+            lib_f,
+            lib_g,
+            r.array("coef", (n, Lf)),
+            r.array("coef_output", (p, Lg)),
+            _mask(r, "free", (n, Lf)),
+            _mask(r, "free_output", (p, Lg)),
+            continuous=time == "continuous",
+            dt=dt or 1.0,
+            substeps=substeps,
+            feedthrough=feed and lib_g.n_features_in_ == n + m,
+        )
+        theta = form.pack(form.F0, form.G0)
+    linear = None
+    if r.has("linear"):
+        sub = r.sub("linear")
+        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
+        shapes.update(R=(p, p), S=(n, p))
+        mats = {k: sub.array(k, s) for k, s in shapes.items()}
+        linear = LinearStateSpace(**mats, singular_values=np.ones(n))
+    return {
+        "structure": form,
+        "theta": theta,
+        "input_names": ins,
+        "output_names": outs,
+        "state_names": states,
+        "time": time,
+        "dt": dt,
+        "u_offset": scales["u_offset"],
+        "u_scale": scales["u_scale"],
+        "y_offset": scales["y_offset"],
+        "y_scale": scales["y_scale"],
+        "state_scale": state_scale,
+        "linear": linear,
+        "output_equation": r.flag("output_equation"),
+        "substeps": substeps,
+    }
