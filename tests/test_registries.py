@@ -91,9 +91,7 @@ def _write(suffix, path, names, data):
         )
     elif suffix == ".tsv":
         path.write_text(
-            "\t".join(names)
-            + "\n"
-            + "\n".join("\t".join(repr(float(v)) for v in r) for r in data)
+            "\t".join(names) + "\n" + "\n".join("\t".join(repr(float(v)) for v in r) for r in data)
         )
     elif suffix == ".npz":
         np.savez(path, **{n: data[:, i] for i, n in enumerate(names)})
