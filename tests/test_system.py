@@ -168,3 +168,37 @@ def test_lagged_systems_linearise_and_print(duffing_map):
         system.equations("python")
     back = TaylorSystem.from_dict(system.to_dict())
     np.testing.assert_array_equal(back.simulate(u[:100, None]).y, system.simulate(u[:100, None]).y)
+
+
+def test_one_record_class_reads_arrays_frames_and_benchmark_objects(duffing_map):
+    import pandas as pd
+
+    from taylorid import Record
+
+    rng = np.random.default_rng(4)
+    u = 0.3 * rng.normal(size=1500)
+    y = duffing_map(u)
+    frame = pd.DataFrame({"force": u, "pos": y})
+    rec = Record.from_data(frame, inputs=["force"], outputs=["pos"], dt=0.5)
+    assert rec.u.shape == (1500, 1) and rec.dt == 0.5
+    with pytest.raises(DataError, match="no output column 'speed'"):
+        Record.from_data(frame, inputs=["force"], outputs=["speed"])
+
+    class BenchmarkData:  # the shape of nonlinear_benchmarks.Input_output_data
+        def __init__(self, u, y):
+            self.u, self.y = u, y
+            self.sampling_time = 0.5
+            self.state_initialization_window_length = 7
+
+    model = ti.TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=5)
+    model.fit(rec)
+    assert model.dt_ == 0.5
+    obj = BenchmarkData(u[1000:], y[1000:])
+    assert Record.from_data(obj).init_window == 7
+    score_obj = model.score(obj)  # its init window and y
+    score_rec = model.score(Record.from_data(obj))
+    assert score_obj == score_rec > 0.9
+    with pytest.raises(DataError, match="score needs the measured outputs"):
+        model.score(u[1000:])
+    with pytest.raises(DataError, match="whole number of samples"):
+        model.simulate(u[1000:], y=y[1000:], init_window=4.7)

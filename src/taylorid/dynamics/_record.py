@@ -14,6 +14,7 @@ why not.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -142,6 +143,11 @@ class Record:
         state-initialisation window.
         """
         init = None
+        if isinstance(u, Record):
+            if y is not None:
+                raise DataError("Give y inside the Record, not as well as it.")
+            dt = check_dt(dt)
+            return u if dt is None or u.dt is not None else dataclasses.replace(u, dt=dt)
         if is_io_data(u):
             if y is not None:
                 raise DataError("Give y inside the Input_output_data object, not as well as it.")
@@ -207,20 +213,28 @@ def is_io_data(a: Any) -> bool:
 def as_records(u: Any, y: Any = None, dt: Any = None) -> tuple[list[Record], float | None]:
     """Checked input-output records ``[Record, ...]`` and their common sample time.
 
-    Accepts arrays, lists of arrays, and `nonlinear_benchmarks`
+    Accepts arrays, lists of arrays, `Record` objects, and `nonlinear_benchmarks`
     ``Input_output_data`` objects (or lists of them), whose ``sampling_time`` and
     ``state_initialization_window_length`` are used.
     """
     dt = check_dt(dt)
-    if is_io_data(u) or (isinstance(u, list | tuple) and u and all(is_io_data(a) for a in u)):
-        objs = [u] if is_io_data(u) else list(u)
+    one = isinstance(u, Record) or is_io_data(u)
+    if one or (isinstance(u, list | tuple) and u and all(_is_record(a) for a in u)):
+        objs = [u] if one else list(u)
         if y is not None:
-            raise DataError("Give y inside the Input_output_data objects, not as well as them.")
-        ts = {getattr(o, "sampling_time", None) for o in objs}
-        if len(ts) > 1:
-            raise DataError(f"The records have different sampling times: {sorted(map(str, ts))}.")
+            raise DataError("Give y inside the Input_output_data objects or Records, not as well.")
         records = [Record.from_data(o, dt=dt, name=_nth(r, len(objs))) for r, o in enumerate(objs)]
+        times = {rec.dt for rec in records}
+        if len(times) > 1:
+            raise DataError(
+                f"The records have different sampling times: {sorted(map(str, times))}."
+            )
         dt = records[0].dt
+        for r, rec in enumerate(records):
+            if rec.y is None or rec.u is None:
+                raise DataError(
+                    f"Record {r} has no {'outputs y' if rec.y is None else 'inputs u'}."
+                )
     else:
         if y is None:
             raise DataError("TaylorIOModel needs the outputs y as well as the inputs u.")
@@ -242,6 +256,10 @@ def as_records(u: Any, y: Any = None, dt: Any = None) -> tuple[list[Record], flo
                 f"has {m} and {p}."
             )
     return records, dt
+
+
+def _is_record(a: Any) -> bool:
+    return isinstance(a, Record) or is_io_data(a)
 
 
 def _nth(r: int, count: int) -> str:

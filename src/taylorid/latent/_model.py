@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._record import IOSimulation, as_records, is_io_data
+from ..dynamics._record import IOSimulation, Record, as_records, is_io_data
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..dynamics._system import TaylorSystem
 from ..exceptions import DataError, ModelFileError
@@ -396,11 +396,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         measured ones.
         """
         check_is_fitted(self, "theta_")
-        if is_io_data(u):
-            y = u.y if y is None else y
-            if init_window is None:
-                init_window = getattr(u, "state_initialization_window_length", None)
-            u = u.u
+        u, y, init_window = _unpack(u, y, init_window)
         U = as_2d(u, "u", allow_1d=True)
         if U.shape[1] != self.n_inputs_:
             raise DataError(f"Expected {self.n_inputs_} input column(s), got {U.shape[1]}.")
@@ -431,9 +427,10 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 
     def score(self, u: Any, y: Any = None, *, init_window: int | None = None) -> float:
         """R^2 of the free-run simulation after the init window (mean over outputs)."""
-        Y = as_2d(y if y is not None else u.y, "y", allow_1d=True)
-        if init_window is None and is_io_data(u):
-            init_window = getattr(u, "state_initialization_window_length", None)
+        u, y, init_window = _unpack(u, y, init_window)
+        if y is None:
+            raise DataError("score needs the measured outputs: score(u, y), or a record with y.")
+        Y = as_2d(y, "y", allow_1d=True)
         w = int(init_window or 0)
         sim = self.predict(u, y, init_window=init_window)
         return float(np.mean(metrics.r2(Y[w:], sim[w:])))
@@ -446,6 +443,28 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 
 
 # ------------------------------------------------------------------- helpers
+def _unpack(u: Any, y: Any, init_window: Any) -> tuple[Any, Any, int | None]:
+    """``u``, ``y`` and the init window from arrays, a `Record` or ``Input_output_data``.
+
+    The init window must be a whole number of samples (``4.7`` is refused, not
+    read as 4); a record's own window is the default.
+    """
+    if isinstance(u, Record) or is_io_data(u):
+        rec = u if isinstance(u, Record) else Record.from_data(u)
+        y = rec.y if y is None else y
+        init_window = rec.init_window if init_window is None else init_window
+        u = rec.u if rec.u is not None else np.zeros((rec.n_samples, 0))
+    if init_window is not None and (
+        isinstance(init_window, bool)
+        or not isinstance(init_window, int | np.integer)
+        or init_window < 0
+    ):
+        raise DataError(
+            f"init_window must be a whole number of samples (0 or more), got {init_window!r}."
+        )
+    return u, y, None if init_window is None else int(init_window)
+
+
 def _names(given: Any, k: int, stem: str, what: str) -> list[str]:
     if given is None:
         return [stem] if k == 1 else [f"{stem}{i + 1}" for i in range(k)]

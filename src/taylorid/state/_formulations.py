@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._record import Record
 from ..exceptions import DataError
 from ..utils._validation import as_2d, check_time
-from ._trajectories import Trajectory
 
 __all__ = [
     "DerivativeForm",
@@ -80,7 +80,7 @@ class Formulation:
     time = "continuous"
 
     def pieces(
-        self, trajs: list[Trajectory], differ: Any, smooth_states: bool, basis: Any
+        self, trajs: list[Record], differ: Any, smooth_states: bool, basis: Any
     ) -> tuple[list[Piece], int]:
         """The regression pieces of ``trajs`` and the number of samples trimmed."""
         raise NotImplementedError
@@ -109,7 +109,7 @@ class DerivativeForm(Formulation):
     name = "derivative"
 
     def pieces(
-        self, trajs: list[Trajectory], differ: Any, smooth_states: bool, basis: Any
+        self, trajs: list[Record], differ: Any, smooth_states: bool, basis: Any
     ) -> tuple[list[Piece], int]:
         out, trimmed = [], 0
         for k, tr in enumerate(trajs):
@@ -140,7 +140,7 @@ class DiscreteForm(Formulation):
     time = "discrete"
 
     def pieces(
-        self, trajs: list[Trajectory], differ: Any, smooth_states: bool, basis: Any
+        self, trajs: list[Record], differ: Any, smooth_states: bool, basis: Any
     ) -> tuple[list[Piece], int]:
         out = []
         for tr in trajs:
@@ -170,7 +170,7 @@ class IntegralForm(Formulation):
         self.quadrature = quadrature
 
     def pieces(
-        self, trajs: list[Trajectory], differ: Any, smooth_states: bool, basis: Any
+        self, trajs: list[Record], differ: Any, smooth_states: bool, basis: Any
     ) -> tuple[list[Piece], int]:
         out = []
         for k, tr in enumerate(trajs):

@@ -1,38 +1,22 @@
 """Experiments as checked trajectories: states, inputs, outputs, times, derivatives.
 
 `collect` turns what a user passes to ``fit`` (arrays, DataFrames, or lists
-of them for several experiments) into `Trajectory` objects and resolves the
+of them for several experiments) into `taylorid.dynamics.Record` objects and resolves the
 state, input and output names.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..dynamics._record import Record
 from ..exceptions import DataError
 from ..utils._validation import as_2d, as_list, check_consistent_length, check_time, column_names
 
-__all__ = ["Trajectory", "collect", "state_input_point", "state_input_rows"]
-
-
-@dataclass
-class Trajectory:
-    """One experiment: states (N, n), inputs (N, m), outputs (N, q), times (N,), x' (N, n)."""
-
-    x: np.ndarray
-    u: np.ndarray | None
-    y: np.ndarray | None
-    t: np.ndarray | None
-    x_dot: np.ndarray | None
-
-    @property
-    def z(self) -> np.ndarray:
-        """``[x, u]``, the basis variables."""
-        return self.x if self.u is None else np.hstack([self.x, self.u])
+__all__ = ["collect", "state_input_point", "state_input_rows"]
 
 
 def collect(
@@ -44,7 +28,7 @@ def collect(
     state_names: Sequence[str] | None,
     input_names: Sequence[str] | None,
     output_names: Sequence[str] | None,
-) -> tuple[list[Trajectory], tuple[list[str], list[str], list[str]]]:
+) -> tuple[list[Record], tuple[list[str], list[str], list[str]]]:
     """Check and pair up one or several experiments; resolve the names.
 
     ``x`` (and with it ``u``, ``x_dot``, ``t``, ``y``) is one array or a list
@@ -96,7 +80,8 @@ def collect(
                 raise DataError(f"x_dot has {XD.shape[1]} columns, x has {X.shape[1]}.")
         check_consistent_length(x=X, u=U, x_dot=XD, y=Y)
         T = None if lists["t"][k] is None else check_time(lists["t"][k], X.shape[0])
-        trajs.append(Trajectory(X, U, Y, T, XD))
+        name = f"experiment {k}" if n_traj > 1 else ""
+        trajs.append(Record(u=U, y=Y, x=X, x_dot=XD, t=T, name=name))
     n = trajs[0].x.shape[1]
     m = 0 if trajs[0].u is None else trajs[0].u.shape[1]
     q = 0 if trajs[0].y is None else trajs[0].y.shape[1]
