@@ -35,6 +35,30 @@ __all__ = [
 ]
 
 
+#: The subspace step's block rows by default: twice the largest order tried, at least 10
+#: (the usual N4SID rule; issue 20 asks for a horizon from the data instead).
+MIN_HORIZON = 10
+#: A mode has settled when it has decayed to this fraction: the burn-in of a window is the
+#: slowest linear mode's settling time, so a window's start state has been forgotten by the
+#: time its samples are scored.
+SETTLED = 0.01
+#: The burn-in is kept within these samples: at least 10 for fast systems, at most 500 so
+#: that a nearly marginal mode does not make every window a whole record.
+BURN_RANGE = (10, 500)
+#: Short windows are twice the burn-in, and at least this long, so that a window holds
+#: several periods of the dominant dynamics.
+SHORT_WINDOW = 128
+#: The lagged form's short window: its state is measured, so it needs no burn-in, and
+#: 256 samples is long enough for the simulation error to weigh the slow dynamics.
+LAGGED_WINDOW = 256
+#: Long windows are this many short ones: the second stage fits behaviour over longer
+#: horizons, where a short-window fit can still drift.
+LONG_FACTOR = 8
+#: States are clipped at this many times the range of the estimation states, so a trial
+#: that diverges gives large finite residuals and is rejected instead of overflowing.
+BOUND_FACTOR = 10.0
+
+
 def init_state(
     s: Settings, scaled: list, est: list, held: list, diag: dict[str, Any]
 ) -> tuple[StateSpaceStructure, np.ndarray, FitPlan, LinearStateSpace]:
@@ -51,7 +75,7 @@ def init_state(
     us, ys = [e[0] for e in est], [e[1] for e in est]
     auto = s.n_states == "auto"
     n_cand = list(range(1, s.max_order + 1)) if auto else [int(s.n_states)]
-    horizon = int(s.horizon or max(10, 2 * max(n_cand)))
+    horizon = int(s.horizon or max(MIN_HORIZON, 2 * max(n_cand)))
     need = 2 * horizon * (m + p) + 2 * horizon
     short = min(len(y) for y in ys)
     if short < need:
@@ -195,13 +219,13 @@ def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: l
     shortest record. States are clipped at 10 times the smoothed states' range.
     """
     rho = float(np.clip(np.abs(np.linalg.eigvals(lin.A)).max(), 0.5, 0.999))
-    settle = int(np.ceil(np.log(0.01) / np.log(rho)))
-    burn = int(np.clip(settle, 10, 500))
-    short = int(s.window or max(2 * burn, 128))
-    long_ = 8 * short
+    settle = int(np.ceil(np.log(SETTLED) / np.log(rho)))
+    burn = int(np.clip(settle, *BURN_RANGE))
+    short = int(s.window or max(2 * burn, SHORT_WINDOW))
+    long_ = LONG_FACTOR * short
     span = min(len(e[1]) for e in est)
     short, long_ = min(short + burn, span), min(long_ + burn, span)
-    bound = 10.0 * max(float(np.abs(s).max()) for s in states)
+    bound = BOUND_FACTOR * max(float(np.abs(xs).max()) for xs in states)
     recs = [(U, Y, states[r][sl]) for U, Y, sl, r in est]
     hrecs = [(U, Y, states[r][sl]) for U, Y, sl, r in held]
     hspan = min(len(h[1]) for h in held)
@@ -260,9 +284,9 @@ def init_lagged(
     hspan = min(len(r[1]) for r in hrecs) - k0
     recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
     hrecs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in hrecs]
-    short = int(min(s.window or 256, span))
-    long_ = int(min(8 * short, span))
-    bound = 10.0 * max(float(np.abs(r[1]).max()) for r in recs)
+    short = int(min(s.window or LAGGED_WINDOW, span))
+    long_ = int(min(LONG_FACTOR * short, span))
+    bound = BOUND_FACTOR * max(float(np.abs(r[1]).max()) for r in recs)
     prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
     diag["initialisation"] = {"chosen": "one-step least squares"}
     return form, form.pack(Theta), prep

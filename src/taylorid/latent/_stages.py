@@ -25,7 +25,12 @@ from ..exceptions import DataError
 from ..solvers._lm import levenberg_marquardt
 from ._settings import FitPlan, Settings
 
-__all__ = ["ROUND", "minimise", "robust", "split_records"]
+__all__ = ["ESCAPE_FACTOR", "ROUND", "minimise", "robust", "split_records"]
+
+#: The stress test calls a candidate escaped when its states pass this many times the
+#: estimation states' range: far beyond any drift of a bounded plant over the horizon,
+#: yet finite, so a finite-time escape (a polynomial's blow-up) is caught before overflow.
+ESCAPE_FACTOR = 1e6
 
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial
 #: states: enough for the parameters to move, few enough that the initial states follow.
@@ -139,7 +144,7 @@ def robust(
     length = prep.stages[-1][0]
     stressed = [(c * U, Y, X) for U, Y, X in prep.records]
     win = make_windows(stressed, length, 0)
-    limit = 1e6 * max(float(np.abs(X).max()) for _, _, X in prep.records)
+    limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
     for i, th in enumerate(reversed(candidates)):
         _, _, X = simulate_windows(form, th, win.x0, win.u, states=True)
         if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:

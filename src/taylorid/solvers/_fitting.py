@@ -1,5 +1,8 @@
-"""The one least-squares step of every fit: solve the state and output equations over
-block sources and return the fitted coefficients with their statistics."""
+"""The one linear-algebra step of every measured-state fit (`TaylorModel`): solve the state
+and output equations over block sources and return the coefficients with their statistics.
+
+(The input-output estimator's first Taylor terms are a small in-memory least squares of
+their own, `taylorid.latent._init.lstsq_scaled`.)"""
 
 from __future__ import annotations
 
