@@ -91,7 +91,16 @@ def test_validate_and_equations(files, fitted):
     assert row["output"] == "pos" and row["free_run_fit_percent"] > 99.0
     text = run("equations", out, check=0).stdout
     assert "pos~[k] = " in text and "force~ = (force" in text
-    assert run("equations", out, "--format", "latex").returncode == 2
+    tex = run("equations", out, "--format", "latex", check=0).stdout
+    assert tex.startswith("\\begin{aligned}") and "\\text{pos}" in tex
+    code = run("equations", out, "--format", "python", check=0).stdout
+    namespace: dict = {}
+    exec(compile(code, "io_model.py", "exec"), namespace)  # our own export, checked below
+    model = load_model(out)
+    x, u = np.full(model.n_states_, 0.1), np.array([0.3])
+    np.testing.assert_allclose(namespace["g"](0, x, u), model.system_.g(0, x, u), atol=1e-12)
+    bad = run("equations", out, "--format", "c")
+    assert bad.returncode == 2 and "format must be one of text, latex, python" in bad.stderr
 
 
 def test_lagged_form_from_the_command_line(files):

@@ -333,21 +333,28 @@ def equations(
         float, typer.Option(help="Hide terms below this fraction of an equation's RMS.")
     ] = 0.0,
 ) -> None:
-    """Print a model's equations as text, LaTeX, or a Python function.
+    """Print a model's equations as text, LaTeX, or a Python module with f and g.
+
+    Input-output models print in their scaled coordinates, with the scaling; their
+    Python module takes and gives the user's units.
 
     Examples:
 
     \b
       taylorid equations model.json --format latex
+      taylorid equations io.json --format python > model_io.py
     """
     from ..files._persistence import load_model
     from ..latent._model import TaylorIOModel
 
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
-        if format != "text":
-            raise DataError("input-output models print as --format text only (for now).")
-        echo(model.equations(precision=precision))
+        if min_contribution:
+            raise DataError(
+                "--min-contribution is for measured-state models (it weighs each term by its "
+                "RMS over the fitted data, which an input-output model file does not keep)."
+            )
+        echo(model.system_.equations(format, precision))
         return
     if format == "text":
         echo(model.equations(precision=precision, min_contribution=min_contribution))
