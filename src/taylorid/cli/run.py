@@ -66,11 +66,7 @@ def predict(
             raise DataError("--state is for measured-state models; this is an input-output model.")
         _simulate_io(model, model_file, data, out, input, output, init_window)
         return
-    if init_window is not None or output:
-        raise DataError(
-            "--init-window and --output are for input-output models; this model has measured "
-            "states."
-        )
+    refuse_io_options(init_window, output)
     _, x, u, _ = load_columns(data, model, split(state), split(input), None)
     pred = model.predict(x, u)
     suffix = "[k+1]" if model.time == "discrete" else "_dot"
@@ -104,6 +100,15 @@ def _simulate_io(
     if not ok:
         typer.echo(f"error: simulation diverged: {msg}", err=True)
         raise typer.Exit(1)
+
+
+def refuse_io_options(init_window: int | None, output: Any, hint: str = "") -> None:
+    """Refuse, by name, the input-output options given for a measured-state model."""
+    if init_window is not None or output:
+        raise DataError(
+            "--init-window and --output are for input-output models; this model has measured "
+            f"states{hint}."
+        )
 
 
 def say_warnings(caught: list[Any]) -> None:
@@ -174,11 +179,7 @@ def simulate(
             )
         _simulate_io(model, model_file, data, out, input, output, init_window)
         return
-    if init_window is not None or output:
-        raise DataError(
-            "--init-window and --output are for input-output models; this model has measured "
-            "states (give --x0 for the initial state)."
-        )
+    refuse_io_options(init_window, output, " (give --x0 for the initial state)")
     tab = read_table(data)
     prov = getattr(model, "provenance_", {}).get("columns", {})
     time = time if time is not None else prov.get("time")
@@ -266,11 +267,7 @@ def validate(
     _, x, u, t = load_columns(data, model, split(state), split(input), time)
     if t is None:
         raise DataError("give --time COL: the time column of the data.")
-    if init_window is not None or output:
-        raise DataError(
-            "--init-window and --output are for input-output models; this model has measured "
-            "states."
-        )
+    refuse_io_options(init_window, output)
     with warnings.catch_warnings(record=True) as caught, status("validating"):
         warnings.simplefilter("always")
         rep = model.validate(x, u, t)

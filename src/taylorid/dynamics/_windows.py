@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .simulation import clip_states
+
 __all__ = [
     "Windows",
     "make_windows",
@@ -119,14 +121,7 @@ def simulate_windows(
             y[:, k], dyk, x, S = form.evaluate(x, S, u[:, k], sa, oa)
             if jac:
                 dy[:, k] = dyk
-            bad = ~np.isfinite(x)
-            over = np.abs(x) > lim
-            if over.any() or bad.any():
-                x = np.clip(np.where(bad, lim, x), -lim, lim)
-                if S is not None:
-                    S[over | bad] = 0.0  # the clipped state no longer depends on theta
-                    if not np.all(np.isfinite(S)):
-                        S = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0)
+            x, S = clip_states(x, S, lim)
     if jac and not sensitivities:
         dy = dy[..., form.n_params :]
     return y, dy, (X if states else x)

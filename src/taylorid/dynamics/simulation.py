@@ -25,6 +25,7 @@ HOLDS = ("zoh", "linear", "cubic")
 __all__ = [
     "HOLDS",
     "SimulationResult",
+    "clip_states",
     "input_function",
     "rk4_sensitivity_step",
     "rk4_step",
@@ -32,6 +33,7 @@ __all__ = [
     "simulate_discrete",
     "simulate_model",
     "simulate_ode",
+    "substep_inputs",
 ]
 
 
@@ -308,6 +310,41 @@ def rk4_sensitivity_step(
     return x, S
 
 
+def substep_inputs(
+    uk: np.ndarray, uk1: np.ndarray, s: int, substeps: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The input at the start, middle and end of RK4 substep ``s`` of a sample interval.
+
+    Linear between the samples ``uk`` and ``uk1``: what `simulate_batch` and
+    `refine_simulation_error` integrate with.
+    """
+    a = s / substeps
+    ua = (1 - a) * uk + a * uk1
+    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
+    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
+    return ua, um, ue
+
+
+def clip_states(
+    x: np.ndarray, S: np.ndarray | None, lim: np.ndarray
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """States clipped at ``lim`` (non-finite ones set to it), their sensitivities zeroed there.
+
+    A clipped state no longer depends on the parameters, so a diverging trial
+    gives large, finite residuals and a Jacobian without NaN.
+    """
+    bad = ~np.isfinite(x)
+    over = np.abs(x) > lim
+    if not (bad.any() or over.any()):
+        return x, S
+    x = np.clip(np.where(bad, lim, x), -lim, lim)
+    if S is not None:
+        S[bad | over] = 0.0
+        if not np.all(np.isfinite(S)):
+            S = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0)
+    return x, S
+
+
 def simulate_batch(
     f: Callable[[np.ndarray, np.ndarray], np.ndarray],
     x0: np.ndarray,
@@ -340,11 +377,7 @@ def simulate_batch(
                 x = f(x, uk)
             else:
                 for s in range(substeps):
-                    a = s / substeps
-                    ua = (1 - a) * uk + a * uk1
-                    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
-                    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
-                    x = rk4_step(f, x, h, ua, um, ue)
+                    x = rk4_step(f, x, h, *substep_inputs(uk, uk1, s, substeps))
             x = np.clip(np.where(np.isfinite(x), x, lim), -lim, lim)
             out[k + 1] = x
     return out

@@ -27,7 +27,7 @@ from scipy.optimize import least_squares
 
 from ..basis._library import MonomialLibrary
 from ..dynamics._structures import StateSpaceStructure
-from ..dynamics.simulation import rk4_sensitivity_step
+from ..dynamics.simulation import clip_states, rk4_sensitivity_step, substep_inputs
 
 __all__ = ["RefineResult", "refine_simulation_error", "simulate_sensitivities"]
 
@@ -84,18 +84,9 @@ def simulate_sensitivities(
                 x, S = rate(x, uk, S)
             else:
                 for s in range(substeps):
-                    a = s / substeps
-                    ua = (1 - a) * uk + a * uk1
-                    um = (1 - a - 0.5 / substeps) * uk + (a + 0.5 / substeps) * uk1
-                    ue = (1 - a - 1.0 / substeps) * uk + (a + 1.0 / substeps) * uk1
+                    ua, um, ue = substep_inputs(uk, uk1, s, substeps)
                     x, S = rk4_sensitivity_step(rate, x, S, h, ua, um, ue)
-            bad = ~np.isfinite(x)
-            over = np.abs(x) > lim
-            if bad.any() or over.any():
-                x = np.clip(np.where(bad, lim, x), -lim, lim)
-                if S is not None:
-                    S[bad | over] = 0.0  # a clipped state no longer depends on theta
-                    S = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0)
+            x, S = clip_states(x, S, lim)
     return X, dX
 
 
