@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import taylorid.basis._library as basis_mod
+import taylorid.utils._memory as memory_mod
 from taylorid import MonomialLibrary, Term, n_features
 from taylorid.exceptions import DataError
 
@@ -114,7 +114,7 @@ def test_term_validation():
 
 
 def test_refuses_a_basis_that_does_not_fit_in_memory(monkeypatch):
-    monkeypatch.setattr(basis_mod, "_available_memory", lambda: 1_000_000)
+    monkeypatch.setattr(memory_mod, "available_memory", lambda: 1_000_000)
     lib = MonomialLibrary((1, 3)).fit(np.zeros((1, 6)))
     z = np.zeros((10_000, 6))
     with pytest.raises(MemoryError, match=r"10000 x 62 x 8 bytes = 0\.00 GB.*chunk_size"):

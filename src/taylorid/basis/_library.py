@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..utils import _memory
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted
 from ._terms import Term
@@ -97,21 +97,6 @@ def _extra_jacobian(fn: Callable[..., Any], term: Term | None, z: np.ndarray) ->
         zm[:, j] -= h
         out[:, j] = (np.asarray(fn(zp)) - np.asarray(fn(zm))).reshape(-1) / (2 * h)
     return out
-
-
-def _available_memory() -> int | None:
-    """Bytes of memory available to allocate, from /proc/meminfo or sysconf."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 @dataclass(frozen=True)
@@ -317,12 +302,13 @@ class MonomialLibrary(ParamsMixin):
         L = self.n_output_features_
         if out is None:
             need = n * L * 8
-            avail = _available_memory()
+            avail = _memory.available_memory()
             if avail is not None and need > avail:
                 raise MemoryError(
                     f"The basis would need N x L x 8 = {n} x {L} x 8 bytes = {need / 1e9:.2f} GB, "
-                    f"more than the {avail / 1e9:.2f} GB available. Fit in chunks instead: "
-                    f"TaylorModel.fit(..., chunk_size=100_000)."
+                    f"more than the {avail / 1e9:.2f} GB available. Evaluate it in row blocks "
+                    f"(TaylorModel.fit(..., chunk_size=100_000) does), or use fewer variables "
+                    f"or lower degrees."
                 )
             out = np.empty((n, L), dtype=np.float64)
         elif out.shape != (n, L) or out.dtype != np.float64:

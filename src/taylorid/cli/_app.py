@@ -122,13 +122,27 @@ def _main(
     State.quiet = quiet
 
 
-def check_outputs(outputs: list[Path | None], inputs: list[Path]) -> None:
-    """Refuse bad output paths before any work: same file as an input, not a regular file..."""
+def check_outputs(
+    outputs: list[Path | None], inputs: list[Path], suffixes: tuple[str, ...] = ()
+) -> None:
+    """Refuse bad output paths before any work: same file as an input, not a regular file...
+
+    With ``suffixes``, each output must end in one of them: what is written is
+    named by its suffix (a model file is ``.json``, a table ``.csv``), and a path
+    without one (``-o newdir/``, read as ``newdir``) is not silently made a file.
+    """
     from ..files._safe import check_output_file
 
     for out in outputs:
-        if out is not None:
-            check_output_file(out, inputs)
+        if out is None:
+            continue
+        check_output_file(out, inputs)
+        if suffixes and out.suffix.lower() not in suffixes:
+            raise DataError(
+                f"{out.name}: this command writes {' or '.join(suffixes)} files; give a path "
+                f"ending in {suffixes[0]} ({'no suffix' if not out.suffix else out.suffix!r} "
+                f"names none of them{'; is it a folder?' if not out.suffix else ''})."
+            )
 
 
 def split(values: list[str] | None) -> list[str]:
@@ -232,6 +246,12 @@ def main() -> None:
         sys.exit(130)
     except USER_ERRORS as exc:
         msg = " ".join(printable(str(exc)).split()) or _bare(exc)
+        if isinstance(exc, np.linalg.LinAlgError):  # raw library text, said in our words
+            msg = (
+                f"the linear algebra of the fit failed ({msg}): the data are probably "
+                "ill-conditioned (constant, duplicated or huge columns) or the model is too "
+                "large for them; check the columns, or use fewer states or lower degrees."
+            )
         typer.echo(f"error: {msg}", err=True)
         sys.exit(2)
     except Exception as exc:

@@ -26,10 +26,22 @@ def io_columns(
 ) -> tuple[np.ndarray, np.ndarray | None, list[str], list[str], float | None]:
     """Inputs (K, m), outputs (K, p) or None, their names, and the sample time of ``time``.
 
-    The time column must be uniform: a spread of more than 1 % between the
-    sample intervals is refused (the models are sampled-data models).
+    Columns are resolved once: a column named twice (``--input y --output y``, or
+    ``--output y,y``) is refused, naming it and the file. The time column must
+    increase and be uniform: a spread of more than 1 % between the sample
+    intervals is refused (the models are sampled-data models).
     """
     data = tab.path
+    wanted = [*inputs, *outputs] + ([time] if time is not None else [])
+    idx = [tab.column_index(c) for c in wanted]
+    roles = ["input"] * len(inputs) + ["output"] * len(outputs) + ["time"]
+    for k, i in enumerate(idx):
+        if i in idx[:k]:
+            first = idx.index(i)
+            raise DataError(
+                f"{data.name}: column {tab.names[i] or i!r} is given twice (as {roles[first]} "
+                f"and as {roles[k]}); each column can play one part."
+            )
     u, u_names = tab.columns(list(inputs)) if inputs else (np.zeros((tab.data.shape[0], 0)), [])
     y, y_names = tab.columns(list(outputs)) if outputs else (None, [])
     dt = None
@@ -38,8 +50,15 @@ def io_columns(
         if len(t) < 2:
             raise DataError(f"{data.name}: the time column {time!r} has fewer than 2 samples.")
         steps = np.diff(t)
+        if np.any(steps <= 0):
+            row = int(np.argmax(steps <= 0)) + 1
+            what = "repeats" if steps[row - 1] == 0 else "decreases"
+            raise DataError(
+                f"{data.name}: the time column {time!r} {what} at row {row + 1} "
+                f"({t[row - 1]:.6g} then {t[row]:.6g}); it must increase."
+            )
         dt = float(np.median(steps))
-        if not dt > 0 or np.max(np.abs(steps - dt)) > 0.01 * dt:
+        if np.max(np.abs(steps - dt)) > 0.01 * dt:
             bad = int(np.argmax(np.abs(steps - dt))) + 1
             raise DataError(
                 f"{data.name}: the time column {time!r} is not uniformly sampled (median step "
@@ -105,16 +124,29 @@ def simulate_io_file(
     """
     inputs = list(inputs) or model.input_names_
     tab = read_table(data)
-    have = [nm for nm in (list(outputs) or model.output_names_) if nm in tab.names]
-    u, y, _, _, _ = io_columns(tab, inputs, have if len(have) == model.n_outputs_ else [], None)
-    if y is not None:
-        sim = model.simulate(u, y=y, init_window=_init_window(model, init_window))
-    else:
-        if init_window:
+    if outputs:  # named on the command line: each must be there
+        given = list(outputs)
+    else:  # the model's own output names: all there (the init window), or none (at rest)
+        given = [nm for nm in model.output_names_ if nm in tab.names]
+        if given and len(given) < model.n_outputs_:
+            missing = [nm for nm in model.output_names_ if nm not in tab.names]
+            raise DataError(
+                f"{data.name} has the output column(s) {given} but not {missing}; give every "
+                "output (--output COL...) or none (the model then starts at rest)."
+            )
+        if not given and init_window:
             raise DataError(
                 f"{data.name} has no column named {model.output_names_[0]!r}: --init-window "
                 "needs the measured outputs (or give --output COL)."
             )
+    if given and len(given) != model.n_outputs_:
+        raise DataError(
+            f"--output names {len(given)} column(s); the model has {model.n_outputs_} outputs."
+        )
+    u, y, _, _, _ = io_columns(tab, inputs, given, None)
+    if y is not None:
+        sim = model.simulate(u, y=y, init_window=_init_window(model, init_window))
+    else:
         sim = model.simulate(u)
     return list(model.output_names_), sim.y, sim.success, sim.message
 

@@ -153,7 +153,7 @@ def fit(
     from ..state._model import TaylorModel
     from ._state_jobs import fit_state_file, solver_from_options
 
-    check_outputs([out], [data])
+    check_outputs([out], [data], (".json",))
     if time is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
     s_cols, i_cols, o_cols = split(state), split(input), split(output)

@@ -59,7 +59,7 @@ def predict(
     from ..files._persistence import load_model
     from ..latent._model import TaylorIOModel
 
-    check_outputs([out], [model_file, data])
+    check_outputs([out], [model_file, data], (".csv",))
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         if state:
@@ -169,7 +169,7 @@ def simulate(
     from ..files._readers import read_table
     from ..latent._model import TaylorIOModel
 
-    check_outputs([out], [model_file, data])
+    check_outputs([out], [model_file, data], (".csv",))
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         if x0 is not None or time is not None or hold != "cubic":
@@ -242,9 +242,14 @@ def validate(
       taylorid validate model.json robot_test2.csv --report report.html
     """
     from ..files._persistence import load_model
+    from ..files._safe import figure_format
     from ..latent._model import TaylorIOModel
 
     check_outputs([plot, report], [model_file, data])
+    if plot is not None:
+        figure_format(plot)  # .png, .pdf or .svg, refused now if none
+    if report is not None and report.suffix.lower() not in (".html", ".htm"):
+        raise DataError(f"{report.name}: the report is HTML; give a path ending in .html.")
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         from ._io_jobs import validate_io_file
@@ -344,6 +349,8 @@ def equations(
     from ..files._persistence import load_model
     from ..latent._model import TaylorIOModel
 
+    if not 0 <= precision <= 17:
+        raise DataError(f"--precision takes 0 to 17 digits, got {precision}.")
     model = load_model(model_file)
     if isinstance(model, TaylorIOModel):
         if min_contribution:

@@ -269,6 +269,10 @@ def render_equations(
     """
     if format not in FORMATS:
         raise DataError(f"format must be one of {', '.join(FORMATS)}; got {format!r}.")
+    if isinstance(precision, bool) or not isinstance(precision, int) or not 0 <= precision <= 17:
+        raise DataError(
+            f"precision must be a whole number of digits from 0 to 17, got {precision!r}."
+        )
     if format == "text":
         return _text(system, precision, tol)
     if system.is_lagged:

@@ -134,6 +134,7 @@ class Record:
         inputs: Sequence[str] | None = None,
         outputs: Sequence[str] | None = None,
         name: str = "",
+        names: tuple[Sequence[str] | None, Sequence[str] | None] = (None, None),
     ) -> Record:
         """A checked input-output record from arrays, a DataFrame, or ``Input_output_data``.
 
@@ -173,14 +174,22 @@ class Record:
             u = frame[list(inputs)] if inputs else np.zeros((len(frame), 0))
             y = frame[list(outputs)] if outputs else None
         where = f" ({name})" if name else ""
-        U = as_2d(u, "u" + where, allow_1d=True)
-        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True)
+        U = as_2d(u, "u" + where, allow_1d=True, names=_fit(names[0], u))
+        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True, names=_fit(names[1], y))
         if Y is not None and len(U) != len(Y):
             raise DataError(
                 f"Inputs and outputs have different lengths{where}: u has {len(U)} samples, "
                 f"y has {len(Y)}."
             )
         return cls(u=U, y=Y, dt=check_dt(dt), init_window=init, name=name)
+
+
+def _fit(names: Sequence[str] | None, a: Any) -> list[str] | None:
+    """``names`` if they can name the columns of ``a`` (for messages), else None."""
+    if names is None:
+        return None
+    width = 1 if np.ndim(a) < 2 else np.shape(a)[1]
+    return list(names) if len(names) == width else None
 
 
 def check_dt(dt: Any, what: str = "dt") -> float | None:
@@ -210,7 +219,14 @@ def is_io_data(a: Any) -> bool:
     return hasattr(a, "u") and hasattr(a, "y") and not isinstance(a, np.ndarray)
 
 
-def as_records(u: Any, y: Any = None, dt: Any = None) -> tuple[list[Record], float | None]:
+def as_records(
+    u: Any,
+    y: Any = None,
+    dt: Any = None,
+    *,
+    input_names: Sequence[str] | None = None,
+    output_names: Sequence[str] | None = None,
+) -> tuple[list[Record], float | None]:
     """Checked input-output records ``[Record, ...]`` and their common sample time.
 
     Accepts arrays, lists of arrays, `Record` objects, and `nonlinear_benchmarks`
@@ -245,7 +261,9 @@ def as_records(u: Any, y: Any = None, dt: Any = None) -> tuple[list[Record], flo
             raise DataError(f"{len(u)} input records but {len(y)} output records.")
         pairs = list(zip(u, y, strict=True)) if many else [(u, y)]
         records = [
-            Record.from_data(uu, yy, dt=dt, name=_nth(r, len(pairs)))
+            Record.from_data(
+                uu, yy, dt=dt, name=_nth(r, len(pairs)), names=(input_names, output_names)
+            )
             for r, (uu, yy) in enumerate(pairs)
         ]
     m, p = records[0].u.shape[1], records[0].y.shape[1]

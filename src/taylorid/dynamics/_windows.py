@@ -28,6 +28,7 @@ from .simulation import clip_states
 
 __all__ = [
     "Windows",
+    "count_windows",
     "make_windows",
     "refresh_initial_states",
     "simulate_windows",
@@ -79,6 +80,18 @@ def make_windows(
     if not x0s:
         raise ValueError(f"no record has {length} samples for a window.")
     return Windows(np.array(x0s), np.array(us), np.array(ys), burn)
+
+
+def count_windows(lengths: list[int], length: int, burn: int) -> int:
+    """How many windows `make_windows` cuts from records of ``lengths``, without cutting them."""
+    length, burn = int(length), int(min(burn, length - 1))
+    step = length - burn
+    total = 0
+    for K in lengths:
+        if K >= length:
+            starts = (K - length) // step + 1
+            total += starts + (1 if (starts - 1) * step + length < K else 0)
+    return total
 
 
 def simulate_windows(

@@ -25,7 +25,8 @@ import numpy as np
 from ..basis._library import MonomialLibrary, n_features
 from ..basis._terms import Term, list_term_kinds
 from ..exceptions import ModelFileError
-from ..utils._validation import check_is_fitted
+from ..utils._validation import MAX_NAME as NAME_LIMIT
+from ..utils._validation import check_is_fitted, name_problem
 from ._safe import atomic_write_text, check_readable
 
 __all__ = [
@@ -49,7 +50,7 @@ FORMAT_VERSION = 2
 MAX_MODEL_BYTES = 256 << 20  # a model file larger than this is refused unread
 MAX_BASIS_COLUMNS = 20_000  # columns of one basis a model file may declare
 MAX_DIMENSION = 256  # states, inputs, outputs, lags
-MAX_NAME = 200  # characters of one name
+MAX_NAME = NAME_LIMIT  # characters of one name (the rule names are set with)
 
 
 def jsonable(v: Any) -> Any:
@@ -341,7 +342,7 @@ class Fields:
             want = f"{length}" if length is not None else f"at most {at_most}"
             raise self.fail(key, f"must be a list of {want} names; got {_short(v)}.")
         for i, s in enumerate(v):
-            if not isinstance(s, str) or not s or len(s) > MAX_NAME or not s.isprintable():
+            if name_problem(s):
                 raise self.fail(
                     f"{key}[{i}]",
                     f"must be a printable string of 1 to {MAX_NAME} characters, without "

@@ -31,6 +31,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "check_readable",
+    "figure_format",
     "file_sha256",
     "png_bytes",
     "save_figure",
@@ -123,6 +124,8 @@ def _target(path: str | Path, inputs: Iterable[str | Path]) -> tuple[Path, int]:
     """The file a write really replaces (links followed) and the mode to give it."""
     if str(path) == "":
         raise OutputError("the output path is empty.")
+    if str(path).endswith(os.sep) or Path(path).is_dir():
+        raise OutputError(f"cannot write {path}: it names a folder; give a file path.")
     path = Path(os.path.realpath(path))
     parent = path.parent
     if not parent.is_dir():
@@ -197,16 +200,34 @@ def atomic_write_text(path: str | Path, text: str, *, inputs: Iterable[str | Pat
     atomic_write_bytes(path, text.encode("utf-8"), inputs=inputs)
 
 
-def png_bytes(fig: Any, dpi: int = 90) -> bytes:
-    """A Matplotlib figure as PNG bytes."""
+def png_bytes(fig: Any, dpi: int = 90, fmt: str = "png") -> bytes:
+    """A Matplotlib figure as PNG bytes (or ``fmt``: ``"pdf"``, ``"svg"``)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format=fmt, dpi=dpi)
     return buf.getvalue()
 
 
+#: Figure formats by file suffix: what a ``--plot`` path may end in.
+FIGURE_FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
+
+
+def figure_format(path: str | Path) -> str:
+    """The figure format a path's suffix names; refused with one line if none.
+
+    Checked before any work, with the other output checks.
+    """
+    fmt = FIGURE_FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise OutputError(
+            f"{Path(path).name}: a figure is written as .png, .pdf or .svg; "
+            f"{Path(path).suffix or 'no suffix'!r} names none of them."
+        )
+    return fmt
+
+
 def save_figure(fig: Any, path: str | Path, *, inputs: Iterable[str | Path] = ()) -> None:
-    """Write a Matplotlib figure as a PNG with `atomic_write_bytes` (its rules apply)."""
-    atomic_write_bytes(path, png_bytes(fig), inputs=inputs)
+    """Write a Matplotlib figure in the format of ``path``'s suffix with `atomic_write_bytes`."""
+    atomic_write_bytes(path, png_bytes(fig, fmt=figure_format(path)), inputs=inputs)
 
 
 def check_output_dir(path: str | Path) -> Path:

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..basis._library import n_features
 from ..dynamics._record import IOSimulation, Record, as_records, is_io_data
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..dynamics._system import TaylorSystem
@@ -34,11 +35,11 @@ from ..exceptions import DataError, ModelFileError
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..utils._params import ParamsMixin
-from ..utils._validation import as_2d, check_is_fitted
+from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_parts, io_section
 from ._init import init_lagged, init_state, window_state
 from ._settings import check_settings
-from ._stages import minimise, split_records
+from ._stages import check_optimiser_budget, minimise, split_records
 from .subspace import LinearStateSpace
 
 __all__ = ["TaylorIOModel"]
@@ -211,8 +212,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         """
         t_start = _time.perf_counter()
         settings = check_settings(self)
+        for what, given in (("input", input_names), ("output", output_names)):
+            if given is not None:  # checked before the data, whose messages name them
+                check_names([str(v) for v in given], what)
         self.degrees_ = settings.degrees
-        records, dt = as_records(u, y, dt)
+        records, dt = as_records(u, y, dt, input_names=input_names, output_names=output_names)
         if self.time == "continuous" and dt is None:
             raise DataError("time='continuous' needs the sample time: fit(u, y, dt=...).")
         self.dt_ = float(dt) if dt is not None else 1.0
@@ -221,6 +225,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         scaled = [(self._scale_u(r.u), self._scale_y(r.y)) for r in records]
         est, held = split_records(scaled, settings.validation_fraction)
         settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_)
+        _early_budget(settings, sum(len(e[1]) for e in est))
         diag: dict[str, Any] = {}
         if settings.structure == "lagged":
             form, theta0, plan = init_lagged(settings, est, held, diag)
@@ -239,16 +244,20 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def _set_scaling(self, records: list) -> None:
         U = np.vstack([r.u for r in records])
         Y = np.vstack([r.y for r in records])
-        self.u_mean_, self.y_mean_ = U.mean(axis=0), Y.mean(axis=0)
-        su, sy = U.std(axis=0), Y.std(axis=0)
-        flat = np.flatnonzero(sy <= 1e-12 * np.maximum(np.abs(self.y_mean_), 1.0))
-        if flat.size:
+        self.u_mean_, self.u_std_ = _spread(U, self.input_names_, "Input")
+        self.y_mean_, self.y_std_ = _spread(Y, self.output_names_, "Output")
+        same = [
+            (i, j)
+            for i in range(U.shape[1])
+            for j in range(Y.shape[1])
+            if np.array_equal(U[:, i], Y[:, j])
+        ]
+        if same:
+            i, j = same[0]
             raise DataError(
-                f"Output {self.output_names_[flat[0]]!r} is constant in the estimation data "
-                f"(value {self.y_mean_[flat[0]]:.6g}): there is nothing to identify."
+                f"Input {self.input_names_[i]!r} and output {self.output_names_[j]!r} are the "
+                "same signal: the model would be the identity. Give the output another column."
             )
-        self.u_std_ = np.where(su > 0, su, 1.0)
-        self.y_std_ = sy
 
     def _scale_u(self, U: np.ndarray) -> np.ndarray:
         return (U - self.u_mean_) / self.u_std_
@@ -322,7 +331,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         diag["fit_seconds"] = seconds
         diag["n_parameters"] = int(form.n_params)
         self.diagnostics_ = diag
-        self.system_ = TaylorSystem(
+        self._system = TaylorSystem(
             form,
             theta,
             input_names=self.input_names_,
@@ -337,6 +346,12 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             linear=getattr(self, "linear_", None),
             substeps=int(self.substeps),
         )
+
+    @property
+    def system_(self) -> TaylorSystem:
+        """The fitted dynamics as a `TaylorSystem` (user units in, user units out)."""
+        check_is_fitted(self, "theta_")
+        return self._system
 
     def _u_sym(self) -> list[str]:
         return [f"{nm}~" for nm in self.input_names_]
@@ -443,6 +458,51 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 
 
 # ------------------------------------------------------------------- helpers
+#: A column whose deviation is below this fraction of its largest magnitude is constant
+#: to working precision (rounding of a constant gives about 1e-16): nothing to identify.
+CONSTANT = 1e-12
+
+
+def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and deviation of every column, computed scaled so that 1e300 does not overflow.
+
+    A constant column (deviation within `CONSTANT` of its magnitude, whatever its
+    scale: a signal of size 1e-200 that varies is not constant) is refused by name.
+    """
+    top = np.abs(a).max(axis=0)
+    s = np.where(top > 0, top, 1.0)
+    mean, std = (a / s).mean(axis=0) * s, (a / s).std(axis=0) * s
+    flat = np.flatnonzero(~(std > CONSTANT * top))
+    if flat.size:
+        k = flat[0]
+        why = "it excites nothing; leave it out" if what == "Input" else "nothing to identify"
+        raise DataError(
+            f"{what} {names[k]!r} is constant in the estimation data (value {mean[k]:.6g}): {why}."
+        )
+    return mean, std
+
+
+def _early_budget(s: Any, n_samples: int) -> None:
+    """The optimiser's memory for the smallest model these settings allow, before any work.
+
+    Windows overlap by their burn-in, so they hold at most about twice the
+    estimation samples; the exact figure is checked again before each stage.
+    """
+    m, p = s.n_inputs, s.n_outputs
+    extra = len(s.extra_terms)
+    if s.structure == "lagged":
+        na, nb = s.lags
+        n = na * p + nb * m
+        P = p * (n_features(n, s.degrees, include_bias=s.include_bias) + extra)
+    else:
+        n = 1 if s.n_states == "auto" else int(s.n_states)
+        Lf = n_features(n + m, s.degrees, include_bias=s.include_bias) + extra
+        g_degrees = s.degrees if s.nonlinear_output else (1,)
+        Lg = n_features(n + (m if s.feedthrough else 0), g_degrees, include_bias=s.include_bias)
+        P = n * Lf + p * Lg
+    check_optimiser_budget(2 * max(n_samples // 256, 1), 256, n, p, P)
+
+
 def _unpack(u: Any, y: Any, init_window: Any) -> tuple[Any, Any, int | None]:
     """``u``, ``y`` and the init window from arrays, a `Record` or ``Input_output_data``.
 
@@ -471,4 +531,4 @@ def _names(given: Any, k: int, stem: str, what: str) -> list[str]:
     names = [str(v) for v in given]
     if len(names) != k:
         raise DataError(f"{what} has {len(names)} names for {k} column(s).")
-    return names
+    return check_names(names, what.removesuffix("_names"))

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..dynamics._windows import (
     Windows,
+    count_windows,
     make_windows,
     refresh_initial_states,
     simulate_windows,
@@ -23,9 +24,18 @@ from ..dynamics._windows import (
 )
 from ..exceptions import DataError
 from ..solvers._lm import levenberg_marquardt
+from ..utils._memory import check_budget
 from ._settings import FitPlan, Settings
 
-__all__ = ["ESCAPE_FACTOR", "ROUND", "minimise", "robust", "split_records"]
+__all__ = [
+    "ESCAPE_FACTOR",
+    "ROUND",
+    "check_optimiser_budget",
+    "minimise",
+    "optimiser_bytes",
+    "robust",
+    "split_records",
+]
 
 #: The stress test calls a candidate escaped when its states pass this many times the
 #: estimation states' range: far beyond any drift of a bounded plant over the horizon,
@@ -70,6 +80,24 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
     return est, held
 
 
+def optimiser_bytes(windows: int, length: int, n: int, p: int, n_params: int) -> float:
+    """Bytes of the stage's largest arrays: the output Jacobian (B, W, p, P), its flattened
+    copy, the state sensitivities with their RK4 temporaries (B, n, P, about six), and the
+    Gauss-Newton matrix with its eigenvectors and scaled copy (three P x P)."""
+    return 8.0 * n_params * (windows * (2 * length * p + 6 * n) + 3 * n_params)
+
+
+def check_optimiser_budget(windows: int, length: int, n: int, p: int, n_params: int) -> None:
+    """Refuse a simulation-error stage whose arrays would not fit, before allocating them."""
+    check_budget(
+        optimiser_bytes(windows, length, n, p, n_params),
+        f"The simulation-error fit ({windows} windows of {length} samples, {p} output(s), "
+        f"{n_params} parameters)",
+        "use fewer states (n_states=), lower degrees, fewer inputs, shorter windows "
+        "(window=) or less data",
+    )
+
+
 def minimise(
     s: Settings, form: Any, theta: np.ndarray, prep: FitPlan, diag: dict[str, Any]
 ) -> np.ndarray:
@@ -81,6 +109,10 @@ def minimise(
     the held-out error, or its iterations are spent.
     """
     bound = prep.bound
+    lengths = [len(y) for _, y, _ in prep.records]
+    for length, burn in prep.stages if s.max_iter > 0 else []:
+        B = count_windows(lengths, length, burn) + len(prep.held.x0)
+        check_optimiser_budget(B, length, form.n, form.p, form.n_params)
     stages = []
     candidates = [theta]  # the start, then each round's best: the fallbacks, in order
     for length, burn in prep.stages if s.max_iter > 0 else []:

@@ -31,6 +31,7 @@ from ..utils._params import ParamsMixin, clone
 from ..utils._validation import (
     as_2d,
     check_is_fitted,
+    check_names,
     column_names,
     positive_int,
 )
@@ -270,7 +271,13 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         return solver
 
     def _set_basis(self, names: tuple[list[str], list[str], list[str]]) -> ActiveBasis:
-        """Names, dimensions, ``library_`` and ``support_`` for the variables ``names``."""
+        """Names, dimensions, ``library_`` and ``support_`` for the variables ``names``.
+
+        Every name is checked here, where it is set (`check_names`): a model is
+        never fitted with a name its file could not hold.
+        """
+        for what, nm in zip(("state", "input", "output"), names, strict=True):
+            check_names(nm, what)
         self.state_names_, self.input_names_, self.output_names_ = names
         n, m, q = (len(v) for v in names)
         self.n_states_, self.n_inputs_, self.n_outputs_ = n, m, q

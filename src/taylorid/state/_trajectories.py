@@ -14,7 +14,13 @@ import numpy as np
 
 from ..dynamics._record import Record
 from ..exceptions import DataError
-from ..utils._validation import as_2d, as_list, check_consistent_length, check_time, column_names
+from ..utils._validation import (
+    as_2d,
+    as_list,
+    check_consistent_length,
+    check_time,
+    column_names,
+)
 
 __all__ = ["collect", "state_input_point", "state_input_rows"]
 

@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..files._readers import Table, read_table
+from ..files._safe import check_readable
 
 __all__ = ["BENCHMARKS", "Benchmark", "Record", "load_benchmark"]
 
@@ -59,6 +61,7 @@ class Benchmark:
 
 
 def _need(folder: Path, *names: str) -> list[Path]:
+    """The benchmark's files in ``folder``, each a regular, readable file (a FIFO is refused)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"benchmark folder not found: {folder}")
@@ -66,13 +69,21 @@ def _need(folder: Path, *names: str) -> list[Path]:
     missing = [p.name for p in paths if not p.exists()]
     if missing:
         raise DataError(f"{folder} lacks the benchmark file(s): {', '.join(missing)}.")
-    return paths
+    return [check_readable(p, "benchmark file") for p in paths]
 
 
-def _mat(path: Path) -> dict[str, np.ndarray]:
-    import scipy.io
+def _vec(tab: Table, name: str) -> np.ndarray:
+    """One named variable of a benchmark file as a float vector (its absence named)."""
+    return tab.columns([name])[0][:, 0]
 
-    return {k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")}
+
+def _only(tab: Table) -> np.ndarray:
+    """The one variable a single-variable benchmark file holds."""
+    if tab.data.shape[1] != 1:
+        raise DataError(
+            f"{tab.path.name}: expected one variable, found {len(tab.names)}: {tab.names}."
+        )
+    return tab.data[:, 0]
 
 
 def load_silverbox(folder: str | Path) -> Benchmark:
@@ -84,8 +95,8 @@ def load_silverbox(folder: str | Path) -> Benchmark:
     first 75 % of that block. Init window 50 samples; metric RMSE in mV.
     """
     (path,) = _need(Path(folder), "SNLS80mV.mat")
-    m = _mat(path)
-    u, y = m["V1"].reshape(-1).astype(float), m["V2"].reshape(-1).astype(float)
+    tab = read_table(path)
+    u, y = _vec(tab, "V1"), _vec(tab, "V2")
     ts = 2.0**14 / 1e7
 
     def rec(a: int, b: int, name: str) -> Record:
@@ -135,6 +146,11 @@ def load_silverbox(folder: str | Path) -> Benchmark:
     )
 
 
+#: EMPS motor constant [N/V] (force = gtau * vir), from the benchmark's description; the
+#: data files do not hold it.
+GTAU = 35.15065
+
+
 def load_emps(folder: str | Path) -> Benchmark:
     """EMPS (prismatic axis with friction): estimate on DATA_EMPS, test on DATA_EMPS_PULSES.
 
@@ -142,14 +158,14 @@ def load_emps(folder: str | Path) -> Benchmark:
     Init window 20 samples; metric RMSE in mm of the free-run simulation.
     """
     est, test = _need(Path(folder), "DATA_EMPS.mat", "DATA_EMPS_PULSES.mat")
-    a, b = _mat(est), _mat(test)
-    t = a["t"].reshape(-1)
+    a, b = read_table(est), read_table(test)
+    t = _vec(a, "t")
+    if len(t) < 2:
+        raise DataError(f"{est.name}: the variable 't' has fewer than 2 samples.")
     ts = float(t[1] - t[0])
 
-    def rec(m: dict[str, np.ndarray], name: str) -> Record:
-        return Record(
-            m["vir"].reshape(-1, 1).astype(float), m["qm"].reshape(-1).astype(float), ts, name
-        )
+    def rec(tab: Table, name: str) -> Record:
+        return Record(_vec(tab, "vir")[:, None], _vec(tab, "qm"), ts, name)
 
     return Benchmark(
         name="emps",
@@ -166,7 +182,7 @@ def load_emps(folder: str | Path) -> Benchmark:
             "polynomial NARX baseline (Champneys et al. 2024)": {"pulses": 5.17},
             "linear state space (Champneys et al. 2024)": {"pulses": 5.53},
         },
-        info={"gtau": float(np.asarray(a.get("gtau", 35.15065)).reshape(-1)[0])},
+        info={"gtau": GTAU},
     )
 
 
@@ -177,8 +193,8 @@ def load_daisy_robot_arm(folder: str | Path) -> Benchmark:
     the first 512 samples, validate on the last 512. No ranked published score.
     """
     (path,) = _need(Path(folder), "robot_arm.dat")
-    data = np.loadtxt(path)
-    if data.ndim != 2 or data.shape[1] < 2:
+    data = read_table(path).data
+    if data.shape[1] < 2:
         raise DataError(f"{path.name}: expected two columns (input, output).")
     u, y = data[:, :1], data[:, 1]
     return Benchmark(
@@ -208,16 +224,13 @@ def load_bouc_wen(folder: str | Path) -> Benchmark:
         "uval_sinesweep.mat",
         "yval_sinesweep.mat",
     )
-    from ..files._readers import read_table
-
     tab = read_table(tr)
     uu, _ = tab.columns(["u_N"])
     yy = tab.columns(["y_m"])[0][:, 0]
     ts = 1.0 / 750.0
 
     def mat_vec(p: Path) -> np.ndarray:
-        (v,) = _mat(p).values()
-        return np.asarray(v, dtype=float).reshape(-1)
+        return _only(read_table(p))
 
     return Benchmark(
         name="bouc_wen",

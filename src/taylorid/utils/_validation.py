@@ -13,6 +13,52 @@ import numpy as np
 
 from ..exceptions import DataError, NotFittedError, SamplingWarning
 
+#: Longest name (of a state, input or output) a model takes.
+MAX_NAME = 200
+
+
+def name_problem(name: Any) -> str | None:
+    """Why ``name`` cannot name a variable, or ``None``: the one rule for every name.
+
+    A name is a printable string of 1 to `MAX_NAME` characters: no control
+    characters, line breaks, escapes or invisible format characters (a
+    zero-width space), so that every name a model is fitted with can be
+    printed, saved and read back.
+    """
+    if not isinstance(name, str) or not name:
+        return "must be a non-empty string"
+    if len(name) > MAX_NAME:
+        return f"is longer than {MAX_NAME} characters"
+    if not name.isprintable():
+        bad = next(c for c in name if not c.isprintable())
+        return f"holds the unprintable character U+{ord(bad):04X}"
+    return None
+
+
+def check_names(names: Sequence[Any], what: str) -> list[str]:
+    r"""``names`` as a list, each checked by `name_problem` and all distinct; one line if not.
+
+    Examples
+    --------
+    >>> check_names(["x", "y"], "input")
+    ['x', 'y']
+    >>> check_names(["x\x1b[2J"], "input")
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.DataError: input name 'x\x1b[2J' holds the unprintable character ...
+    """
+    out = list(names)
+    for nm in out:
+        why = name_problem(nm)
+        if why:
+            raise DataError(f"{what} name {nm!r} {why}; use printable names (rename the column).")
+    seen = {}
+    for i, nm in enumerate(out):
+        if nm in seen:
+            raise DataError(f"{what} names repeat {nm!r} (positions {seen[nm]} and {i}).")
+        seen[nm] = i
+    return out
+
 
 def column_names(a: Any) -> list[str] | None:
     """Column names of a pandas DataFrame (or Series), else ``None``."""
@@ -103,8 +149,21 @@ def check_consistent_length(**arrays: np.ndarray | None) -> int:
 def check_time(t: Any, n_samples: int) -> np.ndarray:
     """Return a strictly increasing float time vector of length ``n_samples``.
 
-    A scalar ``t`` is taken as the sampling interval.
+    A scalar ``t`` is taken as the sampling interval. Date-times (``datetime64``,
+    a pandas ``DatetimeIndex``) become seconds since the first sample, as the
+    file readers' date-time columns do; they are never read as raw integers.
     """
+    raw = np.asarray(t)
+    if raw.dtype.kind == "M":
+        if raw.ndim == 0:
+            raise DataError("t is one date-time; give the sample times or the interval in seconds.")
+        raw = raw.reshape(-1)
+        if np.isnat(raw).any():
+            row = int(np.flatnonzero(np.isnat(raw))[0])
+            raise DataError(f"t has a missing date-time (NaT) at row {row}.")
+        t = (raw - raw[0]) / np.timedelta64(1, "s")
+    elif raw.dtype.kind == "m":
+        t = raw / np.timedelta64(1, "s")
     t_arr = np.asarray(t, dtype=np.float64)
     if t_arr.ndim == 0:
         dt = float(t_arr)
