@@ -99,8 +99,8 @@ def test_validate_and_equations(files, fitted):
     model = load_model(out)
     x, u = np.full(model.n_states_, 0.1), np.array([0.3])
     np.testing.assert_allclose(namespace["g"](0, x, u), model.system_.g(0, x, u), atol=1e-12)
-    bad = run("equations", out, "--format", "c")
-    assert bad.returncode == 2 and "format must be one of text, latex, python" in bad.stderr
+    bad = run("equations", out, "--format", "fortran")
+    assert bad.returncode == 2 and "format must be one of text, latex, python, c" in bad.stderr
 
 
 def test_lagged_form_from_the_command_line(files):

@@ -8,7 +8,7 @@ grouped by job: `taylorid.cli.fit`, `taylorid.cli.run` (a model on data),
 
 from __future__ import annotations
 
-from . import fit, run, studies  # noqa: F401  (each registers its commands on the app)
+from . import control, fit, run, studies  # noqa: F401  (each registers its commands on the app)
 from ._app import USER_ERRORS, app, main, printable
 
 __all__ = ["USER_ERRORS", "app", "main", "printable"]

@@ -18,7 +18,7 @@ from ..files._readers import Table, read_table
 from ..latent._model import TaylorIOModel
 from ..reporting._validation import ValidationReport, validate_outputs
 
-__all__ = ["fit_io_file", "io_columns", "simulate_io_file", "validate_io_file"]
+__all__ = ["fit_io_file", "io_columns", "predict_io_file", "simulate_io_file", "validate_io_file"]
 
 
 def io_columns(
@@ -149,6 +149,26 @@ def simulate_io_file(
     else:
         sim = model.simulate(u)
     return list(model.output_names_), sim.y, sim.success, sim.message
+
+
+def predict_io_file(
+    model: TaylorIOModel,
+    data: Path,
+    horizon: int,
+    *,
+    inputs: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+    init_window: int | None = None,
+) -> tuple[list[str], np.ndarray]:
+    """Outputs predicted ``horizon`` samples ahead from a data file's measured past."""
+    u, y, _, _, _ = io_columns(
+        read_table(data),
+        list(inputs) or model.input_names_,
+        list(outputs) or model.output_names_,
+        None,
+    )
+    w = None if init_window is None else _init_window(model, init_window)
+    return list(model.output_names_), model.predict(u, y, init_window=w, horizon=horizon)
 
 
 def validate_io_file(

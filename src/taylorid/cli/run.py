@@ -44,17 +44,27 @@ def predict(
     input: Annotated[list[str] | None, typer.Option("--input", "-u", help="Input columns.")] = None,
     init_window: InitWindow = None,
     output: MeasuredOutputs = None,
+    horizon: Annotated[
+        int | None,
+        typer.Option(
+            help="Input-output models: predict K samples ahead from the measured past "
+            "(1: one step; default: the free run)."
+        ),
+    ] = None,
 ) -> None:
     """Evaluate f(x, u) (and g(x, u)) at every sample of a data file.
 
-    Input-output models predict their outputs from the file's inputs (the free
-    run after the init window, as `TaylorIOModel.predict`): one column per output.
+    Input-output models predict their outputs, one column each: the free run
+    from the file's inputs after the init window, or with --horizon K the outputs
+    predicted K samples ahead from the measured outputs up to K samples before
+    (the model's extended Kalman filter), as `TaylorIOModel.predict`.
 
     Examples:
 
     \b
       taylorid predict model.json robot.csv -o derivatives.csv
       taylorid predict io.json val.csv --init-window 10 -o y_pred.csv
+      taylorid predict io.json val.csv --horizon 5 -o y_5step.csv
     """
     from ..files._persistence import load_model
     from ..latent._model import TaylorIOModel
@@ -64,8 +74,20 @@ def predict(
     if isinstance(model, TaylorIOModel):
         if state:
             raise DataError("--state is for measured-state models; this is an input-output model.")
-        _simulate_io(model, model_file, data, out, input, output, init_window)
+        if horizon is None:
+            _simulate_io(model, model_file, data, out, input, output, init_window)
+            return
+        from ._io_jobs import predict_io_file
+
+        with status("predicting"):
+            names, yhat = predict_io_file(
+                model, data, horizon, inputs=split(input), outputs=split(output),
+                init_window=init_window,
+            )  # fmt: skip
+        write_csv(out, names, yhat, [model_file, data])
         return
+    if horizon is not None:
+        raise DataError("--horizon is for input-output models; this model has measured states.")
     refuse_io_options(init_window, output)
     _, x, u, _ = load_columns(data, model, split(state), split(input), None)
     pred = model.predict(x, u)
@@ -329,13 +351,15 @@ def _validation_files(
 @app.command()
 def equations(
     model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
-    format: Annotated[str, typer.Option("--format", "-f", help="text, latex or python.")] = "text",
+    format: Annotated[
+        str, typer.Option("--format", "-f", help="text, latex, python or c (a C99 header).")
+    ] = "text",
     precision: Annotated[int, typer.Option(help="Digits after the decimal point.")] = 4,
     min_contribution: Annotated[
         float, typer.Option(help="Hide terms below this fraction of an equation's RMS.")
     ] = 0.0,
 ) -> None:
-    """Print a model's equations as text, LaTeX, or a Python module with f and g.
+    """Print a model's equations as text, LaTeX, a Python module or a C99 header with f and g.
 
     Input-output models print in their scaled coordinates, with the scaling; their
     Python module takes and gives the user's units.
@@ -345,6 +369,7 @@ def equations(
     \b
       taylorid equations model.json --format latex
       taylorid equations io.json --format python > model_io.py
+      taylorid equations io.json --format c > taylorid_model.h
     """
     from ..files._persistence import load_model
     from ..latent._model import TaylorIOModel
@@ -362,9 +387,9 @@ def equations(
         return
     if format == "text":
         echo(model.equations(precision=precision, min_contribution=min_contribution))
-    elif format in ("latex", "python"):
+    elif format in ("latex", "python", "c"):
         from ..reporting._printing import export_equations
 
         echo(export_equations(model, format, precision, min_contribution))
     else:
-        raise ValueError(f"--format must be text, latex or python; got {format!r}.")
+        raise ValueError(f"--format must be text, latex, python or c; got {format!r}.")

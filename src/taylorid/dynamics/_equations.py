@@ -20,9 +20,9 @@ import numpy as np
 from ..exceptions import DataError
 from ._structures import LaggedStructure
 
-__all__ = ["FORMATS", "latex_text", "render_equations"]
+__all__ = ["FORMATS", "c_string", "latex_text", "render_equations"]
 
-FORMATS = ("text", "latex", "python")
+FORMATS = ("text", "latex", "python", "c")
 
 _TEX = {
     "\\": r"\textbackslash{}",
@@ -259,6 +259,138 @@ def _python(system: Any, shown: Any) -> str:
     return "\n".join(lines)
 
 
+def c_string(name: str) -> str:
+    """``name`` as a C string literal: printable ASCII kept, everything else an octal escape.
+
+    Examples
+    --------
+    >>> print(c_string('a"b*/'))
+    "a\\042b*/"
+    """
+    out = []
+    for byte in name.encode("utf-8"):
+        ch = chr(byte)
+        out.append(ch if 32 <= byte < 127 and ch not in '"\\?' else f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(c: float) -> str:
+    c = float(c)
+    if np.isnan(c):
+        return "NAN"
+    if np.isinf(c):
+        return "INFINITY" if c > 0 else "(-INFINITY)"
+    return repr(c)
+
+
+def _c_monomial(powers: np.ndarray) -> str:
+    parts = []
+    for i, e in enumerate(powers):
+        parts += [f"z[{i}]"] * int(e)
+    return "*".join(parts) or "1.0"
+
+
+def _c_extra(term: Any) -> str:
+    if term is None:
+        raise DataError("cannot export an unregistered extra term (a plain Python callable).")
+    v, s = f"z[{term.var}]", _c_double(term.scale)
+    forms = {
+        "sign": f"(double)(({v} > 0) - ({v} < 0))",
+        "abs": f"fabs({v})",
+        "abs_times": f"{v}*fabs({v})",
+        "tanh": f"tanh({v}/{s})",
+        "sin": f"sin({v}/{s})",
+        "cos": f"cos({v}/{s})",
+    }
+    if term.kind not in forms:
+        raise DataError(f"term kind {term.kind!r} has no C form to export.")
+    return forms[term.kind]
+
+
+def _c(system: Any, shown: Any) -> str:
+    s = system.structure
+    n, m, p = system.n_states, system.n_inputs, system.n_outputs
+    scaled = _scaled(system)
+
+    def features(lib: Any) -> list[str]:
+        return [_c_monomial(r) for r in lib.powers_] + [_c_extra(t) for t in lib.terms_]
+
+    def body(coef: np.ndarray, row: int, feats: list[str]) -> str:
+        keep = (coef != 0) if shown is None else shown(row, coef)
+        parts = [f"({_c_double(coef[j])})*{feats[j]}" for j in np.flatnonzero(keep)]
+        return " + ".join(parts) or "0.0"
+
+    def array(name: str, values: Any) -> str:
+        vals = ", ".join(_c_double(v) for v in values) or "0.0"
+        return f"static const double {name}[{max(len(values), 1)}] = {{{vals}}};"
+
+    def names(name: str, values: list[str]) -> str:
+        items = ", ".join(c_string(v) for v in values) or '""'
+        return f"static const char *const {name}[{max(len(values), 1)}] = {{{items}}};"
+
+    what = "x[k+1]" if system.time == "discrete" else "dx/dt"
+    rows = _rows(system)
+    lines = [
+        "/* A taylorid model: f gives " + what + ", g the outputs; user units in and out.",
+        " * C99, no allocation, no state: compile it into a controller or an observer. */",
+        "#ifndef TAYLORID_MODEL_H",
+        "#define TAYLORID_MODEL_H",
+        "",
+        "#include <math.h>",
+        "",
+        f"#define TAYLORID_N_STATES {n}",
+        f"#define TAYLORID_N_INPUTS {m}",
+        f"#define TAYLORID_N_OUTPUTS {p}",
+        f"#define TAYLORID_DISCRETE {1 if system.time == 'discrete' else 0}",
+        f"#define TAYLORID_DT {_c_double(system.dt or 0.0)}",
+        names("taylorid_state_names", system.state_names),
+        names("taylorid_input_names", system.input_names),
+        names("taylorid_output_names", system.output_names),
+        array("taylorid_u_offset", system.u_offset),
+        array("taylorid_u_scale", system.u_scale),
+        array("taylorid_y_offset", system.y_offset),
+        array("taylorid_y_scale", system.y_scale),
+        "",
+        "static inline void taylorid_z(const double *x, const double *u, double *z)",
+        "{",
+        "    int i;",
+        "    for (i = 0; i < TAYLORID_N_STATES; ++i) z[i] = x[i];",
+        "    for (i = 0; i < TAYLORID_N_INPUTS; ++i)",
+        "        z[TAYLORID_N_STATES + i] = (u[i] - taylorid_u_offset[i]) / taylorid_u_scale[i];",
+        "}",
+        "",
+        "static inline void taylorid_f(const double *x, const double *u, double *out)",
+        "{",
+        f"    double z[{n + m}];",
+        "    taylorid_z(x, u, z);",
+    ]
+    feats_f = features(s.lib_f)
+    lines += [
+        f"    out[{i}] = {body(coef, row, feats_f)};"
+        for i, (_, coef, _, row) in enumerate(rows[:n])
+    ]
+    lines += ["    (void)z;", "}", ""]
+    lines += [
+        "static inline void taylorid_g(const double *x, const double *u, double *y)",
+        "{",
+        f"    double z[{n + m}];",
+        "    taylorid_z(x, u, z);",
+    ]
+    if system.output_equation:
+        feats_g = features(s.lib_g)
+        for j, (_, coef, _, row) in enumerate(rows[n:]):
+            value = body(coef, row, feats_g)
+            lines.append(
+                f"    y[{j}] = taylorid_y_offset[{j}] + taylorid_y_scale[{j}] * ({value});"
+                if scaled
+                else f"    y[{j}] = {value};"
+            )
+    else:
+        lines += [f"    y[{i}] = x[{i}];" for i in range(n)]
+    lines += ["    (void)z;", "}", "", "#endif /* TAYLORID_MODEL_H */"]
+    return "\n".join(lines)
+
+
 def render_equations(
     system: Any, format: str = "text", precision: int = 4, *, tol: float = 0.0, shown: Any = None
 ) -> str:
@@ -280,4 +412,6 @@ def render_equations(
             "the lagged (NARX) form prints as text only: its state is a window of past "
             "samples, which LaTeX and Python exports of f and g do not write."
         )
+    if format == "c":
+        return _c(system, shown)
     return _latex(system, precision, shown) if format == "latex" else _python(system, shown)

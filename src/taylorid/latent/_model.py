@@ -38,6 +38,7 @@ from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_parts, io_section
 from ._init import init_lagged, init_state, window_state
+from ._predict import predict_k_step
 from ._settings import check_settings
 from ._stages import check_optimiser_budget, minimise, split_records
 from .subspace import LinearStateSpace
@@ -436,9 +437,41 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             return sim
         return self.system_.simulate(U, x0)
 
-    def predict(self, u: Any, y: Any = None, *, init_window: int | None = None) -> np.ndarray:
-        """Simulated outputs (K, p): `simulate` with the state from the init window."""
-        return self.simulate(u, y=y, init_window=init_window).y
+    def predict(
+        self,
+        u: Any,
+        y: Any = None,
+        *,
+        init_window: int | None = None,
+        horizon: int | None = None,
+    ) -> np.ndarray:
+        """Outputs (K, p): the free run, or predicted ``horizon`` samples ahead.
+
+        Without ``horizon``: `simulate` with the state from the init window (what
+        MATLAB's ``compare(data, sys)`` shows). With ``horizon=K``: ``yhat[t]``
+        from the measured ``y`` up to ``t - K`` (``compare(data, sys, K)``); 1 is
+        one-step-ahead prediction. The state comes from the model's own observer,
+        an extended Kalman filter on the exact Jacobians with the noise
+        covariances of the fit's linear model (scaled coordinates); the lagged
+        form reads its state from the measured window.
+
+        Examples
+        --------
+        >>> rng = np.random.default_rng(0)
+        >>> u = 0.3 * rng.normal(size=1500); x = np.zeros(2); y = np.empty(1500)
+        >>> for k in range(1500):
+        ...     y[k] = x[0]
+        ...     x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k]])
+        >>> m = TaylorIOModel(n_states=2, degrees=(1,), max_iter=5).fit(u[:1000], y[:1000])
+        >>> yhat = m.predict(u[1000:], y[1000:], horizon=5)
+        >>> bool(metrics.nrmse(y[1010:, None], yhat[10:])[0] < 1e-3)
+        True
+        """
+        if horizon is None:
+            return self.simulate(u, y=y, init_window=init_window).y
+        check_is_fitted(self, "theta_")
+        u, y, init_window = _unpack(u, y, init_window)
+        return predict_k_step(self, u, y, init_window, horizon)
 
     def score(self, u: Any, y: Any = None, *, init_window: int | None = None) -> float:
         """R^2 of the free-run simulation after the init window (mean over outputs)."""

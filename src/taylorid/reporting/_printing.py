@@ -136,7 +136,7 @@ def coefficient_table(model: Any) -> list[dict[str, Any]]:
 def export_equations(
     model: Any, kind: str, precision: int = 4, min_contribution: float = 0.0
 ) -> str:
-    """The equations of a fitted `TaylorModel` as ``kind`` ``"latex"`` or ``"python"``.
+    """The equations of a fitted `TaylorModel` as ``kind`` ``"latex"``, ``"python"`` or ``"c"``.
 
     Its ``system_``'s renderer (`TaylorSystem.equations`), showing the terms that
     `shown_terms` keeps at ``min_contribution``.

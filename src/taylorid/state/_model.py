@@ -46,7 +46,7 @@ from ._sources import (
     piece_source,
     theta_gram,
 )
-from ._system import measured_system
+from ._system import cached_system
 from ._trajectories import collect, state_input_point, state_input_rows
 
 __all__ = ["TaylorModel", "ValidationReport"]
@@ -515,19 +515,7 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         ``y = g(x, u)`` where an output equation was fitted, else ``y = x``.
         """
         check_is_fitted(self)
-        arrays = (self.coef_, self.coef_output_, self.support_, self.state_scale_)
-        key = (
-            *(None if a is None else np.asarray(a).tobytes() for a in arrays),
-            self.time,
-            tuple(self.state_names_),
-            tuple(self.input_names_),
-        )
-        cached = self.__dict__.get("_system_cache")
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        system = measured_system(self)
-        self.__dict__["_system_cache"] = (key, system)
-        return system
+        return cached_system(self)
 
     # -------------------------------------------------------------- assessment
     def validate(

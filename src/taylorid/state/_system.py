@@ -14,7 +14,7 @@ from ..basis._library import MonomialLibrary
 from ..dynamics._structures import StateSpaceStructure
 from ..dynamics._system import TaylorSystem
 
-__all__ = ["measured_system"]
+__all__ = ["cached_system", "measured_system"]
 
 
 def measured_system(model: Any) -> TaylorSystem:
@@ -50,3 +50,24 @@ def measured_system(model: Any) -> TaylorSystem:
         state_scale=model.state_scale_,
         output_equation=model.coef_output_ is not None,
     )
+
+
+def cached_system(model: Any) -> TaylorSystem:
+    """``model``'s system, rebuilt only when its coefficients, names or sampling change.
+
+    `f` and `g` are called thousands of times by an integrator; the structure is
+    built once per set of coefficients (a refinement's new ``coef_`` is a change).
+    """
+    arrays = (model.coef_, model.coef_output_, model.support_, model.state_scale_)
+    key = (
+        *(None if a is None else np.asarray(a).tobytes() for a in arrays),
+        model.time,
+        tuple(model.state_names_),
+        tuple(model.input_names_),
+    )
+    cached = model.__dict__.get("_system_cache")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    system = measured_system(model)
+    model.__dict__["_system_cache"] = (key, system)
+    return system

@@ -1,0 +1,144 @@
+"""What an engineer does with an input-output model: predict k steps, linearise, deploy in C."""
+
+import ctypes
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import taylorid as ti
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "taylorid.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.fixture(scope="module")
+def io_model(tmp_path_factory, duffing_map):
+    d = tmp_path_factory.mktemp("eng")
+    rng = np.random.default_rng(11)
+    u = 0.3 * rng.normal(size=3000)
+    y = duffing_map(u)
+    model = ti.TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=30).fit(u[:2000], y[:2000])
+    path = d / "io.json"
+    ti.save_model(model, path)
+    val = d / "val.csv"
+    rows = np.column_stack([u[2000:], y[2000:]])
+    val.write_text("u,y\n" + "\n".join(f"{float(a)!r},{float(b)!r}" for a, b in rows) + "\n")
+    return model, path, val, u, y
+
+
+def test_k_step_prediction_lies_between_one_step_and_the_free_run(io_model):
+    model, _, _, u, y = io_model
+    rng = np.random.default_rng(12)
+    noisy = y + 0.02 * np.std(y) * rng.normal(size=len(y))
+    errors = {}
+    for h in (1, 10):
+        yhat = model.predict(u[2000:], noisy[2000:], horizon=h)
+        errors[h] = ti.metrics.nrmse(y[2020:, None], yhat[20:])[0]
+    # a model this good predicts about as well as it simulates, at every horizon
+    assert errors[1] < 0.05 and errors[10] < 0.05
+    # a horizon beyond the record uses no measurement after the init window: the free run
+    w = model.min_init_window
+    free = model.predict(u[2000:], noisy[2000:], init_window=w)
+    np.testing.assert_allclose(
+        model.predict(u[2000:], noisy[2000:], init_window=w, horizon=10_000), free, atol=1e-9
+    )
+    with pytest.raises(ti.DataError, match="horizon must be a whole number"):
+        model.predict(u[2000:], y[2000:], horizon=0)
+    with pytest.raises(ti.DataError, match="needs the measured outputs"):
+        model.predict(u[2000:], horizon=3)
+
+
+def test_k_step_prediction_of_the_lagged_form_uses_the_measured_window(duffing_map):
+    rng = np.random.default_rng(13)
+    u = 0.3 * rng.normal(size=2500)
+    y = duffing_map(u)
+    model = ti.TaylorIOModel(structure="lagged", lags=(2, 2), max_iter=10).fit(u[:2000], y[:2000])
+    one = model.predict(u[2000:], y[2000:], horizon=1)
+    # horizon 1 is the one-step map on the measured lags
+    windows = model.form_.lag_states(model._scale_u(u[2000:, None]), model._scale_y(y[2000:, None]))
+    direct = model.system_.unscale_y(
+        model.form_.output(windows[5:], model._scale_u(u[2005:, None]), model.theta_)
+    )
+    np.testing.assert_allclose(one[5:], direct, atol=1e-12)
+
+
+def test_predict_with_a_horizon_from_the_command_line(io_model, tmp_path):
+    _, path, val, _, y = io_model
+    out = tmp_path / "p.csv"
+    proc = run("predict", path, val, "--horizon", 5, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    yhat = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert ti.metrics.nrmse(y[2020:, None], yhat[20:, None])[0] < 0.05
+    bad = run("predict", path, val, "--horizon", 0, "-o", out)
+    assert bad.returncode == 2 and "horizon must be a whole number" in bad.stderr
+
+
+def test_linearize_from_the_command_line(io_model):
+    _, path, _, _, _ = io_model
+    proc = run("linearize", path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(proc.stdout)
+    poles = np.array(d["poles"]["real"]) + 1j * np.array(d["poles"]["imag"])
+    np.testing.assert_allclose(np.sort_complex(poles), [0.8 - 0.3j, 0.8 + 0.3j], atol=2e-2)
+    assert d["dt"] == 1.0 and len(d["damping"]) == 2 and all(0 < z < 1 for z in d["damping"])
+    text = run("linearize", path).stdout
+    assert "A =" in text and "continuous equivalents" in text
+    bad = run("linearize", path, "--at", "1,2,3")
+    assert bad.returncode == 2 and "--at takes 2 finite number(s)" in bad.stderr
+
+
+@pytest.mark.parametrize("which", ["measured", "latent"])
+def test_the_c_header_compiles_and_agrees_with_python(which, io_model, duffing, tmp_path):
+    if which == "latent":
+        model = io_model[0]
+    else:
+        _, data = duffing
+        model = ti.TaylorModel(degrees=(1, 3), extra_terms=[ti.Term("tanh", 1, 0.5)])
+        model.fit(data.x, data.u, x_dot=data.x_dot, y=data.x[:, :1] ** 2)
+    system = model.system_
+    assert shutil.which("cc"), (
+        "the C export test needs the system C compiler (.ci/run installs gcc)"
+    )
+    (tmp_path / "taylorid_model.h").write_text(system.equations("c"))
+    (tmp_path / "wrap.c").write_text(
+        '#include "taylorid_model.h"\n'
+        "void f(const double *x, const double *u, double *o) { taylorid_f(x, u, o); }\n"
+        "void g(const double *x, const double *u, double *o) { taylorid_g(x, u, o); }\n"
+    )
+    lib = tmp_path / "libmodel.so"
+    cc = subprocess.run(
+        ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared",
+         "-fPIC", "-o", str(lib), str(tmp_path / "wrap.c"), "-lm"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert cc.returncode == 0, cc.stderr
+    so = ctypes.CDLL(str(lib))
+    vec = ctypes.POINTER(ctypes.c_double)
+    for fn in (so.f, so.g):
+        fn.argtypes, fn.restype = [vec, vec, vec], None
+    rng = np.random.default_rng(14)
+    n, m, p = system.n_states, system.n_inputs, system.n_outputs
+    for _ in range(20):
+        x, u = rng.normal(size=n), rng.normal(size=m)
+        fo, go = np.zeros(n), np.zeros(p)
+        args = [a.ctypes.data_as(vec) for a in (x, u)]
+        so.f(*args, fo.ctypes.data_as(vec))
+        so.g(*args, go.ctypes.data_as(vec))
+        np.testing.assert_allclose(fo, system.f(0, x, u), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(go, system.g(0, x, u), rtol=1e-12, atol=1e-12)
+
+
+def test_c_names_are_escaped_literals():
+    from taylorid.dynamics._equations import c_string
+
+    assert c_string('a"b\\c*/\n') == '"a\\042b\\134c*/\\012"'
