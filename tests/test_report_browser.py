@@ -71,3 +71,52 @@ def test_report_renders_in_chromium_without_errors(tmp_path):
     assert shot.stat().st_size > 50_000
     if os.environ.get("TAYLORID_SCREENSHOT"):
         shutil.copy(shot, os.environ["TAYLORID_SCREENSHOT"])
+
+
+def test_input_output_report_renders_in_chromium(tmp_path, duffing_map):
+    browser_path = _chromium()
+    from playwright.sync_api import sync_playwright
+
+    from taylorid import TaylorIOModel
+    from taylorid.reporting._html import write_io_report
+
+    rng = np.random.default_rng(21)
+    u = 0.3 * rng.normal(size=2500)
+    y = duffing_map(u) + 0.002 * rng.normal(size=2500)
+    model = TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=20).fit(u[:1800], y[:1800])
+    page_path = tmp_path / "io_report.html"
+    rep = write_io_report(page_path, model, u[1800:], y[1800:], 10, title="Duffing map <i>io</i>")
+    assert rep.rows[0]["k_step_nrmse"][1] < rep.rows[0]["free_run_nrmse"] * 1.5
+    shot = tmp_path / "io_report.png"
+    problems: list[str] = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1100, "height": 900})
+        page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: problems.append(str(e)))
+        page.goto(page_path.as_uri())
+        page.wait_for_load_state("load")
+        images = page.evaluate(
+            "Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight])"
+        )
+        headings = page.evaluate(
+            "Array.from(document.querySelectorAll('h2')).map(h => h.textContent)"
+        )
+        title = page.title()
+        page.screenshot(path=str(shot), full_page=True)
+        browser.close()
+    assert problems == []
+    assert len(images) == 3 and all(ok and w > 300 and h > 100 for ok, w, h in images), images
+    assert title == "Duffing map <i>io</i>"
+    for heading in (
+        "Validation (after an init window of 10 samples)",
+        "Measured and simulated outputs (free run) and the error",
+        "k-step prediction error against the horizon",
+        "Residual analysis (95 % bands of a white residual)",
+        "Residual whiteness",
+        "Equations",
+        "Coefficients",
+    ):
+        assert heading in headings, headings
+    if os.environ.get("TAYLORID_SCREENSHOT_IO"):
+        shutil.copy(shot, os.environ["TAYLORID_SCREENSHOT_IO"])

@@ -15,8 +15,11 @@ import numpy as np
 
 from ..exceptions import DataError
 from ..files._readers import Table, read_table
+from ..files._safe import save_figure
 from ..latent._model import TaylorIOModel
+from ..reporting._html import output_figure, write_io_report
 from ..reporting._validation import ValidationReport, validate_outputs
+from ..utils._optional import pyplot
 
 __all__ = ["fit_io_file", "io_columns", "predict_io_file", "simulate_io_file", "validate_io_file"]
 
@@ -178,12 +181,29 @@ def validate_io_file(
     inputs: Sequence[str] = (),
     outputs: Sequence[str] = (),
     init_window: int | None = None,
+    plot: Path | None = None,
+    report: Path | None = None,
+    title: str = "taylorid validation report",
+    protect: Sequence[Path] = (),
 ) -> ValidationReport:
-    """Free-run error figures per output after the init window (`validate_outputs`)."""
+    """Free-run and k-step figures per output after the init window (`validate_outputs`).
+
+    With ``report``, the HTML report (`write_io_report`); with ``plot``, its first
+    figure (measured against simulated outputs) in the format of the suffix.
+    ``protect`` are files no output may overwrite.
+    """
     u, y, _, _, _ = io_columns(
         read_table(data),
         list(inputs) or model.input_names_,
         list(outputs) or model.output_names_,
         None,
     )
-    return validate_outputs(model, u, y, init_window=_init_window(model, init_window))
+    w = _init_window(model, init_window)
+    rep = validate_outputs(model, u, y, init_window=w)
+    if report is not None:
+        write_io_report(report, model, u, y, w, title=title, inputs=protect)
+    if plot is not None:
+        fig = output_figure(model, u, y, w, rep.simulation)
+        save_figure(fig, plot, inputs=protect)
+        pyplot().close(fig)
+    return rep

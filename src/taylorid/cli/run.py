@@ -276,15 +276,15 @@ def validate(
     if isinstance(model, TaylorIOModel):
         from ._io_jobs import validate_io_file
 
-        if plot is not None or report is not None:
-            raise DataError("--plot and --report are for measured-state models; not yet here.")
         if state:
             raise DataError("--state is for measured-state models; this is an input-output model.")
         with warnings.catch_warnings(record=True) as caught, status("validating"):
             warnings.simplefilter("always")
             rep = validate_io_file(
-                model, data, inputs=split(input), outputs=split(output), init_window=init_window
-            )
+                model, data, inputs=split(input), outputs=split(output), init_window=init_window,
+                plot=plot, report=report, title=f"taylorid: {model_file.name} on {data.name}",
+                protect=[model_file, data],
+            )  # fmt: skip
         say_warnings(caught)
         payload = {"rows": rep.rows, "success": rep.simulation.success}
         emit(payload, as_json, str(rep))

@@ -20,7 +20,7 @@ import numpy as np
 from ..exceptions import DataError
 from ._structures import LaggedStructure
 
-__all__ = ["FORMATS", "c_string", "latex_text", "render_equations"]
+__all__ = ["FORMATS", "c_string", "equation_rows", "latex_text", "render_equations"]
 
 FORMATS = ("text", "latex", "python", "c")
 
@@ -86,6 +86,15 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
         arg = "[k]" if discrete and _scaled(system) else ""
         for j, nm in enumerate(system.output_names):
             out.append((f"{nm}{tilde}{arg}", G[j], s.lib_g, len(xs) + j))
+    return out
+
+
+def equation_rows(system: Any) -> list[tuple[str, str, float]]:
+    """``(left-hand side, term, coefficient)`` of every nonzero coefficient, equations in order."""
+    out = []
+    for lhs, coef, lib, _ in _rows(system):
+        names = _column_names(system, lib)
+        out += [(lhs, names[j], float(coef[j])) for j in np.flatnonzero(coef)]
     return out
 
 

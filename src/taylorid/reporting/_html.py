@@ -13,7 +13,14 @@ from ..dynamics._record import SimulationResult
 from ..files._safe import png_bytes
 from ._validation import MeasuredStateModel, ResidualAnalysis, ValidationReport, residual_analysis
 
-__all__ = ["residual_figure", "validation_figure", "write_report"]
+__all__ = [
+    "HORIZONS",
+    "output_figure",
+    "residual_figure",
+    "validation_figure",
+    "write_io_report",
+    "write_report",
+]
 
 
 def _png(fig: Any) -> str:
@@ -81,7 +88,12 @@ def validation_figure(
     return fig
 
 
-def residual_figure(model: MeasuredStateModel, analysis: ResidualAnalysis) -> Any:
+def residual_figure(
+    model: Any,
+    analysis: ResidualAnalysis,
+    names: Sequence[str] | None = None,
+    what: str = "one-step residual",
+) -> Any:
     """Residual autocorrelation (left) and input-residual cross-correlation (right), 95 % bands."""
     from ..utils._optional import pyplot
 
@@ -94,7 +106,7 @@ def residual_figure(model: MeasuredStateModel, analysis: ResidualAnalysis) -> An
         ax.axhspan(-analysis.band, analysis.band, color="#cde", lw=0)
         ax.vlines(analysis.lags, 0, analysis.acf[i], color="k", lw=1.2)
         ax.axhline(0.0, color="0.5", lw=0.6)
-        ax.set_ylabel(f"e({model.state_names_[i]})")
+        ax.set_ylabel(f"e({(names or model.state_names_)[i]})")
         ax.set_ylim(-1.05, 1.05)
         cx = axes[i, 1]
         cx.axhspan(-analysis.band, analysis.band, color="#cde", lw=0)
@@ -106,7 +118,7 @@ def residual_figure(model: MeasuredStateModel, analysis: ResidualAnalysis) -> An
             cx.legend(loc="upper right", fontsize=7)
         else:
             cx.text(0.5, 0.5, "no inputs", ha="center", va="center", transform=cx.transAxes)
-    axes[0, 0].set_title("autocorrelation of the one-step residual", fontsize=9)
+    axes[0, 0].set_title(f"autocorrelation of the {what}", fontsize=9)
     axes[0, 1].set_title("cross-correlation input -> residual", fontsize=9)
     axes[-1, 0].set_xlabel("lag [samples]")
     axes[-1, 1].set_xlabel("lag [samples] (u leads e for lag > 0)")
@@ -163,13 +175,7 @@ def write_report(
     fig = residual_figure(model, analysis)
     figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
     plt.close(fig)
-    acf_out, ccf_out = analysis.outside()
-    whiteness = "".join(
-        f"<tr><td>{html.escape(name)}</td><td>{100 * acf_out[i]:.0f} %</td>"
-        f"<td>{', '.join(f'{100 * ccf_out[j, i]:.0f} %' for j in range(ccf_out.shape[0])) or '-'}"
-        f"</td></tr>"
-        for i, name in enumerate(model.state_names_)
-    )
+    whiteness = _whiteness(analysis, model.state_names_)
     rows = "".join(
         f"<tr><td>{html.escape(r['state'])}</td><td>{r['one_step_nrmse']:.4g}</td>"
         f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_rmse']:.4g}</td>"
@@ -183,48 +189,205 @@ def write_report(
         for c in model.coefficient_table()
         if c["coef"] != 0
     )
-    diag = "".join(
-        f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(_short(v))}</td></tr>"
-        for k, v in model.diagnostics_.items()
-    )
     eqs = html.escape(model.equations(precision=4, min_contribution=1e-3))
-    imgs = "".join(
-        f"<h2>{html.escape(cap)}</h2>"
-        f"<img alt='{html.escape(cap)}' src='data:image/png;base64,{b64}'>"
-        for cap, b64 in figs
-    )
+    imgs = _images(figs)
     status = (
         ""
         if sim.success
         else f"<p class='warn'>Free run stopped early: {html.escape(sim.message)}</p>"
     )
-    page = f"""<!doctype html>
+    page = f"""{_head(title)}
+{status}
+<h2>Validation</h2><table><tr><th>state</th><th>one-step NRMSE</th><th>free-run NRMSE</th>
+<th>free-run RMSE</th><th>fit %</th></tr>{rows}</table>
+{imgs}
+{whiteness}
+<h2>Equations (terms contributing at least 0.1 %)</h2><pre>{eqs}</pre>
+<h2>Coefficients with 95 % confidence intervals</h2>
+<table><tr><th>equation</th><th>term</th><th>coefficient</th><th>std. error</th>
+<th>95 % CI</th></tr>
+{coef_rows}</table>
+{_diagnostics(model.diagnostics_)}
+</body></html>
+"""
+    atomic_write_text(path, page, inputs=inputs)
+
+
+def _head(title: str) -> str:
+    """The page's head, style and title, and the definitions of its figures."""
+    return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}
 .warn{{color:#a00}} pre{{white-space:pre-wrap}}</style></head><body>
 <h1>{html.escape(title)}</h1>
 <p>NRMSE is the RMSE divided by the standard deviation of the measured signal;
-fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).</p>
-{status}
-<h2>Validation</h2><table><tr><th>state</th><th>one-step NRMSE</th><th>free-run NRMSE</th>
-<th>free-run RMSE</th><th>fit %</th></tr>{rows}</table>
-{imgs}
-<h2>Residual whiteness</h2>
+fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).</p>"""
+
+
+def _images(figs: list[tuple[str, str]]) -> str:
+    return "".join(
+        f"<h2>{html.escape(cap)}</h2>"
+        f"<img alt='{html.escape(cap)}' src='data:image/png;base64,{b64}'>"
+        for cap, b64 in figs
+    )
+
+
+def _whiteness(analysis: ResidualAnalysis, names: Sequence[str]) -> str:
+    """The residual-whiteness section: share of lags outside the 95 % band, per residual."""
+    acf_out, ccf_out = analysis.outside()
+    rows = "".join(
+        f"<tr><td>{html.escape(name)}</td><td>{100 * acf_out[i]:.0f} %</td>"
+        f"<td>{', '.join(f'{100 * ccf_out[j, i]:.0f} %' for j in range(ccf_out.shape[0])) or '-'}"
+        f"</td></tr>"
+        for i, name in enumerate(names)
+    )
+    K = analysis.lags[-1]
+    return f"""<h2>Residual whiteness</h2>
 <p>Share of lags outside the 95 % band (about 5 % for a white residual that
-the input does not explain; lags 1 to {analysis.lags[-1]} of the autocorrelation,
--{analysis.lags[-1]} to {analysis.lags[-1]} of the cross-correlation).</p>
+the input does not explain; lags 1 to {K} of the autocorrelation,
+-{K} to {K} of the cross-correlation).</p>
 <table><tr><th>residual</th><th>autocorrelation</th><th>cross-correlation with each input</th>
-</tr>{whiteness}</table>
-<h2>Equations (terms contributing at least 0.1 %)</h2><pre>{eqs}</pre>
-<h2>Coefficients with 95 % confidence intervals</h2>
-<table><tr><th>equation</th><th>term</th><th>coefficient</th><th>std. error</th>
-<th>95 % CI</th></tr>
-{coef_rows}</table>
-<h2>Diagnostics</h2><table>{diag}</table>
+</tr>{rows}</table>"""
+
+
+def _diagnostics(diag: dict[str, Any]) -> str:
+    rows = "".join(
+        f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(_short(v))}</td></tr>"
+        for k, v in diag.items()
+    )
+    return f"<h2>Diagnostics</h2><table>{rows}</table>"
+
+
+def output_figure(model: Any, u: Any, y: np.ndarray, w: int, sim: SimulationResult) -> Any:
+    """Measured against simulated outputs (left) and the error after the init window (right)."""
+    from ..utils._optional import pyplot
+
+    plt = pyplot()
+    Y = np.asarray(y, dtype=float).reshape(len(y), -1)
+    names = list(model.output_names_)
+    k = np.arange(len(Y))
+    p = Y.shape[1]
+    fig, axes = plt.subplots(p, 2, figsize=(10, 1.9 * p + 0.6), squeeze=False)
+    for j in range(p):
+        ax = axes[j, 0]
+        ax.plot(k, Y[:, j], "k", lw=0.8, label="measured")
+        ax.plot(k, _plottable(sim.y[:, j]), "r--", lw=0.8, label="simulated (free run)")
+        ax.axvline(w, color="0.6", lw=0.6)
+        ax.set_ylabel(names[j])
+        axes[j, 1].plot(k[w:], _plottable(Y[w:, j] - sim.y[w:, j]), "b", lw=0.6)
+        axes[j, 1].set_ylabel(f"error of {names[j]}")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("sample (grey: end of the init window)")
+    axes[-1, 1].set_xlabel("sample")
+    fig.tight_layout()
+    return fig
+
+
+#: The horizons of the report's k-step curve, in samples (the free run is added).
+HORIZONS = (1, 2, 5, 10, 20, 50, 100, 200)
+
+
+def write_io_report(
+    path: Any,
+    model: Any,
+    u: np.ndarray,
+    y: np.ndarray,
+    init_window: int,
+    *,
+    title: str = "taylorid validation report",
+    inputs: Sequence[Any] = (),
+) -> ValidationReport:
+    """One self-contained HTML page for an input-output model on a record; returns its figures.
+
+    Measured against simulated outputs and the error curve; the k-step prediction
+    error against the horizon (the free run as the limit); the one-step residual's
+    autocorrelation and input cross-correlation with 95 % bands; the equations,
+    the coefficients and the diagnostics.
+    """
+    from ..files._safe import atomic_write_text
+    from ..utils._optional import pyplot
+    from ._validation import validate_outputs
+
+    plt = pyplot()
+    U = np.asarray(u, dtype=float).reshape(len(y), -1)
+    Y = np.asarray(y, dtype=float).reshape(len(y), -1)
+    w = int(init_window)
+    report = validate_outputs(model, U, Y, init_window=w, horizons=(1, 10))
+    sim = report.simulation
+    names = list(model.output_names_)
+    figs = []
+    p = Y.shape[1]
+    fig = output_figure(model, U, Y, w, sim)
+    figs.append(("Measured and simulated outputs (free run) and the error", _png(fig)))
+    plt.close(fig)
+    horizons = [h for h in HORIZONS if h < len(Y) - w]
+    curve = np.array(
+        [
+            [
+                float(np.sqrt(np.mean((Y[w:, j] - yh[w:, j]) ** 2)) / max(np.std(Y[w:, j]), 1e-300))
+                for j in range(p)
+            ]
+            for yh in (model.predict(U, Y, init_window=w, horizon=h) for h in horizons)
+        ]
+    ).reshape(len(horizons), p)
+    free = np.array([r["free_run_nrmse"] for r in report.rows])
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for j in range(p):
+        ax.plot(horizons, curve[:, j], "o-", lw=1.0, label=names[j])
+        ax.axhline(free[j], ls=":", color=ax.lines[-1].get_color(), lw=1.0)
+    ax.set_xscale("log")
+    ax.set_xlabel("prediction horizon [samples] (dotted: the free run)")
+    ax.set_ylabel("NRMSE")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figs.append(("k-step prediction error against the horizon", _png(fig)))
+    plt.close(fig)
+    one = model.predict(U, Y, init_window=w, horizon=1)
+    analysis = residual_analysis((Y - one)[w:], U[w:] if U.shape[1] else None)
+    fig = residual_figure(model, analysis, names, "one-step prediction residual")
+    figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
+    plt.close(fig)
+    rows = "".join(
+        f"<tr><td>{html.escape(r['output'])}</td><td>{r['free_run_rmse']:.4g}</td>"
+        f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_fit_percent']:.2f}</td>"
+        + "".join(f"<td>{v:.4g}</td>" for v in r["k_step_nrmse"].values())
+        + "</tr>"
+        for r in report.rows
+    )
+    heads = "".join(f"<th>{h}-step NRMSE</th>" for h in report.rows[0]["k_step_nrmse"])
+    system = model.system_
+    table = _coefficients(system)
+    status = (
+        ""
+        if sim.success
+        else f"<p class='warn'>The free run diverged: {html.escape(sim.message)}</p>"
+    )
+    page = f"""{_head(title)}
+{status}
+<h2>Validation (after an init window of {w} samples)</h2>
+<table><tr><th>output</th><th>free-run RMSE</th><th>free-run NRMSE</th><th>fit %</th>{heads}
+</tr>{rows}</table>
+{_images(figs)}
+{_whiteness(analysis, names)}
+<h2>Equations</h2><pre>{html.escape(system.equations("text"))}</pre>
+<h2>Coefficients</h2>
+<table><tr><th>equation</th><th>term</th><th>coefficient</th></tr>{table}</table>
+{_diagnostics(getattr(model, "diagnostics_", {}) or {})}
 </body></html>
 """
     atomic_write_text(path, page, inputs=inputs)
+    return report
+
+
+def _coefficients(system: Any) -> str:
+    """The nonzero coefficients of every equation, named by their terms."""
+    from ..dynamics._equations import equation_rows
+
+    return "".join(
+        f"<tr><td>{html.escape(lhs)}</td><td>{html.escape(term)}</td><td>{c:.6g}</td></tr>"
+        for lhs, term, c in equation_rows(system)
+    )
 
 
 def _short(v: Any) -> str:

@@ -95,13 +95,19 @@ def free_run_rows(
 
 
 def validate_outputs(
-    model: Any, u: Any, y: Any = None, *, init_window: int | None = None
+    model: Any,
+    u: Any,
+    y: Any = None,
+    *,
+    init_window: int | None = None,
+    horizons: Sequence[int] = (1, 10),
 ) -> ValidationReport:
-    """Free-run figures per output of an input-output model after its init window.
+    """Free-run and k-step figures per output of an input-output model after its init window.
 
     The initial state comes from the first ``init_window`` samples (default the
     fewest the model needs, `TaylorIOModel.min_init_window`); the figures are over
-    the samples after it.
+    the samples after it. ``k_step_nrmse`` holds the NRMSE of the prediction
+    ``horizons`` samples ahead (`TaylorIOModel.predict`), which the free run bounds.
     """
     if y is None and hasattr(u, "y"):
         u, y = u.u, u.y
@@ -120,8 +126,12 @@ def validate_outputs(
         )
     sim = model.simulate(u, y=Y, init_window=w)
     rows = free_run_rows(model.output_names_, Y[w:], sim.y[w:], "output")
-    for r in rows:
+    ahead = {h: model.predict(u, Y, init_window=w, horizon=h) for h in horizons if h < len(Y)}
+    for j, r in enumerate(rows):
         r.update(init_window=w, success=bool(sim.success))
+        r["k_step_nrmse"] = {
+            h: float(metrics.nrmse(Y[w:, j], yh[w:, j])[0]) for h, yh in ahead.items()
+        }
     return ValidationReport(rows=rows, simulation=sim, n_samples=len(Y))
 
 
@@ -195,10 +205,13 @@ class ValidationReport:
 
     def __str__(self) -> str:
         if self.rows and "output" in self.rows[0]:
-            lines = ["  output   free-run RMSE   NRMSE    fit %"]
+            ks = list(self.rows[0].get("k_step_nrmse", {}))
+            head = "".join(f"{f'{h}-step NRMSE':>14}" for h in ks)
+            lines = ["  output   free-run RMSE   NRMSE    fit %" + head]
             lines += [
                 f"{r['output']:>8} {r['free_run_rmse']:>15.6g} {r['free_run_nrmse']:>7.4f} "
                 f"{r['free_run_fit_percent']:>8.2f}"
+                + "".join(f"{r['k_step_nrmse'][h]:>14.4g}" for h in ks)
                 for r in self.rows
             ]
             lines.append(f"(after an init window of {self.rows[0]['init_window']} samples)")
