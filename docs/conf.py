@@ -48,6 +48,6 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
 }
 
-html_theme = "alabaster"
+html_theme = "furo"  # what scientific-Python users know (pip, attrs, urllib3 use it)
 html_title = f"taylorid {release}"
 html_static_path: list[str] = []
