@@ -29,19 +29,10 @@ def _chromium() -> str:
     return path
 
 
-def test_report_renders_in_chromium_without_errors(tmp_path):
-    browser_path = _chromium()
+def _render(browser_path: str, page_path, shot) -> tuple[list, list, list, str]:
+    """Open the page in Chromium: console errors, images, h2 headings, title; a screenshot."""
     from playwright.sync_api import sync_playwright
 
-    t = np.linspace(0, 20, 4001)
-    u = 0.8 * np.sin(0.7 * t)
-    sim = Duffing().simulate(t, u, x0=[0.5, 0.0])
-    model = TaylorModel(degrees=(1, 3)).fit(sim.x, sim.u, t=t)
-    val = Duffing().simulate(t, 0.6 * np.sin(1.3 * t), x0=[0.0, 0.2])
-    report = model.validate(val.x, val.u, t)
-    page_path = tmp_path / "report.html"
-    write_report(page_path, model, t, val.x, val.u, report, title="Duffing <b>&</b> report")
-    shot = tmp_path / "report.png"
     problems: list[str] = []
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
@@ -59,6 +50,22 @@ def test_report_renders_in_chromium_without_errors(tmp_path):
         title = page.title()
         page.screenshot(path=str(shot), full_page=True)
         browser.close()
+    return problems, images, headings, title
+
+
+def test_report_renders_in_chromium_without_errors(tmp_path):
+    browser_path = _chromium()
+
+    t = np.linspace(0, 20, 4001)
+    u = 0.8 * np.sin(0.7 * t)
+    sim = Duffing().simulate(t, u, x0=[0.5, 0.0])
+    model = TaylorModel(degrees=(1, 3)).fit(sim.x, sim.u, t=t)
+    val = Duffing().simulate(t, 0.6 * np.sin(1.3 * t), x0=[0.0, 0.2])
+    report = model.validate(val.x, val.u, t)
+    page_path = tmp_path / "report.html"
+    write_report(page_path, model, t, val.x, val.u, report, title="Duffing <b>&</b> report")
+    shot = tmp_path / "report.png"
+    problems, images, headings, title = _render(browser_path, page_path, shot)
     assert problems == []
     assert len(images) == 3 and all(ok and w > 300 and h > 100 for ok, w, h in images), images
     assert title == "Duffing <b>&</b> report"  # escaped: shown as text, not markup
@@ -75,7 +82,6 @@ def test_report_renders_in_chromium_without_errors(tmp_path):
 
 def test_input_output_report_renders_in_chromium(tmp_path, duffing_map):
     browser_path = _chromium()
-    from playwright.sync_api import sync_playwright
 
     from taylorid import TaylorIOModel
     from taylorid.reporting._html import write_io_report
@@ -88,23 +94,7 @@ def test_input_output_report_renders_in_chromium(tmp_path, duffing_map):
     rep = write_io_report(page_path, model, u[1800:], y[1800:], 10, title="Duffing map <i>io</i>")
     assert rep.rows[0]["k_step_nrmse"][1] < rep.rows[0]["free_run_nrmse"] * 1.5
     shot = tmp_path / "io_report.png"
-    problems: list[str] = []
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
-        page = browser.new_page(viewport={"width": 1100, "height": 900})
-        page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: problems.append(str(e)))
-        page.goto(page_path.as_uri())
-        page.wait_for_load_state("load")
-        images = page.evaluate(
-            "Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight])"
-        )
-        headings = page.evaluate(
-            "Array.from(document.querySelectorAll('h2')).map(h => h.textContent)"
-        )
-        title = page.title()
-        page.screenshot(path=str(shot), full_page=True)
-        browser.close()
+    problems, images, headings, title = _render(browser_path, page_path, shot)
     assert problems == []
     assert len(images) == 3 and all(ok and w > 300 and h > 100 for ok, w, h in images), images
     assert title == "Duffing map <i>io</i>"

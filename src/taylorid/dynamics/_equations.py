@@ -201,15 +201,19 @@ def _latex_lhs(system: Any, row: int) -> str:
     return base + "[k+1]" if system.time == "discrete" else "\\dot{" + base + "}"
 
 
+def _kept(coef: np.ndarray, row: int, shown: Any) -> np.ndarray:
+    """Indices of the coefficients of equation ``row`` to write (nonzero, or as ``shown`` says)."""
+    return np.flatnonzero((coef != 0) if shown is None else shown(row, coef))
+
+
 def _latex(system: Any, precision: int, shown: Any) -> str:
     xs, us = _variables(system)
     names = xs + us
     out = ["\\begin{aligned}"]
     for _, coef, lib, row in _rows(system):
         feats = _features(lib, names[: lib.n_features_in_], "latex")
-        keep = (coef != 0) if shown is None else shown(row, coef)
         terms = []
-        for j in np.flatnonzero(keep):
+        for j in _kept(coef, row, shown):
             c, ft = coef[j], feats[j]
             mag = f"{abs(c):.{precision}g}"
             terms.append(("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}"))
@@ -230,8 +234,7 @@ def _python(system: Any, shown: Any) -> str:
     n = system.n_states
 
     def expr(coef: np.ndarray, row: int, feats: list[str]) -> str:
-        keep = (coef != 0) if shown is None else shown(row, coef)
-        parts = [f"({_py_float(coef[j])})*{feats[j]}" for j in np.flatnonzero(keep)]
+        parts = [f"({_py_float(coef[j])})*{feats[j]}" for j in _kept(coef, row, shown)]
         return " + ".join(parts) or "0.0"
 
     rows = _rows(system)
@@ -325,8 +328,7 @@ def _c(system: Any, shown: Any) -> str:
         return [_c_monomial(r) for r in lib.powers_] + [_c_extra(t) for t in lib.terms_]
 
     def body(coef: np.ndarray, row: int, feats: list[str]) -> str:
-        keep = (coef != 0) if shown is None else shown(row, coef)
-        parts = [f"({_c_double(coef[j])})*{feats[j]}" for j in np.flatnonzero(keep)]
+        parts = [f"({_c_double(coef[j])})*{feats[j]}" for j in _kept(coef, row, shown)]
         return " + ".join(parts) or "0.0"
 
     def array(name: str, values: Any) -> str:
