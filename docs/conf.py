@@ -48,6 +48,17 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
 }
 
+# The real-data page's figures need the benchmark data: with TAYLORID_DATA set (a folder
+# holding silverbox/, emps/, bouc_wen/, daisy_robot_arm/), the build remakes them (about
+# 8 minutes); otherwise the committed images of the last run stay.
+if os.environ.get("TAYLORID_DATA"):
+    from taylorid.studies.benchmarks import run_benchmark
+
+    _data = Path(os.environ["TAYLORID_DATA"])
+    for _name in ("silverbox", "emps", "bouc_wen", "daisy_robot_arm"):
+        if (_data / _name).is_dir():
+            run_benchmark(_name, _data / _name, out=Path(__file__).parent / "figures")
+
 html_theme = "furo"  # what scientific-Python users know (pip, attrs, urllib3 use it)
 html_title = f"taylorid {release}"
 html_static_path: list[str] = []

@@ -142,3 +142,48 @@ def test_c_names_are_escaped_literals():
     from taylorid.dynamics._equations import c_string
 
     assert c_string('a"b\\c*/\n') == '"a\\042b\\134c*/\\012"'
+
+
+def _compile(header: str, tmp_path):
+    (tmp_path / "taylorid_model.h").write_text(header)
+    (tmp_path / "wrap.c").write_text(
+        '#include "taylorid_model.h"\n'
+        "void f(const double *x, const double *u, double *o) { taylorid_f(x, u, o); }\n"
+        "void g(const double *x, const double *u, double *o) { taylorid_g(x, u, o); }\n"
+    )
+    lib = tmp_path / "libmodel.so"
+    cc = subprocess.run(
+        ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared",
+         "-fPIC", "-o", str(lib), str(tmp_path / "wrap.c"), "-lm"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert cc.returncode == 0, cc.stderr
+    so = ctypes.CDLL(str(lib))
+    vec = ctypes.POINTER(ctypes.c_double)
+    for fn in (so.f, so.g):
+        fn.argtypes, fn.restype = [vec, vec, vec], None
+    return so, vec
+
+
+@pytest.mark.parametrize("feedthrough", [True, False])
+def test_the_lagged_form_exports_to_python_and_c(feedthrough, duffing_map, tmp_path):
+    rng = np.random.default_rng(15)
+    u = 0.3 * rng.normal(size=1500)
+    model = ti.TaylorIOModel(
+        structure="lagged", lags=(2, 3), feedthrough=feedthrough, max_iter=5
+    ).fit(u, duffing_map(u))
+    system = model.system_
+    namespace: dict = {}
+    exec(compile(system.equations("python"), "lagged.py", "exec"), namespace)  # our own export
+    so, vec = _compile(system.equations("c"), tmp_path)
+    assert system.equations("latex").startswith("\\begin{aligned}")
+    for _ in range(10):
+        x, uk = rng.normal(size=system.n_states), rng.normal(size=system.n_inputs)
+        np.testing.assert_allclose(namespace["f"](0, x, uk), system.f(0, x, uk), atol=1e-12)
+        np.testing.assert_allclose(namespace["g"](0, x, uk), system.g(0, x, uk), atol=1e-12)
+        fo, go = np.zeros(system.n_states), np.zeros(system.n_outputs)
+        args = [a.ctypes.data_as(vec) for a in (x, uk)]
+        so.f(*args, fo.ctypes.data_as(vec))
+        so.g(*args, go.ctypes.data_as(vec))
+        np.testing.assert_allclose(fo, system.f(0, x, uk), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(go, system.g(0, x, uk), rtol=1e-12, atol=1e-12)

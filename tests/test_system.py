@@ -164,8 +164,7 @@ def test_lagged_systems_linearise_and_print(duffing_map):
     lin = system.linearize()
     assert lin.A.shape == (system.n_states, system.n_states)
     assert "y~[k] =" in system.equations("text")
-    with pytest.raises(DataError, match="text only"):
-        system.equations("python")
+    assert "def f(t, x, u):" in system.equations("python")  # the window shift and y[k]
     back = TaylorSystem.from_dict(system.to_dict())
     np.testing.assert_array_equal(back.simulate(u[:100, None]).y, system.simulate(u[:100, None]).y)
 

@@ -13,6 +13,7 @@ names go through `latex_text`, which escapes every character TeX would act on.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -402,6 +403,153 @@ def _c(system: Any, shown: Any) -> str:
     return "\n".join(lines)
 
 
+def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
+    """The lagged form: ``g`` is the polynomial in the regressors, ``f`` shifts the window.
+
+    The state is ``[y~[k-1..k-na], u~[k-1..]]`` in scaled coordinates; ``g`` takes
+    and gives user units, ``f`` takes the user's ``u`` and returns the next window.
+    """
+    s = system.structure
+    Theta = s.unpack(system.theta)
+    ys = [f"{nm}~" for nm in system.output_names]
+    _, us = _variables(system)
+    regressors = s.regressor_names(ys, us)
+    ny, n, m, p = s.na * s.p, s.n, s.m, s.p
+    feed = bool(s.feedthrough and m and s.nb)
+    if format == "latex":
+        feats = _features(s.lib, regressors, "latex")
+        out = ["\\begin{aligned}"]
+        for j in range(p):
+            terms = [
+                ("- " if Theta[j, i] < 0 else "+ ")
+                + (f"{abs(Theta[j, i]):.{precision}g}" if feats[i] == "1" else
+                   f"{abs(Theta[j, i]):.{precision}g}\\,{feats[i]}")
+                for i in _kept(Theta[j], j, shown)
+            ]  # fmt: skip
+            rhs = " ".join(terms).lstrip("+ ") if terms else "0"
+            out.append(f"{latex_text(ys[j])}[k] &= {rhs} \\\\")
+        out.append("\\end{aligned}")
+        out.append("% " + "; ".join(_scaling_lines(system)))
+        return "\n".join(out)
+    kind = "python" if format == "python" else "c"
+    feats = [
+        (_monomial(r, regressors, "python") if kind == "python" else _c_monomial(r))
+        for r in s.lib.powers_
+    ] + [
+        (_extra(t, regressors, "python") if kind == "python" else _c_extra(t)) for t in s.lib.terms_
+    ]
+    num = _py_float if kind == "python" else _c_double
+    rows = [
+        " + ".join(f"({num(Theta[j, i])})*{feats[i]}" for i in _kept(Theta[j], j, shown)) or "0.0"
+        for j in range(p)
+    ]
+    if kind == "python":
+        lines = ["import numpy as np", ""]
+        for nm, v in (("U_MEAN", system.u_offset), ("U_STD", system.u_scale),
+                      ("Y_MEAN", system.y_offset), ("Y_STD", system.y_scale)):  # fmt: skip
+            lines.append(f"{nm} = np.array([{', '.join(_py_float(c) for c in v)}])")
+        z = "x[:NY], us, x[NY:]" if feed else "x[:NY], x[NY:]"
+        lines += [
+            f"NY, N, M, P = {ny}, {n}, {m}, {p}",
+            "",
+            "",
+            "def g(t, x, u):",
+            '    """y[k] from the lag window x (scaled) and u[k] (user units)."""',
+            f"    # y = {tuple(system.output_names)!r}, u = {tuple(system.input_names)!r}",
+            "    x = np.atleast_1d(np.asarray(x, dtype=float))",
+            "    us = (np.atleast_1d(u) - U_MEAN) / U_STD",
+            f"    z = np.concatenate([{z}])",
+            "    return Y_MEAN + Y_STD * np.array([",
+        ]
+        lines += [f"        {r}," for r in rows]
+        lines += [
+            "    ])",
+            "",
+            "",
+            "def f(t, x, u):",
+            '    """The lag window one sample later (scaled coordinates)."""',
+            "    x = np.atleast_1d(np.asarray(x, dtype=float))",
+            "    us = (np.atleast_1d(u) - U_MEAN) / U_STD",
+            "    ys = (g(t, x, u) - Y_MEAN) / Y_STD",
+            "    parts = [ys, x[: NY - P]]",
+            "    if N > NY:",
+            "        parts += [us, x[NY : N - M]]",
+            "    return np.concatenate(parts)",
+        ]
+        return "\n".join(lines)
+    zc = ["    for (i = 0; i < M; ++i) z[NY + i] = us[i];"] if feed else []
+    off = "M" if feed else "0"
+    lines = [
+        "/* A taylorid lagged (NARX) model: g gives y[k], f the next lag window. C99. */",
+        "#ifndef TAYLORID_MODEL_H",
+        "#define TAYLORID_MODEL_H",
+        "",
+        "#include <math.h>",
+        "",
+        f"enum {{ NY = {ny}, N = {n}, M = {m}, P = {p} }};",
+        f"#define TAYLORID_N_STATES {n}",
+        f"#define TAYLORID_N_INPUTS {m}",
+        f"#define TAYLORID_N_OUTPUTS {p}",
+        "static const double taylorid_u_offset["
+        + str(max(m, 1))
+        + "] = {"
+        + (", ".join(_c_double(v) for v in system.u_offset) or "0.0")
+        + "};",
+        "static const double taylorid_u_scale["
+        + str(max(m, 1))
+        + "] = {"
+        + (", ".join(_c_double(v) for v in system.u_scale) or "1.0")
+        + "};",
+        "static const double taylorid_y_offset["
+        + str(p)
+        + "] = {"
+        + ", ".join(_c_double(v) for v in system.y_offset)
+        + "};",
+        "static const double taylorid_y_scale["
+        + str(p)
+        + "] = {"
+        + ", ".join(_c_double(v) for v in system.y_scale)
+        + "};",
+        "",
+        "static inline void taylorid_scaled_output(const double *x, const double *u, double *ys)",
+        "{",
+        f"    double us[{max(m, 1)}], z[{max(s.lib.n_features_in_, 1)}];",
+        "    int i;",
+        "    for (i = 0; i < M; ++i) us[i] = (u[i] - taylorid_u_offset[i]) / taylorid_u_scale[i];",
+        "    for (i = 0; i < NY; ++i) z[i] = x[i];",
+        *zc,
+        f"    for (i = NY; i < N; ++i) z[i + {off}] = x[i];",
+    ]
+    lines += [f"    ys[{j}] = {r};" for j, r in enumerate(rows)]
+    lines += [
+        "    (void)us;",
+        "}",
+        "",
+        "static inline void taylorid_g(const double *x, const double *u, double *y)",
+        "{",
+        "    int j;",
+        "    taylorid_scaled_output(x, u, y);",
+        "    for (j = 0; j < P; ++j) y[j] = taylorid_y_offset[j] + taylorid_y_scale[j] * y[j];",
+        "}",
+        "",
+        "static inline void taylorid_f(const double *x, const double *u, double *out)",
+        "{",
+        "    int i;",
+        "    taylorid_scaled_output(x, u, out);",
+        "    for (i = P; i < NY; ++i) out[i] = x[i - P];",
+        "    if (N > NY) {",
+        "        for (i = 0; i < M; ++i)",
+        "            out[NY + i] = (u[i] - taylorid_u_offset[i]) / taylorid_u_scale[i];",
+        "        for (i = NY + M; i < N; ++i) out[i] = x[i - M];",
+        "    }",
+        "}",
+        "",
+        "#endif /* TAYLORID_MODEL_H */",
+    ]
+    # the window's sizes as TAYLORID_NY, ... so that including the header defines no short names
+    return re.sub(r"\b(NY|N|M|P)\b", r"TAYLORID_\1", "\n".join(lines))
+
+
 def render_equations(
     system: Any, format: str = "text", precision: int = 4, *, tol: float = 0.0, shown: Any = None
 ) -> str:
@@ -419,10 +567,7 @@ def render_equations(
     if format == "text":
         return _text(system, precision, tol)
     if system.is_lagged:
-        raise DataError(
-            "the lagged (NARX) form prints as text only: its state is a window of past "
-            "samples, which LaTeX and Python exports of f and g do not write."
-        )
+        return _lagged(system, format, precision, shown)
     if format == "c":
         return _c(system, shown)
     return _latex(system, precision, shown) if format == "latex" else _python(system, shown)
