@@ -503,8 +503,13 @@ def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.
     scale: a signal of size 1e-200 that varies is not constant) is refused by name.
     """
     top = np.abs(a).max(axis=0)
-    s = np.where(top > 0, top, 1.0)
-    mean, std = (a / s).mean(axis=0) * s, (a / s).std(axis=0) * s
+    with np.errstate(over="ignore", invalid="ignore"):
+        mean, std = a.mean(axis=0), a.std(axis=0)
+    big = ~(np.isfinite(mean) & np.isfinite(std))  # only a column near 1e308 overflows
+    if big.any():
+        s = np.where(top > 0, top, 1.0)
+        mean = np.where(big, (a / s).mean(axis=0) * s, mean)
+        std = np.where(big, (a / s).std(axis=0) * s, std)
     flat = np.flatnonzero(~(std > CONSTANT * top))
     if flat.size:
         k = flat[0]
