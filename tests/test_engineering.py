@@ -109,23 +109,7 @@ def test_the_c_header_compiles_and_agrees_with_python(which, io_model, duffing, 
     assert shutil.which("cc"), (
         "the C export test needs the system C compiler (.ci/run installs gcc)"
     )
-    (tmp_path / "taylorid_model.h").write_text(system.equations("c"))
-    (tmp_path / "wrap.c").write_text(
-        '#include "taylorid_model.h"\n'
-        "void f(const double *x, const double *u, double *o) { taylorid_f(x, u, o); }\n"
-        "void g(const double *x, const double *u, double *o) { taylorid_g(x, u, o); }\n"
-    )
-    lib = tmp_path / "libmodel.so"
-    cc = subprocess.run(
-        ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared",
-         "-fPIC", "-o", str(lib), str(tmp_path / "wrap.c"), "-lm"],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert cc.returncode == 0, cc.stderr
-    so = ctypes.CDLL(str(lib))
-    vec = ctypes.POINTER(ctypes.c_double)
-    for fn in (so.f, so.g):
-        fn.argtypes, fn.restype = [vec, vec, vec], None
+    so, vec = _compile(system.equations("c"), tmp_path)
     rng = np.random.default_rng(14)
     n, m, p = system.n_states, system.n_inputs, system.n_outputs
     for _ in range(20):
