@@ -93,17 +93,37 @@ def predict_ahead(
     theta: np.ndarray,
     U: np.ndarray,
     Y: np.ndarray,
-    horizon: int,
+    horizon: int | tuple[int, ...],
     *,
     Q: np.ndarray | None = None,
     R: np.ndarray | None = None,
     x0: np.ndarray | None = None,
-) -> np.ndarray:
+) -> Any:
     """Outputs (K, p) predicted ``horizon`` samples ahead, in the model's coordinates.
 
     ``yhat[t]`` uses the measurements ``Y[:t - horizon + 1]`` only; where there are
-    none (``t < horizon``) it is the free run from the initial state.
+    none (``t < horizon``) it is the free run from the initial state. A tuple of
+    horizons gives a dict of arrays from one pass of the observer.
     """
+    horizons = horizon if isinstance(horizon, tuple) else (horizon,)
+    filtered = None
+    if not isinstance(structure, LaggedStructure):
+        if Q is None or R is None:
+            raise DataError("k-step prediction of a state-space model needs its noise covariances.")
+        filtered = extended_kalman(structure, theta, U, Y, Q, R, x0)  # one pass for all
+    out = {h: _ahead(structure, theta, U, Y, h, filtered) for h in horizons}
+    return out if isinstance(horizon, tuple) else out[horizon]
+
+
+def _ahead(
+    structure: Any,
+    theta: np.ndarray,
+    U: np.ndarray,
+    Y: np.ndarray,
+    horizon: int,
+    filtered: tuple[np.ndarray, np.ndarray] | None,
+) -> np.ndarray:
+    """One horizon's prediction, from the filter's output (state-space) or the lag windows."""
     K = len(Y)
     if isinstance(structure, LaggedStructure):
         windows = structure.lag_states(U, Y)  # window at s holds y[s-1], ...: exact states
@@ -116,9 +136,7 @@ def predict_ahead(
             yw = simulate_windows(structure, theta, X0, Uw)[0]
             yhat[idx] = yw[:, horizon - 1]
         return yhat
-    if Q is None or R is None:
-        raise DataError("k-step prediction of a state-space model needs its noise covariances.")
-    filtered, prior = extended_kalman(structure, theta, U, Y, Q, R, x0)
+    filtered, prior = filtered
     yhat = simulate_windows(structure, theta, prior[None], U[None])[0][0]  # the free run
     t = np.arange(horizon, K)
     if t.size:

@@ -450,7 +450,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         Without ``horizon``: `simulate` with the state from the init window (what
         MATLAB's ``compare(data, sys)`` shows). With ``horizon=K``: ``yhat[t]``
         from the measured ``y`` up to ``t - K`` (``compare(data, sys, K)``); 1 is
-        one-step-ahead prediction. The state comes from the model's own observer,
+        one-step-ahead prediction; a tuple of horizons gives ``{horizon: outputs}``
+        from one pass of the filter. The state comes from the model's own observer,
         an extended Kalman filter on the exact Jacobians with the noise
         covariances of the fit's linear model (scaled coordinates); the lagged
         form reads its state from the measured window.
@@ -505,7 +506,8 @@ def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.
     top = np.abs(a).max(axis=0)
     with np.errstate(over="ignore", invalid="ignore"):
         mean, std = a.mean(axis=0), a.std(axis=0)
-    big = ~(np.isfinite(mean) & np.isfinite(std))  # only a column near 1e308 overflows
+    # near 1e308 the squares overflow, near 1e-200 they underflow: those columns again, scaled
+    big = ~(np.isfinite(mean) & np.isfinite(std)) | ~(std > CONSTANT * top)
     if big.any():
         s = np.where(top > 0, top, 1.0)
         mean = np.where(big, (a / s).mean(axis=0) * s, mean)

@@ -34,9 +34,14 @@ def noise_covariances(model: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def predict_k_step(model: Any, u: Any, y: Any, init_window: int | None, horizon: Any) -> np.ndarray:
-    """Outputs (K, p) predicted ``horizon`` samples ahead (`TaylorIOModel.predict`)."""
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-        raise DataError(f"horizon must be a whole number of samples (1 or more), got {horizon!r}.")
+    """Outputs (K, p) predicted ``horizon`` samples ahead (`TaylorIOModel.predict`).
+
+    A tuple of horizons gives a dict ``{horizon: outputs}`` from one pass of the observer.
+    """
+    many = isinstance(horizon, tuple)
+    for h in horizon if many else (horizon,):
+        if isinstance(h, bool) or not isinstance(h, int | np.integer) or h < 1:
+            raise DataError(f"horizon must be a whole number of samples (1 or more), got {h!r}.")
     if y is None:
         raise DataError("k-step prediction needs the measured outputs y (the past it uses).")
     U, Y = as_2d(u, "u", allow_1d=True), as_2d(y, "y", allow_1d=True)
@@ -50,5 +55,6 @@ def predict_k_step(model: Any, u: Any, y: Any, init_window: int | None, horizon:
     if isinstance(model.form_, StateSpaceStructure):
         x0 = model.initial_state(U, Y, int(init_window or model.min_init_window))
     Q, R = noise_covariances(model)
-    ys = predict_ahead(model.form_, model.theta_, Us, Ys, int(horizon), Q=Q, R=R, x0=x0)
-    return system.unscale_y(ys)
+    hs = tuple(int(h) for h in horizon) if many else int(horizon)
+    ys = predict_ahead(model.form_, model.theta_, Us, Ys, hs, Q=Q, R=R, x0=x0)
+    return {h: system.unscale_y(v) for h, v in ys.items()} if many else system.unscale_y(ys)

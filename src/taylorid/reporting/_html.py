@@ -322,13 +322,14 @@ def write_io_report(
     figs.append(("Measured and simulated outputs (free run) and the error", _png(fig)))
     plt.close(fig)
     horizons = [h for h in HORIZONS if h < len(Y) - w]
+    ahead = model.predict(U, Y, init_window=w, horizon=(1, *horizons))  # one filter pass
     curve = np.array(
         [
             [
                 float(np.sqrt(np.mean((Y[w:, j] - yh[w:, j]) ** 2)) / max(np.std(Y[w:, j]), 1e-300))
                 for j in range(p)
             ]
-            for yh in (model.predict(U, Y, init_window=w, horizon=h) for h in horizons)
+            for yh in (ahead[h] for h in horizons)
         ]
     ).reshape(len(horizons), p)
     free = np.array([r["free_run_nrmse"] for r in report.rows])
@@ -343,7 +344,7 @@ def write_io_report(
     fig.tight_layout()
     figs.append(("k-step prediction error against the horizon", _png(fig)))
     plt.close(fig)
-    one = model.predict(U, Y, init_window=w, horizon=1)
+    one = ahead[1]
     analysis = residual_analysis((Y - one)[w:], U[w:] if U.shape[1] else None)
     fig = residual_figure(model, analysis, names, "one-step prediction residual")
     figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))

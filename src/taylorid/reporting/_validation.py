@@ -126,7 +126,8 @@ def validate_outputs(
         )
     sim = model.simulate(u, y=Y, init_window=w)
     rows = free_run_rows(model.output_names_, Y[w:], sim.y[w:], "output")
-    ahead = {h: model.predict(u, Y, init_window=w, horizon=h) for h in horizons if h < len(Y)}
+    kept = tuple(int(h) for h in horizons if h < len(Y))
+    ahead = model.predict(u, Y, init_window=w, horizon=kept) if kept else {}
     for j, r in enumerate(rows):
         r.update(init_window=w, success=bool(sim.success))
         r["k_step_nrmse"] = {
