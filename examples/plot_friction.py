@@ -3,9 +3,9 @@ A mass with friction: the paper's friction structure
 =====================================================
 
 A mass on a surface with Coulomb and viscous friction, pushed by a force:
-``x' = v``, ``m v' = F - c v - Fc sign(v)``. No finite Taylor series has a
-sign function, so a polynomial in ``v`` fits it poorly near ``v = 0``, where the
-mass sticks and slips. The paper's answer is a named term beside the Taylor
+``x' = v``, ``m v' = F - c v - Fc tanh(v / 0.02)`` (Coulomb friction that
+switches over 2 cm/s). No finite Taylor series has such a switch, so a polynomial
+in ``v`` fits it poorly near ``v = 0``, where the mass sticks and slips. The paper's answer is a named term beside the Taylor
 basis: here ``tanh(v / eps)``, a smooth sign, a registered term kind with its exact
 derivative, with ``eps`` chosen on a validation record. Both models are fitted by
 least squares on measured states, then simulated freely on a record they were
