@@ -25,6 +25,7 @@ docs: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
+	$(PY) benchmarks/io_fit.py
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache docs/_build docs/auto_examples docs/generated

@@ -1,0 +1,87 @@
+"""Input-output fit against a plain NumPy polynomial NARX, in one process: where the time goes.
+
+Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``):
+
+- the baseline, a NumPy polynomial NARX: 4 output and 4 input lags plus ``u[k]``,
+  every monomial up to degree 3 over the 9 regressors (220 columns), one
+  ``numpy.linalg.lstsq``, timed here as the best of 3;
+- `TaylorIOModel` with the benchmark's settings, timed once, with each stage's
+  iterations, Jacobians, seconds per iteration, and the cost of one Jacobian
+  against one simulation of the same windows.
+
+    python benchmarks/io_fit.py [--data ../shared/data/silverbox]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from taylorid import MonomialLibrary, TaylorIOModel
+from taylorid.dynamics import make_windows, simulate_windows
+from taylorid.studies.benchmarks import SHARED
+from taylorid.studies.datasets import load_benchmark
+
+
+def narx_fit(u: np.ndarray, y: np.ndarray) -> float:
+    """Seconds of the NumPy NARX baseline (best of 3)."""
+    lags = 4
+    K = len(y)
+    cols = [y[lags - i : K - i] for i in range(1, lags + 1)]
+    cols += [u[lags - i : K - i] for i in range(0, lags + 1)]
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        Z = np.column_stack(cols)
+        Phi = MonomialLibrary((0, 1, 2, 3)).build(Z.shape[1]).transform(Z)
+        np.linalg.lstsq(Phi, y[lags:], rcond=None)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    default = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "silverbox"
+    ap.add_argument("--data", default=str(default), help="the Silverbox folder")
+    folder = Path(ap.parse_args().data)
+    if not folder.is_dir():
+        print(f"skipped: no Silverbox data at {folder} (give --data)")
+        return
+    bench = load_benchmark("silverbox", folder)
+    u, y = bench.train[0].u[:, 0], bench.train[0].y
+    t_narx = narx_fit(u, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        model = TaylorIOModel(degrees=(1, 2, 3), **SHARED).fit(u, y, dt=bench.ts)
+        t_fit = time.perf_counter() - t0
+    print(f"samples {len(y)}, order chosen {model.n_states_}, parameters {model.form_.n_params}")
+    print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
+    print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
+    print("stage  window  windows  iterations  jacobians  s/iteration")
+    for i, st in enumerate(model.diagnostics_["stages"]):
+        print(
+            f"{i:>5} {st['window']:>7} {st['windows']:>8} {st['iterations']:>11} "
+            f"{st.get('jacobians', '-')!s:>10} {st['seconds_per_iteration'] or 0:>12.3f}"
+        )
+    # the cost of one Jacobian against one simulation, on the long stage's windows
+    Us, Ys = model._scale_u(u[:, None]), model._scale_y(y[:, None])
+    X = np.zeros((len(y), model.n_states_))
+    win = make_windows([(Us, Ys, X)], model.diagnostics_["stages"][-1]["window"], 0)
+    reps = []
+    for jac in (False, True):
+        t0 = time.perf_counter()
+        simulate_windows(model.form_, model.theta_, win.x0, win.u, sensitivities=jac)
+        reps.append(time.perf_counter() - t0)
+    print(
+        f"one simulation of {len(win.x0)} windows {reps[0]:.3f} s; with the Jacobian "
+        f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x"
+    )
+
+
+if __name__ == "__main__":
+    main()
