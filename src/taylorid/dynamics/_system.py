@@ -24,7 +24,7 @@ from ..utils._optional import require
 from ._equations import render_equations
 from ._linear import LinearStateSpace
 from ._record import Simulation
-from ._structures import LaggedStructure, StateSpaceStructure, Structure
+from ._structures import LaggedStructure, Structure
 from ._systemdict import system_from_dict, system_to_dict
 from ._windows import simulate_windows
 from .simulation import simulate_model
@@ -399,21 +399,10 @@ class TaylorSystem:
         return cls(**system_from_dict(d, where))
 
     # ----------------------------------------------------------------- copies
-    def with_theta(self, theta: np.ndarray) -> TaylorSystem:
-        """The same system with other parameters (for refinement)."""
-        other = object.__new__(TaylorSystem)
-        vars(other).update(vars(self))
-        other.theta = np.asarray(theta, dtype=float)
-        return other
-
     @property
     def is_lagged(self) -> bool:
         """Whether the state is a window of lagged outputs and inputs (NARX form)."""
         return isinstance(self.structure, LaggedStructure)
-
-    @property
-    def is_state_space(self) -> bool:
-        return isinstance(self.structure, StateSpaceStructure)
 
 
 def _steps(t: Any) -> int:

@@ -15,6 +15,7 @@ from ._validation import MeasuredStateModel, ResidualAnalysis, ValidationReport,
 
 __all__ = [
     "HORIZONS",
+    "compare_figure",
     "output_figure",
     "residual_figure",
     "validation_figure",
@@ -63,27 +64,46 @@ def validation_figure(
     At a small error the two curves of the left column are one line; the
     right column shows what separates them.
     """
+    return compare_figure(t, x, sim.t, sim.x, model.state_names_, 0, "t")
+
+
+def compare_figure(
+    t: np.ndarray,
+    measured: np.ndarray,
+    t_sim: np.ndarray,
+    simulated: np.ndarray,
+    names: Sequence[str],
+    start: int,
+    xlabel: str,
+) -> Any:
+    """Measured against simulated signals (left) and their difference (right), per signal.
+
+    Both reports draw it: states over time, or outputs over samples after an init
+    window of ``start`` samples (a grey line marks its end; no error is drawn there).
+    """
     from ..utils._optional import pyplot
 
     plt = pyplot()
-    n = x.shape[1]
+    n = measured.shape[1]
     fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 0.6), sharex=True, squeeze=False)
-    k = len(sim.t)
+    k = len(t_sim)
     for i in range(n):
         ax = axes[i, 0]
-        ax.plot(t, x[:, i], "k", lw=1.0, label="measured")
-        ax.plot(sim.t, _plottable(sim.x[:, i]), "r--", lw=1.0, label="simulated (free run)")
-        ax.set_ylabel(model.state_names_[i])
+        ax.plot(t, measured[:, i], "k", lw=1.0, label="measured")
+        ax.plot(t_sim, _plottable(simulated[:, i]), "r--", lw=1.0, label="simulated (free run)")
+        if start:
+            ax.axvline(t[start], color="0.6", lw=0.6)
+        ax.set_ylabel(names[i])
         with np.errstate(over="ignore", invalid="ignore"):
-            err = x[:k, i] - sim.x[:, i]
-        axes[i, 1].plot(sim.t, _plottable(err), "b", lw=0.8)
+            err = measured[start:k, i] - simulated[start:k, i]
+        axes[i, 1].plot(t_sim[start:k], _plottable(err), "b", lw=0.8)
         axes[i, 1].axhline(0.0, color="0.6", lw=0.6)
-        axes[i, 1].set_ylabel(f"error of {model.state_names_[i]}")
+        axes[i, 1].set_ylabel(f"error of {names[i]}")
         axes[i, 1].ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[0, 1].set_title("measured - simulated", fontsize=9)
-    axes[-1, 0].set_xlabel("t")
-    axes[-1, 1].set_xlabel("t")
+    axes[-1, 0].set_xlabel(xlabel)
+    axes[-1, 1].set_xlabel(xlabel)
     fig.tight_layout()
     return fig
 
@@ -261,27 +281,10 @@ def _diagnostics(diag: dict[str, Any]) -> str:
 
 def output_figure(model: Any, u: Any, y: np.ndarray, w: int, sim: SimulationResult) -> Any:
     """Measured against simulated outputs (left) and the error after the init window (right)."""
-    from ..utils._optional import pyplot
-
-    plt = pyplot()
     Y = np.asarray(y, dtype=float).reshape(len(y), -1)
-    names = list(model.output_names_)
-    k = np.arange(len(Y))
-    p = Y.shape[1]
-    fig, axes = plt.subplots(p, 2, figsize=(10, 1.9 * p + 0.6), squeeze=False)
-    for j in range(p):
-        ax = axes[j, 0]
-        ax.plot(k, Y[:, j], "k", lw=0.8, label="measured")
-        ax.plot(k, _plottable(sim.y[:, j]), "r--", lw=0.8, label="simulated (free run)")
-        ax.axvline(w, color="0.6", lw=0.6)
-        ax.set_ylabel(names[j])
-        axes[j, 1].plot(k[w:], _plottable(Y[w:, j] - sim.y[w:, j]), "b", lw=0.6)
-        axes[j, 1].set_ylabel(f"error of {names[j]}")
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("sample (grey: end of the init window)")
-    axes[-1, 1].set_xlabel("sample")
-    fig.tight_layout()
-    return fig
+    k = np.arange(len(Y), dtype=float)
+    label = "sample (grey: end of the init window)" if w else "sample"
+    return compare_figure(k, Y, k, sim.y, list(model.output_names_), w, label)
 
 
 #: The horizons of the report's k-step curve, in samples (the free run is added).

@@ -84,9 +84,8 @@ def levenberg_marquardt(
     """
     theta = np.array(theta0, dtype=float)
     r, J = fun(theta, True)
-    trace_jacobians = 1
     cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
-    trace = Trace(cost=[cost], jacobians=trace_jacobians)
+    trace = Trace(cost=[cost], jacobians=1)
     best = theta.copy()
     best_val = held_out(theta) if held_out is not None else cost
     trace.held_out.append(best_val)
