@@ -128,6 +128,8 @@ def benchmark(
         "published": res.published,
         "chosen": res.info["chosen"],
         "held_out_mse": res.info["held_out_mse"],
+        "selection": res.info["selection"],
+        "fit_seconds": res.info["fit_seconds"],
         "settings": res.info["shared"],
         "peers": res.info["peers"],
         "fit": {

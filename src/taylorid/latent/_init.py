@@ -45,6 +45,8 @@ SETTLED = 0.01
 #: The burn-in is kept within these samples: at least 10 for fast systems, at most 500 so
 #: that a nearly marginal mode does not make every window a whole record.
 BURN_RANGE = (10, 500)
+#: ... and within a quarter of the shortest estimation piece.
+BURN_SHARE = 4
 #: Short windows are twice the burn-in, and at least this long, so that a window holds
 #: several periods of the dominant dynamics.
 SHORT_WINDOW = 128
@@ -61,8 +63,13 @@ BOUND_FACTOR = 10.0
 
 def init_state(
     s: Settings, scaled: list, est: list, held: list, diag: dict[str, Any]
-) -> tuple[StateSpaceStructure, np.ndarray, FitPlan, LinearStateSpace]:
-    """The latent-state start: structure, parameters, windows and the linear model.
+) -> tuple[dict[str, tuple[StateSpaceStructure, np.ndarray]], FitPlan, LinearStateSpace]:
+    """The latent-state start: candidate structures with their start, windows, linear model.
+
+    The candidates are ``"taylor"`` (the basis asked for) and, when that has
+    terms beyond the linear part, ``"linear"`` (the linear model alone), each a
+    structure with its start parameters; the fitting stages refine both on the
+    same windows and the selection returns the better on held-out data.
 
     Subspace identification for every candidate order (one projection serves all),
     the order chosen on held-out data when ``n_states="auto"``; the Kalman
@@ -105,12 +112,29 @@ def init_state(
     diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
     # States: the Kalman smoother on every whole record, then cut like est / held.
     states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    prep = windows(s, lin, est, held, states)
+    form, theta = _state_form(s, lin, degs, s.extra_terms)
+    starts = {"linear": theta}
+    if s.time == "discrete":
+        starts["least squares on smoothed states"] = states_least_squares(s, form, est, states)
+    scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
+    start = min(scores, key=lambda k: scores[k])
+    diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
+    candidates = {"taylor": (form, starts[start])}
+    if degs or s.extra_terms:
+        candidates = {"linear": _state_form(s, lin, (), ()), **candidates}
+    return candidates, prep, lin
+
+
+def _state_form(
+    s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], terms: Any
+) -> tuple[StateSpaceStructure, np.ndarray]:
+    """The state-space structure of these degrees and terms, holding the linear model."""
+    n, m, p = lin.n_states, s.n_inputs, s.n_outputs
     lib_f, lib_g = state_space_bases(
-        n, m, degs, s.include_bias, s.extra_terms, s.feedthrough, s.nonlinear_output
+        n, m, degs, s.include_bias, terms, s.feedthrough, s.nonlinear_output
     )
     F, G = linear_coefficients(s, lin, lib_f, lib_g)
-    free_f = np.ones_like(F, dtype=bool)
-    free_g = np.ones_like(G, dtype=bool)
     form = StateSpaceStructure(
         n,
         m,
@@ -119,22 +143,14 @@ def init_state(
         lib_g,
         F,
         G,
-        free_f,
-        free_g,
+        np.ones_like(F, dtype=bool),
+        np.ones_like(G, dtype=bool),
         continuous=s.time == "continuous",
         dt=s.dt,
         substeps=int(s.substeps),
         feedthrough=bool(s.feedthrough),
     )
-    prep = windows(s, lin, est, held, states)
-    theta_lin = form.pack(F, G)
-    candidates = {"linear": theta_lin}
-    if s.time == "discrete":
-        candidates["least squares on smoothed states"] = states_least_squares(s, form, est, states)
-    scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in candidates.items()}
-    start = min(scores, key=lambda k: scores[k])
-    diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
-    return form, candidates[start], prep, lin
+    return form, form.pack(F, G)
 
 
 def state_space_bases(
@@ -214,72 +230,78 @@ def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: l
     """The stages' windows, from the linear model's settling time.
 
     The burn-in is the number of samples the slowest mode takes to decay to 1 %
-    (10 to 500); short windows are twice that (at least 128) unless ``window``
-    is given, long ones 8 times the short; both plus the burn-in, at most the
-    shortest record. States are clipped at 10 times the smoothed states' range.
+    (10 to 500, and at most a quarter of the shortest estimation piece); short
+    windows are twice that (at least 128) unless ``window`` is given, long ones 8
+    times the short; both plus the burn-in, at most the shortest record. States
+    are clipped at 10 times the smoothed states' range.
     """
     rho = float(np.clip(np.abs(np.linalg.eigvals(lin.A)).max(), 0.5, 0.999))
     settle = int(np.ceil(np.log(SETTLED) / np.log(rho)))
-    burn = int(np.clip(settle, *BURN_RANGE))
+    span = min(len(e[1]) for e in est)
+    # each window's start state is re-estimated from its burn-in, so on a short record the
+    # burn-in need not wait for the slowest mode: most of every window is scored
+    burn = int(min(np.clip(settle, *BURN_RANGE), max(span // BURN_SHARE, BURN_RANGE[0])))
     short = int(s.window or max(2 * burn, SHORT_WINDOW))
     long_ = LONG_FACTOR * short
-    span = min(len(e[1]) for e in est)
     short, long_ = min(short + burn, span), min(long_ + burn, span)
     bound = BOUND_FACTOR * max(float(np.abs(xs).max()) for xs in states)
     recs = [(U, Y, states[r][sl]) for U, Y, sl, r in est]
     hrecs = [(U, Y, states[r][sl]) for U, Y, sl, r in held]
     hspan = min(len(h[1]) for h in held)
     hwin = min(long_, hspan)
-    held_windows = make_windows(hrecs, hwin, min(burn, hwin - 1))
+    held_windows = make_windows(hrecs, hwin, min(burn, hwin // 2))  # half of it scored
     return FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound)
 
 
 def init_lagged(
     s: Settings, est: list, held: list, diag: dict[str, Any]
-) -> tuple[LaggedStructure, np.ndarray, FitPlan]:
+) -> tuple[dict[str, tuple[LaggedStructure, np.ndarray]], FitPlan]:
     """The lagged-form start: one-step least squares on measured lags, FROLS term selection.
 
     The linear terms always stay; FROLS with AIC picks the nonlinear ones per
-    output. Short windows are 256 samples unless ``window`` is given, long ones
-    8 times that; no burn-in (the lag window is measured).
+    output. When the basis has terms beyond the linear part, the linear ARX model
+    of the same lags (one-step least squares) is a second candidate, ``"linear"``.
+    Short windows are 256 samples unless ``window`` is given, long ones 8 times
+    that; no burn-in (the lag window is measured).
     """
-    degs = s.taylor_degrees
     na, nb = (int(v) for v in s.lags)
     m, p = s.n_inputs, s.n_outputs
     feed = bool(s.feedthrough) and nb > 0
     nz = na * p + nb * m
-    lib = lagged_basis(nz, degs, s.include_bias, s.extra_terms)
-    L = lib.n_output_features_
-    form = LaggedStructure(
-        na, nb, m, p, lib, np.zeros((p, L)), np.ones((p, L), bool), feedthrough=feed
-    )
+    probe = LaggedStructure(na, nb, m, p, lagged_basis(nz, (), False, None), np.zeros((p, nz)),
+                            np.ones((p, nz), bool), feedthrough=feed)  # fmt: skip
     k0 = max(na, nb - (0 if feed else 1), 1)
     Z, T, lag_states = [], [], []
     for U, Y, _, r in est:
         if len(Y) <= k0 + 10:
             raise DataError(f"Record {r} is too short for lags {s.lags}: {len(Y)} samples to fit.")
-        X = form.lag_states(U, Y)  # depends on the lags only, not on the coefficients
+        X = probe.lag_states(U, Y)  # depends on the lags only, not on the coefficients
         lag_states.append(X)
-        Z.append(form.regressors(X[k0:], U[k0:]))
+        Z.append(probe.regressors(X[k0:], U[k0:]))
         T.append(Y[k0:])
     Z, T = np.vstack(Z), np.vstack(T)
-    Phi = lib.transform(Z)
-    free = np.ones((p, lib.n_output_features_), dtype=bool)
-    if s.term_selection == "frols":
-        free[:] = False
-        keep = np.zeros(Phi.shape[1], dtype=bool)
-        keep[lib.linear_columns_] = True  # the linear part always stays
+    candidates = {}
+    degs, terms = s.taylor_degrees, s.extra_terms
+    for name, d, t in ([("linear", (), ())] if degs or terms else []) + [("taylor", degs, terms)]:
+        lib = lagged_basis(nz, d, s.include_bias, t)
+        Phi = lib.transform(Z)
+        free = np.ones((p, lib.n_output_features_), dtype=bool)
+        if s.term_selection == "frols" and name == "taylor" and (degs or terms):
+            free[:] = False
+            keep = np.zeros(Phi.shape[1], dtype=bool)
+            keep[lib.linear_columns_] = True  # the linear part always stays
+            for j in range(p):
+                sel, _ = frols(Phi, T[:, j], keep=keep)
+                free[j, sel] = True
+            diag["frols_terms"] = int(free.sum())
+        Theta = np.zeros(free.shape)
         for j in range(p):
-            sel, _ = frols(Phi, T[:, j], keep=keep)
-            free[j, sel] = True
-        diag["frols_terms"] = int(free.sum())
-    Theta = np.zeros(free.shape)
-    for j in range(p):
-        cols = np.flatnonzero(free[j])
-        Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
-    form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed)
+            cols = np.flatnonzero(free[j])
+            Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
+        form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed)
+        candidates[name] = (form, form.pack(Theta))
     recs = [(U, Y, X) for (U, Y, _, _), X in zip(est, lag_states, strict=True)]
-    hrecs = [(U, Y, form.lag_states(U, Y)) for U, Y, _, _ in held]
+    hrecs = [(U, Y, probe.lag_states(U, Y)) for U, Y, _, _ in held]
     span = min(len(r[1]) for r in recs) - k0
     hspan = min(len(r[1]) for r in hrecs) - k0
     recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
@@ -289,7 +311,7 @@ def init_lagged(
     bound = BOUND_FACTOR * max(float(np.abs(r[1]).max()) for r in recs)
     prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
     diag["initialisation"] = {"chosen": "one-step least squares"}
-    return form, form.pack(Theta), prep
+    return candidates, prep
 
 
 def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:

@@ -10,10 +10,12 @@ chosen degrees over ``[x, u]``. Nothing but ``u`` and ``y`` is measured, so:
 2. the Taylor terms are fitted by least squares on those states (the paper's
    linear-algebra step, on estimated states), kept only if they simulate
    better on held-out data than the linear model;
-3. the simulation error is minimised with exact gradients
-   (`taylorid.simerror`): first on short windows started from the smoothed
-   states, then on long windows, stopping early on a held-out part of the
-   estimation data.
+3. the simulation error is minimised with exact gradients: first on short
+   windows started from the smoothed states, then on long windows, stopping
+   early on held-out blocks of the estimation data;
+4. the linear model is refined the same way, and the fit returns whichever of
+   the two simulates the held-out blocks better (``candidates_`` keeps both):
+   a model that does not beat its own linear model there is not returned.
 
 ``structure="lagged"`` fits the lagged-output (NARX) form instead, with FROLS
 term selection and the same simulation-error refinement.
@@ -39,8 +41,9 @@ from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_parts, io_section
 from ._init import init_lagged, init_state, window_state
 from ._predict import predict_k_step
+from ._select import refine_and_select, sibling
 from ._settings import check_settings
-from ._stages import check_optimiser_budget, minimise, split_records
+from ._stages import check_optimiser_budget, split_records
 from .subspace import LinearStateSpace
 
 __all__ = ["TaylorIOModel"]
@@ -106,8 +109,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     patience : int, default 10
         Iterations without a better held-out error before stopping.
     validation_fraction : float, default 0.2
-        The tail of each estimation record held out for early stopping and
-        for the order and initialisation choices.
+        The share of each estimation record held out, in two blocks of half that
+        each (the tail and one interior block), for early stopping and for the
+        order, initialisation and candidate choices.
     max_order : int, default 6
         The largest order ``n_states="auto"`` tries.
     stress_factor : float or None, default 1.25
@@ -127,7 +131,12 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     linear_ : LinearStateSpace
         The subspace model the fit started from (scaled coordinates).
     diagnostics_ : dict
-        Order choice, initialisation choice, each stage's costs and timings.
+        Order and initialisation choices, each stage's costs and timings, per
+        candidate (``"candidates"``); ``"selection"``: held-out errors, winner, why.
+    candidates_ : dict of str to TaylorIOModel
+        Each refined candidate as a fitted model: ``"linear"`` (refined by simulation
+        error) and ``"taylor"`` (``degrees``). The model itself is the one with the
+        lower held-out error, never worse there than ``candidates_["linear"]``.
 
     Examples
     --------
@@ -229,11 +238,16 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         _early_budget(settings, sum(len(e[1]) for e in est))
         diag: dict[str, Any] = {}
         if settings.structure == "lagged":
-            form, theta0, plan = init_lagged(settings, est, held, diag)
+            candidates, plan = init_lagged(settings, est, held, diag)
         else:
-            form, theta0, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
-        theta = minimise(settings, form, theta0, plan, diag)
-        self._set_fitted(form, theta, diag, _time.perf_counter() - t_start)
+            candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
+        choice = refine_and_select(settings, candidates, plan, diag)
+        self.degrees_ = (1,) if choice.name == "linear" else self.degrees_  # as the file says
+        self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
+        self.candidates_ = {
+            name: sibling(self, name, form, theta, (1,) if name == "linear" else settings.degrees)
+            for name, (form, theta) in choice.refined.items()
+        }
         return self
 
     def _set_names(self, records: list, input_names: Any, output_names: Any) -> None:
@@ -364,9 +378,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
         """The state at sample 0 that best explains the first ``init_window`` samples.
 
-        In the model's scaled coordinates; see `taylorid.ioinit.window_state`
-        (the linear model's smoother, then Gauss-Newton on the model's own
-        outputs; for the lagged form, the lags read from the window).
+        In scaled coordinates: the linear model's smoother, then Gauss-Newton on the
+        model's own outputs; for the lagged form, the lags read from the window.
         """
         check_is_fitted(self, "theta_")
         U = self._scale_u(as_2d(u, "u", allow_1d=True))

@@ -69,8 +69,10 @@ class FitPlan:
 
     ``stages`` are ``(window length, burn-in)`` pairs, short then long; ``records``
     the estimation records ``(u, y, states)`` cut into windows per stage; ``held``
-    the held-out windows, whose initial states each round re-estimates (the one
-    field the stages update); ``bound`` the state clip of every simulation.
+    the held-out windows from their smoothed states (each round of the stages
+    re-estimates them, and puts the originals back when done, so that every
+    candidate is judged from the same start); ``bound`` the state clip of every
+    simulation.
     """
 
     stages: list[tuple[int, int]]

@@ -31,6 +31,7 @@ __all__ = [
     "ESCAPE_FACTOR",
     "ROUND",
     "check_optimiser_budget",
+    "held_out_mse",
     "minimise",
     "optimiser_bytes",
     "robust",
@@ -45,6 +46,10 @@ ESCAPE_FACTOR = 1e6
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial
 #: states: enough for the parameters to move, few enough that the initial states follow.
 ROUND = 15
+#: The fewest samples a record may have: two estimation pieces and two held-out blocks of
+#: at least ``MIN_BLOCK // 2`` samples each.
+MIN_RECORD = 40
+MIN_BLOCK = 10
 
 
 def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
@@ -65,19 +70,30 @@ def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, 
 
 
 def split_records(scaled: list, fraction: float) -> tuple[list, list]:
-    """The first part of each record for fitting; the tail held out."""
+    """Estimation pieces and held-out blocks: each record's tail and one interior block.
+
+    ``fraction`` of every record is held out, in two blocks of half that each: the
+    tail, and a block in the middle of what is left, so that the held-out error
+    is judged on two stretches of the record (a drift, a change of operating
+    point or a quiet stretch at the end does not decide alone). The estimation
+    data are the two pieces around the interior block. Each entry is
+    ``(u, y, slice of the record, record index)``.
+    """
     est, held = [], []
     f = float(fraction)
     for r, (U, Y) in enumerate(scaled):
         K = len(Y)
-        cut = round(K * (1 - f))
-        if K < 40:
+        if K < MIN_RECORD:
             raise DataError(
                 f"Record {r} has {K} samples: too short to fit and hold out data "
-                f"(need at least 40)."
+                f"(need at least {MIN_RECORD})."
             )
-        est.append((U[:cut], Y[:cut], slice(0, cut), r))
-        held.append((U[cut:], Y[cut:], slice(cut, K), r))
+        h = max(round(K * f / 2), MIN_BLOCK // 2)
+        a = (K - 2 * h) // 2  # the interior block starts here: two equal estimation pieces
+        for sl in (slice(0, a), slice(a + h, K - h)):
+            est.append((U[sl], Y[sl], sl, r))
+        for sl in (slice(a, a + h), slice(K - h, K)):
+            held.append((U[sl], Y[sl], sl, r))
     return est, held
 
 
@@ -115,6 +131,7 @@ def minimise(
         B = count_windows(lengths, length, burn) + len(prep.held.x0)
         check_optimiser_budget(B, length, form.n, form.p, form.n_params)
     stages = []
+    start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best: the fallbacks, in order
     for length, burn in prep.stages if s.max_iter > 0 else []:
         win = make_windows(prep.records, length, burn)
@@ -147,8 +164,9 @@ def minimise(
         stages.append(_stage_summary(length, burn, len(win.x0), rounds))
         prep.held = held
     diag["stages"] = stages
+    prep.held = start_held
     theta = robust(s, form, candidates, prep, diag)
-    diag["held_out_mse"] = window_mse(form, theta, prep.held, bound)
+    diag["held_out_mse"] = held_out_mse(form, theta, prep)
     return theta
 
 
@@ -159,35 +177,58 @@ def robust(
     prep: FitPlan,
     diag: dict[str, Any],
 ) -> np.ndarray:
-    """The latest candidate that does not run away when the estimation input is scaled up.
+    """The candidate with the lowest held-out error among those that stay bounded.
 
     A polynomial model can be accurate on its data and still run away just
     outside it: a finite escape, to infinity within a few hundred samples.
-    The estimation records, with their input times ``stress_factor``, are
-    simulated over the horizon the model was fitted on (the long windows,
-    each from its smoothed state); a candidate fails if its states become
-    non-finite or pass a million times the data's state range. Over that
-    horizon slow drift (a plant with an integrator, under a changed input)
-    stays bounded and passes. The one before a failing candidate (an earlier
-    round's best, finally the start) is tried next.
+    The candidates (the start, then each round's best) are ranked by their
+    held-out error, each with the held-out windows' initial states re-estimated
+    by itself; in that order each is stress-tested until one passes. The test
+    simulates the estimation records, with their input times ``stress_factor``,
+    over the horizon the model was fitted on (the long windows, each from its
+    smoothed state); a candidate fails if its states become non-finite or pass
+    a million times the data's state range. Over that horizon slow drift (a
+    plant with an integrator, under a changed input) stays bounded and passes.
+    Only the candidates still in the running are simulated.
     """
+    scores = [held_out_mse(form, th, prep) for th in candidates]
+    order = sorted(range(len(candidates)), key=lambda i: (scores[i], -i))
     if s.stress_factor is None:
-        return candidates[-1]
+        diag["stress_test"] = None
+        return candidates[order[0]]
     c = float(s.stress_factor)
     length = prep.stages[-1][0]
     stressed = [(c * U, Y, X) for U, Y, X in prep.records]
     win = make_windows(stressed, length, 0)
     limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
-    for i, th in enumerate(reversed(candidates)):
-        _, _, X = simulate_windows(form, th, win.x0, win.u, states=True)
+    for rank, i in enumerate(order):
+        _, _, X = simulate_windows(form, candidates[i], win.x0, win.u, states=True)
         if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
-            diag["stress_test"] = {"factor": c, "horizon": int(length), "rejected": i}
-            return th
-    diag["stress_test"] = {"factor": c, "rejected": len(candidates)}
+            diag["stress_test"] = {
+                "factor": c,
+                "horizon": int(length),
+                "passed": True,
+                "rejected": rank,
+                "chosen_round": int(i),
+                "held_out_mse": [float(v) for v in scores],
+            }
+            return candidates[i]
+    diag["stress_test"] = {"factor": c, "passed": False, "rejected": len(candidates)}
     warnings.warn(
         f"No candidate model stays bounded with the estimation input scaled by {c}; "
-        "returning the last one. Its free run may diverge.",
+        "returning the one with the lowest held-out error. Its free run may diverge.",
         UserWarning,
         stacklevel=4,
     )
-    return candidates[-1]
+    return candidates[order[0]]
+
+
+def held_out_mse(form: Any, theta: np.ndarray, prep: FitPlan) -> float:
+    """Held-out simulation MSE, each held-out window started from this model's own estimate.
+
+    The windows' initial states are re-estimated from their burn-in samples by the
+    model itself (`refresh_initial_states`, from the plan's smoothed states), so two
+    models are compared as each would be used on a new record.
+    """
+    held = refresh_initial_states(form, theta, prep.held, prep.bound)
+    return window_mse(form, theta, held, prep.bound)

@@ -5,9 +5,9 @@ Every benchmark is fitted by the same estimator with the same settings,
 the held-out tail of the estimation data (``n_states="auto"``), Taylor terms of
 degrees 1, 2 and 3 in the state equation, a linear output equation. What a
 recipe may change is only the degrees (documented per benchmark; none does
-today), never anything chosen on a test set. The same run fits the linear model
-(no Taylor terms); the model reported first is whichever of the two has the
-lower error on the held-out tail of the estimation data. Peers
+today), never anything chosen on a test set. The fit refines the linear model
+too and returns whichever of the two has the lower error on the held-out blocks
+of the estimation data: that model is reported first, then both candidates. Peers
 (`taylorid.peers`) run on request, on the same protocol.
 """
 
@@ -107,25 +107,24 @@ def run_benchmark(
     unknown = [p for p in peers if p not in PEERS]
     if unknown:
         raise ValueError(f"unknown peer {unknown[0]!r}; choose from {', '.join(PEERS)}.")
-    variants = {
-        f"taylorid latent state, degrees {recipe.degrees}": recipe.degrees,
-        "taylorid linear (same run)": (1,),
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # stabilisation notices; diagnostics_ keeps the facts
+        fitted = TaylorIOModel(degrees=recipe.degrees, **SHARED).fit(
+            [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
+        )
+    labels = {
+        "taylor": f"taylorid latent state, degrees {recipe.degrees}",
+        "linear": "taylorid linear (same run)",
     }
+    models = {labels[k]: m for k, m in fitted.candidates_.items()}
     scores: dict[str, dict[str, float]] = {}
     sims: dict[str, dict[str, np.ndarray]] = {}
-    models = {}
-    for label, degrees in variants.items():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # stabilisation notices; diagnostics_ keeps the facts
-            model = TaylorIOModel(degrees=degrees, **SHARED).fit(
-                [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
-            )
-        models[label] = model
+    for label, model in models.items():
         sims[label] = {t: _simulate(model, rec, bench) for t, rec in bench.tests.items()}
         scores[label] = {t: bench.score(rec.y, sims[label][t]) for t, rec in bench.tests.items()}
-    # The model the benchmark reports: the variant with the lower held-out error on the
-    # estimation data (the Taylor terms must earn their place; never judged on a test set).
-    chosen = min(models, key=lambda k: models[k].diagnostics_["held_out_mse"])
+    # The model the benchmark reports is the estimator's own choice: the candidate with the
+    # lower held-out error on the estimation data (never judged on a test set).
+    chosen = labels[fitted.diagnostics_["selection"]["chosen"]]
     scores = {f"taylorid (chosen on estimation data: {chosen})": scores[chosen], **scores}
     peer_info = {}
     for p in peers:
@@ -142,6 +141,8 @@ def run_benchmark(
         info={
             "chosen": chosen,
             "held_out_mse": {k: m.diagnostics_["held_out_mse"] for k, m in models.items()},
+            "selection": fitted.diagnostics_["selection"],
+            "fit_seconds": fitted.diagnostics_["fit_seconds"],
             "recipe": recipe,
             "shared": SHARED,
             "peers": peer_info,
