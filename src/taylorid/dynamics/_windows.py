@@ -14,6 +14,10 @@ unstable regions a whole-record simulation can fall into and cost ``window``
 sequential steps instead of ``K``. States are clipped at ``bound``, so a
 diverging trial gives large finite residuals and is rejected, never a crash.
 
+A state-space structure over monomials runs in the compiled kernel
+(`taylorid.dynamics._kernels`, Numba) where it is installed; everything else,
+and every structure without Numba, in the NumPy loop below.
+
 `taylorid.solvers.levenberg_marquardt` minimises the windows' squared error.
 """
 
@@ -24,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ._kernels import active_kernel, kernel_applies, run_windows
 from .simulation import clip_states
 
 __all__ = [
@@ -116,6 +121,15 @@ def simulate_windows(
     n, p = form.n, form.p
     sa, oa = form.split(theta)
     jac = sensitivities or wrt_x0
+    lim = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
+    if kernel_applies(form) and active_kernel() == "numba":
+        S0 = None
+        if jac:  # the parameters' columns only when asked; x0's identity after them
+            P = (form.n_params if sensitivities else 0) + (n if wrt_x0 else 0)
+            S0 = np.zeros((B, n, P))
+            if wrt_x0:
+                S0[:, :, P - n :] = np.eye(n)
+        return run_windows(form, sa, oa, x0, u, S0, sensitivities, lim, states)
     P = form.n_params + (n if wrt_x0 else 0)
     x = np.array(x0, dtype=float)
     S = None
@@ -126,7 +140,6 @@ def simulate_windows(
     y = np.empty((B, W, p))
     dy = np.empty((B, W, p, P)) if jac else None
     X = np.empty((B, W, n)) if states else None
-    lim = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(W):
             if X is not None:

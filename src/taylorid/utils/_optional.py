@@ -12,6 +12,7 @@ _EXTRAS = {
     "h5py": "hdf5",
     "dask": "dask",
     "control": "control",
+    "numba": "fast",
 }
 
 

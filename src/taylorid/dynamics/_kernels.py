@@ -1,0 +1,141 @@
+"""The compiled step kernel: whole windows of a state-space structure in one call.
+
+`simulate_windows` spends, in NumPy, about ten array calls per time step on a
+batch of windows: for the short windows and small batches of a simulation-error
+fit, call overhead rather than arithmetic. `run_windows` does the same work (the
+Taylor bases and their Jacobians, the output and its sensitivity, the state
+update with its sensitivity, RK4 substeps in continuous time, the state clip)
+as one Numba-compiled loop, with the windows spread over the cores.
+
+It applies to `StateSpaceStructure` with monomial bases (no extra terms, whose
+kinds are Python callables); every other structure takes the NumPy path. Numba
+is optional (the ``fast`` extra): without it, or with ``TAYLORID_KERNEL=numpy``
+in the environment, or under `use_kernel("numpy")`, the NumPy path runs. The
+two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+__all__ = ["KERNELS", "active_kernel", "kernel_applies", "run_windows", "use_kernel"]
+
+#: The kernels one can ask for: ``"auto"`` (Numba where installed), ``"numba"``, ``"numpy"``.
+KERNELS = ("auto", "numba", "numpy")
+
+_state: dict[str, Any] = {"choice": None, "compiled": None, "tried": False}
+
+
+def _choice() -> str:
+    choice = _state["choice"] or os.environ.get("TAYLORID_KERNEL", "auto").strip().lower()
+    if choice not in KERNELS:
+        raise ValueError(f"TAYLORID_KERNEL must be one of {', '.join(KERNELS)}, got {choice!r}.")
+    return choice
+
+
+@contextmanager
+def use_kernel(name: str) -> Iterator[None]:
+    """Run the enclosed code with kernel ``name`` (``"auto"``, ``"numba"`` or ``"numpy"``)."""
+    if name not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {name!r}.")
+    before = _state["choice"]
+    _state["choice"] = name
+    try:
+        yield
+    finally:
+        _state["choice"] = before
+
+
+def _compiled() -> Any:
+    """The compiled kernel, built on first use; None where Numba is not installed."""
+    if not _state["tried"]:
+        _state["tried"] = True
+        try:
+            from ._kernels_numba import build
+        except ImportError:  # numba absent: the NumPy path
+            _state["compiled"] = None
+        else:
+            _state["compiled"] = build()
+    return _state["compiled"]
+
+
+def active_kernel() -> str:
+    """``"numba"`` or ``"numpy"``: what `simulate_windows` runs now for a kernel structure."""
+    choice = _choice()
+    if choice == "numpy":
+        return "numpy"
+    if _compiled() is None:
+        if choice == "numba":
+            raise ImportError(
+                "TAYLORID_KERNEL=numba, but numba is not installed: pip install 'taylorid[fast]'."
+            )
+        return "numpy"
+    return "numba"
+
+
+def kernel_applies(form: Any) -> bool:
+    """Whether the compiled kernel can run ``form``: a state space over monomials only."""
+    libs = (getattr(form, "lib_f", None), getattr(form, "lib_g", None))
+    return all(lib is not None and not lib.terms_ for lib in libs)
+
+
+def run_windows(
+    form: Any,
+    F: np.ndarray,
+    G: np.ndarray,
+    x0: np.ndarray,
+    u: np.ndarray,
+    S0: np.ndarray | None,
+    param_jac: bool,
+    lim: np.ndarray,
+    states: bool,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """Outputs (B, W, p), their Jacobian (B, W, p, P) or None, and the final or all states.
+
+    ``S0`` (B, n, P) holds the initial sensitivities (None: no Jacobian);
+    ``param_jac`` adds the parameters' own terms to the first ``form.n_params``
+    columns. ``F``, ``G`` are the full coefficient matrices.
+    """
+    kernel = _compiled()
+    B, W, _ = u.shape
+    n, p = form.n, form.p
+    jac = S0 is not None
+    P = S0.shape[2] if jac else 1
+    y = np.empty((B, W, p))
+    dy = np.empty((B, W, p, P)) if jac else np.empty((1, 1, 1, 1))
+    X = np.empty((B, W, n)) if states else np.empty((1, 1, 1))
+    xf = np.empty((B, n))
+    S = np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1))
+    Ef = np.ascontiguousarray(form.lib_f.powers_, dtype=np.int64)
+    Eg = np.ascontiguousarray(form.lib_g.powers_, dtype=np.int64)
+    kernel(
+        np.ascontiguousarray(x0, dtype=float),
+        np.ascontiguousarray(u, dtype=float),
+        S,
+        np.ascontiguousarray(F, dtype=float),
+        np.ascontiguousarray(G, dtype=float),
+        Ef,
+        Eg,
+        np.ascontiguousarray(form._rf, dtype=np.int64),
+        np.ascontiguousarray(form._cf, dtype=np.int64),
+        np.ascontiguousarray(form._rg, dtype=np.int64),
+        np.ascontiguousarray(form._cg, dtype=np.int64),
+        bool(form.feedthrough and form.m),
+        bool(form.continuous),
+        float(form.dt / form.substeps),
+        int(form.substeps),
+        np.ascontiguousarray(lim, dtype=float),
+        jac,
+        bool(param_jac),
+        bool(states),
+        y,
+        dy,
+        X,
+        xf,
+    )
+    return y, (dy if jac else None), (X if states else xf)

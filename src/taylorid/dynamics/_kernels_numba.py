@@ -1,0 +1,194 @@
+"""The Numba source of the step kernel (imported only where Numba is installed).
+
+One compiled function runs every window of a `StateSpaceStructure` over its
+samples: the monomial bases and their Jacobians from a table of powers, the
+output ``G psi`` with its sensitivity ``g_x S + g_theta``, the state update
+``F phi`` (discrete) or four RK4 stages of it per substep (continuous, input
+held), with the sensitivity ``f_x S + f_theta``, and the state clip of
+`taylorid.dynamics.simulation.clip_states`. Windows are independent, so they
+run in parallel (``prange``). The arithmetic is the NumPy path's, term by term.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+__all__ = ["build"]
+
+
+@nb.njit(cache=True, nogil=True)
+def _basis(z, E, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
+    """Monomials ``prod z_j^E_lj`` into ``phi`` and, with ``jac``, d/dz_j (j < nx) into dphi."""
+    d = z.shape[0]
+    top = pw.shape[1] - 1
+    for j in range(d):
+        pw[j, 0] = 1.0
+        for e in range(1, top + 1):
+            pw[j, e] = pw[j, e - 1] * z[j]
+    for lcol in range(E.shape[0]):
+        v = 1.0
+        for j in range(d):
+            v *= pw[j, E[lcol, j]]
+        phi[lcol] = v
+        if jac:
+            for j in range(nx):
+                e = E[lcol, j]
+                if e == 0:
+                    dphi[lcol, j] = 0.0
+                else:
+                    w = e * pw[j, e - 1]
+                    for i in range(d):
+                        if i != j:
+                            w *= pw[i, E[lcol, i]]
+                    dphi[lcol, j] = w
+
+
+@nb.njit(cache=True, nogil=True)
+def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi):  # pragma: no cover
+    """``v = F phi([x, u])`` and, with ``jac``, ``dv = (F dphi_x) S (+ f_theta)``."""
+    n, m, L = x.shape[0], uk.shape[0], F.shape[1]
+    for j in range(n):
+        z[j] = x[j]
+    for j in range(m):
+        z[n + j] = uk[j]
+    _basis(z, Ef, pw, phi, dphi, n, jac)
+    for i in range(n):
+        acc = 0.0
+        for c in range(L):
+            acc += F[i, c] * phi[c]
+        v[i] = acc
+    if jac:
+        P = S.shape[1]
+        for i in range(n):
+            for q in range(P):
+                dv[i, q] = 0.0
+            for j in range(n):
+                fx = 0.0
+                for c in range(L):
+                    fx += F[i, c] * dphi[c, j]
+                if fx != 0.0:
+                    for q in range(P):
+                        dv[i, q] += fx * S[j, q]
+        if param_jac:
+            for k in range(rf.shape[0]):
+                dv[rf[k], k] += phi[cf[k]]
+
+
+@nb.njit(cache=True, parallel=True)
+def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
+         jac, param_jac, keep_states, y, dy, X, xf):  # fmt: skip  # pragma: no cover
+    B, W, m = u.shape
+    n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
+    Pf = rf.shape[0]
+    Lf, Lg = F.shape[1], G.shape[1]
+    top_f = max(1, Ef.max()) if Ef.size else 1
+    top_g = max(1, Eg.max()) if Eg.size else 1
+    dg = Eg.shape[1]
+    for b in nb.prange(B):
+        x = x0[b].copy()
+        S = S0[b].copy()
+        zf, pwf = np.empty(n + m), np.empty((n + m, top_f + 1))
+        phi, dphi = np.empty(Lf), np.empty((Lf, n))
+        zg, pwg = np.empty(dg), np.empty((dg, top_g + 1))
+        psi, dpsi = np.empty(Lg), np.empty((Lg, n))
+        v, dv = np.empty(n), np.empty((n, P))
+        xs, Ss = np.empty(n), np.empty((n, P))
+        xacc, Sacc = np.empty(n), np.empty((n, P))
+        for k in range(W):
+            uk = u[b, k]
+            if keep_states:
+                X[b, k] = x
+            # the output and its sensitivity, at (x, u)
+            for j in range(n):
+                zg[j] = x[j]
+            if feed_g:
+                for j in range(m):
+                    zg[n + j] = uk[j]
+            _basis(zg, Eg, pwg, psi, dpsi, n, jac)
+            for j in range(p):
+                acc = 0.0
+                for c in range(Lg):
+                    acc += G[j, c] * psi[c]
+                y[b, k, j] = acc
+                if jac:
+                    for q in range(P):
+                        dy[b, k, j, q] = 0.0
+                    for i in range(n):
+                        gx = 0.0
+                        for c in range(Lg):
+                            gx += G[j, c] * dpsi[c, i]
+                        if gx != 0.0:
+                            for q in range(P):
+                                dy[b, k, j, q] += gx * S[i, q]
+            if jac and param_jac:
+                for kk in range(rg.shape[0]):
+                    dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
+            # the state update
+            if not continuous:
+                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi)
+                x[:] = v
+                if jac:
+                    S[:, :] = dv
+            else:
+                for _ in range(substeps):
+                    for stage in range(4):
+                        if stage == 0:
+                            xs[:] = x
+                            if jac:
+                                Ss[:, :] = S
+                        _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
+                              dphi)  # fmt: skip
+                        wgt = 1.0 if stage in (0, 3) else 2.0
+                        step = 0.5 * h if stage < 2 else h
+                        if stage == 0:
+                            xacc[:] = v
+                            if jac:
+                                Sacc[:, :] = dv
+                        else:
+                            for i in range(n):
+                                xacc[i] += wgt * v[i]
+                            if jac:
+                                for i in range(n):
+                                    for q in range(P):
+                                        Sacc[i, q] += wgt * dv[i, q]
+                        if stage < 3:
+                            for i in range(n):
+                                xs[i] = x[i] + step * v[i]
+                            if jac:
+                                for i in range(n):
+                                    for q in range(P):
+                                        Ss[i, q] = S[i, q] + step * dv[i, q]
+                    for i in range(n):
+                        x[i] = x[i] + (h / 6.0) * xacc[i]
+                    if jac:
+                        for i in range(n):
+                            for q in range(P):
+                                S[i, q] = S[i, q] + (h / 6.0) * Sacc[i, q]
+            # the clip: a state past its bound (or not finite) is held there, its sensitivity 0
+            clipped = False
+            for i in range(n):
+                xi = x[i]
+                if not np.isfinite(xi):
+                    x[i] = lim[i]
+                elif abs(xi) > lim[i]:
+                    x[i] = lim[i] if xi > 0 else -lim[i]
+                else:
+                    continue
+                clipped = True
+                if jac:
+                    for q in range(P):
+                        S[i, q] = 0.0
+            if clipped and jac:
+                for i in range(n):
+                    for q in range(P):
+                        if not np.isfinite(S[i, q]):
+                            S[i, q] = 0.0
+        xf[b] = x
+
+
+def build() -> Any:
+    """The compiled window kernel (compiled on its first call, then cached on disk)."""
+    return _run

@@ -1,0 +1,61 @@
+"""The compiled step kernel against the NumPy path: same outputs, states and Jacobians."""
+
+import numpy as np
+import pytest
+
+from taylorid import TaylorIOModel
+from taylorid.dynamics import simulate_windows
+from taylorid.dynamics._kernels import active_kernel, kernel_applies, use_kernel
+
+pytest.importorskip("numba", reason="the compiled kernel needs numba (pip install taylorid[fast])")
+
+CASES = [
+    {"sensitivities": True},
+    {"wrt_x0": True},
+    {"sensitivities": True, "wrt_x0": True},
+    {"states": True},
+    {"sensitivities": True, "bound": 0.3},  # clipped states: zero sensitivities there
+]
+
+
+@pytest.fixture(scope="module", params=["discrete", "continuous"])
+def fitted(request, duffing_map):
+    rng = np.random.default_rng(3)
+    u = 0.3 * rng.normal(size=2000)
+    y = duffing_map(u)
+    cont = request.param == "continuous"
+    model = TaylorIOModel(
+        n_states=2 if cont else 3, degrees=(1, 2, 3), max_iter=2, time=request.param, substeps=2
+    )
+    return model.fit(u, y, dt=1.0)
+
+
+@pytest.mark.parametrize("kwargs", CASES, ids=lambda k: "+".join(k))
+def test_kernel_equals_the_numpy_path(fitted, kwargs):
+    rng = np.random.default_rng(4)
+    form, theta = fitted.form_, fitted.theta_
+    assert kernel_applies(form)
+    x0 = 0.5 * rng.normal(size=(6, form.n))
+    u = 0.5 * rng.normal(size=(6, 200, 1))
+    with use_kernel("numpy"):
+        ref = simulate_windows(form, theta, x0, u, **kwargs)
+    with use_kernel("numba"):
+        assert active_kernel() == "numba"
+        got = simulate_windows(form, theta, x0, u, **kwargs)
+    for a, b in zip(ref, got, strict=True):
+        if a is None:
+            assert b is None
+            continue
+        assert a.shape == b.shape
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-10 * np.abs(a).max())
+
+
+def test_kernel_choice_is_checked(monkeypatch):
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        with use_kernel("fortran"):
+            pass
+    monkeypatch.setenv("TAYLORID_KERNEL", "gpu")
+    with pytest.raises(ValueError, match="TAYLORID_KERNEL must be one of"):
+        active_kernel()
+    monkeypatch.setenv("TAYLORID_KERNEL", "numpy")
+    assert active_kernel() == "numpy"
