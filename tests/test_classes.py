@@ -71,3 +71,62 @@ def test_an_over_parametrised_fit_never_loses_to_its_linear_model(closed_loop):
     assert np.isfinite(err)
     assert err <= err_lin * (1 + 1e-9), (sel, err, err_lin)
     assert model.candidates_[sel["chosen"]] is model
+
+
+def _chain(K: int, seed: int, fs: float = 400.0) -> tuple[np.ndarray, np.ndarray]:
+    """Five unit masses in a chain (springs 4000 N/m, light damping), force on the first,
+    accelerations of masses 1, 3 and 5 measured at 400 Hz with 1 % noise; the joint
+    between masses 2 and 3 has a cubic spring and smooth Coulomb friction. Its five modes
+    (2.9 to 19.3 Hz) are sampled 20 to 140 times per period: ten states in all.
+    """
+    rng = np.random.default_rng(seed)
+    n, k, c = 5, 4000.0, 0.4
+    lap = 2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+    lap[-1, -1] = 1
+    Km, Cm = k * lap, c * lap
+    t = np.arange(K) / fs
+    force = sum(
+        np.cos(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f in np.arange(1, 80, 0.25)
+    )
+    force = 30 * force / force.std()
+
+    def acc(q, v, f):
+        a = -Km @ q - Cm @ v
+        g = 3e6 * (q[2] - q[1]) ** 3 + 0.5 * np.tanh((v[2] - v[1]) / 0.01)
+        a[1] += g
+        a[2] -= g
+        a[0] += f
+        return a
+
+    h, q, v = 1 / fs / 4, np.zeros(n), np.zeros(n)
+    out = np.empty((K, 3))
+    for i in range(K):
+        f = force[i]
+        out[i] = acc(q, v, f)[[0, 2, 4]]
+        for _ in range(4):  # RK4, the force held over the sample
+            a1 = acc(q, v, f)
+            a2 = acc(q + h / 2 * v, v + h / 2 * a1, f)
+            a3 = acc(q + h / 2 * (v + h / 2 * a1), v + h / 2 * a2, f)
+            a4 = acc(q + h * (v + h / 2 * a2), v + h * a3, f)
+            q = q + h * v + h * h / 6 * (a1 + a2 + a3)
+            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    out += 0.01 * out.std(axis=0) * rng.normal(size=out.shape)
+    return force, out
+
+
+def test_lightly_damped_multi_output_structure_gets_the_states_its_modes_need():
+    # the old rule (horizon max(10, 2n), orders up to 6) chose 1 state here, with a
+    # held-out error no better than predicting zero; the order search now grows while
+    # the largest order is still the best, and the horizon is chosen on held-out data
+    force, acc = _chain(9000, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        grown = TaylorIOModel(degrees=(1,), max_iter=0).fit(force, acc)
+        capped = TaylorIOModel(degrees=(1,), max_iter=0, max_order=6, horizon=12)
+        capped.fit(force, acc)
+    assert grown.n_states_ >= 10, grown.diagnostics_["order_selection"]
+    best = min(grown.diagnostics_["order_selection"].values())
+    best_capped = min(capped.diagnostics_["order_selection"].values())
+    assert best < 0.4 * best_capped, (best, best_capped)
+    assert grown.diagnostics_["horizon"] > 12
+    assert set(grown.diagnostics_["horizon_selection"]) >= {"12", "24"}

@@ -21,6 +21,7 @@ from ..exceptions import DataError
 __all__ = [
     "LinearStateSpace",
     "StabilityWarning",
+    "balance_states",
     "d2c",
     "kalman_smoother",
     "reflect_unstable",
@@ -54,6 +55,21 @@ class LinearStateSpace:
     @property
     def n_states(self) -> int:
         return self.A.shape[0]
+
+    def transformed(self, L: np.ndarray) -> LinearStateSpace:
+        """The same model in coordinates ``x_new = L^-1 x`` (a similarity transform)."""
+        Li = np.linalg.inv(L)
+        return LinearStateSpace(
+            Li @ self.A @ L,
+            Li @ self.B,
+            self.C @ L,
+            self.D,
+            Li @ self.Q @ Li.T,
+            self.R,
+            Li @ self.S,
+            self.singular_values,
+            self.stabilised,
+        )
 
     def simulate(
         self, u: np.ndarray, x0: np.ndarray | None = None
@@ -113,11 +129,14 @@ def stabilise(ss: LinearStateSpace, radius: float = 0.9999) -> LinearStateSpace:
     )
 
 
-def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+def kalman_smoother(
+    ss: LinearStateSpace, u: np.ndarray, y: np.ndarray, *, causal: bool = False
+) -> np.ndarray:
     """Smoothed states (K, n) of ``ss`` given one record: steady-state Kalman filter + RTS.
 
     The noise covariances are the model's own ``Q`` and ``R`` (floored to keep
-    the Riccati equation solvable).
+    the Riccati equation solvable). With ``causal``, the filter's one-step
+    predictions instead: the state at ``k`` from the samples before ``k`` only.
 
     Examples
     --------
@@ -138,8 +157,6 @@ def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.nd
     R = (ss.R + ss.R.T) / 2 + 1e-9 * scale * np.eye(ss.R.shape[0])
     P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)  # predicted covariance
     Kf = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)  # filter gain
-    Pf = P - Kf @ C @ P
-    J = Pf @ A.T @ np.linalg.inv(P)
     K = len(u)
     xp = np.zeros((K, n))  # predicted
     xf = np.zeros((K, n))  # filtered
@@ -149,10 +166,36 @@ def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.nd
         xf[k] = xp[k] + Kf @ (e[k] - C @ xp[k])
         if k + 1 < K:
             xp[k + 1] = A @ xf[k] + Bu[k]
+    if causal:
+        return xp
+    Pf = P - Kf @ C @ P
+    J = Pf @ A.T @ np.linalg.inv(P)
     xs = xf.copy()
     for k in range(K - 2, -1, -1):
         xs[k] = xf[k] + J @ (xs[k + 1] - xp[k + 1])
     return xs
+
+
+def balance_states(
+    ss: LinearStateSpace, states: list[np.ndarray]
+) -> tuple[LinearStateSpace, list[np.ndarray], np.ndarray]:
+    """The model and its state sequences in coordinates where the states are white.
+
+    Subspace identification returns states in whatever basis its SVD gives, with
+    scales that can differ by ten orders of magnitude (an integrator's state beside
+    a fast mode's). In the new coordinates ``x_new = L^-1 x`` the smoothed states
+    have zero correlation and unit variance, so that initial-state estimates, state
+    bounds and the Taylor basis over the states are equally conditioned in every
+    direction. Directions the data leave unexcited (variance below 1e-12 of the
+    largest) are kept at the largest's scale instead of being blown up.
+    """
+    X = np.vstack(states)
+    cov = np.cov(X, rowvar=False).reshape(X.shape[1], X.shape[1])
+    w, V = np.linalg.eigh((cov + cov.T) / 2)
+    w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
+    L = V * np.sqrt(w)
+    Li = (V / np.sqrt(w)).T
+    return ss.transformed(L), [x @ Li.T for x in states], L
 
 
 def d2c(ss: LinearStateSpace, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -16,14 +16,21 @@ from typing import Any
 import numpy as np
 
 from ..basis._library import MonomialLibrary
-from ..dynamics._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother
+from ..dynamics._linear import (
+    LinearStateSpace,
+    StabilityWarning,
+    balance_states,
+    d2c,
+    kalman_smoother,
+)
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..dynamics._windows import make_windows, simulate_windows, window_mse
 from ..exceptions import DataError
 from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
+from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
-from .subspace import n4sid_orders
+from .subspace import projection, projection_bytes
 
 __all__ = [
     "init_lagged",
@@ -38,6 +45,13 @@ __all__ = [
 #: The subspace step's block rows by default: twice the largest order tried, at least 10
 #: (the usual N4SID rule; issue 20 asks for a horizon from the data instead).
 MIN_HORIZON = 10
+#: ``max_order="auto"``: the order search scores 1 to 12 and doubles the range while the
+#: best order lies in its upper half, up to 40 states.
+AUTO_ORDER_START, AUTO_ORDER_MAX = 6, 40
+#: The order chosen is the smallest whose held-out error is within 5 % of the best.
+ORDER_TOLERANCE = 1.05
+#: Subspace models are stabilised to this spectral radius.
+RADIUS = 0.9999
 #: A mode has settled when it has decayed to this fraction: the burn-in of a window is the
 #: slowest linear mode's settling time, so a window's start state has been forgotten by the
 #: time its samples are scored.
@@ -81,26 +95,26 @@ def init_state(
     m, p = s.n_inputs, s.n_outputs
     us, ys = [e[0] for e in est], [e[1] for e in est]
     auto = s.n_states == "auto"
-    n_cand = list(range(1, s.max_order + 1)) if auto else [int(s.n_states)]
-    horizon = int(s.horizon or max(MIN_HORIZON, 2 * max(n_cand)))
-    need = 2 * horizon * (m + p) + 2 * horizon
-    short = min(len(y) for y in ys)
+    top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states
+    short, n_samples = min(len(y) for y in ys), sum(len(y) for y in ys)
+    horizons = [s.horizon] if s.horizon else horizon_grid(top, short, n_samples, m, p)
+    need = 2 * horizons[0] * (m + p) + 2 * horizons[0]
     if short < need:
         raise DataError(
             f"The estimation record has {short} samples (after holding out "
-            f"{s.validation_fraction:.0%}): too short for {max(n_cand)} states with horizon "
-            f"{horizon} (need {need}). Give more data, fewer states or a smaller horizon."
+            f"{s.validation_fraction:.0%}): too short for {top} states with horizon "
+            f"{horizons[0]} (need {need}). Give more data, fewer states or a smaller horizon."
         )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", StabilityWarning)  # said below for the chosen order
-        models = n4sid_orders(us, ys, n_cand, horizon=horizon)
-    pick = n_cand[0]
+    search = OrderSearch(us, ys, scaled, held, horizons)
     if auto:
-        table = {n: linear_held_out(lin, scaled, held) for n, lin in models.items()}
-        errs = np.array([table[n] for n in n_cand])
-        pick = n_cand[int(np.flatnonzero(errs <= 1.05 * errs.min())[0])]
-        diag["order_selection"] = {str(k): float(v) for k, v in table.items()}
-    lin = models[pick]
+        pick, h = search.choose(top, grow=s.max_order == "auto")
+        diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
+    else:
+        pick = int(s.n_states)
+        h = search.best_horizon(pick)
+    diag["horizon_selection"] = search.table()
+    diag["horizon"] = int(h)
+    lin = search.model(h, pick)
     if lin.stabilised:
         warnings.warn(
             f"The linear initial model of order {pick} was unstable and has been stabilised "
@@ -112,6 +126,7 @@ def init_state(
     diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
     # States: the Kalman smoother on every whole record, then cut like est / held.
     states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    lin, states, _ = balance_states(lin, states)  # white states: every direction scaled alike
     prep = windows(s, lin, est, held, states)
     form, theta = _state_form(s, lin, degs, s.extra_terms)
     starts = {"linear": theta}
@@ -153,6 +168,89 @@ def _state_form(
     return form, form.pack(F, G)
 
 
+class OrderSearch:
+    """Linear models by horizon and order, each scored by its held-out simulation error.
+
+    One projection per horizon serves every order (`projection`); a model's error
+    is `linear_held_out`, the held-out blocks simulated from the smoothed state.
+    """
+
+    def __init__(self, us: list, ys: list, scaled: list, held: list, horizons: list[int]):
+        self.scaled, self.held = scaled, held
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StabilityWarning)  # said for the chosen order
+            self.proj = {h: projection(us, ys, h) for h in horizons}
+        self.errors: dict[int, dict[int, float]] = {h: {} for h in horizons}
+        self.models: dict[tuple[int, int], LinearStateSpace] = {}
+
+    def model(self, h: int, n: int) -> LinearStateSpace:
+        if (h, n) not in self.models:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", StabilityWarning)
+                self.models[h, n] = self.proj[h].model(n, RADIUS)
+        return self.models[h, n]
+
+    def score(self, orders: range) -> None:
+        """The held-out error of every order in ``orders`` at every horizon that allows it."""
+        for h, proj in self.proj.items():
+            for n in orders:
+                if n <= proj.max_order and n not in self.errors[h]:
+                    self.errors[h][n] = linear_held_out(self.model(h, n), self.scaled, self.held)
+
+    def best_by_order(self) -> dict[int, float]:
+        orders = sorted({n for e in self.errors.values() for n in e})
+        return {n: min(e[n] for e in self.errors.values() if n in e) for n in orders}
+
+    def best_horizon(self, n: int) -> int:
+        self.score(range(n, n + 1))
+        have = {h: e[n] for h, e in self.errors.items() if n in e}
+        if not have:
+            raise DataError(f"No horizon tried allows {n} states; give a larger horizon.")
+        return min(have, key=lambda h: have[h])
+
+    def choose(self, top: int, grow: bool) -> tuple[int, int]:
+        """The smallest order within 5 % of the best, and its best horizon.
+
+        With ``grow``, the orders up to twice ``top`` are scored, and the range doubles
+        again while the best order lies in its upper half (up to `AUTO_ORDER_MAX` and
+        the horizons' limit): a record whose resonances need many states gets them,
+        one that needs few stops at the first range.
+        """
+        limit = min(AUTO_ORDER_MAX, max(p.max_order for p in self.proj.values()))
+        top = min(2 * top, limit) if grow else top
+        self.score(range(1, top + 1))
+        best = self.best_by_order()
+        while grow and top < limit and min(best, key=lambda n: best[n]) > top // 2:
+            top = min(2 * top, limit)
+            self.score(range(1, top + 1))
+            best = self.best_by_order()
+        e_min = min(best.values())
+        pick = min(n for n, e in best.items() if e <= ORDER_TOLERANCE * e_min)
+        return pick, self.best_horizon(pick)
+
+    def table(self) -> dict[str, dict[str, float]]:
+        return {str(h): {str(n): float(v) for n, v in e.items()} for h, e in self.errors.items()}
+
+
+def horizon_grid(top: int, short: int, n_samples: int, m: int, p: int) -> list[int]:
+    """Block rows to try: the usual rule ``max(10, 2 n)`` and two and four times it.
+
+    A lightly damped mode sampled 100 times per period needs far more block rows
+    than the usual rule gives; which horizon suits the data is judged on held-out
+    data with the orders. A horizon is tried only if the shortest piece holds it
+    and its projection fits in memory.
+    """
+    h0 = max(MIN_HORIZON, 2 * top)
+    grid = [h0]
+    for h in (2 * h0, 4 * h0):
+        fits = short >= 2 * h * (m + p) + 2 * h
+        bytes_ = projection_bytes(n_samples, h, m, p)
+        avail = available_memory()
+        if fits and (avail is None or bytes_ <= SHARE * avail):
+            grid.append(h)
+    return grid
+
+
 def state_space_bases(
     n: int,
     m: int,
@@ -181,11 +279,14 @@ def lagged_basis(
 
 
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
-    """Held-out simulation MSE of a linear model, started from its smoothed state."""
-    errs = []
+    """Held-out simulation MSE of a linear model, each block started from the state the
+    Kalman filter predicts from the samples before it: nothing inside a block informs
+    its own start (a smoother's state would, and flatter the larger orders)."""
+    errs, predicted = [], {}
     for U, Y, sl, r in held:
-        xs = kalman_smoother(lin, *scaled[r])
-        x0 = xs[sl.start]
+        if r not in predicted:  # one filter pass per record serves all its blocks
+            predicted[r] = kalman_smoother(lin, *scaled[r], causal=True)
+        x0 = predicted[r][sl.start]  # from the samples before the block only
         _, ysim = lin.simulate(U, x0)
         errs.append(np.mean((ysim - Y) ** 2))
     return float(np.mean(errs))

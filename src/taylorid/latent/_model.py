@@ -100,7 +100,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     substeps : int, default 1
         RK4 steps per sample interval (continuous time).
     horizon : int, optional
-        Block rows of the subspace step (default ``max(10, 2 n)``).
+        Block rows of the subspace step. By default ``h = max(10, 2 n)``, ``2 h`` and
+        ``4 h`` are tried (those the data and memory allow) and the one whose linear
+        model simulates the held-out data best is kept.
     window : int, optional
         Length of the short simulation windows (default from the linear
         model's settling time); the long windows are 8 times as long.
@@ -112,8 +114,10 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         The share of each estimation record held out, in two blocks of half that
         each (the tail and one interior block), for early stopping and for the
         order, initialisation and candidate choices.
-    max_order : int, default 6
-        The largest order ``n_states="auto"`` tries.
+    max_order : int or "auto", default "auto"
+        The largest order ``n_states="auto"`` tries. ``"auto"``: 12, doubled while the
+        best order on held-out data lies in the upper half of those tried (up to 40),
+        so that a structure with many resonances gets the states they need.
     stress_factor : float or None, default 1.25
         Robustness check on estimation data: the model returned must not escape
         (states non-finite) over the long windows it was fitted on, with the
@@ -175,7 +179,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         max_iter: int = 100,
         patience: int = 10,
         validation_fraction: float = 0.2,
-        max_order: int = 6,
+        max_order: int | str = "auto",
         stress_factor: float | None = 1.25,
     ) -> None:
         self.n_states = n_states

@@ -46,7 +46,7 @@ class Settings:
     max_iter: int
     patience: int
     validation_fraction: float
-    max_order: int
+    max_order: int | str
     stress_factor: float | None
     extra_terms: tuple[Any, ...] = ()
     n_inputs: int = 0
@@ -136,7 +136,10 @@ def check_settings(model: Any) -> Settings:
     frac = model.validation_fraction
     if isinstance(frac, bool) or not isinstance(frac, int | float) or not 0.05 <= frac <= 0.5:
         raise DataError(f"validation_fraction must be between 0.05 and 0.5, got {frac!r}.")
-    for name in ("max_iter", "patience", "substeps", "max_order"):
+    mo = model.max_order
+    if not (mo == "auto" or (_is_int(mo) and mo >= 1)):
+        raise DataError(f"max_order must be a positive integer or 'auto', got {mo!r}.")
+    for name in ("max_iter", "patience", "substeps"):
         v = getattr(model, name)
         if not _is_int(v) or v < (0 if name == "max_iter" else 1):
             raise DataError(f"{name} must be a positive integer, got {v!r}.")
@@ -165,7 +168,7 @@ def check_settings(model: Any) -> Settings:
         max_iter=int(model.max_iter),
         patience=int(model.patience),
         validation_fraction=float(frac),
-        max_order=int(model.max_order),
+        max_order=mo if mo == "auto" else int(mo),
         stress_factor=None if c is None else float(c),
         extra_terms=tuple(getattr(model, "extra_terms", None) or ()),
     )

@@ -32,6 +32,7 @@ __all__ = [
     "ROUND",
     "check_optimiser_budget",
     "held_out_mse",
+    "local_growth",
     "minimise",
     "optimiser_bytes",
     "robust",
@@ -42,6 +43,10 @@ __all__ = [
 #: estimation states' range: far beyond any drift of a bounded plant over the horizon,
 #: yet finite, so a finite-time escape (a polynomial's blow-up) is caught before overflow.
 ESCAPE_FACTOR = 1e6
+#: ... and also when its linearisation about the operating point grows more than tenfold
+#: over as many samples as the estimation data hold: a slow instability (a lightly damped
+#: mode pushed just outside the unit circle) that short windows cannot show.
+MAX_GROWTH = 10.0
 
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial
 #: states: enough for the parameters to move, few enough that the initial states follow.
@@ -187,7 +192,8 @@ def robust(
     simulates the estimation records, with their input times ``stress_factor``,
     over the horizon the model was fitted on (the long windows, each from its
     smoothed state); a candidate fails if its states become non-finite or pass
-    a million times the data's state range. Over that horizon slow drift (a
+    a million times the data's state range, or if it is unstable about the
+    operating point (`local_growth`). Over that horizon slow drift (a
     plant with an integrator, under a changed input) stays bounded and passes.
     Only the candidates still in the running are simulated.
     """
@@ -201,7 +207,11 @@ def robust(
     stressed = [(c * U, Y, X) for U, Y, X in prep.records]
     win = make_windows(stressed, length, 0)
     limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
+    n_samples = sum(len(Y) for _, Y, _ in prep.records)
+    centre = np.mean(np.vstack([X for _, _, X in prep.records]), axis=0)
     for rank, i in enumerate(order):
+        if local_growth(form, candidates[i], centre, n_samples) > MAX_GROWTH:
+            continue  # unstable about the operating point: it runs away on a long record
         _, _, X = simulate_windows(form, candidates[i], win.x0, win.u, states=True)
         if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
             diag["stress_test"] = {
@@ -221,6 +231,25 @@ def robust(
         stacklevel=4,
     )
     return candidates[order[0]]
+
+
+def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) -> float:
+    """How much the linearisation about ``x`` (input at its mean) grows over ``n_samples``.
+
+    The spectral radius of ``f_x`` (discrete) or ``exp(dt max Re eig f_x)``
+    (continuous, per sample) to the power ``n_samples``: above `MAX_GROWTH`, a
+    model that is unstable about its operating point, whose free run on a record as
+    long as the estimation data would run away, however well it fits short windows.
+    """
+    fx = form.jacobians(x[None], np.zeros((1, form.m)), theta)[0][0]
+    eig = np.linalg.eigvals(fx)
+    if not np.all(np.isfinite(eig)):
+        return np.inf
+    if form.continuous:
+        rate = float(np.max(eig.real)) * form.dt
+    else:
+        rate = float(np.log(max(np.max(np.abs(eig)), 1e-300)))
+    return float(np.exp(min(rate * n_samples, 700.0)))
 
 
 def held_out_mse(form: Any, theta: np.ndarray, prep: FitPlan) -> float:

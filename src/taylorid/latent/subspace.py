@@ -31,7 +31,15 @@ from ..dynamics._linear import (
 )
 from ..exceptions import DataError
 
-__all__ = ["LinearStateSpace", "StabilityWarning", "kalman_smoother", "n4sid", "n4sid_orders"]
+__all__ = [
+    "LinearStateSpace",
+    "StabilityWarning",
+    "kalman_smoother",
+    "n4sid",
+    "n4sid_orders",
+    "projection",
+    "projection_bytes",
+]
 
 
 def _hankel(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
@@ -110,8 +118,22 @@ def n4sid_orders(
     >>> round(float(models[1].A[0, 0]), 3)
     0.8
     """
-    proj = _Projection(u, y, horizon)
+    proj = projection(u, y, horizon)
     return {int(n): proj.model(int(n), radius) for n in orders}
+
+
+def projection(u: Any, y: Any, horizon: int) -> _Projection:
+    """The subspace step's projection for one horizon: ``.model(n, radius)`` for any order.
+
+    Orders up to ``.max_order`` (horizon times outputs) follow from it at the cost of
+    a small least-squares problem each, so an order search projects once per horizon.
+    """
+    return _Projection(u, y, horizon)
+
+
+def projection_bytes(n_samples: int, horizon: int, m: int, p: int) -> float:
+    """About the largest arrays of one projection: the Hankel blocks and their copies."""
+    return 8.0 * 6 * 2 * horizon * (m + p) * n_samples
 
 
 class _Projection:
@@ -146,6 +168,7 @@ class _Projection:
         self.Usv, self.sv, _ = np.linalg.svd(self.W1 @ self.Lw @ Rw.T, full_matrices=False)
         self.ends = np.cumsum([b[0].shape[1] for b in blocks])
         self.m, self.p = m, p
+        self.max_order = len(self.sv) - 1
 
     def _check(self, i: int) -> None:
         us, ys = self.us, self.ys

@@ -30,7 +30,7 @@ __all__ = ["RECIPES", "SHARED", "BenchmarkResult", "Recipe", "run_benchmark"]
 #: Settings every benchmark shares (the estimator's defaults, written out).
 SHARED: dict[str, Any] = {
     "n_states": "auto",
-    "max_order": 6,
+    "max_order": "auto",
     "nonlinear_output": False,
     "feedthrough": True,
     "include_bias": True,

@@ -1,0 +1,64 @@
+"""The pieces of the input-output selection: held-out blocks, balanced states, stability."""
+
+import warnings
+
+import numpy as np
+
+from taylorid import TaylorIOModel
+from taylorid.dynamics import StateSpaceStructure
+from taylorid.dynamics._linear import LinearStateSpace, balance_states, kalman_smoother
+from taylorid.latent._init import state_space_bases
+from taylorid.latent._stages import MAX_GROWTH, local_growth, split_records
+
+
+def test_held_out_is_the_tail_and_an_interior_block():
+    U, Y = np.zeros((1000, 1)), np.arange(1000.0)[:, None]
+    est, held = split_records([(U, Y)], 0.2)
+    assert [e[2] for e in est] == [slice(0, 400), slice(500, 900)]
+    assert [h[2] for h in held] == [slice(400, 500), slice(900, 1000)]
+    assert sum(len(h[1]) for h in held) == 200
+
+
+def test_balanced_states_are_white_and_the_model_unchanged(rng):
+    A = np.array([[0.9, 0.2], [0.0, 0.7]])
+    B, C = np.array([[1e4], [1.0]]), np.array([[1e-4, 1.0]])  # states 1e4 apart in scale
+    ss = LinearStateSpace(A, B, C, np.zeros((1, 1)), 1e-2 * np.eye(2), 1e-2 * np.eye(1),
+                          np.zeros((2, 1)), np.ones(2))  # fmt: skip
+    u = rng.normal(size=(3000, 1))
+    _, y = ss.simulate(u)
+    xs = kalman_smoother(ss, u, y)
+    bal, (xb,), _ = balance_states(ss, [xs])
+    np.testing.assert_allclose(np.cov(xb, rowvar=False), np.eye(2), atol=1e-9)
+    np.testing.assert_allclose(bal.simulate(u)[1], y, rtol=1e-8, atol=1e-8 * np.abs(y).max())
+    assert np.abs(bal.B).max() < 1e3 < np.abs(ss.B).max()
+
+
+def _linear_form(A):
+    lib_f, lib_g = state_space_bases(len(A), 1, (), False, None, False, False)
+    F = np.hstack([A, np.ones((len(A), 1))])
+    G = np.ones((1, len(A)))
+    return StateSpaceStructure(len(A), 1, 1, lib_f, lib_g, F, G, np.ones_like(F, bool),
+                               np.ones_like(G, bool), feedthrough=False)  # fmt: skip
+
+
+def test_a_slowly_unstable_candidate_fails_the_growth_test():
+    stable, slow = _linear_form(np.diag([0.999, 0.5])), _linear_form(np.diag([1.001, 0.5]))
+    x = np.zeros(2)
+    assert local_growth(stable, stable.pack(stable.F0, stable.G0), x, 5000) < 1
+    # 1.001 ** 5000 is about 150: a drift short windows cannot show, a long record does
+    assert local_growth(slow, slow.pack(slow.F0, slow.G0), x, 5000) > MAX_GROWTH
+
+
+def test_the_lagged_form_has_its_linear_candidate_too(rng):
+    u = 0.5 * rng.normal(size=2000)  # bounded also at 1.25 times this input (the stress test)
+    y = np.zeros(2000)
+    for k in range(2, 2000):
+        y[k] = 1.2 * y[k - 1] - 0.5 * y[k - 2] + 0.5 * u[k - 1] - 0.2 * y[k - 1] ** 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel(structure="lagged", lags=(2, 2), max_iter=10).fit(u, y)
+    sel = model.diagnostics_["selection"]
+    assert set(sel["held_out_mse"]) == {"linear", "taylor"}
+    assert sel["chosen"] == "taylor"  # the cubic is real
+    assert sel["held_out_mse"]["taylor"] < 0.01 * sel["held_out_mse"]["linear"]
+    assert model.candidates_["linear"].degrees_ == (1,)
