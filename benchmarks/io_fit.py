@@ -23,6 +23,7 @@ import numpy as np
 
 from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
+from taylorid.dynamics._kernels import active_kernel
 from taylorid.studies.benchmarks import SHARED
 from taylorid.studies.datasets import load_benchmark
 
@@ -62,12 +63,18 @@ def main() -> None:
     print(f"samples {len(y)}, order chosen {model.n_states_}, parameters {model.form_.n_params}")
     print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
     print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
-    print("stage  window  windows  iterations  jacobians  s/iteration")
-    for i, st in enumerate(model.diagnostics_["stages"]):
-        print(
-            f"{i:>5} {st['window']:>7} {st['windows']:>8} {st['iterations']:>11} "
-            f"{st.get('jacobians', '-')!s:>10} {st['seconds_per_iteration'] or 0:>12.3f}"
-        )
+    d = model.diagnostics_
+    print(f"kernel: {active_kernel()}; start (orders, horizons, states): "
+          f"{d['initialisation_seconds']:.1f} s")  # fmt: skip
+    print("candidate  stage  window  windows  iterations  jacobians  s/iteration  seconds")
+    for name, cand in d["candidates"].items():
+        for i, st in enumerate(cand["stages"]):
+            print(
+                f"{name[:9]:>9} {i:>6} {st['window']:>7} {st['windows']:>8} "
+                f"{st['iterations']:>11} {st.get('jacobians', '-')!s:>10} "
+                f"{st['seconds_per_iteration'] or 0:>12.3f} "
+                + (f"{cand['seconds']:>8.1f}" if i == 0 else "")
+            )
     # the cost of one Jacobian against one simulation, on the long stage's windows
     Us, Ys = model._scale_u(u[:, None]), model._scale_y(y[:, None])
     X = np.zeros((len(y), model.n_states_))

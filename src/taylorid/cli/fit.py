@@ -309,6 +309,7 @@ def _fit_io(
         model.equations(precision=4)
         + f"\n\n{form}, {d['n_parameters']} parameters, held-out MSE (scaled) "
         + f"{d['held_out_mse']:.3g}, {d['fit_seconds']:.1f} s"
+        + f"\nchosen: {d['selection']['chosen']} ({d['selection']['reason']})"
         + f"\nwrote {out}"
     )
     payload = {"model": str(out), "equations": model.equations().splitlines(), "diagnostics": d}

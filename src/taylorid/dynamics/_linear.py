@@ -129,14 +129,11 @@ def stabilise(ss: LinearStateSpace, radius: float = 0.9999) -> LinearStateSpace:
     )
 
 
-def kalman_smoother(
-    ss: LinearStateSpace, u: np.ndarray, y: np.ndarray, *, causal: bool = False
-) -> np.ndarray:
+def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Smoothed states (K, n) of ``ss`` given one record: steady-state Kalman filter + RTS.
 
     The noise covariances are the model's own ``Q`` and ``R`` (floored to keep
-    the Riccati equation solvable). With ``causal``, the filter's one-step
-    predictions instead: the state at ``k`` from the samples before ``k`` only.
+    the Riccati equation solvable).
 
     Examples
     --------
@@ -166,8 +163,6 @@ def kalman_smoother(
         xf[k] = xp[k] + Kf @ (e[k] - C @ xp[k])
         if k + 1 < K:
             xp[k + 1] = A @ xf[k] + Bu[k]
-    if causal:
-        return xp
     Pf = P - Kf @ C @ P
     J = Pf @ A.T @ np.linalg.inv(P)
     xs = xf.copy()

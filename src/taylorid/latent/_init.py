@@ -50,6 +50,22 @@ MIN_HORIZON = 10
 AUTO_ORDER_START, AUTO_ORDER_MAX = 6, 40
 #: The order chosen is the smallest whose held-out error is within 5 % of the best.
 ORDER_TOLERANCE = 1.05
+#: Fewer scored samples (times outputs) than this per parameter make a fit data-poor: then
+#: Tikhonov-regularised Taylor candidates, of these strengths (relative to the scaled
+#: outputs' unit variance), are refined too and judged on held-out data with the rest.
+SAMPLES_PER_PARAMETER = 20
+RIDGE_GRID = (1e-3, 1e-2)
+#: The most parameters a Taylor candidate may have: each iteration factors a matrix of
+#: this size, and a cubic basis over 12 states already has 6,700.
+MAX_TAYLOR_PARAMETERS = 2000
+#: The order search judges each linear model as a user runs one on a new record: its
+#: state from the first 50 samples of each held-out block (the Silverbox protocol's init
+#: window; EMPS uses 20), then the free run. States that so short a window cannot pin
+#: down (slow modes an integrator drifts with) count against the order that has them.
+INIT_PROTOCOL = 50
+#: An order's linear model has n (n + m + p) parameters; the search tries none with
+#: fewer than 5 scored samples (times outputs) per parameter.
+ORDER_SAMPLES = 5
 #: Subspace models are stabilised to this spectral radius.
 RADIUS = 0.9999
 #: A mode has settled when it has decayed to this fraction: the burn-in of a window is the
@@ -107,7 +123,11 @@ def init_state(
         )
     search = OrderSearch(us, ys, scaled, held, horizons)
     if auto:
-        pick, h = search.choose(top, grow=s.max_order == "auto")
+        fits = [n for n in range(1, AUTO_ORDER_MAX + 1)
+                if n * (n + m + p) * ORDER_SAMPLES <= n_samples * p]  # fmt: skip
+        n_data = max(fits, default=1)
+        grow = s.max_order == "auto"
+        pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
     else:
         pick = int(s.n_states)
@@ -136,9 +156,38 @@ def init_state(
     start = min(scores, key=lambda k: scores[k])
     diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
     candidates = {"taylor": (form, starts[start])}
+    if form.n_params > MAX_TAYLOR_PARAMETERS:
+        warnings.warn(
+            f"The Taylor basis of degrees {s.degrees} over {n} states and {m} input(s) has "
+            f"{form.n_params} parameters, more than the {MAX_TAYLOR_PARAMETERS} a "
+            "simulation-error fit refines here: only the linear model is refined. Give "
+            "n_states= (fewer states) or lower degrees for Taylor terms.",
+            UserWarning,
+            stacklevel=3,
+        )
+        diag["taylor_skipped"] = int(form.n_params)
+        return {"linear": _state_form(s, lin, (), ())}, prep, lin
     if degs or s.extra_terms:
         candidates = {"linear": _state_form(s, lin, (), ()), **candidates}
+        scored = sum(len(y) for _, y, _ in prep.records) * p
+        if form.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised ones too
+            w = term_scales(form, prep.records)
+            for alpha in RIDGE_GRID:
+                candidates[f"taylor, ridge {alpha:g}"] = (form, starts[start], (alpha, w))
     return candidates, prep, lin
+
+
+def term_scales(form: StateSpaceStructure, records: list) -> np.ndarray:
+    """Each parameter's term scale (its basis column's RMS on the estimation data); 0 for
+    the linear part and the constant, which the regularisation leaves free."""
+    Zf = np.vstack([np.hstack([X, U]) for U, _, X in records])
+    Zg = np.vstack([np.hstack([X, U]) if form.feedthrough else X for U, _, X in records])
+    scales = []
+    for lib, Z, cols in ((form.lib_f, Zf, form._cf), (form.lib_g, Zg, form._cg)):
+        rms = np.sqrt(np.mean(lib.transform(Z) ** 2, axis=0))
+        degree = np.r_[lib.powers_.sum(axis=1), np.full(len(lib.terms_), 2)]
+        scales.append(np.where(degree > 1, rms, 0.0)[cols])
+    return np.concatenate(scales)
 
 
 def _state_form(
@@ -208,25 +257,29 @@ class OrderSearch:
             raise DataError(f"No horizon tried allows {n} states; give a larger horizon.")
         return min(have, key=lambda h: have[h])
 
-    def choose(self, top: int, grow: bool) -> tuple[int, int]:
+    def choose(self, top: int, grow: bool, most: int = AUTO_ORDER_MAX) -> tuple[int, int]:
         """The smallest order within 5 % of the best, and its best horizon.
 
         With ``grow``, the orders up to twice ``top`` are scored, and the range doubles
-        again while the best order lies in its upper half (up to `AUTO_ORDER_MAX` and
-        the horizons' limit): a record whose resonances need many states gets them,
-        one that needs few stops at the first range.
+        again while the order chosen so lies in its upper half (up to `AUTO_ORDER_MAX` and
+        the horizons' limit, and ``most``, the data's: `ORDER_SAMPLES`): a record
+        whose resonances need many states gets them, one that needs few stops at the
+        first range.
         """
-        limit = min(AUTO_ORDER_MAX, max(p.max_order for p in self.proj.values()))
+        limit = min(AUTO_ORDER_MAX, most, max(p.max_order for p in self.proj.values()))
         top = min(2 * top, limit) if grow else top
+
+        def pick() -> int:
+            best = self.best_by_order()
+            e_min = min(best.values())
+            return min(n for n, e in best.items() if e <= ORDER_TOLERANCE * e_min)
+
         self.score(range(1, top + 1))
-        best = self.best_by_order()
-        while grow and top < limit and min(best, key=lambda n: best[n]) > top // 2:
+        while grow and top < limit and pick() > top // 2:
             top = min(2 * top, limit)
             self.score(range(1, top + 1))
-            best = self.best_by_order()
-        e_min = min(best.values())
-        pick = min(n for n, e in best.items() if e <= ORDER_TOLERANCE * e_min)
-        return pick, self.best_horizon(pick)
+        n = pick()
+        return n, self.best_horizon(n)
 
     def table(self) -> dict[str, dict[str, float]]:
         return {str(h): {str(n): float(v) for n, v in e.items()} for h, e in self.errors.items()}
@@ -279,14 +332,18 @@ def lagged_basis(
 
 
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
-    """Held-out simulation MSE of a linear model, each block started from the state the
-    Kalman filter predicts from the samples before it: nothing inside a block informs
-    its own start (a smoother's state would, and flatter the larger orders)."""
-    errs, predicted = [], {}
+    """Held-out simulation MSE of a linear model, each block started from its smoothed state."""
+    errs, smoothed = [], {}
+    w = INIT_PROTOCOL
     for U, Y, sl, r in held:
-        if r not in predicted:  # one filter pass per record serves all its blocks
-            predicted[r] = kalman_smoother(lin, *scaled[r], causal=True)
-        x0 = predicted[r][sl.start]  # from the samples before the block only
+        if w and len(Y) > 2 * w:  # as a user's record starts: from its first w samples
+            x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
+            _, ysim = lin.simulate(U, x0)
+            errs.append(np.mean((ysim[w:] - Y[w:]) ** 2))
+            continue
+        if r not in smoothed:  # one smoothing pass per record serves all its blocks
+            smoothed[r] = kalman_smoother(lin, *scaled[r])
+        x0 = smoothed[r][sl.start]
         _, ysim = lin.simulate(U, x0)
         errs.append(np.mean((ysim - Y) ** 2))
     return float(np.mean(errs))
@@ -351,7 +408,11 @@ def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: l
     hspan = min(len(h[1]) for h in held)
     hwin = min(long_, hspan)
     held_windows = make_windows(hrecs, hwin, min(burn, hwin // 2))  # half of it scored
-    return FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound)
+
+    def initial_state(form: Any, theta: np.ndarray, U: np.ndarray, Y: np.ndarray, w: int):
+        return window_state(form, theta, lin, U, Y, w)
+
+    return FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound, initial_state)
 
 
 def init_lagged(
@@ -435,7 +496,8 @@ def window_state(
 
     State form: the linear model's Kalman smoother over the window gives a
     start, then Gauss-Newton on the model's own simulated outputs over the
-    window (exact sensitivities with respect to ``x0``). Lagged form: the
+    window (exact sensitivities with respect to ``x0``), the step from the start
+    penalised as a unit-variance prior against the output noise. Lagged form: the
     window holds the lags themselves, so the state at sample ``w`` is read
     from it.
     """
@@ -443,13 +505,22 @@ def window_state(
         # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
         pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
         return form.lag_states(pad(U), pad(Y))[w]
-    x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
-    bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
+    xs = kalman_smoother(linear, U[:w], Y[:w])[0]
+    bound = 10.0 * max(float(np.abs(xs).max()), 10.0)
 
-    def fun(x: np.ndarray, jac: bool):
-        ys, dx, _ = simulate_windows(form, theta, x[None], U[None, :w], wrt_x0=jac, bound=bound)
+    def fun(d: np.ndarray, jac: bool):
+        ys, dx, _ = simulate_windows(
+            form, theta, (xs + d)[None], U[None, :w], wrt_x0=jac, bound=bound
+        )
         r = (ys[0] - Y[:w]).reshape(-1)
         return r, (dx[0].reshape(len(r), -1) if jac else None)
 
-    x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
-    return x0
+    # The step from the smoother's state is penalised as a prior of unit variance per
+    # state against the output noise (the linear model's R): a short window then cannot
+    # pull the state far from where the data put states, into a region the polynomial
+    # was never fitted in and may escape from.
+    noise = float(np.sqrt(max(np.mean(np.diag(linear.R)), 1e-12)))
+    d, _ = levenberg_marquardt(
+        fun, np.zeros_like(xs), max_iter=30, patience=30, ridge=np.full(len(xs), noise)
+    )
+    return xs + d

@@ -13,9 +13,11 @@ chosen degrees over ``[x, u]``. Nothing but ``u`` and ``y`` is measured, so:
 3. the simulation error is minimised with exact gradients: first on short
    windows started from the smoothed states, then on long windows, stopping
    early on held-out blocks of the estimation data;
-4. the linear model is refined the same way, and the fit returns whichever of
-   the two simulates the held-out blocks better (``candidates_`` keeps both):
-   a model that does not beat its own linear model there is not returned.
+4. the linear model is refined the same way (and, on data-poor fits, the Taylor
+   basis with Tikhonov regularisation), and the fit returns whichever candidate
+   passes the stress test and simulates the held-out blocks best
+   (``candidates_`` keeps them all): a model that does not beat its own linear
+   model there is not returned.
 
 ``structure="lagged"`` fits the lagged-output (NARX) form instead, with FROLS
 term selection and the same simulation-error refinement.
@@ -64,8 +66,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     Parameters
     ----------
     n_states : int or "auto", default "auto"
-        State dimension; ``"auto"`` picks the smallest order whose linear
-        model simulates within 5 % of the best on the held-out data.
+        State dimension; ``"auto"``: the smallest order whose linear model simulates
+        the held-out data within 5 % of the best.
     degrees : sequence of int, default (1, 2, 3)
         Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
         linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
@@ -100,12 +102,10 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     substeps : int, default 1
         RK4 steps per sample interval (continuous time).
     horizon : int, optional
-        Block rows of the subspace step. By default ``h = max(10, 2 n)``, ``2 h`` and
-        ``4 h`` are tried (those the data and memory allow) and the one whose linear
-        model simulates the held-out data best is kept.
+        Block rows of the subspace step; by default ``h = max(10, 2 n)``, ``2 h``, ``4 h``
+        are tried, the best linear model on held-out data decides.
     window : int, optional
-        Length of the short simulation windows (default from the linear
-        model's settling time); the long windows are 8 times as long.
+        Short windows' length (default from the settling time); long ones are 8 times it.
     max_iter : int, default 100
         Levenberg-Marquardt iterations at most, per stage.
     patience : int, default 10
@@ -115,9 +115,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         each (the tail and one interior block), for early stopping and for the
         order, initialisation and candidate choices.
     max_order : int or "auto", default "auto"
-        The largest order ``n_states="auto"`` tries. ``"auto"``: 12, doubled while the
-        best order on held-out data lies in the upper half of those tried (up to 40),
-        so that a structure with many resonances gets the states they need.
+        The largest order ``n_states="auto"`` tries; ``"auto"``: 12, doubled while the
+        order chosen is in the upper half of those tried (up to 40 and the data's).
     stress_factor : float or None, default 1.25
         Robustness check on estimation data: the model returned must not escape
         (states non-finite) over the long windows it was fitted on, with the
@@ -245,7 +244,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             candidates, plan = init_lagged(settings, est, held, diag)
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
-        choice = refine_and_select(settings, candidates, plan, diag)
+        diag["initialisation_seconds"] = _time.perf_counter() - t_start
+        choice = refine_and_select(settings, candidates, plan, diag, getattr(self, "linear_", None))
         self.degrees_ = (1,) if choice.name == "linear" else self.degrees_  # as the file says
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         self.candidates_ = {

@@ -11,10 +11,13 @@ must earn their place on data they were not fitted to.
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import numpy as np
 
+from ..dynamics._windows import simulate_windows
+from ._init import window_state
 from ._settings import FitPlan, Settings
 from ._stages import minimise
 
@@ -33,24 +36,32 @@ class Choice:
 
 def refine_and_select(
     s: Settings,
-    candidates: dict[str, tuple[Any, np.ndarray]],
+    candidates: dict[str, tuple],
     plan: FitPlan,
     diag: dict[str, Any],
+    linear: Any = None,
 ) -> Choice:
     """Refine each candidate by simulation error; return the lowest held-out error.
 
+    A candidate is ``(structure, start)`` or ``(structure, start, (alpha, weights))``
+    for a Tikhonov-regularised refinement (`minimise`).
+
     ``diag`` gets, per candidate, its stages, stress test, held-out MSE and size
     (``diag["candidates"]``), and ``diag["selection"]``: the winner and why. The
-    winner's own stages, stress test and held-out MSE are also at the top level of
-    ``diag``, where a single fit puts them.
+    winner's own entries (stages, stress test, held-out MSE, effective parameters)
+    are also at the top level of ``diag``, where a single fit puts them.
     """
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
-    for name, (form, theta0) in candidates.items():
+    for name, (form, theta0, *ridge) in candidates.items():
         own: dict[str, Any] = {}
-        theta = minimise(s, form, theta0, plan, own)
+        t0 = time.perf_counter()
+        theta = minimise(s, form, theta0, plan, own, ridge[0] if ridge else None)
         refined[name] = (form, theta)
         own["n_parameters"] = int(form.n_params)
+        if linear is not None:  # as a user runs it: the state from each block's first samples
+            own["held_out_mse"] = init_window_mse(form, theta, linear, plan)
+        own["seconds"] = time.perf_counter() - t0
         table[name] = own
     errors = {k: v["held_out_mse"] for k, v in table.items()}
     bounded = {k for k, v in table.items() if (v["stress_test"] or {}).get("passed", True)}
@@ -65,10 +76,22 @@ def refine_and_select(
         "chosen": chosen,
         "reason": _reason(chosen, errors, bounded),
     }
-    for key in ("stages", "stress_test", "held_out_mse"):
-        diag[key] = table[chosen][key]
+    diag.update(table[chosen])
     form, theta = refined[chosen]
     return Choice(chosen, form, theta, refined)
+
+
+def init_window_mse(form: Any, theta: np.ndarray, linear: Any, plan: FitPlan) -> float:
+    """Held-out MSE with each window's state estimated from its burn-in, as `predict` does."""
+    held = plan.held
+    b = max(held.burn, form.n)
+    errs = []
+    for U, Y in zip(held.u, held.y, strict=True):
+        x0 = window_state(form, theta, linear, U, Y, b)
+        ys = simulate_windows(form, theta, x0[None], U[None], bound=plan.bound)[0][0]
+        errs.append(np.mean((ys[b:] - Y[b:]) ** 2))
+    e = float(np.mean(errs))
+    return e if np.isfinite(e) else np.inf
 
 
 def _reason(chosen: str, errors: dict[str, float], bounded: set[str]) -> str:
@@ -95,7 +118,7 @@ def sibling(model: Any, name: str, form: Any, theta: np.ndarray, degrees: tuple[
     same parameters holding the candidate, with the fit's scaling, names and linear
     model, and the candidate's own diagnostics.
     """
-    if form is model.form_:
+    if name == model.diagnostics_["selection"]["chosen"]:
         return model
     other = type(model)(**model.get_params())
     for key in ("dt_", "input_names_", "output_names_", "n_inputs_", "n_outputs_"):

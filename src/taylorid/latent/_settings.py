@@ -72,13 +72,15 @@ class FitPlan:
     the held-out windows from their smoothed states (each round of the stages
     re-estimates them, and puts the originals back when done, so that every
     candidate is judged from the same start); ``bound`` the state clip of every
-    simulation.
+    simulation; ``initial_state`` the estimate of a record's state from its first
+    samples, as a user's record gets it (state form).
     """
 
     stages: list[tuple[int, int]]
     records: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     held: Windows
     bound: float
+    initial_state: Any = None  # (form, theta, U, Y, w) -> x0 from a record's first samples
 
 
 def _is_int(v: Any) -> bool:

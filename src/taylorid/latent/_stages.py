@@ -31,6 +31,7 @@ __all__ = [
     "ESCAPE_FACTOR",
     "ROUND",
     "check_optimiser_budget",
+    "effective_parameters",
     "held_out_mse",
     "local_growth",
     "minimise",
@@ -121,14 +122,22 @@ def check_optimiser_budget(windows: int, length: int, n: int, p: int, n_params: 
 
 
 def minimise(
-    s: Settings, form: Any, theta: np.ndarray, prep: FitPlan, diag: dict[str, Any]
+    s: Settings,
+    form: Any,
+    theta: np.ndarray,
+    prep: FitPlan,
+    diag: dict[str, Any],
+    ridge: tuple[float, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Levenberg-Marquardt by stages (short, then long windows), in rounds.
 
     Each round first re-estimates every window's initial state from its own
     burn-in samples with the current model (held-out windows too), then runs
     up to ``ROUND`` iterations; a stage ends when a round no longer improves
-    the held-out error, or its iterations are spent.
+    the held-out error, or its iterations are spent. ``ridge = (alpha, w)``
+    adds ``alpha * sum((w * theta)^2)`` to the mean squared error (Tikhonov toward
+    zero, ``w`` the scale of each parameter's term). ``diag`` gets the stages, the
+    stress test, the held-out MSE and the effective number of parameters.
     """
     bound = prep.bound
     lengths = [len(y) for _, y, _ in prep.records]
@@ -158,6 +167,7 @@ def minimise(
                 held_out=held_cost,
                 max_iter=min(ROUND, budget),
                 patience=int(s.patience),
+                ridge=_ridge_weights(ridge, win),
             )
             rounds.append(trace.as_dict())
             candidates.append(theta)
@@ -172,7 +182,40 @@ def minimise(
     prep.held = start_held
     theta = robust(s, form, candidates, prep, diag)
     diag["held_out_mse"] = held_out_mse(form, theta, prep)
+    if s.max_iter > 0:
+        diag["effective_parameters"] = effective_parameters(form, theta, win, bound, ridge)
+    diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
+
+
+def _ridge_weights(ridge: tuple[float, np.ndarray] | None, win: Windows) -> np.ndarray | None:
+    """Per-parameter weights of ``|r|^2 + |p theta|^2`` for a stage's residual count."""
+    if ridge is None:
+        return None
+    alpha, w = ridge
+    return np.sqrt(alpha * win.n_residuals) * w
+
+
+def effective_parameters(
+    form: Any,
+    theta: np.ndarray,
+    win: Windows,
+    bound: float,
+    ridge: tuple[float, np.ndarray] | None,
+) -> float:
+    """Degrees of freedom ``trace((J'J + P)^+ J'J)`` at ``theta`` on the last stage's windows.
+
+    Without regularisation, the numerical rank of the Jacobian (parameters the data
+    determine); with it, each direction counted by how much the data outweigh the
+    penalty: what an information criterion should count.
+    """
+    J = window_residuals(form, theta, win, bound, True)[1]
+    H = J.T @ J
+    d = np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Hs = H / np.outer(d, d)
+    p = _ridge_weights(ridge, win)
+    Ps = np.zeros(len(d)) if p is None else p**2 / d**2
+    return float(np.trace(np.linalg.pinv(Hs + np.diag(Ps), rcond=1e-10, hermitian=True) @ Hs))
 
 
 def robust(
@@ -189,10 +232,12 @@ def robust(
     The candidates (the start, then each round's best) are ranked by their
     held-out error, each with the held-out windows' initial states re-estimated
     by itself; in that order each is stress-tested until one passes. The test
-    simulates the estimation records, with their input times ``stress_factor``,
-    over the horizon the model was fitted on (the long windows, each from its
-    smoothed state); a candidate fails if its states become non-finite or pass
-    a million times the data's state range, or if it is unstable about the
+    simulates each estimation piece whole, from its first smoothed state, with
+    the input times ``stress_factor``, and again with the input as measured from
+    the state its first samples give (`window_state`, as a user's record starts):
+    an escape that takes longer than a window, or starts from a state estimated
+    from a few samples, shows there. A candidate fails if its states become non-finite or pass a
+    million times the data's state range, or if it is unstable about the
     operating point (`local_growth`). Over that horizon slow drift (a
     plant with an integrator, under a changed input) stays bounded and passes.
     Only the candidates still in the running are simulated.
@@ -203,17 +248,27 @@ def robust(
         diag["stress_test"] = None
         return candidates[order[0]]
     c = float(s.stress_factor)
-    length = prep.stages[-1][0]
-    stressed = [(c * U, Y, X) for U, Y, X in prep.records]
-    win = make_windows(stressed, length, 0)
+    length = max(len(Y) for _, Y, _ in prep.records)
     limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
+
+    def bounded(th: np.ndarray) -> bool:
+        for U, Y, X in prep.records:  # each whole piece, from its smoothed first state
+            starts = [(X[0], c * U)]
+            if prep.initial_state is not None:  # and, unstressed, as a user's record starts
+                w = min(max(prep.stages[0][1], form.n), len(Y) // 2)
+                starts.append((prep.initial_state(form, th, U, Y, w), U))
+            for x0, u in starts:
+                _, _, Xs = simulate_windows(form, th, x0[None], u[None], states=True)
+                if not (np.all(np.isfinite(Xs)) and np.abs(Xs).max() <= limit):
+                    return False
+        return True
+
     n_samples = sum(len(Y) for _, Y, _ in prep.records)
     centre = np.mean(np.vstack([X for _, _, X in prep.records]), axis=0)
     for rank, i in enumerate(order):
         if local_growth(form, candidates[i], centre, n_samples) > MAX_GROWTH:
             continue  # unstable about the operating point: it runs away on a long record
-        _, _, X = simulate_windows(form, candidates[i], win.x0, win.u, states=True)
-        if np.all(np.isfinite(X)) and np.abs(X).max() <= limit:
+        if bounded(candidates[i]):
             diag["stress_test"] = {
                 "factor": c,
                 "horizon": int(length),

@@ -60,6 +60,7 @@ def levenberg_marquardt(
     max_iter: int = 100,
     patience: int = 10,
     rtol: float = 1e-7,
+    ridge: np.ndarray | None = None,
 ) -> tuple[np.ndarray, Trace]:
     """Minimise ``|r(theta)|^2`` by Levenberg-Marquardt with column scaling.
 
@@ -70,7 +71,9 @@ def levenberg_marquardt(
     rejected and the damping raised. Trials are judged on their residuals
     alone; the Jacobian is computed only at the point accepted. With ``held_out``, the returned
     parameters are those of the best held-out cost seen, and the loop stops
-    after ``patience`` iterations without improving it.
+    after ``patience`` iterations without improving it. ``ridge`` (one weight per
+    parameter) adds Tikhonov regularisation toward zero: the cost becomes
+    ``|r|^2 + |ridge * theta|^2`` (the held-out cost is not penalised).
 
     Examples
     --------
@@ -83,8 +86,13 @@ def levenberg_marquardt(
     array([2., 3.])
     """
     theta = np.array(theta0, dtype=float)
+    p2 = np.zeros_like(theta) if ridge is None else np.asarray(ridge, float) ** 2
+
+    def total(r: np.ndarray, th: np.ndarray) -> float:
+        return float(r @ r + p2 @ th**2) if np.all(np.isfinite(r)) else np.inf
+
     r, J = fun(theta, True)
-    cost = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+    cost = total(r, theta)
     trace = Trace(cost=[cost], jacobians=1)
     best = theta.copy()
     best_val = held_out(theta) if held_out is not None else cost
@@ -92,8 +100,9 @@ def levenberg_marquardt(
     lam, stall, since_best = 1e-3, 0, 0
     for it in range(1, max_iter + 1):
         t0 = time.perf_counter()
-        g = J.T @ r
+        g = J.T @ r + p2 * theta
         H = J.T @ J
+        H[np.diag_indices_from(H)] += p2
         d = np.sqrt(np.maximum(np.diag(H), 1e-300))
         w, V = np.linalg.eigh(H / np.outer(d, d))
         gs = V.T @ (g / d)
@@ -102,7 +111,7 @@ def levenberg_marquardt(
             step = -(V @ (gs / (np.maximum(w, 0.0) + lam))) / d
             trial = theta + step
             r_new = fun(trial, False)[0]  # residuals only: most trials are rejected
-            c_new = float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+            c_new = total(r_new, trial)
             if c_new < cost:
                 accepted = True
                 break
