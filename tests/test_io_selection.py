@@ -17,6 +17,8 @@ def test_held_out_is_the_tail_and_an_interior_block():
     assert [e[2] for e in est] == [slice(0, 400), slice(500, 900)]
     assert [h[2] for h in held] == [slice(400, 500), slice(900, 1000)]
     assert sum(len(h[1]) for h in held) == 200
+    est, held = split_records([(U[:500], Y[:500])], 0.2)  # blocks of 50: the tail alone
+    assert [e[2] for e in est] == [slice(0, 400)] and [h[2] for h in held] == [slice(400, 500)]
 
 
 def test_balanced_states_are_white_and_the_model_unchanged(rng):

@@ -60,8 +60,9 @@ RIDGE_GRID = (1e-3, 1e-2)
 MAX_TAYLOR_PARAMETERS = 2000
 #: The order search judges each linear model as a user runs one on a new record: its
 #: state from the first 50 samples of each held-out block (the Silverbox protocol's init
-#: window; EMPS uses 20), then the free run. States that so short a window cannot pin
-#: down (slow modes an integrator drifts with) count against the order that has them.
+#: window; EMPS uses 20; at most a quarter of a short block), then the free run. States
+#: that so short a window cannot pin down (slow modes an integrator drifts with) count
+#: against the order that has them.
 INIT_PROTOCOL = 50
 #: An order's linear model has n (n + m + p) parameters; the search tries none with
 #: fewer than 5 scored samples (times outputs) per parameter.
@@ -334,9 +335,9 @@ def lagged_basis(
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
     """Held-out simulation MSE of a linear model, each block started from its smoothed state."""
     errs, smoothed = [], {}
-    w = INIT_PROTOCOL
     for U, Y, sl, r in held:
-        if w and len(Y) > 2 * w:  # as a user's record starts: from its first w samples
+        w = min(INIT_PROTOCOL, len(Y) // 4)
+        if w >= lin.n_states:  # as a user's record starts: from its first w samples
             x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
             _, ysim = lin.simulate(U, x0)
             errs.append(np.mean((ysim[w:] - Y[w:]) ** 2))

@@ -56,6 +56,11 @@ ROUND = 15
 #: at least ``MIN_BLOCK // 2`` samples each.
 MIN_RECORD = 40
 MIN_BLOCK = 10
+#: Two held-out blocks need at least this many samples each; a shorter record holds out
+#: its tail alone: half of ``validation_fraction`` would leave a few dozen samples to
+#: judge a model by, most of them spent estimating each window's state, and cut the
+#: little estimation data in two.
+MIN_HELD_BLOCK = 100
 
 
 def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
@@ -78,8 +83,9 @@ def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, 
 def split_records(scaled: list, fraction: float) -> tuple[list, list]:
     """Estimation pieces and held-out blocks: each record's tail and one interior block.
 
-    ``fraction`` of every record is held out, in two blocks of half that each: the
-    tail, and a block in the middle of what is left, so that the held-out error
+    ``fraction`` of every record is held out, in two blocks of half that each (when
+    each has at least `MIN_HELD_BLOCK` samples; else the tail alone): the tail, and a
+    block in the middle of what is left, so that the held-out error
     is judged on two stretches of the record (a drift, a change of operating
     point or a quiet stretch at the end does not decide alone). The estimation
     data are the two pieces around the interior block. Each entry is
@@ -94,7 +100,12 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
                 f"Record {r} has {K} samples: too short to fit and hold out data "
                 f"(need at least {MIN_RECORD})."
             )
-        h = max(round(K * f / 2), MIN_BLOCK // 2)
+        h = round(K * f / 2)
+        if h < MIN_HELD_BLOCK:  # too short for two blocks worth judging by: the tail alone
+            cut = K - max(round(K * f), MIN_BLOCK)
+            est.append((U[:cut], Y[:cut], slice(0, cut), r))
+            held.append((U[cut:], Y[cut:], slice(cut, K), r))
+            continue
         a = (K - 2 * h) // 2  # the interior block starts here: two equal estimation pieces
         for sl in (slice(0, a), slice(a + h, K - h)):
             est.append((U[sl], Y[sl], sl, r))

@@ -116,7 +116,7 @@ def run_benchmark(
         "taylor": f"taylorid latent state, degrees {recipe.degrees}",
         "linear": "taylorid linear (same run)",
     }
-    models = {labels[k]: m for k, m in fitted.candidates_.items()}
+    models = {labels.get(k, f"taylorid {k}"): m for k, m in fitted.candidates_.items()}
     scores: dict[str, dict[str, float]] = {}
     sims: dict[str, dict[str, np.ndarray]] = {}
     for label, model in models.items():
@@ -124,7 +124,8 @@ def run_benchmark(
         scores[label] = {t: bench.score(rec.y, sims[label][t]) for t, rec in bench.tests.items()}
     # The model the benchmark reports is the estimator's own choice: the candidate with the
     # lower held-out error on the estimation data (never judged on a test set).
-    chosen = labels[fitted.diagnostics_["selection"]["chosen"]]
+    pick = fitted.diagnostics_["selection"]["chosen"]
+    chosen = labels.get(pick, f"taylorid {pick}")
     scores = {f"taylorid (chosen on estimation data: {chosen})": scores[chosen], **scores}
     peer_info = {}
     for p in peers:
