@@ -298,8 +298,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     ) -> TaylorIOModel:
         """A fitted model rebuilt from its parts: what the model-file reader uses.
 
-        ``scales`` holds ``u_mean``, ``u_std``, ``y_mean``, ``y_std``; ``names``
-        the input and output names.
+        ``scales``: ``u_mean``, ``u_std``, ``y_mean``, ``y_std``; ``names``: inputs', outputs'.
         """
         model = cls(**params)
         model.degrees_ = check_settings(model).degrees
