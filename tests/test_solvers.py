@@ -23,7 +23,9 @@ def test_least_squares_recovers_coefficients(problem):
     np.testing.assert_allclose(got, coef, rtol=1e-10, atol=1e-10)
     d = s.diagnostics_
     assert d["rank"] == theta.shape[1] and d["cond"] < 1e4 and d["n_samples"] == 400
-    assert np.all(d["residual_norm"] < 1e-10)
+    # the residual norm comes from the Gram identity on the normal path: exact to about
+    # sqrt(eps) |b|, not to eps (4.8e-7 here on one machine's BLAS, 0 on another's)
+    assert np.all(d["residual_norm"] < 1e-7 * np.linalg.norm(b, axis=0))
 
 
 def test_least_squares_tsqr_matches_one_block(problem):

@@ -48,7 +48,8 @@ MIN_HORIZON = 10
 #: ``max_order="auto"``: the order search scores 1 to 12 and doubles the range while the
 #: best order lies in its upper half, up to 40 states.
 AUTO_ORDER_START, AUTO_ORDER_MAX = 6, 40
-#: The order chosen is the smallest whose held-out error is within 5 % of the best.
+#: The order chosen is the smallest whose held-out error is within 5 % of the best (or
+#: within the error's standard uncertainty, where that is larger).
 ORDER_TOLERANCE = 1.05
 #: Fewer scored samples (times outputs) than this per parameter make a fit data-poor: then
 #: Tikhonov-regularised Taylor candidates, of these strengths (relative to the scaled
@@ -231,6 +232,10 @@ class OrderSearch:
             warnings.simplefilter("ignore", StabilityWarning)  # said for the chosen order
             self.proj = {h: projection(us, ys, h) for h in horizons}
         self.errors: dict[int, dict[int, float]] = {h: {} for h in horizons}
+        scored = sum((len(Y) - min(INIT_PROTOCOL, len(Y) // 4)) * Y.shape[1] for _, Y, _, _ in held)
+        # the one-standard-error rule: a held-out MSE over N samples is uncertain by about
+        # sqrt(2 / N) of itself (Gaussian errors), twice that for their correlation in time
+        self.tolerance = max(ORDER_TOLERANCE, 1.0 + 2.0 * np.sqrt(2.0 / max(scored, 1)))
         self.models: dict[tuple[int, int], LinearStateSpace] = {}
 
     def model(self, h: int, n: int) -> LinearStateSpace:
@@ -259,7 +264,10 @@ class OrderSearch:
         return min(have, key=lambda h: have[h])
 
     def choose(self, top: int, grow: bool, most: int = AUTO_ORDER_MAX) -> tuple[int, int]:
-        """The smallest order within 5 % of the best, and its best horizon.
+        """The smallest order within `tolerance` of the best, and its best horizon.
+
+        The tolerance is 5 %, or the held-out error's own uncertainty where that is
+        larger (a short record: two blocks of 150 samples cannot tell 11 states from 2).
 
         With ``grow``, the orders up to twice ``top`` are scored, and the range doubles
         again while the order chosen so lies in its upper half (up to `AUTO_ORDER_MAX` and
@@ -273,7 +281,7 @@ class OrderSearch:
         def pick() -> int:
             best = self.best_by_order()
             e_min = min(best.values())
-            return min(n for n, e in best.items() if e <= ORDER_TOLERANCE * e_min)
+            return min(n for n, e in best.items() if e <= self.tolerance * e_min)
 
         self.score(range(1, top + 1))
         while grow and top < limit and pick() > top // 2:
@@ -497,8 +505,7 @@ def window_state(
 
     State form: the linear model's Kalman smoother over the window gives a
     start, then Gauss-Newton on the model's own simulated outputs over the
-    window (exact sensitivities with respect to ``x0``), the step from the start
-    penalised as a unit-variance prior against the output noise. Lagged form: the
+    window (exact sensitivities with respect to ``x0``). Lagged form: the
     window holds the lags themselves, so the state at sample ``w`` is read
     from it.
     """
@@ -506,22 +513,13 @@ def window_state(
         # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
         pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
         return form.lag_states(pad(U), pad(Y))[w]
-    xs = kalman_smoother(linear, U[:w], Y[:w])[0]
-    bound = 10.0 * max(float(np.abs(xs).max()), 10.0)
+    x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
+    bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
 
-    def fun(d: np.ndarray, jac: bool):
-        ys, dx, _ = simulate_windows(
-            form, theta, (xs + d)[None], U[None, :w], wrt_x0=jac, bound=bound
-        )
+    def fun(x: np.ndarray, jac: bool):
+        ys, dx, _ = simulate_windows(form, theta, x[None], U[None, :w], wrt_x0=jac, bound=bound)
         r = (ys[0] - Y[:w]).reshape(-1)
         return r, (dx[0].reshape(len(r), -1) if jac else None)
 
-    # The step from the smoother's state is penalised as a prior of unit variance per
-    # state against the output noise (the linear model's R): a short window then cannot
-    # pull the state far from where the data put states, into a region the polynomial
-    # was never fitted in and may escape from.
-    noise = float(np.sqrt(max(np.mean(np.diag(linear.R)), 1e-12)))
-    d, _ = levenberg_marquardt(
-        fun, np.zeros_like(xs), max_iter=30, patience=30, ridge=np.full(len(xs), noise)
-    )
-    return xs + d
+    x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
+    return x0

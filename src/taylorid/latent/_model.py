@@ -221,7 +221,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         dt : float, optional
             Sample time (required for ``time="continuous"``; default 1).
         input_names, output_names : sequence of str, optional
-            Names used by ``equations()`` and the model file.
+            Names for ``equations()`` and the model file.
         """
         t_start = _time.perf_counter()
         settings = check_settings(self)
@@ -405,7 +405,6 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         (discrete) or ``f(x, u) = 0`` (continuous) with the exact Jacobian; for the
         lagged form, the window of constant outputs at the equilibrium.
         """
-        check_is_fitted(self, "theta_")
         return self.system_.rest_state(u)
 
     @property
