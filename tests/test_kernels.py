@@ -59,3 +59,21 @@ def test_kernel_choice_is_checked(monkeypatch):
         active_kernel()
     monkeypatch.setenv("TAYLORID_KERNEL", "numpy")
     assert active_kernel() == "numpy"
+
+
+def test_linear_recursion_equals_the_numpy_loop():
+    from taylorid.dynamics._kernels import lti_recursion
+
+    rng = np.random.default_rng(5)
+    M = 0.3 * rng.normal(size=(4, 4))
+    for drive, x0 in ((rng.normal(size=(300, 4)), rng.normal(size=4)),
+                      (rng.normal(size=(300, 4, 3)), rng.normal(size=(4, 3)))):  # fmt: skip
+        with use_kernel("numpy"):
+            ref = lti_recursion(M, drive, x0)
+        with use_kernel("numba"):
+            got = lti_recursion(M, drive, x0)
+        x = np.array(x0, float)
+        for k in range(len(drive) - 1):  # the definition, written out
+            x = M @ x + drive[k]
+        np.testing.assert_allclose(ref[-1], x, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)

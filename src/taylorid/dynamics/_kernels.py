@@ -23,12 +23,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["KERNELS", "active_kernel", "kernel_applies", "run_windows", "use_kernel"]
+__all__ = [
+    "KERNELS",
+    "active_kernel",
+    "kernel_applies",
+    "lti_recursion",
+    "run_windows",
+    "use_kernel",
+]
 
 #: The kernels one can ask for: ``"auto"`` (Numba where installed), ``"numba"``, ``"numpy"``.
 KERNELS = ("auto", "numba", "numpy")
 
-_state: dict[str, Any] = {"choice": None, "compiled": None, "tried": False}
+_state: dict[str, Any] = {"choice": None, "compiled": None, "lti": None, "tried": False}
 
 
 def _choice() -> str:
@@ -56,11 +63,11 @@ def _compiled() -> Any:
     if not _state["tried"]:
         _state["tried"] = True
         try:
-            from ._kernels_numba import build
+            from ._kernels_numba import build, build_lti
         except ImportError:  # numba absent: the NumPy path
             _state["compiled"] = None
         else:
-            _state["compiled"] = build()
+            _state["compiled"], _state["lti"] = build(), build_lti()
     return _state["compiled"]
 
 
@@ -139,3 +146,25 @@ def run_windows(
         xf,
     )
     return y, (dy if jac else None), (X if states else xf)
+
+
+def lti_recursion(M: np.ndarray, drive: np.ndarray, X0: np.ndarray) -> np.ndarray:
+    """``X[0] = X0``, ``X[k+1] = M X[k] + drive[k]``: states (K, n) or (K, n, q).
+
+    The recursion of every linear simulation, Kalman filter and smoother pass and of
+    the subspace step's output-error regressors; compiled where Numba is, else a
+    NumPy loop (the same sums, in the same order).
+    """
+    drive = np.asarray(drive, dtype=float)
+    vector = drive.ndim == 2
+    D = drive[:, :, None] if vector else drive
+    K, n, q = D.shape
+    X = np.empty((K, n, q))
+    X[0] = np.asarray(X0, dtype=float).reshape(n, q)
+    M = np.ascontiguousarray(M, dtype=float)
+    if active_kernel() == "numba" and K > 1:
+        _state["lti"](M, np.ascontiguousarray(D), X)
+    else:
+        for k in range(K - 1):
+            X[k + 1] = M @ X[k] + D[k]
+    return X[:, :, 0] if vector else X

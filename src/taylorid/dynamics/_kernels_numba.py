@@ -189,6 +189,24 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         xf[b] = x
 
 
+@nb.njit(cache=True, nogil=True)
+def _lti(M, drive, X):  # pragma: no cover (compiled)
+    """``X[k+1] = M X[k] + drive[k]`` in place, for matrix-valued states ``X`` (K, n, q)."""
+    K, n, q = X.shape
+    for k in range(K - 1):
+        for i in range(n):
+            for j in range(q):
+                acc = drive[k, i, j]
+                for c in range(n):
+                    acc += M[i, c] * X[k, c, j]
+                X[k + 1, i, j] = acc
+
+
 def build() -> Any:
     """The compiled window kernel (compiled on its first call, then cached on disk)."""
     return _run
+
+
+def build_lti() -> Any:
+    """The compiled linear recursion."""
+    return _lti

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg
 
 from ..exceptions import DataError
+from ._kernels import lti_recursion
 
 __all__ = [
     "LinearStateSpace",
@@ -84,12 +85,8 @@ class LinearStateSpace:
         array([0., 2., 3.])
         """
         u = np.asarray(u, dtype=float).reshape(len(u), -1)
-        x = np.zeros((len(u), self.n_states))
-        if x0 is not None:
-            x[0] = x0
-        Bu = u @ self.B.T
-        for k in range(len(u) - 1):
-            x[k + 1] = self.A @ x[k] + Bu[k]
+        start = np.zeros(self.n_states) if x0 is None else x0
+        x = lti_recursion(self.A, u @ self.B.T, start)
         return x, x @ self.C.T + u @ self.D.T
 
 
@@ -154,21 +151,17 @@ def kalman_smoother(ss: LinearStateSpace, u: np.ndarray, y: np.ndarray) -> np.nd
     R = (ss.R + ss.R.T) / 2 + 1e-9 * scale * np.eye(ss.R.shape[0])
     P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)  # predicted covariance
     Kf = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)  # filter gain
-    K = len(u)
-    xp = np.zeros((K, n))  # predicted
-    xf = np.zeros((K, n))  # filtered
     e = y - u @ D.T
-    Bu = u @ B.T
-    for k in range(K):
-        xf[k] = xp[k] + Kf @ (e[k] - C @ xp[k])
-        if k + 1 < K:
-            xp[k + 1] = A @ xf[k] + Bu[k]
+    # filter: xf = xp + Kf (e - C xp), xp[k+1] = A xf[k] + B u[k]: one linear recursion
+    L = np.eye(n) - Kf @ C
+    xp = lti_recursion(A @ L, e @ (A @ Kf).T + u @ B.T, np.zeros(n))
+    xf = xp @ L.T + e @ Kf.T
     Pf = P - Kf @ C @ P
     J = Pf @ A.T @ np.linalg.inv(P)
-    xs = xf.copy()
-    for k in range(K - 2, -1, -1):
-        xs[k] = xf[k] + J @ (xs[k + 1] - xp[k + 1])
-    return xs
+    # RTS, backward: xs[k] = J xs[k+1] + (xf[k] - J xp[k+1]), from xs[K-1] = xf[K-1]
+    drive = xf[:-1] - xp[1:] @ J.T
+    back = lti_recursion(J, np.vstack([drive[::-1], np.zeros((1, n))]), xf[-1])
+    return back[::-1].copy()
 
 
 def balance_states(

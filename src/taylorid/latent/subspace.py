@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._kernels import lti_recursion
 from ..dynamics._linear import (
     LinearStateSpace,
     StabilityWarning,
@@ -228,13 +229,11 @@ def _output_error_bd(
     for r, (u, y) in enumerate(zip(us, ys, strict=True)):
         K = len(u)
         # Z[k] = sum_{l<k} A^(k-1-l) (I kron u[l]): y depends on vec(B) through C Z[k].
-        Z = np.zeros((K, n, n * m))
-        Ak = np.zeros((K, n, n))  # A^k for the initial state
-        Ak[0] = np.eye(n)
+        # one recursion for both: [Z, A^k] with [Z, A^k][k+1] = A [Z, A^k][k] + [drive, 0]
         drive = np.einsum("kj,ab->kajb", u, np.eye(n)).reshape(K, n, m * n)
-        for k in range(K - 1):
-            Z[k + 1] = A @ Z[k] + drive[k]
-            Ak[k + 1] = A @ Ak[k]
+        start = np.hstack([np.zeros((n, n * m)), np.eye(n)])
+        ZA = lti_recursion(A, np.concatenate([drive, np.zeros((K, n, n))], axis=2), start)
+        Z, Ak = ZA[:, :, : n * m], ZA[:, :, n * m :]
         regB = np.einsum("pn,knq->kpq", C, Z)  # (K, p, n m), vec(B) column-major in (n, m)
         regD = np.einsum("km,pq->kpqm", u, np.eye(p)).reshape(K, p, p * m)
         regX = np.zeros((K, p, n * len(us)))
