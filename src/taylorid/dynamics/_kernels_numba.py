@@ -47,34 +47,40 @@ def _basis(z, E, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
 
 
 @nb.njit(cache=True, nogil=True)
+def _apply(M, phi, dphi, S, jac, out, dout):  # pragma: no cover (compiled)
+    """``out = M phi`` and, with ``jac``, ``dout = (M dphi) S``: a map and its sensitivity."""
+    rows, L = M.shape
+    n, P = dphi.shape[1], S.shape[1]
+    for i in range(rows):
+        acc = 0.0
+        for c in range(L):
+            acc += M[i, c] * phi[c]
+        out[i] = acc
+        if jac:
+            for q in range(P):
+                dout[i, q] = 0.0
+            for j in range(n):
+                mx = 0.0
+                for c in range(L):
+                    mx += M[i, c] * dphi[c, j]
+                if mx != 0.0:
+                    for q in range(P):
+                        dout[i, q] += mx * S[j, q]
+
+
+@nb.njit(cache=True, nogil=True)
 def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi):  # pragma: no cover
     """``v = F phi([x, u])`` and, with ``jac``, ``dv = (F dphi_x) S (+ f_theta)``."""
-    n, m, L = x.shape[0], uk.shape[0], F.shape[1]
+    n, m = x.shape[0], uk.shape[0]
     for j in range(n):
         z[j] = x[j]
     for j in range(m):
         z[n + j] = uk[j]
     _basis(z, Ef, pw, phi, dphi, n, jac)
-    for i in range(n):
-        acc = 0.0
-        for c in range(L):
-            acc += F[i, c] * phi[c]
-        v[i] = acc
-    if jac:
-        P = S.shape[1]
-        for i in range(n):
-            for q in range(P):
-                dv[i, q] = 0.0
-            for j in range(n):
-                fx = 0.0
-                for c in range(L):
-                    fx += F[i, c] * dphi[c, j]
-                if fx != 0.0:
-                    for q in range(P):
-                        dv[i, q] += fx * S[j, q]
-        if param_jac:
-            for k in range(rf.shape[0]):
-                dv[rf[k], k] += phi[cf[k]]
+    _apply(F, phi, dphi, S, jac, v, dv)
+    if jac and param_jac:
+        for k in range(rf.shape[0]):
+            dv[rf[k], k] += phi[cf[k]]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -97,6 +103,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         v, dv = np.empty(n), np.empty((n, P))
         xs, Ss = np.empty(n), np.empty((n, P))
         xacc, Sacc = np.empty(n), np.empty((n, P))
+        nojac = np.empty((p, P))  # the output sensitivity's place when none is asked for
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -108,21 +115,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                 for j in range(m):
                     zg[n + j] = uk[j]
             _basis(zg, Eg, pwg, psi, dpsi, n, jac)
-            for j in range(p):
-                acc = 0.0
-                for c in range(Lg):
-                    acc += G[j, c] * psi[c]
-                y[b, k, j] = acc
-                if jac:
-                    for q in range(P):
-                        dy[b, k, j, q] = 0.0
-                    for i in range(n):
-                        gx = 0.0
-                        for c in range(Lg):
-                            gx += G[j, c] * dpsi[c, i]
-                        if gx != 0.0:
-                            for q in range(P):
-                                dy[b, k, j, q] += gx * S[i, q]
+            _apply(G, psi, dpsi, S, jac, y[b, k], dy[b, k] if jac else nojac)
             if jac and param_jac:
                 for kk in range(rg.shape[0]):
                     dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
