@@ -42,8 +42,8 @@ __all__ = [
 ]
 
 
-#: The subspace step's block rows by default: twice the largest order tried, at least 10
-#: (the usual N4SID rule; issue 20 asks for a horizon from the data instead).
+#: The smallest subspace horizon tried: the usual N4SID rule is ``max(10, 2 n)``; the search
+#: also tries twice and four times it (`horizon_grid`).
 MIN_HORIZON = 10
 #: ``max_order="auto"``: the order search scores 1 to 12 and doubles the range while the
 #: best order lies in its upper half, up to 40 states.

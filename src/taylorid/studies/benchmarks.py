@@ -2,7 +2,7 @@
 
 Every benchmark is fitted by the same estimator with the same settings,
 `TaylorIOModel` with ``SHARED`` below: latent states, the order chosen on
-the held-out tail of the estimation data (``n_states="auto"``), Taylor terms of
+the held-out blocks of the estimation data (``n_states="auto"``), Taylor terms of
 degrees 1, 2 and 3 in the state equation, a linear output equation. What a
 recipe may change is only the degrees (documented per benchmark; none does
 today), never anything chosen on a test set. The fit refines the linear model
