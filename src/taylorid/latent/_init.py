@@ -223,7 +223,7 @@ class OrderSearch:
     """Linear models by horizon and order, each scored by its held-out simulation error.
 
     One projection per horizon serves every order (`projection`); a model's error
-    is `linear_held_out`, the held-out blocks simulated from the smoothed state.
+    is `linear_held_out`.
     """
 
     def __init__(self, us: list, ys: list, scaled: list, held: list, horizons: list[int]):
@@ -232,7 +232,7 @@ class OrderSearch:
             warnings.simplefilter("ignore", StabilityWarning)  # said for the chosen order
             self.proj = {h: projection(us, ys, h) for h in horizons}
         self.errors: dict[int, dict[int, float]] = {h: {} for h in horizons}
-        scored = sum((len(Y) - min(INIT_PROTOCOL, len(Y) // 4)) * Y.shape[1] for _, Y, _, _ in held)
+        scored = sum((len(Y) - protocol_window(len(Y))) * Y.shape[1] for _, Y, _, _ in held)
         # the one-standard-error rule: a held-out MSE over N samples is uncertain by about
         # sqrt(2 / N) of itself (Gaussian errors), twice that for their correlation in time
         self.tolerance = max(ORDER_TOLERANCE, 1.0 + 2.0 * np.sqrt(2.0 / max(scored, 1)))
@@ -341,21 +341,27 @@ def lagged_basis(
 
 
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
-    """Held-out simulation MSE of a linear model, each block started from its smoothed state."""
+    """Held-out simulation MSE of a linear model, each block started from the state its
+    first samples give (`protocol_window`), scored after them; a block too short for
+    that starts from the whole record's smoothed state."""
     errs, smoothed = [], {}
     for U, Y, sl, r in held:
-        w = min(INIT_PROTOCOL, len(Y) // 4)
+        w = protocol_window(len(Y))
         if w >= lin.n_states:  # as a user's record starts: from its first w samples
             x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
-            _, ysim = lin.simulate(U, x0)
-            errs.append(np.mean((ysim[w:] - Y[w:]) ** 2))
-            continue
-        if r not in smoothed:  # one smoothing pass per record serves all its blocks
-            smoothed[r] = kalman_smoother(lin, *scaled[r])
-        x0 = smoothed[r][sl.start]
+        else:  # too short a block for that: from the whole record's smoothed state
+            w = 0
+            if r not in smoothed:  # one smoothing pass per record serves all its blocks
+                smoothed[r] = kalman_smoother(lin, *scaled[r])
+            x0 = smoothed[r][sl.start]
         _, ysim = lin.simulate(U, x0)
-        errs.append(np.mean((ysim - Y) ** 2))
+        errs.append(np.mean((ysim[w:] - Y[w:]) ** 2))
     return float(np.mean(errs))
+
+
+def protocol_window(n_block: int) -> int:
+    """The init window the order search starts a held-out block of ``n_block`` from."""
+    return min(INIT_PROTOCOL, n_block // 4)
 
 
 def linear_coefficients(

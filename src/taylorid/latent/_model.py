@@ -245,7 +245,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
-        choice = refine_and_select(settings, candidates, plan, diag, getattr(self, "linear_", None))
+        lin = None if settings.structure == "lagged" else self.linear_  # never a stale one
+        choice = refine_and_select(settings, candidates, plan, diag, lin)
         self.degrees_ = (1,) if choice.name == "linear" else self.degrees_  # as the file says
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         self.candidates_ = {
@@ -401,9 +402,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def rest_state(self, u: Any = None) -> np.ndarray:
         """The equilibrium for a constant input (default zero): where a record at rest starts.
 
-        `TaylorSystem.rest_state` of ``system_``: Newton's method on ``f(x, u) = x``
-        (discrete) or ``f(x, u) = 0`` (continuous) with the exact Jacobian; for the
-        lagged form, the window of constant outputs at the equilibrium.
+        `TaylorSystem.rest_state`: Newton on ``f(x, u) = x`` (discrete) or ``= 0``
+        (continuous), exact Jacobian; lagged form: the window of constant outputs.
         """
         return self.system_.rest_state(u)
 

@@ -2,10 +2,12 @@
 
 Every candidate (the linear model, the Taylor basis asked for) is refined by the
 same simulation-error stages on the same windows, then judged on the same
-held-out blocks, each held-out window started from the candidate's own estimate
-of its state. The returned model is the one with the lowest held-out error, so it
-is never worse there than the linear model refined the same way: Taylor terms
-must earn their place on data they were not fitted to.
+held-out windows as a user runs a model on a new record: the state from the
+window's first samples (`window_state`, what ``predict(init_window=...)`` does),
+then the free run (the lagged form reads its state from the measured lags). The
+returned model is the one with the lowest held-out error, so it is never worse
+there than the linear model refined the same way: Taylor terms must earn their
+place on data they were not fitted to.
 """
 
 from __future__ import annotations

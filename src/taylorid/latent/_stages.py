@@ -191,8 +191,7 @@ def minimise(
         prep.held = held
     diag["stages"] = stages
     prep.held = start_held
-    theta = robust(s, form, candidates, prep, diag)
-    diag["held_out_mse"] = held_out_mse(form, theta, prep)
+    theta = robust(s, form, candidates, prep, diag)  # also its held-out MSE, in diag
     if s.max_iter > 0:
         diag["effective_parameters"] = effective_parameters(form, theta, win, bound, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
@@ -247,16 +246,17 @@ def robust(
     the input times ``stress_factor``, and again with the input as measured from
     the state its first samples give (`window_state`, as a user's record starts):
     an escape that takes longer than a window, or starts from a state estimated
-    from a few samples, shows there. A candidate fails if its states become non-finite or pass a
-    million times the data's state range, or if it is unstable about the
-    operating point (`local_growth`). Over that horizon slow drift (a
+    from a few samples, shows there. A candidate fails if its states become
+    non-finite or pass a million times the data's state range, or if it is
+    unstable about the operating point (`local_growth`). Over that horizon slow drift (a
     plant with an integrator, under a changed input) stays bounded and passes.
-    Only the candidates still in the running are simulated.
+    Only the candidates still in the running are simulated. ``diag`` gets the
+    test's record and the returned candidate's held-out MSE.
     """
     scores = [held_out_mse(form, th, prep) for th in candidates]
     order = sorted(range(len(candidates)), key=lambda i: (scores[i], -i))
     if s.stress_factor is None:
-        diag["stress_test"] = None
+        diag["stress_test"], diag["held_out_mse"] = None, scores[order[0]]
         return candidates[order[0]]
     c = float(s.stress_factor)
     length = max(len(Y) for _, Y, _ in prep.records)
@@ -288,8 +288,10 @@ def robust(
                 "chosen_round": int(i),
                 "held_out_mse": [float(v) for v in scores],
             }
+            diag["held_out_mse"] = scores[i]
             return candidates[i]
     diag["stress_test"] = {"factor": c, "passed": False, "rejected": len(candidates)}
+    diag["held_out_mse"] = scores[order[0]]
     warnings.warn(
         f"No candidate model stays bounded with the estimation input scaled by {c}; "
         "returning the one with the lowest held-out error. Its free run may diverge.",
