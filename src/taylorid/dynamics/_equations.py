@@ -75,6 +75,8 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     """``(left-hand side, coefficient row, library, equation index)`` of every equation."""
     s = system.structure
     F, G = s.split(system.theta)
+    if isinstance(F, tuple):  # a BranchedStructure's (F, W, V, b): the branches' weights last
+        F = np.hstack([F[0], F[1]])
     xs, _ = _variables(system)
     discrete = system.time == "discrete"
     out = []
@@ -106,7 +108,59 @@ def _column_names(system: Any, lib: Any) -> list[str]:
         ys = [f"{nm}~" for nm in system.output_names]
         return lib.get_feature_names(s.regressor_names(ys, us))
     names = xs + us
-    return lib.get_feature_names(names[: lib.n_features_in_])
+    return lib.get_feature_names(names[: lib.n_features_in_]) + _branch_names(system, lib, "text")
+
+
+#: Each branch kind's form in Python and C, of its argument ``{a}``.
+_BRANCH_FORMS = {
+    "python": {"tanh": "np.tanh({a})", "abs": "np.abs({a})", "abs_times": "({a})*np.abs({a})",
+               "sin": "np.sin({a})", "cos": "np.cos({a})"},
+    "c": {"tanh": "tanh({a})", "abs": "fabs({a})", "abs_times": "({a})*fabs({a})",
+          "sin": "sin({a})", "cos": "cos({a})"},
+}  # fmt: skip
+
+
+def _branch_names(system: Any, lib: Any, kind: str) -> list[str]:
+    """The branches' names as ``f``'s last features (none for other structures or ``g``)."""
+    s = system.structure
+    if lib is not getattr(s, "lib_f", None) or not getattr(s, "kinds", ()):
+        return []
+    form = {"text": "h{}", "latex": "h_{{{}}}", "python": "h[{}]", "c": "h[{}]"}[kind]
+    return [form.format(k + 1 if kind in ("text", "latex") else k) for k in range(s.r)]
+
+
+def _branch_code(system: Any, kind: str) -> list[str]:
+    """Lines computing the branches ``h`` from ``z`` in Python or C (none without branches)."""
+    s = system.structure
+    if not getattr(s, "kinds", ()):
+        return []
+    _, V, b = s.branches(system.theta)
+    num = _py_float if kind == "python" else _c_double
+    values = []
+    for k, name in enumerate(s.kinds):
+        a = " + ".join([f"({num(V[j, k])})*z[{j}]" for j in np.flatnonzero(V[:, k])]
+                       + [f"({num(b[k])})"])  # fmt: skip
+        values.append(_BRANCH_FORMS[kind][name].format(a=a))
+    if kind == "python":
+        return ["    h = np.array([", *[f"        {v}," for v in values], "    ])"]
+    return [f"    double h[{s.r}];", *[f"    h[{k}] = {v};" for k, v in enumerate(values)]]
+
+
+def _branch_lines(system: Any, names: list[str], precision: int, latex: bool) -> list[str]:
+    """Each branch's definition, ``h1 = tanh(0.5 x1[k] - 0.2 u~[k] + 0.1)``, as text or LaTeX."""
+    s = system.structure
+    if not getattr(s, "kinds", ()):
+        return []
+    if not latex:
+        return s.branch_labels(system.theta, names, precision)
+    out = []
+    lines = s.branch_labels(system.theta, [latex_text(nm) for nm in names], precision)
+    for k, (kind, line) in enumerate(zip(s.kinds, lines, strict=True)):
+        arg = line.split(" = ", 1)[1][len(kind) + 1 : -1]
+        forms = {"abs": f"\\left|{arg}\\right|", "abs_times": f"({arg})\\left|{arg}\\right|"}
+        rhs = forms.get(kind, "\\" + kind + f"({arg})")
+        out.append(f"h_{{{k + 1}}} &= {rhs} \\\\")
+    return out
 
 
 def _at(features: list[str], arg: str) -> list[str]:
@@ -154,6 +208,8 @@ def _text(system: Any, precision: int, tol: float) -> str:
     for lhs, coef, lib, _ in _rows(system):
         names = _column_names(system, lib)
         lines.append(f"{lhs} = " + _poly(coef, _at(names, arg), precision, tol))
+    xs, us = _variables(system)
+    lines += _branch_lines(system, _at(xs + us, arg), precision, latex=False)
     return "\n".join(lines + _scaling_lines(system))
 
 
@@ -213,6 +269,7 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
     out = ["\\begin{aligned}"]
     for _, coef, lib, row in _rows(system):
         feats = _features(lib, names[: lib.n_features_in_], "latex")
+        feats += _branch_names(system, lib, "latex")
         terms = []
         for j in _kept(coef, row, shown):
             c, ft = coef[j], feats[j]
@@ -220,6 +277,7 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
             terms.append(("- " if c < 0 else "+ ") + (mag if ft == "1" else f"{mag}\\,{ft}"))
         rhs = " ".join(terms).lstrip("+ ") if terms else "0"
         out.append(f"{_latex_lhs(system, row)} &= {rhs} \\\\")
+    out += _branch_lines(system, names, precision, latex=True)
     out.append("\\end{aligned}")
     if _scaled(system):
         out.append("% " + "; ".join(_scaling_lines(system)).replace("\n", " "))
@@ -229,7 +287,7 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
 def _python(system: Any, shown: Any) -> str:
     s = system.structure
     xs, us = _variables(system)
-    feats_f = _features(s.lib_f, xs + us, "python")
+    feats_f = _features(s.lib_f, xs + us, "python") + _branch_names(system, s.lib_f, "python")
     feats_g = _features(s.lib_g, (xs + us)[: s.lib_g.n_features_in_], "python")
     scaled = _scaled(system)
     n = system.n_states
@@ -257,6 +315,7 @@ def _python(system: Any, shown: Any) -> str:
         f'    """{what} of the taylorid model."""',
         f"    # x = {tuple(system.state_names)!r}, u = {tuple(system.input_names)!r}",
         f"    z = np.concatenate([np.atleast_1d(x), {u_expr}]).astype(float)",
+        *_branch_code(system, "python"),
         "    return np.array([",
     ]
     for lhs, coef, _, row in rows[:n]:
@@ -376,7 +435,8 @@ def _c(system: Any, shown: Any) -> str:
         f"    double z[{n + m}];",
         "    taylorid_z(x, u, z);",
     ]
-    feats_f = features(s.lib_f)
+    feats_f = features(s.lib_f) + _branch_names(system, s.lib_f, "c")
+    lines += _branch_code(system, "c")
     lines += [
         f"    out[{i}] = {body(coef, row, feats_f)};"
         for i, (_, coef, _, row) in enumerate(rows[:n])

@@ -8,7 +8,8 @@ update with its sensitivity, RK4 substeps in continuous time, the state clip)
 as one Numba-compiled loop, with the windows spread over the cores.
 
 It applies to `StateSpaceStructure` with monomial bases (no extra terms, whose
-kinds are Python callables); every other structure takes the NumPy path. Numba
+kinds are Python callables), and to `BranchedStructure` with ``tanh`` branches;
+every other structure takes the NumPy path. Numba
 is optional (the ``fast`` extra): without it, or with ``TAYLORID_KERNEL=numpy``
 in the environment, or under `use_kernel("numpy")`, the NumPy path runs. The
 two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
@@ -88,7 +89,8 @@ def active_kernel() -> str:
 def kernel_applies(form: Any) -> bool:
     """Whether the compiled kernel can run ``form``: a state space over monomials only."""
     libs = (getattr(form, "lib_f", None), getattr(form, "lib_g", None))
-    return all(lib is not None and not lib.terms_ for lib in libs)
+    plain = all(lib is not None and not lib.terms_ for lib in libs)
+    return plain and all(k == "tanh" for k in getattr(form, "kinds", ()))
 
 
 def run_windows(
@@ -118,6 +120,11 @@ def run_windows(
     X = np.empty((B, W, n)) if states else np.empty((1, 1, 1))
     xf = np.empty((B, n))
     S = np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1))
+    if isinstance(F, tuple):  # a `BranchedStructure`'s (F, W, V, b)
+        F, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in F)
+        br = (Wb, Vb, bb, int(form._oW), int(form._oV), int(form._ob))
+    else:
+        br = (np.zeros((n, 0)), np.zeros((n + form.m, 0)), np.zeros(0), 0, 0, 0)
     Ef = np.ascontiguousarray(form.lib_f.powers_, dtype=np.int64)
     Eg = np.ascontiguousarray(form.lib_g.powers_, dtype=np.int64)
     kernel(
@@ -144,6 +151,7 @@ def run_windows(
         dy,
         X,
         xf,
+        br,
     )
     return y, (dy if jac else None), (X if states else xf)
 

@@ -69,8 +69,10 @@ def _apply(M, phi, dphi, S, jac, out, dout):  # pragma: no cover (compiled)
 
 
 @nb.njit(cache=True, nogil=True)
-def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi):  # pragma: no cover
-    """``v = F phi([x, u])`` and, with ``jac``, ``dv = (F dphi_x) S (+ f_theta)``."""
+def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
+          vs):  # fmt: skip  # pragma: no cover
+    """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` and, with ``jac``, its sensitivity
+    ``dv = f_x S (+ f_theta)``; ``br`` is ``(W, V, b, offset of W, of V, of b)``."""
     n, m = x.shape[0], uk.shape[0]
     for j in range(n):
         z[j] = x[j]
@@ -81,11 +83,36 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi):  # 
     if jac and param_jac:
         for k in range(rf.shape[0]):
             dv[rf[k], k] += phi[cf[k]]
+    Wb, Vb, bb, oW, oV, ob = br
+    r, P = bb.shape[0], S.shape[1]
+    for k in range(r):  # the branches (`BranchedStructure`, tanh), term by term as NumPy's
+        a = bb[k]
+        for j in range(n + m):
+            a += z[j] * Vb[j, k]
+        hk = np.tanh(a)
+        dk = 1.0 - hk * hk
+        if jac:
+            for q in range(P):
+                acc = 0.0
+                for j in range(n):
+                    acc += Vb[j, k] * S[j, q]
+                vs[q] = acc
+        for i in range(n):
+            v[i] += Wb[i, k] * hk
+            if jac:
+                c = Wb[i, k] * dk
+                for q in range(P):
+                    dv[i, q] += c * vs[q]
+                if param_jac:
+                    dv[i, oW + i * r + k] += hk
+                    for j in range(n + m):
+                        dv[i, oV + j * r + k] += c * z[j]
+                    dv[i, ob + k] += c
 
 
 @nb.njit(cache=True, parallel=True)
 def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
-         jac, param_jac, keep_states, y, dy, X, xf):  # fmt: skip  # pragma: no cover
+         jac, param_jac, keep_states, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
     B, W, m = u.shape
     n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
     Pf = rf.shape[0]
@@ -104,6 +131,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         xs, Ss = np.empty(n), np.empty((n, P))
         xacc, Sacc = np.empty(n), np.empty((n, P))
         nojac = np.empty((p, P))  # the output sensitivity's place when none is asked for
+        vs = np.empty(P)  # a branch direction's sensitivity
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -121,7 +149,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                     dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
             # the state update
             if not continuous:
-                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi)
+                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br, vs)
                 x[:] = v
                 if jac:
                     S[:, :] = dv
@@ -133,7 +161,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                             if jac:
                                 Ss[:, :] = S
                         _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
-                              dphi)  # fmt: skip
+                              dphi, br, vs)  # fmt: skip
                         wgt = 1.0 if stage in (0, 3) else 2.0
                         step = 0.5 * h if stage < 2 else h
                         if stage == 0:

@@ -107,7 +107,7 @@ class StateSpaceStructure:
         F, G = self.F0.copy(), self.G0.copy()
         k = len(self._rf)
         F[self._rf, self._cf] = theta[:k]
-        G[self._rg, self._cg] = theta[k:]
+        G[self._rg, self._cg] = theta[k : k + len(self._rg)]
         return F, G
 
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -183,8 +183,7 @@ class StateSpaceStructure:
     # -------------------------------------------------------- point queries
     def rate(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``F phi(x, u)`` (B, n): the derivative (continuous) or the next state."""
-        F, _ = self.unpack(theta)
-        return self.rate_sensitivity(x, u, F, None)[0]
+        return self.rate_sensitivity(x, u, self.split(theta)[0], None)[0]
 
     def output(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``G psi(x, u)`` (B, p)."""

@@ -16,10 +16,11 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
+from ._branches import BRANCH_KINDS, BranchedStructure, add_branches
 from ._linear import LinearStateSpace
 from ._structures import LaggedStructure, StateSpaceStructure
 
-__all__ = ["system_from_dict", "system_to_dict"]
+__all__ = ["branches_json", "read_branches", "system_from_dict", "system_to_dict"]
 
 _LINEAR = ("A", "B", "C", "D", "Q", "R", "S")
 
@@ -60,6 +61,8 @@ def system_to_dict(system: Any) -> dict[str, Any]:
         )
     else:
         F, G = s.unpack(system.theta)
+        if isinstance(s, BranchedStructure):
+            d["branches"] = branches_json(s, system.theta)
         d.update(
             structure="state-space",
             n_states=int(s.n),
@@ -74,6 +77,31 @@ def system_to_dict(system: Any) -> dict[str, Any]:
     if system.linear is not None:
         d["linear"] = {k: getattr(system.linear, k).tolist() for k in _LINEAR}
     return d
+
+
+def branches_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
+    """A `BranchedStructure`'s branches as JSON values (None for any other structure)."""
+    if not isinstance(form, BranchedStructure):
+        return None
+    W, V, b = form.branches(theta)
+    return {"kinds": list(form.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
+
+
+def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
+    """``form`` and ``theta`` with the file's ``branches`` (unchanged when it has none),
+    every field checked: kinds among `BRANCH_KINDS`, ``W``, ``V``, ``b`` of their shapes."""
+    if not r.has("branches"):
+        return form, theta
+    sub = r.sub("branches")
+    kinds = sub.get("kinds")
+    if not isinstance(kinds, list) or not 1 <= len(kinds) <= MAX_DIMENSION:
+        raise sub.fail("kinds", f"must be a list of 1 to {MAX_DIMENSION} branch kinds.")
+    for i, k in enumerate(kinds):
+        if not isinstance(k, str) or k not in BRANCH_KINDS:
+            raise sub.fail(f"kinds[{i}]", f"must be one of {', '.join(BRANCH_KINDS)}.")
+    n, m, k = form.n, form.m, len(kinds)
+    W, V, b = sub.array("W", (n, k)), sub.array("V", (n + m, k)), sub.array("b", (k,))
+    return add_branches(form, theta, tuple(kinds), V, W, b)
 
 
 def _read_basis(r: Fields, key: str) -> MonomialLibrary:
@@ -150,6 +178,7 @@ def system_from_dict(d: Any, where: str = "system") -> dict[str, Any]:
             feedthrough=feed and lib_g.n_features_in_ == n + m,
         )
         theta = form.pack(form.F0, form.G0)
+        form, theta = read_branches(r, form, theta)
     linear = None
     if r.has("linear"):
         sub = r.sub("linear")

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..dynamics._linear import LinearStateSpace
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
+from ..dynamics._systemdict import branches_json, read_branches
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._init import lagged_basis, state_space_bases
 
@@ -53,6 +54,8 @@ def io_section(model: Any) -> dict[str, Any]:
     else:
         F, G = form.unpack(model.theta_)
         lin = model.linear_
+        if branches_json(form, model.theta_) is not None:
+            d["branches"] = branches_json(form, model.theta_)
         d.update(
             coef=F.tolist(),
             coef_output=G.tolist(),
@@ -148,6 +151,9 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
             feedthrough=feed,
         )
         theta = form.pack(F, G)
+        form, theta = read_branches(r, form, theta)
+        if getattr(form, "kinds", ()):
+            params["branches"] = form.kinds
     return {
         "params": params,
         "form": form,

@@ -10,6 +10,7 @@ Each returns the form, its start parameters and the windows to optimise on.
 
 from __future__ import annotations
 
+import time
 import warnings
 from typing import Any
 
@@ -30,11 +31,13 @@ from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
+from ._stages import minimise
 from .subspace import projection, projection_bytes
 
 __all__ = [
     "init_lagged",
     "init_state",
+    "init_window_mse",
     "lagged_basis",
     "lstsq_scaled",
     "state_space_bases",
@@ -65,6 +68,11 @@ MAX_TAYLOR_PARAMETERS = 2000
 #: that so short a window cannot pin down (slow modes an integrator drifts with) count
 #: against the order that has them.
 INIT_PROTOCOL = 50
+#: With ``n_states="auto"``, the order the subspace models choose and the next two are each
+#: refined as linear models by simulation error, and the smallest within the tolerance of
+#: the best, judged as a user runs it, is kept: a subspace model of a strongly nonlinear
+#: plant (stick-slip friction) can be so poor that one state looks as good as two.
+REFINED_ORDERS = 3
 #: An order's linear model has n (n + m + p) parameters; the search tries none with
 #: fewer than 5 scored samples (times outputs) per parameter.
 ORDER_SAMPLES = 5
@@ -124,6 +132,7 @@ def init_state(
             f"{horizons[0]} (need {need}). Give more data, fewer states or a smaller horizon."
         )
     search = OrderSearch(us, ys, scaled, held, horizons)
+    refined: dict[int, tuple] = {}
     if auto:
         fits = [n for n in range(1, AUTO_ORDER_MAX + 1)
                 if n * (n + m + p) * ORDER_SAMPLES <= n_samples * p]  # fmt: skip
@@ -131,33 +140,40 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
+        orders = [k for k in range(pick, pick + REFINED_ORDERS) if k <= n_data]
+        refined = {k: _refined_linear(s, search, k, scaled, est, held) for k in orders}
+        errors = {k: r[4][1]["held_out_mse"] for k, r in refined.items()}
+        least = min(errors.values())
+        pick = min(k for k, e in errors.items() if e <= search.tolerance * least)
+        diag["order_refinement"] = {str(k): float(e) for k, e in errors.items()}
+        h = refined[pick][0]
     else:
         pick = int(s.n_states)
         h = search.best_horizon(pick)
     diag["horizon_selection"] = search.table()
     diag["horizon"] = int(h)
-    lin = search.model(h, pick)
-    if lin.stabilised:
+    if search.model(h, pick).stabilised:
         warnings.warn(
             f"The linear initial model of order {pick} was unstable and has been stabilised "
             "(eigenvalues reflected inside the unit circle).",
             StabilityWarning,
             stacklevel=3,
         )
+    diag["n4sid_singular_values"] = search.model(h, pick).singular_values[: 2 * pick + 2].tolist()
+    if pick in refined:
+        _, lin, states, prep, done = refined[pick]
+    else:
+        lin, states, prep = _order_plan(s, search.model(h, pick), scaled, est, held)
+        done = None
     n = lin.n_states
-    diag["n4sid_singular_values"] = lin.singular_values[: 2 * n + 2].tolist()
-    # States: the Kalman smoother on every whole record, then cut like est / held.
-    states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
-    lin, states, _ = balance_states(lin, states)  # white states: every direction scaled alike
-    prep = windows(s, lin, est, held, states)
-    form, theta = _state_form(s, lin, degs, s.extra_terms)
-    starts = {"linear": theta}
-    if s.time == "discrete":
-        starts["least squares on smoothed states"] = states_least_squares(s, form, est, states)
-    scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
-    start = min(scores, key=lambda k: scores[k])
-    diag["initialisation"] = {"held_out_mse": scores, "chosen": start}
-    candidates = {"taylor": (form, starts[start])}
+    if s.branches:
+        prep.branch_directions = branch_directions(lin, prep.records)
+    form, start, diag["initialisation"] = _taylor_start(s, lin, degs, est, states, prep)
+    candidates = {"taylor": (form, start)}
+    if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
+        low, low_start, _ = _taylor_start(s, lin, degs[:-1], est, states, prep)
+        if low.n_params <= MAX_TAYLOR_PARAMETERS:
+            prep.fallbacks[f"taylor, degrees {(1, *degs[:-1])}"] = (low, low_start)
     if form.n_params > MAX_TAYLOR_PARAMETERS:
         warnings.warn(
             f"The Taylor basis of degrees {s.degrees} over {n} states and {m} input(s) has "
@@ -171,12 +187,79 @@ def init_state(
         return {"linear": _state_form(s, lin, (), ())}, prep, lin
     if degs or s.extra_terms:
         candidates = {"linear": _state_form(s, lin, (), ()), **candidates}
+        if done is not None:  # refined already, when the order was chosen
+            prep.refined["linear"] = (candidates["linear"][0], done[0], done[1])
         scored = sum(len(y) for _, y, _ in prep.records) * p
         if form.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised ones too
             w = term_scales(form, prep.records)
             for alpha in RIDGE_GRID:
-                candidates[f"taylor, ridge {alpha:g}"] = (form, starts[start], (alpha, w))
+                candidates[f"taylor, ridge {alpha:g}"] = (form, start, (alpha, w))
     return candidates, prep, lin
+
+
+def _taylor_start(
+    s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], est: list, states: list, prep: Any
+) -> tuple[StateSpaceStructure, np.ndarray, dict[str, Any]]:
+    """The structure of ``degs`` and its start: the linear model, or least squares on the
+    smoothed states (discrete time), whichever simulates the held-out windows better."""
+    form, theta = _state_form(s, lin, degs, s.extra_terms)
+    starts = {"linear": theta}
+    if s.time == "discrete":
+        starts["least squares on smoothed states"] = states_least_squares(s, form, est, states)
+    scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
+    start = min(scores, key=lambda k: scores[k])
+    return form, starts[start], {"held_out_mse": scores, "chosen": start}
+
+
+def _order_plan(
+    s: Settings, lin: LinearStateSpace, scaled: list, est: list, held: list
+) -> tuple[LinearStateSpace, list, FitPlan]:
+    """An order's balanced linear model, smoothed states (every whole record) and windows."""
+    states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    lin, states, _ = balance_states(lin, states)  # white states: every direction scaled alike
+    return lin, states, windows(s, lin, est, held, states)
+
+
+def _refined_linear(
+    s: Settings, search: OrderSearch, n: int, scaled: list, est: list, held: list
+) -> tuple:
+    """Order ``n``'s linear model refined by simulation error and judged as a user runs it:
+    ``(horizon, linear model, states, plan, (theta, diagnostics))``."""
+    t0 = time.perf_counter()
+    h = search.best_horizon(n)
+    lin, states, prep = _order_plan(s, search.model(h, n), scaled, est, held)
+    form, theta = _state_form(s, lin, (), ())
+    own: dict[str, Any] = {}
+    theta = minimise(s, form, theta, prep, own)
+    own["n_parameters"] = int(form.n_params)
+    own["held_out_mse"] = init_window_mse(form, theta, lin, prep)
+    own["seconds"] = time.perf_counter() - t0
+    return h, lin, states, prep, (theta, own)
+
+
+def init_window_mse(form: Any, theta: np.ndarray, linear: Any, plan: FitPlan) -> float:
+    """Held-out MSE with each window's state estimated from its burn-in, as `predict` does."""
+    held = plan.held
+    b = max(held.burn, form.n)
+    errs = []
+    for U, Y in zip(held.u, held.y, strict=True):
+        x0 = window_state(form, theta, linear, U, Y, b)
+        ys = simulate_windows(form, theta, x0[None], U[None], bound=plan.bound)[0][0]
+        errs.append(np.mean((ys[b:] - Y[b:]) ** 2))
+    e = float(np.mean(errs))
+    return e if np.isfinite(e) else np.inf
+
+
+def branch_directions(lin: LinearStateSpace, records: list) -> np.ndarray:
+    """Where branches start (n + m, r): along each output ``[C D]``, each output's change
+    over a sample ``[C (A - I), C B]`` (a velocity: friction) and each input (its
+    saturation), each scaled to unit deviation on the estimation data."""
+    n, m = lin.n_states, lin.B.shape[1]
+    rate = np.hstack([lin.C @ (lin.A - np.eye(n)), lin.C @ lin.B])
+    V = np.vstack([np.hstack([lin.C, lin.D]), rate, np.eye(m, n + m, n)]).T
+    Z = np.vstack([np.hstack([X, U]) for U, _, X in records])
+    sd = np.std(Z @ V, axis=0)
+    return V / np.where(sd > 1e-12, sd, 1.0)
 
 
 def term_scales(form: StateSpaceStructure, records: list) -> np.ndarray:

@@ -66,8 +66,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     Parameters
     ----------
     n_states : int or "auto", default "auto"
-        State dimension; ``"auto"``: the smallest order whose linear model simulates
-        the held-out data within 5 % of the best.
+        State dimension; ``"auto"``: the subspace models' choice (the smallest order
+        within 5 % of the best on held-out data) and the next two, each refined as a
+        linear model; the smallest within 5 % of the best refined one.
     degrees : sequence of int, default (1, 2, 3)
         Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
         linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
@@ -83,16 +84,13 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         ``u[k]`` enters ``g`` (the state form's ``D`` and its Taylor terms) or
         the lagged form's regressors.
     nonlinear_output : bool, default False
-        Taylor terms in ``g`` as well as in ``f`` (state form). Off by default:
-        ``y`` can itself be taken as a state coordinate, so output terms add
-        nothing the states cannot carry, and they extrapolate worse.
+        Taylor terms in ``g`` as well as in ``f`` (state form). Off by default: ``y``
+        can be a state coordinate, so they add nothing and extrapolate worse.
     term_selection : {"frols", None}, default "frols"
         Lagged form only: choose the terms by FROLS and AIC.
     include_bias : bool, default True
-        Constant terms in ``f`` and ``g`` (as `TaylorModel`'s, where the default is
-        off). Here inputs and outputs are centred, so a polynomial about the
-        physical zero (an odd cubic, say) has a constant and lower-degree terms
-        about the data's means: the constant is needed.
+        Constant terms in ``f`` and ``g`` (off in `TaylorModel`): the data are centred
+        here, so a polynomial about the physical zero has a constant about their means.
     extra_terms : sequence of Term, optional
         Named terms beside the monomials of ``f`` (friction: ``Term("tanh", j, eps)``),
         over ``[x, u]`` in scaled coordinates (state form) or over the lagged
@@ -118,12 +116,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         The largest order ``n_states="auto"`` tries; ``"auto"``: 12, doubled while the
         order chosen is in the upper half of those tried (up to 40 and the data's).
     stress_factor : float or None, default 1.25
-        Robustness check on estimation data: the model returned must not escape
-        (states non-finite) over the long windows it was fitted on, with the
-        estimation input scaled by this factor; otherwise an earlier iterate
-        that does not is returned (see ``diagnostics_["stress_test"]``). A prior
-        that holds for dissipative physical systems; for a system that truly
-        escapes at larger inputs, set ``None`` to skip the check.
+        The model returned must not escape on its estimation records with the input
+        scaled by this factor (``diagnostics_["stress_test"]``); ``None`` skips it
+        (a system that truly escapes at larger inputs).
 
     Attributes
     ----------
@@ -137,9 +132,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         Order and initialisation choices, each stage's costs and timings, per
         candidate (``"candidates"``); ``"selection"``: held-out errors, winner, why.
     candidates_ : dict of str to TaylorIOModel
-        Each refined candidate as a fitted model: ``"linear"`` (refined by simulation
-        error) and ``"taylor"`` (``degrees``). The model itself is the one with the
-        lower held-out error, never worse there than ``candidates_["linear"]``.
+        Each refined candidate as a fitted model: ``"linear"``, ``"taylor"``
+        (``degrees``), ridge, lower-degree and branched ones. The model is the one with
+        the lowest held-out error, never worse there than ``candidates_["linear"]``.
 
     Examples
     --------
@@ -171,6 +166,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         term_selection: str | None = "frols",
         include_bias: bool = True,
         extra_terms: Sequence[Any] | None = None,
+        branches: str | Sequence[str] | None = "auto",
         time: str = "discrete",
         substeps: int = 1,
         horizon: int | None = None,
@@ -190,6 +186,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self.term_selection = term_selection
         self.include_bias = include_bias
         self.extra_terms = extra_terms
+        self.branches = branches
         self.time = time
         self.substeps = substeps
         self.horizon = horizon
@@ -247,10 +244,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
         lin = None if settings.structure == "lagged" else self.linear_  # never a stale one
         choice = refine_and_select(settings, candidates, plan, diag, lin)
-        self.degrees_ = (1,) if choice.name == "linear" else self.degrees_  # as the file says
+        self.degrees_ = (1,) if choice.name.startswith("linear") else self.degrees_
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
+        degrees = {k: (1,) if k.startswith("linear") else settings.degrees for k in choice.refined}
         self.candidates_ = {
-            name: sibling(self, name, form, theta, (1,) if name == "linear" else settings.degrees)
+            name: sibling(self, name, form, theta, degrees[name])
             for name, (form, theta) in choice.refined.items()
         }
         return self

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._windows import simulate_windows
-from ._init import window_state
+from ..dynamics._branches import add_branches
+from ._init import init_window_mse
 from ._settings import FitPlan, Settings
 from ._stages import minimise
 
-__all__ = ["Choice", "refine_and_select", "sibling"]
+__all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
 
 
 @dataclasses.dataclass
@@ -55,18 +55,40 @@ def refine_and_select(
     """
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
-    for name, (form, theta0, *ridge) in candidates.items():
+
+    def refine(name: str, form: Any, theta0: np.ndarray, ridge: Any = None) -> None:
+        if name in plan.refined:  # refined when the order was chosen
+            form, theta, table[name] = plan.refined[name]
+            refined[name] = (form, theta)
+            return
         own: dict[str, Any] = {}
         t0 = time.perf_counter()
-        theta = minimise(s, form, theta0, plan, own, ridge[0] if ridge else None)
+        theta = minimise(s, form, theta0, plan, own, ridge)
         refined[name] = (form, theta)
         own["n_parameters"] = int(form.n_params)
         if linear is not None:  # as a user runs it: the state from each block's first samples
             own["held_out_mse"] = init_window_mse(form, theta, linear, plan)
         own["seconds"] = time.perf_counter() - t0
         table[name] = own
+
+    def passed(k: str) -> bool:
+        return bool((table[k]["stress_test"] or {}).get("passed", True))
+
+    for name, (form, theta0, *ridge) in candidates.items():
+        refine(name, form, theta0, ridge[0] if ridge else None)
+    linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
+    if not any(passed(k) and table[k]["held_out_mse"] < linear_mse for k in table):
+        for name, (form, theta0) in plan.fallbacks.items():  # lower degrees, extrapolating less
+            refine(name, form, theta0)
+    for base, form, theta, ridge in _branch_bases(s, candidates, refined, table, passed):
+        kinds = branch_kinds(s, plan.branch_directions.shape[1])
+        V = plan.branch_directions[:, np.arange(len(kinds)) % plan.branch_directions.shape[1]]
+        bform, btheta = add_branches(form, theta, kinds, V)
+        if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
+            ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
+        refine(f"{base} + {_describe(kinds)}", bform, btheta, ridge)
     errors = {k: v["held_out_mse"] for k, v in table.items()}
-    bounded = {k for k, v in table.items() if (v["stress_test"] or {}).get("passed", True)}
+    bounded = {k for k in table if passed(k)}
     pool = {k: e for k, e in errors.items() if np.isfinite(e) and k in bounded}
     if not pool:  # nothing passed the stress test: the lowest error, with robust's warning
         pool = {k: e for k, e in errors.items() if np.isfinite(e)} or {list(candidates)[-1]: 0}
@@ -83,17 +105,33 @@ def refine_and_select(
     return Choice(chosen, form, theta, refined)
 
 
-def init_window_mse(form: Any, theta: np.ndarray, linear: Any, plan: FitPlan) -> float:
-    """Held-out MSE with each window's state estimated from its burn-in, as `predict` does."""
-    held = plan.held
-    b = max(held.burn, form.n)
-    errs = []
-    for U, Y in zip(held.u, held.y, strict=True):
-        x0 = window_state(form, theta, linear, U, Y, b)
-        ys = simulate_windows(form, theta, x0[None], U[None], bound=plan.bound)[0][0]
-        errs.append(np.mean((ys[b:] - Y[b:]) ** 2))
-    e = float(np.mean(errs))
-    return e if np.isfinite(e) else np.inf
+def branch_kinds(s: Settings, r: int) -> tuple[str, ...]:
+    """The branches' kinds: ``r`` tanh ones for ``"auto"``, else those asked for."""
+    return ("tanh",) * r if s.branches == "auto" else tuple(s.branches)
+
+
+def _describe(kinds: tuple[str, ...]) -> str:
+    if len(set(kinds)) == 1:
+        return f"{len(kinds)} {kinds[0]} branch" + ("es" if len(kinds) > 1 else "")
+    return "branches " + ", ".join(kinds)
+
+
+def _branch_bases(s: Settings, candidates: dict, refined: dict, table: dict, passed: Any):
+    """The refined candidates that get branches: the linear one and the best other that
+    passed the stress test, each with its own regularisation (state form only)."""
+    if not s.branches or s.structure != "state":
+        return []
+    others = [k for k in refined if k != "linear" and passed(k)]
+    others = [k for k in others if np.isfinite(table[k]["held_out_mse"])]
+    bases = (["linear"] if "linear" in refined else []) + (
+        [min(others, key=lambda k: table[k]["held_out_mse"])] if others else []
+    )
+    out = []
+    for base in bases:
+        form, theta = refined[base]
+        ridge = candidates[base][2] if len(candidates.get(base, ())) > 2 else None
+        out.append((base, form, theta, ridge))
+    return out
 
 
 def _reason(chosen: str, errors: dict[str, float], bounded: set[str]) -> str:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._branches import check_branch_kinds
 from ..dynamics._windows import Windows
 from ..exceptions import DataError
 
@@ -49,6 +50,7 @@ class Settings:
     max_order: int | str
     stress_factor: float | None
     extra_terms: tuple[Any, ...] = ()
+    branches: tuple[str, ...] | str = ()  # "auto": tanh ones, as many as the directions
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
@@ -81,6 +83,9 @@ class FitPlan:
     held: Windows
     bound: float
     initial_state: Any = None  # (form, theta, U, Y, w) -> x0 from a record's first samples
+    branch_directions: Any = None  # (n + m, r): where the branches start (state form)
+    refined: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, theta, diag)
+    fallbacks: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, start)
 
 
 def _is_int(v: Any) -> bool:
@@ -151,6 +156,16 @@ def check_settings(model: Any) -> Settings:
             raise DataError(f"{name} must be an integer of at least {least} (or None), got {v!r}.")
     if model.term_selection not in ("frols", None):
         raise DataError(f"term_selection must be 'frols' or None, got {model.term_selection!r}.")
+    branches = getattr(model, "branches", None)
+    if branches is None or (isinstance(branches, str) and branches == "auto"):
+        branches = branches or ()
+    else:
+        try:
+            branches = check_branch_kinds(branches)
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"branches: {exc}") from None
+        if branches and model.structure != "state":
+            raise DataError("branches apply to the state form (structure='state').")
     c = model.stress_factor
     if c is not None and (isinstance(c, bool) or not isinstance(c, int | float) or not c > 0):
         raise DataError(f"stress_factor must be a positive number or None, got {c!r}.")
@@ -173,4 +188,5 @@ def check_settings(model: Any) -> Settings:
         max_order=mo if mo == "auto" else int(mo),
         stress_factor=None if c is None else float(c),
         extra_terms=tuple(getattr(model, "extra_terms", None) or ()),
+        branches=branches,
     )
