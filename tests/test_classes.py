@@ -51,8 +51,8 @@ def test_short_closed_loop_record_beats_its_linear_model(closed_loop):
         warnings.simplefilter("ignore")
         model = TaylorIOModel().fit(u[:1500], y[:1500])
     sel = model.diagnostics_["selection"]
-    assert set(sel["held_out_mse"]) == {"linear", "taylor"}
-    assert sel["chosen"] == "taylor", sel
+    assert {"linear", "taylor", "linear + 3 tanh branches"} <= set(sel["held_out_mse"])
+    assert sel["chosen"].startswith("taylor"), sel
     err = _later_nrmse(model, u[1500:], y[1500:])
     err_lin = _later_nrmse(model.candidates_["linear"], u[1500:], y[1500:])
     assert err < 0.5 * err_lin, (err, err_lin)  # measured: 0.067 against 0.183
@@ -67,7 +67,7 @@ def test_an_over_parametrised_fit_is_judged_against_its_linear_model(closed_loop
         warnings.simplefilter("ignore")
         model = TaylorIOModel(n_states=5).fit(u[:1500], y[:1500])
     sel = model.diagnostics_["selection"]
-    assert {"linear", "taylor", "taylor, ridge 0.001", "taylor, ridge 0.01"} == set(
+    assert {"linear", "taylor", "taylor, ridge 0.001", "taylor, ridge 0.01"} <= set(
         sel["held_out_mse"]
     )
     errors = {k: v for k, v in sel["held_out_mse"].items() if k in sel["bounded"]}
@@ -135,3 +135,114 @@ def test_lightly_damped_multi_output_structure_gets_the_states_its_modes_need():
     assert best < 0.9 * best_capped, (best, best_capped)  # measured 0.63 against 0.79
     assert grown.diagnostics_["horizon"] > 12
     assert set(grown.diagnostics_["horizon_selection"]) >= {"12", "24"}
+
+
+def _friction_mass(K: int, seed: int, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """A mass on a spring with Coulomb, viscous and Stribeck friction: force in, position out.
+
+    ``F(v) = (Fc + (Fs - Fc) exp(-(v / vs)^2)) sign(v) + c v`` (the sign as a tanh of width
+    0.002, far below the velocities that matter), with Fs > Fc: the mass sticks and slips.
+    The force is a random staircase held 20 to 80 samples; 0.2 % noise on the position.
+    """
+    rng = np.random.default_rng(seed)
+    levels = rng.uniform(-1.5, 1.5, K // 20 + 1)
+    u = np.repeat(levels, rng.integers(20, 80, len(levels)))[:K]
+    fc, fs, vs, c, k = 0.4, 0.6, 0.1, 0.3, 2.0
+    x = v = 0.0
+    y, h = np.empty(K), dt / 10
+    for i in range(K):
+        y[i] = x
+        for _ in range(10):
+            friction = (fc + (fs - fc) * np.exp(-((v / vs) ** 2))) * np.tanh(v / 0.002) + c * v
+            v += h * (u[i] - k * x - friction)
+            x += h * v
+    return u, y + 0.002 * rng.normal(size=K)
+
+
+def test_a_mass_with_coulomb_and_stribeck_friction_gets_friction_branches():
+    # a polynomial in latent states cannot make a sign: the subspace models alone chose one
+    # state here, the refined linear models two, and tanh branches on learned directions
+    # (one starts along the output's rate, a velocity) carry the friction
+    u, y = _friction_mass(4000, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel().fit(u[:2500], y[:2500])
+    sel = model.diagnostics_["selection"]
+    assert model.n_states_ == 2, model.diagnostics_["order_refinement"]
+    assert "branches" in sel["chosen"], sel
+    err = _later_nrmse(model, u[2500:], y[2500:])
+    err_lin = _later_nrmse(model.candidates_["linear"], u[2500:], y[2500:])
+    assert err < 0.6 * err_lin, (err, err_lin)  # measured: 0.14 against 0.31
+    assert "tanh(" in model.equations()
+
+
+def _vessel(K: int, seed: int, dt: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """Two cascaded tanks with square-root outflows; the upper one overflows (its level is
+    clipped: a hard saturation of one state). Pump flow in, the lower level out, 1 % noise."""
+    rng = np.random.default_rng(seed)
+    levels = rng.uniform(0.5, 4.5, K // 15 + 1)
+    u = np.repeat(levels, rng.integers(15, 45, len(levels)))[:K]
+    x1 = x2 = 1.0
+    y, h = np.empty(K), dt / 20
+    for k in range(K):
+        y[k] = x2
+        for _ in range(20):
+            q1, q2 = 0.06 * np.sqrt(max(x1, 0.0)), 0.05 * np.sqrt(max(x2, 0.0))
+            x1 = min(x1 + h * (0.05 * u[k] - q1), 6.0)
+            x2 = x2 + h * (q1 - q2)
+    return u, y + 0.01 * rng.normal(size=K)
+
+
+def test_a_saturating_vessel_is_not_left_with_a_diverging_cubic():
+    # 1,024 samples, as in the record that showed the problem: the cubic fails the stress
+    # test, the linear model is poor (NRMSE 0.48 on later data), and the quadratic tried
+    # after the cubic fails, with branches, comes within 5 % of a polynomial NARX
+    u, y = _vessel(3000, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel().fit(u[:1024], y[:1024])
+        narx = TaylorIOModel(structure="lagged").fit(u[:1024], y[:1024])
+    sel = model.diagnostics_["selection"]
+    assert "taylor" not in sel["bounded"]
+    assert "taylor, degrees (1, 2)" in sel["held_out_mse"]
+    err = _later_nrmse(model, u[1024:], y[1024:])
+    err_lin = _later_nrmse(model.candidates_["linear"], u[1024:], y[1024:])
+    err_narx = _later_nrmse(narx, u[1024:], y[1024:])
+    assert err < 0.3 * err_lin, (err, err_lin)  # measured: 0.106 against 0.48
+    assert err < 1.2 * err_narx, (err, err_narx)  # measured: 0.106 against 0.102
+
+
+def _bouc_wen(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndarray]:
+    """The Bouc-Wen oscillator of the benchmark (its constants), a random-phase multisine of
+    5 to 150 Hz and 50 N RMS in, the displacement out with 1 % noise. The hysteresis is a
+    third state: ``z' = alpha v - beta (gamma |v| z + delta v |z|)``."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(K) / fs
+    u = sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f in np.arange(5, 150, 0.73))
+    u = 50.0 * u / u.std()
+
+    def rhs(s: np.ndarray, f: float) -> np.ndarray:
+        y, v, z = s
+        dz = 5e4 * v - 1e3 * (0.8 * abs(v) * z - 1.1 * v * abs(z))
+        return np.array([v, (f - 10.0 * v - 5e4 * y - z) / 2.0, dz])
+
+    s, out, h = np.zeros(3), np.empty(K), 1 / fs / 10
+    for i in range(K):
+        out[i] = s[0]
+        for _ in range(10):
+            k1 = rhs(s, u[i])
+            k2 = rhs(s + h / 2 * k1, u[i])
+            k3 = rhs(s + h / 2 * k2, u[i])
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + rhs(s + h * k3, u[i]))
+    return u, out + 0.01 * out.std() * rng.normal(size=K)
+
+
+def test_a_bouc_wen_oscillator_beats_its_linear_model_by_far():
+    u, y = _bouc_wen(4500, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel().fit(u[:3000], y[:3000])
+    assert model.n_states_ == 3, model.diagnostics_["order_refinement"]
+    err = _later_nrmse(model, u[3000:], y[3000:])
+    err_lin = _later_nrmse(model.candidates_["linear"], u[3000:], y[3000:])
+    assert err < 0.25 * err_lin, (err, err_lin)

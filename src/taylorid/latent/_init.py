@@ -10,6 +10,7 @@ Each returns the form, its start parameters and the windows to optimise on.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from typing import Any
@@ -31,13 +32,13 @@ from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
-from ._stages import minimise
+from ._stages import ROUND, minimise
 from .subspace import projection, projection_bytes
 
 __all__ = [
+    "held_out_free_run",
     "init_lagged",
     "init_state",
-    "init_window_mse",
     "lagged_basis",
     "lstsq_scaled",
     "state_space_bases",
@@ -68,11 +69,13 @@ MAX_TAYLOR_PARAMETERS = 2000
 #: that so short a window cannot pin down (slow modes an integrator drifts with) count
 #: against the order that has them.
 INIT_PROTOCOL = 50
-#: With ``n_states="auto"``, the order the subspace models choose and the next two are each
-#: refined as linear models by simulation error, and the smallest within the tolerance of
-#: the best, judged as a user runs it, is kept: a subspace model of a strongly nonlinear
-#: plant (stick-slip friction) can be so poor that one state looks as good as two.
-REFINED_ORDERS = 3
+#: With ``n_states="auto"``, the order the subspace models choose and the next one are each
+#: refined as linear models by simulation error and judged as a user runs them; the next
+#: order wins only if it halves the held-out error. A strongly nonlinear plant (stick-slip
+#: friction) can make every subspace model so poor that one state looks as good as two
+#: (refined: ten times worse); a smooth one's best linear approximation gains a few
+#: per cent per extra state (Silverbox: 8 % from 2 to 4) that its Taylor model does not need.
+OVERRULE = 0.5
 #: An order's linear model has n (n + m + p) parameters; the search tries none with
 #: fewer than 5 scored samples (times outputs) per parameter.
 ORDER_SAMPLES = 5
@@ -140,12 +143,15 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
-        orders = [k for k in range(pick, pick + REFINED_ORDERS) if k <= n_data]
-        refined = {k: _refined_linear(s, search, k, scaled, est, held) for k in orders}
+        refined = {pick: _refined_linear(s, search, pick, scaled, est, held)}
+        if pick + 1 <= n_data:  # a quick refinement: a halving shows in a round
+            quick = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
+            refined[pick + 1] = _refined_linear(quick, search, pick + 1, scaled, est, held)
         errors = {k: r[4][1]["held_out_mse"] for k, r in refined.items()}
-        least = min(errors.values())
-        pick = min(k for k, e in errors.items() if e <= search.tolerance * least)
         diag["order_refinement"] = {str(k): float(e) for k, e in errors.items()}
+        if pick + 1 in errors and errors[pick + 1] < OVERRULE * errors[pick]:
+            pick += 1
+            refined[pick] = (*refined[pick][:4], None)  # the linear candidate: refined in full
         h = refined[pick][0]
     else:
         pick = int(s.n_states)
@@ -217,7 +223,7 @@ def _order_plan(
     """An order's balanced linear model, smoothed states (every whole record) and windows."""
     states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
     lin, states, _ = balance_states(lin, states)  # white states: every direction scaled alike
-    return lin, states, windows(s, lin, est, held, states)
+    return lin, states, windows(s, lin, est, held, states, scaled)
 
 
 def _refined_linear(
@@ -232,20 +238,28 @@ def _refined_linear(
     own: dict[str, Any] = {}
     theta = minimise(s, form, theta, prep, own)
     own["n_parameters"] = int(form.n_params)
-    own["held_out_mse"] = init_window_mse(form, theta, lin, prep)
     own["seconds"] = time.perf_counter() - t0
     return h, lin, states, prep, (theta, own)
 
 
-def init_window_mse(form: Any, theta: np.ndarray, linear: Any, plan: FitPlan) -> float:
-    """Held-out MSE with each window's state estimated from its burn-in, as `predict` does."""
-    held = plan.held
-    b = max(held.burn, form.n)
+def held_out_free_run(
+    form: Any, theta: np.ndarray, linear: Any, scaled: list, held: list, bound: float = np.inf
+) -> float:
+    """Held-out MSE as a user runs the model on a record like the estimation one: the
+    state from the record's first samples (`protocol_window`, `window_state`), then one
+    free run of the whole record, scored on its held-out blocks only.
+
+    The interior block is reached after half the record and the tail after all of it, so
+    a drift that takes thousands of samples (an integrating plant's) counts as it does on
+    a test record, while a block simulated from its own first samples would hide it.
+    """
     errs = []
-    for U, Y in zip(held.u, held.y, strict=True):
-        x0 = window_state(form, theta, linear, U, Y, b)
-        ys = simulate_windows(form, theta, x0[None], U[None], bound=plan.bound)[0][0]
-        errs.append(np.mean((ys[b:] - Y[b:]) ** 2))
+    for r in sorted({b[3] for b in held}):
+        U, Y = scaled[r]
+        w = max(protocol_window(len(Y)), form.n)
+        x0 = window_state(form, theta, linear, U, Y, w)
+        ys = simulate_windows(form, theta, x0[None], U[None], bound=bound)[0][0]
+        errs += [np.mean((ys[sl] - Y[sl]) ** 2) for _, _, sl, rr in held if rr == r]
     e = float(np.mean(errs))
     return e if np.isfinite(e) else np.inf
 
@@ -482,7 +496,9 @@ def states_least_squares(
     return form.pack(F, G)
 
 
-def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: list) -> FitPlan:
+def windows(
+    s: Settings, lin: LinearStateSpace, est: list, held: list, states: list, scaled: list
+) -> FitPlan:
     """The stages' windows, from the linear model's settling time.
 
     The burn-in is the number of samples the slowest mode takes to decay to 1 %
@@ -510,7 +526,9 @@ def windows(s: Settings, lin: LinearStateSpace, est: list, held: list, states: l
     def initial_state(form: Any, theta: np.ndarray, U: np.ndarray, Y: np.ndarray, w: int):
         return window_state(form, theta, lin, U, Y, w)
 
-    return FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound, initial_state)
+    plan = FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound, initial_state)
+    plan.score = lambda form, theta: held_out_free_run(form, theta, lin, scaled, held, bound)
+    return plan
 
 
 def init_lagged(

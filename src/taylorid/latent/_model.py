@@ -242,8 +242,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
-        lin = None if settings.structure == "lagged" else self.linear_  # never a stale one
-        choice = refine_and_select(settings, candidates, plan, diag, lin)
+        choice = refine_and_select(settings, candidates, plan, diag)
         self.degrees_ = (1,) if choice.name.startswith("linear") else self.degrees_
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         degrees = {k: (1,) if k.startswith("linear") else settings.degrees for k in choice.refined}

@@ -1,13 +1,20 @@
 """Which refined candidate a `TaylorIOModel` fit returns: the best on held-out data.
 
-Every candidate (the linear model, the Taylor basis asked for) is refined by the
-same simulation-error stages on the same windows, then judged on the same
-held-out windows as a user runs a model on a new record: the state from the
-window's first samples (`window_state`, what ``predict(init_window=...)`` does),
-then the free run (the lagged form reads its state from the measured lags). The
-returned model is the one with the lowest held-out error, so it is never worse
-there than the linear model refined the same way: Taylor terms must earn their
-place on data they were not fitted to.
+Every candidate is refined by the same simulation-error stages on the same
+windows, then judged on the same held-out windows as a user runs a model on a
+new record: the state from the window's first samples (`window_state`, what
+``predict(init_window=...)`` does), then the free run (the lagged form reads its
+state from the measured lags). The stages' stress test ranks their iterates by
+the same score (`taylorid.latent._stages.held_out_mse`). The returned model is the one
+with the lowest held-out error, so it is never worse there than the linear model
+refined the same way: Taylor terms must earn their place on data they were not
+fitted to.
+
+The candidates: the linear model and the Taylor basis asked for (with Tikhonov
+regularisation too, on data-poor fits); all degrees but the top one when no Taylor
+candidate beats the linear model (a cubic that escapes); and, in the state form,
+branches on learned directions (`BranchedStructure`) on the linear model and on the
+best other candidate, each started from that candidate's refined parameters.
 """
 
 from __future__ import annotations
@@ -19,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from ..dynamics._branches import add_branches
-from ._init import init_window_mse
 from ._settings import FitPlan, Settings
 from ._stages import minimise
 
@@ -41,7 +47,6 @@ def refine_and_select(
     candidates: dict[str, tuple],
     plan: FitPlan,
     diag: dict[str, Any],
-    linear: Any = None,
 ) -> Choice:
     """Refine each candidate by simulation error; return the lowest held-out error.
 
@@ -56,7 +61,7 @@ def refine_and_select(
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
 
-    def refine(name: str, form: Any, theta0: np.ndarray, ridge: Any = None) -> None:
+    def refine(name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s):
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
             refined[name] = (form, theta)
@@ -65,9 +70,7 @@ def refine_and_select(
         t0 = time.perf_counter()
         theta = minimise(s, form, theta0, plan, own, ridge)
         refined[name] = (form, theta)
-        own["n_parameters"] = int(form.n_params)
-        if linear is not None:  # as a user runs it: the state from each block's first samples
-            own["held_out_mse"] = init_window_mse(form, theta, linear, plan)
+        own["n_parameters"] = int(form.n_params)  # the held-out MSE: the stages' ranking's
         own["seconds"] = time.perf_counter() - t0
         table[name] = own
 
@@ -86,7 +89,8 @@ def refine_and_select(
         bform, btheta = add_branches(form, theta, kinds, V)
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
-        refine(f"{base} + {_describe(kinds)}", bform, btheta, ridge)
+        warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
+        refine(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # from a refined one
     errors = {k: v["held_out_mse"] for k, v in table.items()}
     bounded = {k for k in table if passed(k)}
     pool = {k: e for k, e in errors.items() if np.isfinite(e) and k in bounded}

@@ -86,6 +86,7 @@ class FitPlan:
     branch_directions: Any = None  # (n + m, r): where the branches start (state form)
     refined: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, theta, diag)
     fallbacks: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, start)
+    score: Any = None  # (form, theta) -> held-out MSE as a user runs the model (state form)
 
 
 def _is_int(v: Any) -> bool:

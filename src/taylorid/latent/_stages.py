@@ -321,11 +321,14 @@ def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) ->
 
 
 def held_out_mse(form: Any, theta: np.ndarray, prep: FitPlan) -> float:
-    """Held-out simulation MSE, each held-out window started from this model's own estimate.
+    """Held-out simulation MSE as a user runs the model on a new record: the plan's
+    ``score`` (state form: each window's state from its burn-in samples, `window_state`,
+    then the free run), or the lagged form's measured lags.
 
-    The windows' initial states are re-estimated from their burn-in samples by the
-    model itself (`refresh_initial_states`, from the plan's smoothed states), so two
-    models are compared as each would be used on a new record.
+    Without a ``score``, each window's state is re-estimated by the model itself from
+    its burn-in (`refresh_initial_states`, from the plan's smoothed states).
     """
+    if prep.score is not None:
+        return prep.score(form, theta)
     held = refresh_initial_states(form, theta, prep.held, prep.bound)
     return window_mse(form, theta, held, prep.bound)
