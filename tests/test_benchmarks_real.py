@@ -67,33 +67,35 @@ def _linear(res):
 def test_silverbox_measured_figures(results):
     res = results["silverbox"]
     ours, linear = _ours(res), _linear(res)
-    # measured: 0.227 / 0.263 / 0.233 mV (targets 0.30); linear 6.95 / 14.4 / 6.59 mV
-    assert ours["multisine"] < 0.30 and ours["arrow_full"] < 0.30
-    assert ours["arrow_no_extrapolation"] < 0.30
+    # measured: 0.208 / 0.245 / 0.205 mV (the cubic with three tanh branches; the cubic
+    # alone 0.227 / 0.263 / 0.233); linear 6.95 / 14.4 / 6.59 mV
+    assert ours["multisine"] < 0.24 and ours["arrow_full"] < 0.28
+    assert ours["arrow_no_extrapolation"] < 0.24
     assert 6.0 < linear["multisine"] < 8.0  # our linear model matches the published LTI figure
-    assert res.info["chosen"].startswith("taylorid latent state")
+    assert not res.info["chosen"].startswith("taylorid linear")
     assert res.models[res.info["chosen"]].n_states_ == 2  # chosen on estimation data
 
 
 def test_emps_measured_figures(results):
     res = results["emps"]
     ours, linear = _ours(res), _linear(res)
-    # measured 4.97 mm, linear 15.7 (target 3.0). With the tail alone held out (0.2's
-    # split) the same pipeline gives 1.78 mm, with the order search of 0.2 4.01 mm: the
-    # free run from a 20-sample init window of this integrating plant is that sensitive
+    # measured 4.97 mm (the cubic), linear 20.4 (target 3.0). Held-out blocks started from
+    # their own first samples chose a branch model that drifts to 51 mm: the held-out
+    # score now runs each record whole, so the drift of this integrating plant counts
     assert ours["pulses"] < 5.5
     assert ours["pulses"] < 0.5 * linear["pulses"]
 
 
 def test_daisy_and_bouc_wen_measured_figures(results):
     daisy = results["daisy_robot_arm"]
-    assert _ours(daisy)["last_512"] < 0.0565  # no worse than the old recipe; measured 0.0137
-    bw = _ours(results["bouc_wen"])
-    # measured 9.1e-5 / 6.3e-5 m (target 3e-5; the old recipe 1.57e-4 / 1.50e-4)
-    assert bw["multisine"] < 1.0e-4 and bw["sinesweep"] < 7e-5
-    # the held-out-best iterate ran away on the multisine test; the stress test caught it
-    stress = results["bouc_wen"].models[results["bouc_wen"].info["chosen"]].diagnostics_
-    assert stress["stress_test"]["rejected"] >= 1
+    # measured 0.00942: every Taylor candidate of 7 states on 410 samples is no better on
+    # the held-out tail than the linear model, which is returned (0.0109 two versions ago)
+    assert _ours(daisy)["last_512"] < 0.0105
+    bw, bw_linear = _ours(results["bouc_wen"]), _linear(results["bouc_wen"])
+    # measured 4.77e-5 / 6.90e-6 m with three tanh branches beside the cubic (the cubic
+    # alone 9.08e-5 / 6.29e-5; target 3e-5); linear 1.55e-4 / 1.68e-4
+    assert bw["multisine"] < 5.5e-5 and bw["sinesweep"] < 1.2e-5
+    assert bw["sinesweep"] < 0.1 * bw_linear["sinesweep"]
 
 
 def test_benchmark_command(shared_data, tmp_path):

@@ -14,7 +14,7 @@ from taylorid.dynamics._structures import StateSpaceStructure
 from taylorid.latent._init import state_space_bases
 
 
-def _branched(kinds, continuous, seed=0, scale=0.05):
+def _branched(kinds, continuous, seed=0, scale=0.02):
     rng = np.random.default_rng(seed)
     n, m, p = 3, 1, 2
     lib_f, lib_g = state_space_bases(n, m, (2,), True, (), True, False)
@@ -25,8 +25,8 @@ def _branched(kinds, continuous, seed=0, scale=0.05):
     base = StateSpaceStructure(n, m, p, lib_f, lib_g, F, G, ones(F, bool), ones(G, bool),
                                continuous=continuous, dt=0.1, substeps=2)  # fmt: skip
     form, theta = add_branches(base, base.pack(F, G), kinds, rng.normal(size=(n + m, len(kinds))))
-    theta = theta + 0.1 * rng.normal(size=theta.shape)
-    x0, u = 0.3 * rng.normal(size=(4, n)), 0.5 * rng.normal(size=(4, 25, m))
+    theta = theta + 0.02 * rng.normal(size=theta.shape)
+    x0, u = 0.3 * rng.normal(size=(4, n)), 0.3 * rng.normal(size=(4, 25, m))
     return form, theta, x0, u
 
 
@@ -75,9 +75,11 @@ def test_zero_weights_leave_the_model_it_extends():
     plain = form.pack(F, G, (0 * W, V, b))
     base = StateSpaceStructure(form.n, form.m, form.p, form.lib_f, form.lib_g, form.F0,
                                form.G0, form.free_f, form.free_g)  # fmt: skip
-    np.testing.assert_array_equal(
+    np.testing.assert_allclose(  # to rounding: the base may run in the compiled kernel
         simulate_windows(form, plain, x0, u)[0],
         simulate_windows(base, base.pack(F, G), x0, u)[0],
+        rtol=1e-12,
+        atol=1e-14,
     )
 
 

@@ -223,7 +223,9 @@ class TaylorSystem:
 
         Newton's method on ``f(x, u0) = x`` (discrete) or ``f(x, u0) = 0``
         (continuous) with the exact Jacobian, from the origin of the model's
-        coordinates. Raises `DataError` if it does not converge.
+        coordinates, each step halved until the residual falls (a saturating
+        branch or a cubic makes full steps overshoot). Raises `DataError` if it
+        does not converge.
         """
         m = self.n_inputs
         u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
@@ -233,15 +235,29 @@ class TaylorSystem:
         n = self.n_states
         x = np.zeros((1, n))
         eye = np.eye(n) if self.time == "discrete" else np.zeros((n, n))
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            r = self.structure.rate(x, us, self.theta)[0]
+            return r - x[0] if self.time == "discrete" else r
+
+        r = residual(x)
         for _ in range(EQUILIBRIUM_ITERATIONS):
-            r = self.structure.rate(x, us, self.theta)[0] - (x[0] if self.time == "discrete" else 0)
             if not np.all(np.isfinite(r)):
                 break
             J = self.structure.jacobians(x, us, self.theta)[0][0] - eye
             step = np.linalg.lstsq(J, -r, rcond=None)[0]
-            x = x + step[None]
+            for _ in range(40):  # backtracking: the residual must fall
+                r_new = residual(x + step[None])
+                if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < np.linalg.norm(r):
+                    break
+                step = step / 2
+            else:  # no step lowers it: a root here, or none this way
+                break
+            x, r = x + step[None], r_new
             if np.linalg.norm(step) <= 1e-12 * (1.0 + np.linalg.norm(x)):
                 return x[0]
+        if np.all(np.isfinite(r)) and np.linalg.norm(r) <= 1e-10 * (1.0 + np.linalg.norm(x)):
+            return x[0]
         raise DataError(
             f"No equilibrium found for the input {u.tolist()}: Newton's method did not "
             f"converge from the origin. Give the operating point x0 yourself."

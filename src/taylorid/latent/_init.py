@@ -175,11 +175,20 @@ def init_state(
     if s.branches:
         prep.branch_directions = branch_directions(lin, prep.records)
     form, start, diag["initialisation"] = _taylor_start(s, lin, degs, est, states, prep)
-    candidates = {"taylor": (form, start)}
+    only_linear = {"linear": _state_form(s, lin, (), ())}
+    if done is not None:  # refined already, when the order was chosen
+        prep.refined["linear"] = (only_linear["linear"][0], done[0], done[1])
+    scored = sum(len(y) for _, y, _ in prep.records) * p
     if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
         low, low_start, _ = _taylor_start(s, lin, degs[:-1], est, states, prep)
-        if low.n_params <= MAX_TAYLOR_PARAMETERS:
-            prep.fallbacks[f"taylor, degrees {(1, *degs[:-1])}"] = (low, low_start)
+        name = f"taylor, degrees {(1, *degs[:-1])}"
+        if low.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised, as below
+            ridge = (RIDGE_GRID[-1], term_scales(low, prep.records))
+            prep.fallbacks[f"{name}, ridge {RIDGE_GRID[-1]:g}"] = (low, low_start, ridge)
+        elif low.n_params <= MAX_TAYLOR_PARAMETERS:
+            prep.fallbacks[name] = (low, low_start)
+    if not (degs or s.extra_terms):  # the basis asked for is the linear model
+        return only_linear, prep, lin
     if form.n_params > MAX_TAYLOR_PARAMETERS:
         warnings.warn(
             f"The Taylor basis of degrees {s.degrees} over {n} states and {m} input(s) has "
@@ -190,16 +199,12 @@ def init_state(
             stacklevel=3,
         )
         diag["taylor_skipped"] = int(form.n_params)
-        return {"linear": _state_form(s, lin, (), ())}, prep, lin
-    if degs or s.extra_terms:
-        candidates = {"linear": _state_form(s, lin, (), ()), **candidates}
-        if done is not None:  # refined already, when the order was chosen
-            prep.refined["linear"] = (candidates["linear"][0], done[0], done[1])
-        scored = sum(len(y) for _, y, _ in prep.records) * p
-        if form.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised ones too
-            w = term_scales(form, prep.records)
-            for alpha in RIDGE_GRID:
-                candidates[f"taylor, ridge {alpha:g}"] = (form, start, (alpha, w))
+        return only_linear, prep, lin
+    candidates = {**only_linear, "taylor": (form, start)}
+    if form.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised ones too
+        w = term_scales(form, prep.records)
+        for alpha in RIDGE_GRID:
+            candidates[f"taylor, ridge {alpha:g}"] = (form, start, (alpha, w))
     return candidates, prep, lin
 
 

@@ -81,9 +81,9 @@ def refine_and_select(
         refine(name, form, theta0, ridge[0] if ridge else None)
     linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
     if not any(passed(k) and table[k]["held_out_mse"] < linear_mse for k in table):
-        for name, (form, theta0) in plan.fallbacks.items():  # lower degrees, extrapolating less
-            refine(name, form, theta0)
-    for base, form, theta, ridge in _branch_bases(s, candidates, refined, table, passed):
+        for name, (form, theta0, *ridge) in plan.fallbacks.items():  # lower degrees
+            refine(name, form, theta0, ridge[0] if ridge else None)
+    for base, form, theta, ridge in _branch_bases(s, candidates, plan, refined, table, passed):
         kinds = branch_kinds(s, plan.branch_directions.shape[1])
         V = plan.branch_directions[:, np.arange(len(kinds)) % plan.branch_directions.shape[1]]
         bform, btheta = add_branches(form, theta, kinds, V)
@@ -120,7 +120,9 @@ def _describe(kinds: tuple[str, ...]) -> str:
     return "branches " + ", ".join(kinds)
 
 
-def _branch_bases(s: Settings, candidates: dict, refined: dict, table: dict, passed: Any):
+def _branch_bases(
+    s: Settings, candidates: dict, plan: FitPlan, refined: dict, table: dict, passed: Any
+):
     """The refined candidates that get branches: the linear one and the best other that
     passed the stress test, each with its own regularisation (state form only)."""
     if not s.branches or s.structure != "state":
@@ -133,7 +135,8 @@ def _branch_bases(s: Settings, candidates: dict, refined: dict, table: dict, pas
     out = []
     for base in bases:
         form, theta = refined[base]
-        ridge = candidates[base][2] if len(candidates.get(base, ())) > 2 else None
+        entry = candidates.get(base) or plan.fallbacks.get(base) or ()
+        ridge = entry[2] if len(entry) > 2 else None
         out.append((base, form, theta, ridge))
     return out
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import DataError
 from ..files._safe import check_output_dir, save_figure
 from ..latent._model import TaylorIOModel
 from .datasets import Benchmark, Record, load_benchmark
@@ -120,7 +121,10 @@ def run_benchmark(
     scores: dict[str, dict[str, float]] = {}
     sims: dict[str, dict[str, np.ndarray]] = {}
     for label, model in models.items():
-        sims[label] = {t: _simulate(model, rec, bench) for t, rec in bench.tests.items()}
+        try:
+            sims[label] = {t: _simulate(model, rec, bench) for t, rec in bench.tests.items()}
+        except DataError:  # no rest state to start from: that candidate cannot be run
+            sims[label] = {t: np.full(len(rec.y), np.nan) for t, rec in bench.tests.items()}
         scores[label] = {t: bench.score(rec.y, sims[label][t]) for t, rec in bench.tests.items()}
     # The model the benchmark reports is the estimator's own choice: the candidate with the
     # lower held-out error on the estimation data (never judged on a test set).
