@@ -64,13 +64,14 @@ def main() -> None:
     print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
     print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
     d = model.diagnostics_
-    print(f"kernel: {active_kernel()}; start (orders, horizons, states): "
+    print(f"kernel: {active_kernel()}; start (orders, horizons, states, the order's two "
+          "refined linear models): "
           f"{d['initialisation_seconds']:.1f} s")  # fmt: skip
-    print("candidate  stage  window  windows  iterations  jacobians  s/iteration  seconds")
+    print(f"{'candidate':>26}  stage  window  windows  iterations  jacobians  s/iteration  seconds")
     for name, cand in d["candidates"].items():
         for i, st in enumerate(cand["stages"]):
             print(
-                f"{name[:9]:>9} {i:>6} {st['window']:>7} {st['windows']:>8} "
+                f"{name[:26]:>26} {i:>6} {st['window']:>7} {st['windows']:>8} "
                 f"{st['iterations']:>11} {st.get('jacobians', '-')!s:>10} "
                 f"{st['seconds_per_iteration'] or 0:>12.3f} "
                 + (f"{cand['seconds']:>8.1f}" if i == 0 else "")

@@ -1,6 +1,7 @@
 """Branches on learned directions (`BranchedStructure`): exact gradients, files, equations."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -133,7 +134,7 @@ def test_tampered_branches_are_refused_naming_the_field(branched_model, tmp_path
     doc = json.loads(path.read_text())
     change(doc["model"]["branches"])
     path.write_text(json.dumps(doc))
-    with pytest.raises(ModelFileError, match=f"field '{field}'"):
+    with pytest.raises(ModelFileError, match=re.escape(f"field '{field}'")):
         ti.load_model(path)
 
 

@@ -124,11 +124,12 @@ def _branch_bases(
     s: Settings, candidates: dict, plan: FitPlan, refined: dict, table: dict, passed: Any
 ):
     """The refined candidates that get branches: the linear one and the best other that
-    passed the stress test, each with its own regularisation (state form only)."""
+    passed the stress test and beats it, each with its own regularisation (state form)."""
     if not s.branches or s.structure != "state":
         return []
+    linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
     others = [k for k in refined if k != "linear" and passed(k)]
-    others = [k for k in others if np.isfinite(table[k]["held_out_mse"])]
+    others = [k for k in others if table[k]["held_out_mse"] < linear_mse]  # earned their place
     bases = (["linear"] if "linear" in refined else []) + (
         [min(others, key=lambda k: table[k]["held_out_mse"])] if others else []
     )
