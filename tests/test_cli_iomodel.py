@@ -120,6 +120,12 @@ def test_lagged_form_from_the_command_line(files):
         (["--input", "force", "--output", "nope"], "has no column 'nope'"),
         (["--input", "force"], "give --state columns"),
         (["--input", "force", "--output", "pos", "--time", "t", "--dt", "4"], "not both"),
+        (["--input", "force", "--output", "pos", "--branches", "sign"], "a sign has no deriv"),
+        (
+            ["--input", "force", "--output", "pos", "--lags", "2,2", "--branches", "tanh"],
+            "--branches applies to the state form",
+        ),
+        (["--state", "pos", "--time", "t", "--branches", "tanh"], "--branches is for input"),
     ],
 )
 def test_user_errors_are_one_line(files, args, message):

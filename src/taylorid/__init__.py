@@ -36,6 +36,7 @@ from .differentiation import (
     list_differentiators,
 )
 from .dynamics import (
+    BranchedStructure,
     IOSimulation,
     LaggedStructure,
     Linearization,
@@ -81,6 +82,7 @@ from .utils import _compat
 __all__ = [
     "STLSQ",
     "ActiveBasis",
+    "BranchedStructure",
     "DataError",
     "Differentiator",
     "ExactSolver",

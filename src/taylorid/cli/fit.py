@@ -137,6 +137,13 @@ def fit(
         int | None,
         typer.Option(help="Input-output models: optimiser iterations per stage (default 100)."),
     ] = None,
+    branches: Annotated[
+        str | None,
+        typer.Option(
+            help="Input-output models: branches on learned directions (friction, saturation): "
+            "auto (default, tanh), none, or kinds such as tanh,abs."
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Fit a model to a data file, save it, print its equations and diagnostics.
@@ -241,7 +248,22 @@ _STATE_ONLY = (
     "spacing",
     "seed",
 )
-_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter")
+_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter", "branches")
+
+
+def _branches_option(text: str, lagged: bool) -> Any:
+    """``--branches``: ``auto``, ``none`` or kinds, checked before any file is read."""
+    from ..dynamics._branches import check_branch_kinds
+
+    if text in ("auto", "none"):
+        return None if text == "none" else "auto"
+    try:
+        kinds = check_branch_kinds([k.strip() for k in text.split(",")])
+    except ValueError as exc:
+        raise DataError(f"--branches: {exc}") from None
+    if lagged:
+        raise DataError("--branches applies to the state form; leave it out with --lags.")
+    return kinds
 
 
 def _fit_io(
@@ -284,6 +306,8 @@ def _fit_io(
     if given.get("continuous"):
         params["time"] = "continuous"
     lags, states = given.get("lags"), given.get("states")
+    if "branches" in given:
+        params["branches"] = _branches_option(given["branches"], lags is not None)
     if lags is not None:
         if states is not None:
             raise DataError("give --lags (the lagged form) or --states, not both.")

@@ -2,11 +2,13 @@
 
 `TaylorSystem` is what both estimators produce (``system_``) and what simulation,
 linearisation, validation, reports, export and files take. Its equations are a
-`Structure`: `StateSpaceStructure` (states, latent or measured) or `LaggedStructure`
+`Structure`: `StateSpaceStructure` (states, latent or measured), `BranchedStructure`
+(with branches on learned directions beside the Taylor terms) or `LaggedStructure`
 (the lagged-output form). `Record` is one experiment's data, `Simulation` every
 simulation's result.
 """
 
+from ._branches import BranchedStructure, add_branches
 from ._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
 from ._record import IOSimulation, Record, Simulation, SimulationResult, as_records, check_dt
 from ._structures import LaggedStructure, StateSpaceStructure, Structure
@@ -22,6 +24,7 @@ from ._windows import (
 from .simulation import simulate_model, simulate_ode
 
 __all__ = [
+    "BranchedStructure",
     "IOSimulation",
     "LaggedStructure",
     "LinearStateSpace",
@@ -34,6 +37,7 @@ __all__ = [
     "Structure",
     "TaylorSystem",
     "Windows",
+    "add_branches",
     "as_records",
     "check_dt",
     "d2c",

@@ -58,7 +58,24 @@ def check_branch_kinds(kinds: Any) -> tuple[str, ...]:
 class BranchedStructure(StateSpaceStructure):
     """``x+ = F phi([x, u]) + W h(V'[x, u] + b)``; ``y = G psi([x, u])`` (see the module).
 
-    ``theta`` is ``[free F, free G, W (row-major), V (row-major), b]``.
+    ``theta`` is ``[free F, free G, W (row-major), V (row-major), b]``; `add_branches`
+    builds one from a `StateSpaceStructure`.
+
+    Examples
+    --------
+    A first-order map with a saturating branch along the state:
+    ``x+ = 0.9 x + 0.1 u - 0.2 tanh(5 x)``.
+
+    >>> from taylorid import MonomialLibrary, StateSpaceStructure
+    >>> lib = MonomialLibrary((1,)).build(2)  # over [x, u]
+    >>> F, G = np.array([[0.9, 0.1]]), np.array([[1.0, 0.0]])
+    >>> base = StateSpaceStructure(1, 1, 1, lib, lib, F, G, F != 0, G != 0)
+    >>> form, theta = add_branches(base, base.pack(F, G), ("tanh",), np.array([[5.0], [0.0]]),
+    ...                            W=np.array([[-0.2]]))
+    >>> form.rate(np.array([[0.1]]), np.array([[0.0]]), theta).round(4)
+    array([[-0.0024]])
+    >>> form.n_params  # 2 of F, 1 of G, then W, V (2) and b
+    7
     """
 
     kinds: tuple[str, ...] = ()
