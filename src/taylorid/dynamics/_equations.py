@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..basis._terms import get_term_kind
 from ..exceptions import DataError
 from ._structures import LaggedStructure
 
@@ -111,13 +112,29 @@ def _column_names(system: Any, lib: Any) -> list[str]:
     return lib.get_feature_names(names[: lib.n_features_in_]) + _branch_names(system, lib, "text")
 
 
-#: Each branch kind's form in Python and C, of its argument ``{a}``.
-_BRANCH_FORMS = {
-    "python": {"tanh": "np.tanh({a})", "abs": "np.abs({a})", "abs_times": "({a})*np.abs({a})",
-               "sin": "np.sin({a})", "cos": "np.cos({a})"},
-    "c": {"tanh": "tanh({a})", "abs": "fabs({a})", "abs_times": "({a})*fabs({a})",
-          "sin": "sin({a})", "cos": "cos({a})"},
+#: Each term kind's form in Python and C, of its argument ``{a}``: extra terms and branches.
+_KIND_FORMS = {
+    "python": {"sign": "np.sign({a})", "abs": "np.abs({a})", "abs_times": "{a}*np.abs({a})",
+               "tanh": "np.tanh({a})", "sin": "np.sin({a})", "cos": "np.cos({a})"},
+    "c": {"sign": "(double)(({a} > 0) - ({a} < 0))", "abs": "fabs({a})",
+          "abs_times": "{a}*fabs({a})", "tanh": "tanh({a})", "sin": "sin({a})",
+          "cos": "cos({a})"},
 }  # fmt: skip
+
+
+def _kind_form(kind: str, a: str, lang: str) -> str:
+    """Term kind ``kind`` of the argument expression ``a`` in ``lang`` ("python" or "c")."""
+    forms = _KIND_FORMS[lang]
+    if kind not in forms:
+        what = "Python" if lang == "python" else "C"
+        raise DataError(f"term kind {kind!r} has no {what} form to export.")
+    return forms[kind].format(a=a)
+
+
+def _term_argument(term: Any, number: Any) -> str:
+    """An extra term's argument: its variable, over its scale for a scaled kind."""
+    v = f"z[{term.var}]"
+    return f"{v}/{number(term.scale)}" if get_term_kind(term.kind).scaled else v
 
 
 def _branch_names(system: Any, lib: Any, kind: str) -> list[str]:
@@ -140,7 +157,8 @@ def _branch_code(system: Any, kind: str) -> list[str]:
     for k, name in enumerate(s.kinds):
         a = " + ".join([f"({num(V[j, k])})*z[{j}]" for j in np.flatnonzero(V[:, k])]
                        + [f"({num(b[k])})"])  # fmt: skip
-        values.append(_BRANCH_FORMS[kind][name].format(a=a))
+        bare = name == "abs_times"  # the one branch form that writes its argument bare
+        values.append(_kind_form(name, f"({a})" if bare else a, kind))
     if kind == "python":
         return ["    h = np.array([", *[f"        {v}," for v in values], "    ])"]
     return [f"    double h[{s.r}];", *[f"    h[{k}] = {v};" for k, v in enumerate(values)]]
@@ -227,19 +245,7 @@ def _extra(term: Any, names: list[str], kind: str) -> str:
     if term is None:
         raise DataError("cannot export an unregistered extra term (a plain Python callable).")
     if kind == "python":
-        v = f"z[{term.var}]"
-        s = _py_float(term.scale)
-        forms = {
-            "sign": f"np.sign({v})",
-            "abs": f"np.abs({v})",
-            "abs_times": f"{v}*np.abs({v})",
-            "tanh": f"np.tanh({v}/{s})",
-            "sin": f"np.sin({v}/{s})",
-            "cos": f"np.cos({v}/{s})",
-        }
-        if term.kind not in forms:
-            raise DataError(f"term kind {term.kind!r} has no Python form to export.")
-        return forms[term.kind]
+        return _kind_form(term.kind, _term_argument(term, _py_float), "python")
     return term.label([latex_text(nm) for nm in names])
 
 
@@ -365,18 +371,7 @@ def _c_monomial(powers: np.ndarray) -> str:
 def _c_extra(term: Any) -> str:
     if term is None:
         raise DataError("cannot export an unregistered extra term (a plain Python callable).")
-    v, s = f"z[{term.var}]", _c_double(term.scale)
-    forms = {
-        "sign": f"(double)(({v} > 0) - ({v} < 0))",
-        "abs": f"fabs({v})",
-        "abs_times": f"{v}*fabs({v})",
-        "tanh": f"tanh({v}/{s})",
-        "sin": f"sin({v}/{s})",
-        "cos": f"cos({v}/{s})",
-    }
-    if term.kind not in forms:
-        raise DataError(f"term kind {term.kind!r} has no C form to export.")
-    return forms[term.kind]
+    return _kind_form(term.kind, _term_argument(term, _c_double), "c")
 
 
 def _c(system: Any, shown: Any) -> str:
