@@ -61,8 +61,9 @@ def system_to_dict(system: Any) -> dict[str, Any]:
         )
     else:
         F, G = s.unpack(system.theta)
-        if isinstance(s, BranchedStructure):
-            d["branches"] = branches_json(s, system.theta)
+        branches = branches_json(s, system.theta)
+        if branches is not None:
+            d["branches"] = branches
         d.update(
             structure="state-space",
             n_states=int(s.n),

@@ -54,8 +54,9 @@ def io_section(model: Any) -> dict[str, Any]:
     else:
         F, G = form.unpack(model.theta_)
         lin = model.linear_
-        if branches_json(form, model.theta_) is not None:
-            d["branches"] = branches_json(form, model.theta_)
+        branches = branches_json(form, model.theta_)
+        if branches is not None:
+            d["branches"] = branches
         d.update(
             coef=F.tolist(),
             coef_output=G.tolist(),

@@ -11,7 +11,6 @@ Each returns the form, its start parameters and the windows to optimise on.
 from __future__ import annotations
 
 import dataclasses
-import time
 import warnings
 from typing import Any
 
@@ -32,7 +31,7 @@ from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
-from ._stages import ROUND, minimise
+from ._stages import ROUND, refine
 from .subspace import projection, projection_bytes
 
 __all__ = [
@@ -135,7 +134,7 @@ def init_state(
             f"{horizons[0]} (need {need}). Give more data, fewer states or a smaller horizon."
         )
     search = OrderSearch(us, ys, scaled, held, horizons)
-    refined: dict[int, tuple] = {}
+    orders: dict[int, _Order] = {}
     if auto:
         fits = [n for n in range(1, AUTO_ORDER_MAX + 1)
                 if n * (n + m + p) * ORDER_SAMPLES <= n_samples * p]  # fmt: skip
@@ -143,16 +142,16 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
-        refined = {pick: _refined_linear(s, search, pick, scaled, est, held)}
+        orders[pick] = _refined_linear(s, search, pick, scaled, est, held)
         if pick + 1 <= n_data:  # a quick refinement: a halving shows in a round
             quick = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
-            refined[pick + 1] = _refined_linear(quick, search, pick + 1, scaled, est, held)
-        errors = {k: r[4][1]["held_out_mse"] for k, r in refined.items()}
+            orders[pick + 1] = _refined_linear(quick, search, pick + 1, scaled, est, held)
+        errors = {k: o.linear[2]["held_out_mse"] for k, o in orders.items()}
         diag["order_refinement"] = {str(k): float(e) for k, e in errors.items()}
         if pick + 1 in errors and errors[pick + 1] < OVERRULE * errors[pick]:
             pick += 1
-            refined[pick] = (*refined[pick][:4], None)  # the linear candidate: refined in full
-        h = refined[pick][0]
+            orders[pick].linear = None  # refined quickly: the selection refines it in full
+        h = orders[pick].h
     else:
         pick = int(s.n_states)
         h = search.best_horizon(pick)
@@ -166,18 +165,15 @@ def init_state(
             stacklevel=3,
         )
     diag["n4sid_singular_values"] = search.model(h, pick).singular_values[: 2 * pick + 2].tolist()
-    if pick in refined:
-        _, lin, states, prep, done = refined[pick]
-    else:
-        lin, states, prep = _order_plan(s, search.model(h, pick), scaled, est, held)
-        done = None
+    order = orders.get(pick) or _Order(h, *_order_plan(s, search.model(h, pick), scaled, est, held))
+    lin, states, prep = order.lin, order.states, order.plan
     n = lin.n_states
     if s.branches:
         prep.branch_directions = branch_directions(lin, prep.records)
     form, start, diag["initialisation"] = _taylor_start(s, lin, degs, est, states, prep)
     only_linear = {"linear": _state_form(s, lin, (), ())}
-    if done is not None:  # refined already, when the order was chosen
-        prep.refined["linear"] = (only_linear["linear"][0], done[0], done[1])
+    if order.linear is not None:  # refined already, when the order was chosen
+        prep.refined["linear"] = order.linear
     scored = sum(len(y) for _, y, _ in prep.records) * p
     if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
         low, low_start, _ = _taylor_start(s, lin, degs[:-1], est, states, prep)
@@ -231,20 +227,28 @@ def _order_plan(
     return lin, states, windows(s, lin, est, held, states, scaled)
 
 
+@dataclasses.dataclass
+class _Order:
+    """One order's start: its horizon, balanced linear model, smoothed states and windows,
+    and its linear candidate refined, ``(form, theta, diagnostics)``, when it has been."""
+
+    h: int
+    lin: LinearStateSpace
+    states: list
+    plan: FitPlan
+    linear: tuple | None = None
+
+
 def _refined_linear(
     s: Settings, search: OrderSearch, n: int, scaled: list, est: list, held: list
-) -> tuple:
-    """Order ``n``'s linear model refined by simulation error and judged as a user runs it:
-    ``(horizon, linear model, states, plan, (theta, diagnostics))``."""
-    t0 = time.perf_counter()
+) -> _Order:
+    """Order ``n`` with its linear model refined by simulation error (`refine`) and judged
+    as a user runs it (the held-out MSE in its diagnostics)."""
     h = search.best_horizon(n)
-    lin, states, prep = _order_plan(s, search.model(h, n), scaled, est, held)
-    form, theta = _state_form(s, lin, (), ())
-    own: dict[str, Any] = {}
-    theta = minimise(s, form, theta, prep, own)
-    own["n_parameters"] = int(form.n_params)
-    own["seconds"] = time.perf_counter() - t0
-    return h, lin, states, prep, (theta, own)
+    order = _Order(h, *_order_plan(s, search.model(h, n), scaled, est, held))
+    form, theta = _state_form(s, order.lin, (), ())
+    order.linear = (form, *refine(s, form, theta, order.plan))
+    return order
 
 
 def held_out_free_run(

@@ -67,8 +67,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     ----------
     n_states : int or "auto", default "auto"
         State dimension; ``"auto"``: the subspace models' choice (the smallest order
-        within 5 % of the best on held-out data) and the next two, each refined as a
-        linear model; the smallest within 5 % of the best refined one.
+        within 5 % of the best on held-out data), or the next order if, both refined as
+        linear models, it halves the held-out error.
     degrees : sequence of int, default (1, 2, 3)
         Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
         linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
@@ -243,9 +243,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
         choice = refine_and_select(settings, candidates, plan, diag)
-        self.degrees_ = (1,) if choice.name.startswith("linear") else self.degrees_
-        self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         degrees = {k: (1,) if k.startswith("linear") else settings.degrees for k in choice.refined}
+        self.degrees_ = degrees[choice.name]  # as the file says
+        self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         self.candidates_ = {
             name: sibling(self, name, form, theta, degrees[name])
             for name, (form, theta) in choice.refined.items()

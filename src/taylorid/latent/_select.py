@@ -1,11 +1,12 @@
 """Which refined candidate a `TaylorIOModel` fit returns: the best on held-out data.
 
 Every candidate is refined by the same simulation-error stages on the same
-windows, then judged on the same held-out windows as a user runs a model on a
-new record: the state from the window's first samples (`window_state`, what
-``predict(init_window=...)`` does), then the free run (the lagged form reads its
-state from the measured lags). The stages' stress test ranks their iterates by
-the same score (`taylorid.latent._stages.held_out_mse`). The returned model is the one
+windows, then judged as a user runs a model on a record like the estimation one:
+the state from the record's first samples (`window_state`, what
+``predict(init_window=...)`` does), then one free run of the whole record, scored
+on its held-out blocks (`held_out_free_run`; the lagged form reads its state from
+the measured lags). The stages' stress test ranks their iterates by the same
+score (`taylorid.latent._stages.held_out_mse`). The returned model is the one
 with the lowest held-out error, so it is never worse there than the linear model
 refined the same way: Taylor terms must earn their place on data they were not
 fitted to.
@@ -20,14 +21,13 @@ best other candidate, each started from that candidate's refined parameters.
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import numpy as np
 
 from ..dynamics._branches import add_branches
 from ._settings import FitPlan, Settings
-from ._stages import minimise
+from ._stages import refine
 
 __all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
 
@@ -61,36 +61,33 @@ def refine_and_select(
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
 
-    def refine(name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s):
+    def candidate(name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s):
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
-            refined[name] = (form, theta)
-            return
-        own: dict[str, Any] = {}
-        t0 = time.perf_counter()
-        theta = minimise(s, form, theta0, plan, own, ridge)
+        else:  # its held-out MSE is the one the stages' stress test ranked by
+            theta, table[name] = refine(s, form, theta0, plan, ridge)
         refined[name] = (form, theta)
-        own["n_parameters"] = int(form.n_params)  # the held-out MSE: the stages' ranking's
-        own["seconds"] = time.perf_counter() - t0
-        table[name] = own
 
     def passed(k: str) -> bool:
         return bool((table[k]["stress_test"] or {}).get("passed", True))
 
     for name, (form, theta0, *ridge) in candidates.items():
-        refine(name, form, theta0, ridge[0] if ridge else None)
+        candidate(name, form, theta0, ridge[0] if ridge else None)
     linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
     if not any(passed(k) and table[k]["held_out_mse"] < linear_mse for k in table):
         for name, (form, theta0, *ridge) in plan.fallbacks.items():  # lower degrees
-            refine(name, form, theta0, ridge[0] if ridge else None)
-    for base, form, theta, ridge in _branch_bases(s, candidates, plan, refined, table, passed):
-        kinds = branch_kinds(s, plan.branch_directions.shape[1])
-        V = plan.branch_directions[:, np.arange(len(kinds)) % plan.branch_directions.shape[1]]
+            candidate(name, form, theta0, ridge[0] if ridge else None)
+    bases = _branch_bases(s, candidates, plan, refined, table, passed)
+    if bases:
+        r = plan.branch_directions.shape[1]
+        kinds = branch_kinds(s, r)
+        V = plan.branch_directions[:, np.arange(len(kinds)) % r]
+        warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
+    for base, form, theta, ridge in bases:
         bform, btheta = add_branches(form, theta, kinds, V)
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
-        warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
-        refine(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # from a refined one
+        candidate(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # warm start
     errors = {k: v["held_out_mse"] for k, v in table.items()}
     bounded = {k for k in table if passed(k)}
     pool = {k: e for k, e in errors.items() if np.isfinite(e) and k in bounded}

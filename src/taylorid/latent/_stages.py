@@ -8,6 +8,7 @@ set); the schedule of windows, rounds and fallbacks is here.
 
 from __future__ import annotations
 
+import time
 import warnings
 from typing import Any
 
@@ -36,6 +37,7 @@ __all__ = [
     "local_growth",
     "minimise",
     "optimiser_bytes",
+    "refine",
     "robust",
     "split_records",
 ]
@@ -198,6 +200,23 @@ def minimise(
     return theta
 
 
+def refine(
+    s: Settings,
+    form: Any,
+    theta: np.ndarray,
+    prep: FitPlan,
+    ridge: tuple[float, np.ndarray] | None = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """One candidate refined (`minimise`): its parameters and its diagnostics, with its
+    size and the seconds it took."""
+    own: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    theta = minimise(s, form, theta, prep, own, ridge)
+    own["n_parameters"] = int(form.n_params)
+    own["seconds"] = time.perf_counter() - t0
+    return theta, own
+
+
 def _ridge_weights(ridge: tuple[float, np.ndarray] | None, win: Windows) -> np.ndarray | None:
     """Per-parameter weights of ``|r|^2 + |p theta|^2`` for a stage's residual count."""
     if ridge is None:
@@ -240,8 +259,8 @@ def robust(
     A polynomial model can be accurate on its data and still run away just
     outside it: a finite escape, to infinity within a few hundred samples.
     The candidates (the start, then each round's best) are ranked by their
-    held-out error, each with the held-out windows' initial states re-estimated
-    by itself; in that order each is stress-tested until one passes. The test
+    held-out error (`held_out_mse`, each candidate estimating its own initial
+    states); in that order each is stress-tested until one passes. The test
     simulates each estimation piece whole, from its first smoothed state, with
     the input times ``stress_factor``, and again with the input as measured from
     the state its first samples give (`window_state`, as a user's record starts):
@@ -322,8 +341,8 @@ def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) ->
 
 def held_out_mse(form: Any, theta: np.ndarray, prep: FitPlan) -> float:
     """Held-out simulation MSE as a user runs the model on a new record: the plan's
-    ``score`` (state form: each window's state from its burn-in samples, `window_state`,
-    then the free run), or the lagged form's measured lags.
+    ``score`` (state form: each record free-run whole from the state its first samples
+    give, scored on its held-out blocks), or the lagged form's measured lags.
 
     Without a ``score``, each window's state is re-estimated by the model itself from
     its burn-in (`refresh_initial_states`, from the plan's smoothed states).

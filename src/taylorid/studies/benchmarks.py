@@ -92,6 +92,11 @@ def _simulate(model: TaylorIOModel, rec: Record, bench: Benchmark) -> np.ndarray
     return model.simulate(rec.u, x0=model.rest_state()).y[:, 0]
 
 
+def _label(labels: dict[str, str], candidate: str) -> str:
+    """A candidate's name in the benchmark's table."""
+    return labels.get(candidate, f"taylorid {candidate}")
+
+
 def run_benchmark(
     name: str,
     folder: str | Path,
@@ -117,7 +122,7 @@ def run_benchmark(
         "taylor": f"taylorid latent state, degrees {recipe.degrees}",
         "linear": "taylorid linear (same run)",
     }
-    models = {labels.get(k, f"taylorid {k}"): m for k, m in fitted.candidates_.items()}
+    models = {_label(labels, k): m for k, m in fitted.candidates_.items()}
     scores: dict[str, dict[str, float]] = {}
     sims: dict[str, dict[str, np.ndarray]] = {}
     for label, model in models.items():
@@ -128,8 +133,7 @@ def run_benchmark(
         scores[label] = {t: bench.score(rec.y, sims[label][t]) for t, rec in bench.tests.items()}
     # The model the benchmark reports is the estimator's own choice: the candidate with the
     # lower held-out error on the estimation data (never judged on a test set).
-    pick = fitted.diagnostics_["selection"]["chosen"]
-    chosen = labels.get(pick, f"taylorid {pick}")
+    chosen = _label(labels, fitted.diagnostics_["selection"]["chosen"])
     scores = {f"taylorid (chosen on estimation data: {chosen})": scores[chosen], **scores}
     peer_info = {}
     for p in peers:
