@@ -242,13 +242,16 @@ def _bouc_wen(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndar
     return u, out + 0.01 * out.std() * rng.normal(size=K)
 
 
-def test_a_bouc_wen_oscillator_beats_its_linear_model():
-    # the hysteresis is a third state, which the order search does not give here: it
-    # weighs linear models (2 and 3 states refined are within 10 %), and with 3 states
-    # the same fit reaches 0.033 against 0.27. With 2, the cubic and the branches beside
-    # it still carry part of the memory: measured 0.18 against 0.30
+def test_a_bouc_wen_oscillator_gets_its_hysteresis_state():
+    # the hysteresis is a third state, which linear models do not show (2 and 3 states
+    # refined are within 10 %): the order is chosen by the Taylor models too, 2 and 3 states
+    # a factor of 16 apart after their refinement. With 2 states the best fit reached 0.18
+    # against 0.30; with 3 it measures 0.019 against 0.27
     u, y = _bouc_wen(6000, 0)
     model = _auto(u[:4000], y[:4000])
+    assert model.n_states_ == 3, model.diagnostics_["order_refinement"]
+    refined = model.diagnostics_["order_refinement"]
+    assert refined["3"]["taylor"] < 0.1 * refined["2"]["taylor"], refined
     assert model.diagnostics_["selection"]["chosen"] != "linear"
     err, err_lin = _against_linear(model, u[4000:], y[4000:])
-    assert err < 0.7 * err_lin, (err, err_lin)
+    assert err < 0.2 * err_lin, (err, err_lin)

@@ -69,11 +69,14 @@ MAX_TAYLOR_PARAMETERS = 2000
 #: against the order that has them.
 INIT_PROTOCOL = 50
 #: With ``n_states="auto"``, the order the subspace models choose and the next one are each
-#: refined as linear models by simulation error and judged as a user runs them; the next
-#: order wins only if it halves the held-out error. A strongly nonlinear plant (stick-slip
-#: friction) can make every subspace model so poor that one state looks as good as two
-#: (refined: ten times worse); a smooth one's best linear approximation gains a few
-#: per cent per extra state (Silverbox: 8 % from 2 to 4) that its Taylor model does not need.
+#: refined by simulation error, as linear models and (where the data hold enough samples
+#: for its terms) as Taylor models, and judged as a user runs them; the next order wins
+#: only if its best candidate halves the held-out error of the chosen order's best. A
+#: strongly nonlinear plant (stick-slip friction) can make every subspace model so poor
+#: that one state looks as good as two (refined: ten times worse); a hysteresis is a state
+#: no linear model shows (`_refined_order`); a smooth plant's best linear approximation
+#: gains a few per cent per extra state (Silverbox: 8 % from 2 to 4) that its Taylor
+#: model does not need.
 OVERRULE = 0.5
 #: An order's linear model has n (n + m + p) parameters; the search tries none with
 #: fewer than 5 scored samples (times outputs) per parameter.
@@ -142,15 +145,16 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
-        orders[pick] = _refined_linear(s, search, pick, scaled, est, held)
+        orders[pick] = _refined_order(s, search, pick, scaled, est, held)
         if pick + 1 <= n_data:  # a quick refinement: a halving shows in a round
             quick = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
-            orders[pick + 1] = _refined_linear(quick, search, pick + 1, scaled, est, held)
-        errors = {k: o.linear[2]["held_out_mse"] for k, o in orders.items()}
-        diag["order_refinement"] = {str(k): float(e) for k, e in errors.items()}
-        if pick + 1 in errors and errors[pick + 1] < OVERRULE * errors[pick]:
+            orders[pick + 1] = _refined_order(quick, search, pick + 1, scaled, est, held)
+        errors = {k: o.errors() for k, o in orders.items()}
+        diag["order_refinement"] = {str(k): e for k, e in errors.items()}
+        best = {k: min(e.values(), default=np.inf) for k, e in errors.items()}
+        if pick + 1 in best and best[pick + 1] < OVERRULE * best[pick]:
             pick += 1
-            orders[pick].linear = None  # refined quickly: the selection refines it in full
+            orders[pick].refined = {}  # refined quickly: the selection refines them in full
         h = orders[pick].h
     else:
         pick = int(s.n_states)
@@ -170,10 +174,11 @@ def init_state(
     n = lin.n_states
     if s.branches:
         prep.branch_directions = branch_directions(lin, prep.records)
-    form, start, diag["initialisation"] = _taylor_start(s, lin, degs, est, states, prep)
+    form, start, diag["initialisation"] = order.taylor or _taylor_start(
+        s, lin, degs, est, states, prep
+    )
     only_linear = {"linear": _state_form(s, lin, (), ())}
-    if order.linear is not None:  # refined already, when the order was chosen
-        prep.refined["linear"] = order.linear
+    prep.refined.update(order.refined)  # refined already, when the order was chosen
     scored = sum(len(y) for _, y, _ in prep.records) * p
     if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
         low, low_start, _ = _taylor_start(s, lin, degs[:-1], est, states, prep)
@@ -229,25 +234,47 @@ def _order_plan(
 
 @dataclasses.dataclass
 class _Order:
-    """One order's start: its horizon, balanced linear model, smoothed states and windows,
-    and its linear candidate refined, ``(form, theta, diagnostics)``, when it has been."""
+    """One order's start: its horizon, balanced linear model, smoothed states and windows;
+    its Taylor structure with its start and their diagnostics (`_taylor_start`), and the
+    candidates refined while the order was chosen, ``{name: (form, theta, diagnostics)}``."""
 
     h: int
     lin: LinearStateSpace
     states: list
     plan: FitPlan
-    linear: tuple | None = None
+    taylor: tuple | None = None
+    refined: dict = dataclasses.field(default_factory=dict)
+
+    def errors(self) -> dict[str, float]:
+        """The refined candidates' held-out MSEs, of those that passed the stress test."""
+        return {
+            k: float(d["held_out_mse"])
+            for k, (_, _, d) in self.refined.items()
+            if (d["stress_test"] or {}).get("passed", True)
+        }
 
 
-def _refined_linear(
+def _refined_order(
     s: Settings, search: OrderSearch, n: int, scaled: list, est: list, held: list
 ) -> _Order:
-    """Order ``n`` with its linear model refined by simulation error (`refine`) and judged
-    as a user runs it (the held-out MSE in its diagnostics)."""
+    """Order ``n`` with its linear model and, where the fit has Taylor terms and the data
+    enough samples for them, its Taylor candidate refined by simulation error (`refine`),
+    each judged as a user runs it (the held-out MSE in its diagnostics).
+
+    A nonlinear plant's order is the one its nonlinear model needs: a hysteresis is a
+    state that no linear model shows (the Bouc-Wen oscillator's linear models of 2 and 3
+    states are within 10 %; their cubic models a factor of 17 apart after one round).
+    """
     h = search.best_horizon(n)
     order = _Order(h, *_order_plan(s, search.model(h, n), scaled, est, held))
     form, theta = _state_form(s, order.lin, (), ())
-    order.linear = (form, *refine(s, form, theta, order.plan))
+    order.refined["linear"] = (form, *refine(s, form, theta, order.plan))
+    if s.taylor_degrees or s.extra_terms:
+        order.taylor = _taylor_start(s, order.lin, s.taylor_degrees, est, order.states, order.plan)
+        form, theta, _ = order.taylor
+        scored = sum(len(y) for _, y, _ in order.plan.records) * s.n_outputs
+        if form.n_params <= min(MAX_TAYLOR_PARAMETERS, scored / SAMPLES_PER_PARAMETER):
+            order.refined["taylor"] = (form, *refine(s, form, theta, order.plan))
     return order
 
 

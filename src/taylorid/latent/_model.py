@@ -68,7 +68,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     n_states : int or "auto", default "auto"
         State dimension; ``"auto"``: the subspace models' choice (the smallest order
         within 5 % of the best on held-out data), or the next order if, both refined as
-        linear models, it halves the held-out error.
+        linear and (data allowing) Taylor models, its best halves the held-out error.
     degrees : sequence of int, default (1, 2, 3)
         Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
         linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
