@@ -37,7 +37,9 @@ __all__ = ["BRANCH_KINDS", "BranchedStructure", "add_branches", "check_branch_ki
 #: a Python and a C form for `equations`.
 BRANCH_KINDS = ("tanh", "abs", "abs_times", "sin", "cos")
 #: The branches' weights start this small: the model starts as the one it extends (to this
-#: relative size) and every parameter has a gradient from the first step.
+#: relative size) and every parameter has a gradient from the first step. A fit starts
+#: from smaller ones where this size already moves the held-out error
+#: (`taylorid.latent._select`: a plant with an integrator drifts on the smallest offset).
 START_WEIGHT = 1e-3
 
 

@@ -15,7 +15,8 @@ The candidates: the linear model and the Taylor basis asked for (with Tikhonov
 regularisation too, on data-poor fits); all degrees but the top one when no Taylor
 candidate beats the linear model (a cubic that escapes); and, in the state form,
 branches on learned directions (`BranchedStructure`) on the linear model and on the
-best other candidate, each started from that candidate's refined parameters.
+best other candidate, each started from that candidate's refined parameters (the
+branches' weights as large as the start's held-out error allows, `_branch_start`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,16 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._branches import add_branches
+from ..dynamics._branches import START_WEIGHT, add_branches
 from ._settings import FitPlan, Settings
-from ._stages import refine
+from ._stages import held_out_mse, refine
 
 __all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
+
+#: The branches' start weights, tried largest first (`_branch_start`) ...
+START_WEIGHTS = (START_WEIGHT, 1e-4, 1e-5, 1e-6)
+#: ... until the start's held-out error is within this factor of the model it extends.
+START_TOLERANCE = 2.0
 
 
 @dataclasses.dataclass
@@ -84,7 +90,7 @@ def refine_and_select(
         V = plan.branch_directions[:, np.arange(len(kinds)) % r]
         warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
     for base, form, theta, ridge in bases:
-        bform, btheta = add_branches(form, theta, kinds, V)
+        bform, btheta = _branch_start(form, theta, kinds, V, plan, table[base]["held_out_mse"])
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
         candidate(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # warm start
@@ -104,6 +110,25 @@ def refine_and_select(
     diag.update(table[chosen])
     form, theta = refined[chosen]
     return Choice(chosen, form, theta, refined)
+
+
+def _branch_start(
+    form: Any, theta: np.ndarray, kinds: tuple[str, ...], V: np.ndarray, plan: FitPlan, base: float
+) -> tuple[Any, np.ndarray]:
+    """The branched structure and its start: the largest weights of `START_WEIGHTS` whose
+    held-out error is within `START_TOLERANCE` of the model it extends (else the smallest).
+
+    Branches need weights large enough to grow from (the fit is bilinear in ``W`` and
+    ``V``), yet a plant with an integrator turns the smallest offset into a drift: on
+    EMPS, weights of 1e-3 made the start's held-out free run thousands of times worse
+    than the cubic it extends, and its refinement never recovered (51 mm against 4.97).
+    """
+    r = len(kinds)
+    for w in START_WEIGHTS:
+        bform, btheta = add_branches(form, theta, kinds, V, W=np.full((form.n, r), w))
+        if held_out_mse(bform, btheta, plan) <= START_TOLERANCE * base:
+            break
+    return bform, btheta
 
 
 def branch_kinds(s: Settings, r: int) -> tuple[str, ...]:
