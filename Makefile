@@ -15,10 +15,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/taylorid demo --out demo-output
 
+# Two workers (CI has two cores), each given whole test files, so that a module's
+# fixtures are computed once; one BLAS thread each, so that they do not oversubscribe
+# the cores (two workers of two threads ran the suite slower than one worker).
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
-	$(PY) -m pytest -q
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+		$(PY) -m pytest -q -n 2 --dist loadfile
 
 docs: $(STAMP)
 	$(VENV)/bin/sphinx-build -W --keep-going -b html docs docs/_build/html

@@ -40,6 +40,26 @@ def shared_data() -> Path:
 
 
 @pytest.fixture(scope="session")
+def benchmark_run(shared_data):
+    """``benchmark_run(name)``: that benchmark's `run_benchmark` on the shared data (once per
+    test process), with the scores of the model chosen on estimation data and of its
+    linear one. Each benchmark's figures are in a file of their own, so that the test
+    workers share the fits."""
+    from taylorid.studies.benchmarks import run_benchmark
+
+    runs = {}
+
+    def run(name: str):
+        if name not in runs:
+            res = run_benchmark(name, shared_data / name)
+            chosen = next(iter(res.scores.values()))
+            runs[name] = res, chosen, res.scores["taylorid linear (same run)"]
+        return runs[name]
+
+    return run
+
+
+@pytest.fixture(scope="session")
 def duffing():
     """The forced Duffing oscillator and one simulated 40 s experiment."""
     from taylorid.studies.systems import Duffing
