@@ -64,9 +64,9 @@ def main() -> None:
     print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
     print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
     d = model.diagnostics_
-    print(f"kernel: {active_kernel()}; start (orders, horizons, states, the order's two "
-          "refined linear models): "
-          f"{d['initialisation_seconds']:.1f} s")  # fmt: skip
+    print(f"kernel: {active_kernel()}; start (orders, horizons, states, and the linear and "
+          "Taylor models of the chosen order and the next, refined: the chosen order's are "
+          f"its candidates below): {d['initialisation_seconds']:.1f} s")  # fmt: skip
     print(f"{'candidate':>26}  stage  window  windows  iterations  jacobians  s/iteration  seconds")
     for name, cand in d["candidates"].items():
         for i, st in enumerate(cand["stages"]):
