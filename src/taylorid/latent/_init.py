@@ -31,7 +31,7 @@ from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
-from ._stages import ROUND, refine
+from ._stages import ROUND, passed_stress_test, refine
 from .subspace import projection, projection_bytes
 
 __all__ = [
@@ -179,11 +179,10 @@ def init_state(
     )
     only_linear = {"linear": _state_form(s, lin, (), ())}
     prep.refined.update(order.refined)  # refined already, when the order was chosen
-    scored = sum(len(y) for _, y, _ in prep.records) * p
     if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
         low, low_start, _ = _taylor_start(s, lin, degs[:-1], est, states, prep)
         name = f"taylor, degrees {(1, *degs[:-1])}"
-        if low.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised, as below
+        if _data_poor(low, prep):  # regularised, as below
             ridge = (RIDGE_GRID[-1], term_scales(low, prep.records))
             prep.fallbacks[f"{name}, ridge {RIDGE_GRID[-1]:g}"] = (low, low_start, ridge)
         elif low.n_params <= MAX_TAYLOR_PARAMETERS:
@@ -202,7 +201,7 @@ def init_state(
         diag["taylor_skipped"] = int(form.n_params)
         return only_linear, prep, lin
     candidates = {**only_linear, "taylor": (form, start)}
-    if form.n_params * SAMPLES_PER_PARAMETER > scored:  # data-poor: regularised ones too
+    if _data_poor(form, prep):  # regularised ones too
         w = term_scales(form, prep.records)
         for alpha in RIDGE_GRID:
             candidates[f"taylor, ridge {alpha:g}"] = (form, start, (alpha, w))
@@ -250,7 +249,7 @@ class _Order:
         return {
             k: float(d["held_out_mse"])
             for k, (_, _, d) in self.refined.items()
-            if (d["stress_test"] or {}).get("passed", True)
+            if passed_stress_test(d)
         }
 
 
@@ -263,7 +262,7 @@ def _refined_order(
 
     A nonlinear plant's order is the one its nonlinear model needs: a hysteresis is a
     state that no linear model shows (the Bouc-Wen oscillator's linear models of 2 and 3
-    states are within 10 %; their cubic models a factor of 17 apart after one round).
+    states are within 10 %; their cubic models a factor of 16 apart once refined).
     """
     h = search.best_horizon(n)
     order = _Order(h, *_order_plan(s, search.model(h, n), scaled, est, held))
@@ -272,10 +271,15 @@ def _refined_order(
     if s.taylor_degrees or s.extra_terms:
         order.taylor = _taylor_start(s, order.lin, s.taylor_degrees, est, order.states, order.plan)
         form, theta, _ = order.taylor
-        scored = sum(len(y) for _, y, _ in order.plan.records) * s.n_outputs
-        if form.n_params <= min(MAX_TAYLOR_PARAMETERS, scored / SAMPLES_PER_PARAMETER):
+        if form.n_params <= MAX_TAYLOR_PARAMETERS and not _data_poor(form, order.plan):
             order.refined["taylor"] = (form, *refine(s, form, theta, order.plan))
     return order
+
+
+def _data_poor(form: StateSpaceStructure, plan: FitPlan) -> bool:
+    """Fewer than `SAMPLES_PER_PARAMETER` scored samples (times outputs) per parameter."""
+    scored = sum(len(y) for _, y, _ in plan.records) * form.p
+    return form.n_params * SAMPLES_PER_PARAMETER > scored
 
 
 def held_out_free_run(

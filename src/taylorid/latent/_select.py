@@ -28,7 +28,7 @@ import numpy as np
 
 from ..dynamics._branches import START_WEIGHT, add_branches
 from ._settings import FitPlan, Settings
-from ._stages import held_out_mse, refine
+from ._stages import held_out_mse, passed_stress_test, refine
 
 __all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
 
@@ -75,7 +75,7 @@ def refine_and_select(
         refined[name] = (form, theta)
 
     def passed(k: str) -> bool:
-        return bool((table[k]["stress_test"] or {}).get("passed", True))
+        return passed_stress_test(table[k])
 
     for name, (form, theta0, *ridge) in candidates.items():
         candidate(name, form, theta0, ridge[0] if ridge else None)

@@ -37,6 +37,7 @@ __all__ = [
     "local_growth",
     "minimise",
     "optimiser_bytes",
+    "passed_stress_test",
     "refine",
     "robust",
     "split_records",
@@ -215,6 +216,12 @@ def refine(
     own["n_parameters"] = int(form.n_params)
     own["seconds"] = time.perf_counter() - t0
     return theta, own
+
+
+def passed_stress_test(diag: dict[str, Any]) -> bool:
+    """Whether a refined candidate (its diagnostics from `refine`) passed the stress test;
+    one that was not tested (``stress_factor=None``) counts as passed."""
+    return bool((diag["stress_test"] or {}).get("passed", True))
 
 
 def _ridge_weights(ridge: tuple[float, np.ndarray] | None, win: Windows) -> np.ndarray | None:
