@@ -34,6 +34,7 @@ import numpy as np
 from ..basis._library import n_features
 from ..dynamics._record import IOSimulation, Record, as_records, is_io_data
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
+from ..dynamics._sums import dask_client, run_location
 from ..dynamics._system import TaylorSystem
 from ..exceptions import DataError, ModelFileError
 from ..files._modelfile import ModelFileMixin
@@ -222,6 +223,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         """
         t_start = _time.perf_counter()
         settings = check_settings(self)
+        client = dask_client(u, y)
         for what, given in (("input", input_names), ("output", output_names)):
             if given is not None:  # checked before the data, whose messages name them
                 check_names([str(v) for v in given], what)
@@ -234,9 +236,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self._set_scaling(records)
         scaled = [(self._scale_u(r.u), self._scale_y(r.y)) for r in records]
         est, held = split_records(scaled, settings.validation_fraction)
-        settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_)
+        settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_, client)
         _early_budget(settings, sum(len(e[1]) for e in est))
-        diag: dict[str, Any] = {}
+        diag: dict[str, Any] = {"window_sums": run_location(client)}
         if settings.structure == "lagged":
             candidates, plan = init_lagged(settings, est, held, diag)
         else:
@@ -552,7 +554,7 @@ def _early_budget(s: Any, n_samples: int) -> None:
         g_degrees = s.degrees if s.nonlinear_output else (1,)
         Lg = n_features(n + (m if s.feedthrough else 0), g_degrees, include_bias=s.include_bias)
         P = n * Lf + p * Lg
-    check_optimiser_budget(2 * max(n_samples // 256, 1), 256, n, p, P)
+    check_optimiser_budget(2 * max(n_samples // 256, 1), 256, n, m, p, P)
 
 
 def _unpack(u: Any, y: Any, init_window: Any) -> tuple[Any, Any, int | None]:

@@ -54,15 +54,19 @@ class Settings:
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
+    client: Any = None  # a dask.distributed client the windows' sums run on (`WindowSums`)
 
     @property
     def degrees(self) -> tuple[int, ...]:
         """All degrees of ``f``, the linear part included: ``(1, *taylor_degrees)``."""
         return (1, *self.taylor_degrees)
 
-    def bound_to(self, n_inputs: int, n_outputs: int, dt: float) -> Settings:
-        """These settings with the dimensions and sample time of the data."""
-        return dataclasses.replace(self, n_inputs=n_inputs, n_outputs=n_outputs, dt=float(dt))
+    def bound_to(self, n_inputs: int, n_outputs: int, dt: float, client: Any = None) -> Settings:
+        """These settings with the dimensions and sample time of the data, and the Dask
+        client its windows run on (None: this process)."""
+        return dataclasses.replace(
+            self, n_inputs=n_inputs, n_outputs=n_outputs, dt=float(dt), client=client
+        )
 
 
 @dataclass

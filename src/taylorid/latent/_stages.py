@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._sums import WindowSums, windows_per_chunk
 from ..dynamics._windows import (
     Windows,
     count_windows,
@@ -21,10 +22,9 @@ from ..dynamics._windows import (
     refresh_initial_states,
     simulate_windows,
     window_mse,
-    window_residuals,
 )
 from ..exceptions import DataError
-from ..solvers._lm import levenberg_marquardt
+from ..solvers._lm import levenberg_marquardt_sums
 from ..utils._memory import check_budget
 from ._settings import FitPlan, Settings
 
@@ -66,12 +66,13 @@ MIN_BLOCK = 10
 MIN_HELD_BLOCK = 100
 
 
-def _stage_summary(length: int, burn: int, windows: int, rounds: list[dict[str, Any]]) -> dict:
+def _stage_summary(length: int, burn: int, win: WindowSums, rounds: list[dict[str, Any]]) -> dict:
     times = [r["seconds_per_iteration"] for r in rounds if r["seconds_per_iteration"]]
     return {
         "window": length,
         "burn": burn,
-        "windows": windows,
+        "windows": win.n_windows,
+        "chunks": win.n_chunks,
         "rounds": len(rounds),
         "iterations": sum(r["iterations"] for r in rounds),
         "jacobians": sum(r["jacobians"] for r in rounds),
@@ -117,17 +118,24 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
     return est, held
 
 
-def optimiser_bytes(windows: int, length: int, n: int, p: int, n_params: int) -> float:
-    """Bytes of the stage's largest arrays: the output Jacobian (B, W, p, P), its flattened
-    copy, the state sensitivities with their RK4 temporaries (B, n, P, about six), and the
-    Gauss-Newton matrix with its eigenvectors and scaled copy (three P x P)."""
-    return 8.0 * n_params * (windows * (2 * length * p + 6 * n) + 3 * n_params)
+def optimiser_bytes(windows: int, length: int, n: int, m: int, p: int, n_params: int) -> float:
+    """Bytes of a stage's largest arrays: the windows' inputs and outputs, held whole;
+    one chunk's output Jacobian (b, W, p, P) with its flattened copy and its state
+    sensitivities with their RK4 temporaries (b, n, P, about six), the chunk cut to
+    `CHUNK_BYTES` (`WindowSums`); and the Gauss-Newton matrix with its eigenvectors and
+    scaled copy (three P x P). Beyond one chunk the record's length adds its windows'
+    data only."""
+    b = min(windows, windows_per_chunk(length, p, n_params))
+    data = windows * (length * (m + p) + n)
+    return 8.0 * (data + n_params * (b * (2 * length * p + 6 * n) + 3 * n_params))
 
 
-def check_optimiser_budget(windows: int, length: int, n: int, p: int, n_params: int) -> None:
+def check_optimiser_budget(
+    windows: int, length: int, n: int, m: int, p: int, n_params: int
+) -> None:
     """Refuse a simulation-error stage whose arrays would not fit, before allocating them."""
     check_budget(
-        optimiser_bytes(windows, length, n, p, n_params),
+        optimiser_bytes(windows, length, n, m, p, n_params),
         f"The simulation-error fit ({windows} windows of {length} samples, {p} output(s), "
         f"{n_params} parameters)",
         "use fewer states (n_states=), lower degrees, fewer inputs, shorter windows "
@@ -157,31 +165,28 @@ def minimise(
     lengths = [len(y) for _, y, _ in prep.records]
     for length, burn in prep.stages if s.max_iter > 0 else []:
         B = count_windows(lengths, length, burn) + len(prep.held.x0)
-        check_optimiser_budget(B, length, form.n, form.p, form.n_params)
+        check_optimiser_budget(B, length, form.n, form.m, form.p, form.n_params)
     stages = []
     start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best: the fallbacks, in order
     for length, burn in prep.stages if s.max_iter > 0 else []:
-        win = make_windows(prep.records, length, burn)
+        win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
         held = prep.held
         budget, best_val, rounds = int(s.max_iter), np.inf, []
         while budget > 0:
-            win = refresh_initial_states(form, theta, win, bound)
+            win.refresh(theta)
             held = refresh_initial_states(form, theta, held, bound)
-
-            def fun(th: np.ndarray, jac: bool, win: Windows = win):
-                return window_residuals(form, th, win, bound, jac)
 
             def held_cost(th: np.ndarray, held: Windows = held) -> float:
                 return window_mse(form, th, held, bound)
 
-            theta, trace = levenberg_marquardt(
-                fun,
+            theta, trace = levenberg_marquardt_sums(
+                win,
                 theta,
                 held_out=held_cost,
                 max_iter=min(ROUND, budget),
                 patience=int(s.patience),
-                ridge=_ridge_weights(ridge, win),
+                ridge=_ridge_weights(ridge, win.n_residuals),
             )
             rounds.append(trace.as_dict())
             candidates.append(theta)
@@ -190,13 +195,13 @@ def minimise(
             if val >= best_val * (1 - 1e-3):
                 break
             best_val = val
-        stages.append(_stage_summary(length, burn, len(win.x0), rounds))
+        stages.append(_stage_summary(length, burn, win, rounds))
         prep.held = held
     diag["stages"] = stages
     prep.held = start_held
     theta = robust(s, form, candidates, prep, diag)  # also its held-out MSE, in diag
     if s.max_iter > 0:
-        diag["effective_parameters"] = effective_parameters(form, theta, win, bound, ridge)
+        diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
 
@@ -224,20 +229,16 @@ def passed_stress_test(diag: dict[str, Any]) -> bool:
     return bool((diag["stress_test"] or {}).get("passed", True))
 
 
-def _ridge_weights(ridge: tuple[float, np.ndarray] | None, win: Windows) -> np.ndarray | None:
+def _ridge_weights(ridge: tuple[float, np.ndarray] | None, n_residuals: int) -> np.ndarray | None:
     """Per-parameter weights of ``|r|^2 + |p theta|^2`` for a stage's residual count."""
     if ridge is None:
         return None
     alpha, w = ridge
-    return np.sqrt(alpha * win.n_residuals) * w
+    return np.sqrt(alpha * n_residuals) * w
 
 
 def effective_parameters(
-    form: Any,
-    theta: np.ndarray,
-    win: Windows,
-    bound: float,
-    ridge: tuple[float, np.ndarray] | None,
+    theta: np.ndarray, win: WindowSums, ridge: tuple[float, np.ndarray] | None
 ) -> float:
     """Degrees of freedom ``trace((J'J + P)^+ J'J)`` at ``theta`` on the last stage's windows.
 
@@ -245,11 +246,10 @@ def effective_parameters(
     determine); with it, each direction counted by how much the data outweigh the
     penalty: what an information criterion should count.
     """
-    J = window_residuals(form, theta, win, bound, True)[1]
-    H = J.T @ J
+    H = win(theta, True)[1]
     d = np.sqrt(np.maximum(np.diag(H), 1e-300))
     Hs = H / np.outer(d, d)
-    p = _ridge_weights(ridge, win)
+    p = _ridge_weights(ridge, win.n_residuals)
     Ps = np.zeros(len(d)) if p is None else p**2 / d**2
     return float(np.trace(np.linalg.pinv(Hs + np.diag(Ps), rcond=1e-10, hermitian=True) @ Hs))
 

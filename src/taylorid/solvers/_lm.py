@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Trace", "levenberg_marquardt"]
+__all__ = ["Trace", "levenberg_marquardt", "levenberg_marquardt_sums"]
 
 #: Damping trials per iteration before giving up: the damping grows by 4**12, about 1.7e7.
 MAX_DAMPING_TRIALS = 12
@@ -65,15 +65,9 @@ def levenberg_marquardt(
     """Minimise ``|r(theta)|^2`` by Levenberg-Marquardt with column scaling.
 
     ``fun(theta, jac)`` returns the residuals and, with ``jac``, their
-    Jacobian. Each iteration solves the damped normal equations through one
-    eigendecomposition of the scaled Gauss-Newton matrix, so several damping
-    values cost little; a trial that is not finite or not better is
-    rejected and the damping raised. Trials are judged on their residuals
-    alone; the Jacobian is computed only at the point accepted. With ``held_out``, the returned
-    parameters are those of the best held-out cost seen, and the loop stops
-    after ``patience`` iterations without improving it. ``ridge`` (one weight per
-    parameter) adds Tikhonov regularisation toward zero: the cost becomes
-    ``|r|^2 + |ridge * theta|^2`` (the held-out cost is not penalised).
+    Jacobian; `levenberg_marquardt_sums` does the work on ``r'r``, ``J'J`` and
+    ``J'r``, which is all it needs (see there for the algorithm and the
+    options).
 
     Examples
     --------
@@ -85,14 +79,69 @@ def levenberg_marquardt(
     >>> th.round(6)
     array([2., 3.])
     """
+
+    def sums(th: np.ndarray, jac: bool) -> tuple[float, np.ndarray | None, np.ndarray | None]:
+        r, J = fun(th, jac)
+        rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+        return (rr, J.T @ J, J.T @ r) if jac else (rr, None, None)
+
+    return levenberg_marquardt_sums(
+        sums,
+        theta0,
+        held_out=held_out,
+        max_iter=max_iter,
+        patience=patience,
+        rtol=rtol,
+        ridge=ridge,
+    )
+
+
+def levenberg_marquardt_sums(
+    sums: Callable[[np.ndarray, bool], tuple[float, np.ndarray | None, np.ndarray | None]],
+    theta0: np.ndarray,
+    *,
+    held_out: Callable[[np.ndarray], float] | None = None,
+    max_iter: int = 100,
+    patience: int = 10,
+    rtol: float = 1e-7,
+    ridge: np.ndarray | None = None,
+) -> tuple[np.ndarray, Trace]:
+    """Levenberg-Marquardt on the sums ``(r'r, J'J, J'r)`` that ``sums(theta, jac)`` gives.
+
+    Sums over row blocks are all the method needs, so the rows (a simulation
+    window's residuals) can be computed a chunk at a time, or on a cluster
+    (`taylorid.dynamics._sums.WindowSums`), and never held at once. Without
+    ``jac``, ``sums`` returns ``(r'r, None, None)``, ``r'r`` infinite where a
+    residual is not finite.
+
+    Each iteration solves the damped normal equations through one
+    eigendecomposition of the scaled Gauss-Newton matrix, so several damping
+    values cost little; a trial that is not finite or not better is
+    rejected and the damping raised. Trials are judged on ``r'r`` alone; the
+    Gauss-Newton sums are computed only at the point accepted. With ``held_out``, the
+    returned parameters are those of the best held-out cost seen, and the loop stops
+    after ``patience`` iterations without improving it. ``ridge`` (one weight per
+    parameter) adds Tikhonov regularisation toward zero: the cost becomes
+    ``|r|^2 + |ridge * theta|^2`` (the held-out cost is not penalised).
+
+    Examples
+    --------
+    >>> A = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 2.0]]); b = np.array([1.0, 2.0, 2.0])
+    >>> def sums(th, jac):
+    ...     r = A @ th - b
+    ...     return (r @ r, A.T @ A, A.T @ r) if jac else (r @ r, None, None)
+    >>> th, tr = levenberg_marquardt_sums(sums, np.zeros(2))
+    >>> bool(np.allclose(th, np.linalg.lstsq(A, b, rcond=None)[0], atol=1e-6))
+    True
+    """
     theta = np.array(theta0, dtype=float)
     p2 = np.zeros_like(theta) if ridge is None else np.asarray(ridge, float) ** 2
 
-    def total(r: np.ndarray, th: np.ndarray) -> float:
-        return float(r @ r + p2 @ th**2) if np.all(np.isfinite(r)) else np.inf
+    def total(rr: float, th: np.ndarray) -> float:
+        return float(rr + p2 @ th**2) if np.isfinite(rr) else np.inf
 
-    r, J = fun(theta, True)
-    cost = total(r, theta)
+    rr, H0, Jr = sums(theta, True)
+    cost = total(rr, theta)
     trace = Trace(cost=[cost], jacobians=1)
     best = theta.copy()
     best_val = held_out(theta) if held_out is not None else cost
@@ -100,8 +149,8 @@ def levenberg_marquardt(
     lam, stall, since_best = 1e-3, 0, 0
     for it in range(1, max_iter + 1):
         t0 = time.perf_counter()
-        g = J.T @ r + p2 * theta
-        H = J.T @ J
+        g = Jr + p2 * theta
+        H = np.array(H0, dtype=float)
         H[np.diag_indices_from(H)] += p2
         d = np.sqrt(np.maximum(np.diag(H), 1e-300))
         w, V = np.linalg.eigh(H / np.outer(d, d))
@@ -110,8 +159,7 @@ def levenberg_marquardt(
         for _ in range(MAX_DAMPING_TRIALS):
             step = -(V @ (gs / (np.maximum(w, 0.0) + lam))) / d
             trial = theta + step
-            r_new = fun(trial, False)[0]  # residuals only: most trials are rejected
-            c_new = total(r_new, trial)
+            c_new = total(sums(trial, False)[0], trial)  # r'r only: most trials are rejected
             if c_new < cost:
                 accepted = True
                 break
@@ -121,9 +169,9 @@ def levenberg_marquardt(
             break
         lam = max(lam / DAMPING_DOWN, 1e-12)
         rel = (cost - c_new) / max(cost, 1e-300)
-        r_new, J = fun(trial, True)  # the Jacobian, at the accepted point only
+        _, H0, Jr = sums(trial, True)  # the Gauss-Newton sums, at the accepted point only
         trace.jacobians += 1
-        theta, r, cost = trial, r_new, c_new
+        theta, cost = trial, c_new
         trace.cost.append(cost)
         val = held_out(theta) if held_out is not None else cost
         trace.held_out.append(val)

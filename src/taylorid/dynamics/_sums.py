@@ -1,0 +1,199 @@
+"""The windows' squared error and Gauss-Newton sums, chunk by chunk, in process or on Dask.
+
+Levenberg-Marquardt needs three things of the windows' residuals ``r`` and
+Jacobian ``J``: ``r'r``, ``J'J`` and ``J'r``. Each is a sum over windows, so
+the windows are cut into chunks whose Jacobian stays within `CHUNK_BYTES`, and
+the chunks' sums are added. The optimiser's memory then no longer grows with
+the record: a 10^7-sample record holds its windows' inputs and outputs and one
+chunk's Jacobian at a time, not a Jacobian of 10^7 rows.
+
+`WindowSums` runs the chunks in this process (the compiled kernel spreads each
+chunk's windows over the cores, BLAS its Gram product), or, given a
+``dask.distributed`` client, on the cluster's workers: the chunks are
+scattered once, each evaluation sends the parameters, every worker simulates
+its chunks and returns their sums, and the sums are added as a binary tree of
+tasks, as the least-squares path reduces its blocks
+(`taylorid.solvers.streaming.DaskSource`). Re-estimating the windows'
+initial states runs on the workers too, so the windows never travel back.
+
+With one chunk the sums are those of the whole Jacobian, bit for bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._windows import Windows, refresh_initial_states, window_residuals
+
+__all__ = [
+    "CHUNK_BYTES",
+    "WindowSums",
+    "chunk_sums",
+    "chunk_windows",
+    "dask_client",
+    "run_location",
+    "windows_per_chunk",
+]
+
+#: Most bytes of one chunk's output Jacobian (B, W, p, P); its flattened copy after the
+#: burn-in is as large again. 128 MiB: Silverbox's and Bouc-Wen's benchmark windows are
+#: one chunk (the sums the same as the whole Jacobian's), a 10^7-sample record about 50.
+CHUNK_BYTES = 1 << 27
+
+
+def windows_per_chunk(length: int, n_outputs: int, n_params: int) -> int:
+    """How many windows of ``length`` samples a chunk holds within `CHUNK_BYTES`."""
+    per_window = 8.0 * length * n_outputs * max(n_params, 1)
+    return max(1, int(CHUNK_BYTES // per_window))
+
+
+def chunk_windows(win: Windows, per_chunk: int) -> list[Windows]:
+    """``win`` cut into chunks of at most ``per_chunk`` windows, in order."""
+    B = len(win.x0)
+    return [
+        Windows(
+            win.x0[a : a + per_chunk], win.u[a : a + per_chunk], win.y[a : a + per_chunk], win.burn
+        )
+        for a in range(0, B, per_chunk)
+    ]
+
+
+def chunk_sums(
+    form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool
+) -> tuple[float, np.ndarray | None, np.ndarray | None]:
+    """``(r'r, J'J, J'r)`` of one chunk's windows; without ``jac``, ``(r'r, None, None)``.
+
+    ``r'r`` is infinite where a residual is not finite (a diverging trial).
+    """
+    r, J = window_residuals(form, theta, win, bound, jac)
+    rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+    if not jac:
+        return rr, None, None
+    return rr, J.T @ J, J.T @ r
+
+
+def _add(a: tuple, b: tuple) -> tuple:
+    if a[1] is None:
+        return a[0] + b[0], None, None
+    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
+
+
+def _refresh(form: Any, theta: np.ndarray, win: Windows, bound: Any) -> Windows:
+    return refresh_initial_states(form, theta, win, bound)
+
+
+class WindowSums:
+    """``(r'r, J'J, J'r)`` of a stage's windows at any ``theta``, chunk by chunk.
+
+    Parameters
+    ----------
+    form : structure
+        What the windows simulate (`StateSpaceStructure`, `LaggedStructure`, ...).
+    win : Windows
+        The stage's windows.
+    bound : float or array
+        The state clip of every simulation.
+    client : dask.distributed.Client, optional
+        Where the chunks run; None runs them in this process.
+
+    Examples
+    --------
+    >>> from taylorid.dynamics import LaggedStructure, make_windows, window_residuals
+    >>> from taylorid.dynamics._sums import WindowSums
+    >>> form = LaggedStructure(1, 1, 1, 1, degrees=(1,))
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.normal(size=(200, 1)); y = np.zeros((200, 1))
+    >>> for k in range(1, 200):
+    ...     y[k] = 0.5 * y[k - 1] + u[k - 1]
+    >>> win = make_windows([(u, y, np.hstack([np.roll(y, 1, 0), np.roll(u, 1, 0)]))], 40, 5)
+    >>> theta = np.zeros(form.n_params)
+    >>> rr, H, g = WindowSums(form, win, np.inf)(theta, True)
+    >>> r, J = window_residuals(form, theta, win, np.inf, True)
+    >>> bool(np.allclose(H, J.T @ J) and np.isclose(rr, r @ r))
+    True
+    """
+
+    def __init__(self, form: Any, win: Windows, bound: Any, client: Any = None) -> None:
+        self.form, self.bound, self.client = form, bound, client
+        self.n_windows = len(win.x0)
+        self.n_residuals = win.n_residuals
+        _, W, p = win.y.shape
+        chunks = chunk_windows(win, windows_per_chunk(W, p, form.n_params))
+        self.n_chunks = len(chunks)
+        if client is None:
+            self._chunks: list[Any] = chunks
+        else:
+            self._chunks = client.scatter(chunks)
+
+    def __call__(
+        self, theta: np.ndarray, jac: bool
+    ) -> tuple[float, np.ndarray | None, np.ndarray | None]:
+        """``(r'r, J'J, J'r)`` at ``theta``; without ``jac``, ``(r'r, None, None)``."""
+        form, bound = self.form, self.bound
+        if self.client is None:
+            acc = None
+            for c in self._chunks:
+                s = chunk_sums(form, theta, c, bound, jac)
+                acc = s if acc is None else _add(acc, s)
+            return acc
+        submit = self.client.submit
+        level = [submit(chunk_sums, form, theta, c, bound, jac, pure=False) for c in self._chunks]
+        while len(level) > 1:  # a binary tree of additions, on the workers
+            nxt = [
+                submit(_add, level[i], level[i + 1], pure=False)
+                for i in range(0, len(level) - 1, 2)
+            ]
+            if len(level) % 2:
+                nxt.append(level[-1])
+            level = nxt
+        return level[0].result()
+
+    def refresh(self, theta: np.ndarray) -> None:
+        """Re-estimate every window's initial state with the model ``theta``
+        (`refresh_initial_states`), where the chunks are."""
+        if self.client is None:
+            self._chunks = [_refresh(self.form, theta, c, self.bound) for c in self._chunks]
+        else:
+            self._chunks = [
+                self.client.submit(_refresh, self.form, theta, c, self.bound, pure=False)
+                for c in self._chunks
+            ]
+
+    def mse(self, theta: np.ndarray) -> float:
+        """Mean squared error of the windows after their burn-in."""
+        return self(theta, False)[0] / self.n_residuals
+
+
+def _is_dask(a: Any) -> bool:
+    if isinstance(a, list | tuple):
+        return any(_is_dask(v) for v in a)
+    return type(a).__module__.split(".")[0] == "dask"
+
+
+def dask_client(*data: Any) -> Any:
+    """The ``dask.distributed`` client the windows run on: the active one when any of
+    ``data`` is a Dask collection (an array, a dataframe, or a list holding one), as the
+    least-squares path reduces Dask arrays on the active scheduler; None (this process)
+    otherwise, or when no distributed client is active (a local Dask scheduler runs in
+    this process anyway)."""
+    if not any(_is_dask(a) for a in data):
+        return None
+    try:
+        from distributed import get_client
+    except ImportError:
+        return None
+    try:
+        return get_client()
+    except ValueError:  # no client: the threaded or synchronous scheduler
+        return None
+
+
+def run_location(client: Any) -> str:
+    """Where the windows' sums run, for the diagnostics: ``"this process"`` or the Dask
+    scheduler's address with its number of workers."""
+    if client is None:
+        return "this process"
+    info = client.scheduler_info()
+    return f"Dask scheduler {info.get('address', '?')} ({len(info.get('workers', {}))} workers)"

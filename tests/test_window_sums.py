@@ -1,0 +1,173 @@
+"""The simulation-error fit on Gauss-Newton sums: chunked in process, and on a Dask cluster."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import taylorid as ti
+import taylorid.dynamics._sums as sums_mod
+from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
+from taylorid.dynamics._sums import WindowSums, chunk_windows, windows_per_chunk
+from taylorid.latent._init import state_space_bases
+from taylorid.latent._stages import optimiser_bytes
+from taylorid.solvers._lm import levenberg_marquardt, levenberg_marquardt_sums
+
+
+def _structure(taylor_degrees: tuple[int, ...]) -> StateSpaceStructure:
+    """Two states, one input, one output, every coefficient free."""
+    lib_f, lib_g = state_space_bases(2, 1, taylor_degrees, False, None, True, False)
+    F, G = np.zeros((2, lib_f.n_output_features_)), np.zeros((1, lib_g.n_output_features_))
+    free_f, free_g = np.ones_like(F, dtype=bool), np.ones_like(G, dtype=bool)
+    return StateSpaceStructure(2, 1, 1, lib_f, lib_g, F, G, free_f, free_g)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """A 2-state cubic structure, random parameters near a stable linear model, and the
+    windows of a 3,000-sample record."""
+    rng = np.random.default_rng(3)
+    form = _structure((2, 3))
+    theta = 0.01 * rng.normal(size=form.n_params)
+    K = 3000
+    u = rng.normal(size=(K, 1))
+    y = np.cumsum(rng.normal(size=(K, 1)), axis=0) * 0.01
+    xs = 0.1 * rng.normal(size=(K, 2))
+    win = make_windows([(u, y, xs)], 120, 20)
+    return form, theta, win
+
+
+def test_chunked_sums_equal_the_whole_jacobians(problem, monkeypatch):
+    form, theta, win = problem
+    r, J = window_residuals(form, theta, win, 1e3, True)
+    monkeypatch.setattr(sums_mod, "CHUNK_BYTES", 8 * 120 * form.n_params * 7)  # 7 windows each
+    s = WindowSums(form, win, 1e3)
+    assert s.n_chunks == -(-len(win.x0) // 7) and s.n_chunks > 3
+    rr, H, g = s(theta, True)
+    np.testing.assert_allclose(H, J.T @ J, rtol=1e-10, atol=1e-12 * np.abs(H).max())
+    np.testing.assert_allclose(g, J.T @ r, rtol=1e-10, atol=1e-12 * np.abs(g).max())
+    assert rr == pytest.approx(r @ r, rel=1e-12)
+    assert s(theta, False)[1] is None and s(theta, False)[0] == pytest.approx(rr, rel=1e-12)
+    assert s.mse(theta) == pytest.approx(r @ r / len(r), rel=1e-12)
+
+
+def test_refreshing_chunks_equals_refreshing_the_whole(problem, monkeypatch):
+    from taylorid.dynamics._windows import refresh_initial_states
+
+    form, theta, win = problem
+    whole = refresh_initial_states(form, theta, win, 1e3)
+    monkeypatch.setattr(sums_mod, "CHUNK_BYTES", 8 * 120 * form.n_params * 5)
+    s = WindowSums(form, win, 1e3)
+    s.refresh(theta)
+    np.testing.assert_allclose(np.vstack([c.x0 for c in s._chunks]), whole.x0, rtol=1e-12)
+
+
+def test_a_diverging_trial_costs_infinity_not_nan(problem):
+    form, theta, win = problem
+    wild = theta + 50.0
+    rr = WindowSums(form, win, np.inf)(wild, False)[0]
+    assert rr == np.inf
+
+
+def test_chunks_are_bounded_and_the_budget_no_longer_grows_with_the_jacobian():
+    assert windows_per_chunk(200, 1, 50) * 8 * 200 * 50 <= sums_mod.CHUNK_BYTES
+    assert windows_per_chunk(10**6, 3, 10**4) == 1  # never zero windows
+    # 10^7 samples in windows of 200: the Jacobian would be 8 * 1.2e7 * 50 bytes (4.5 GiB),
+    # the budget counts one chunk of it and the windows' data
+    B = 10**7 // 180
+    need = optimiser_bytes(B, 200, 2, 1, 1, 50)
+    assert need < 0.7 * 2**30
+    assert need > 8 * B * 200 * 2  # the windows' inputs and outputs are counted
+    win = make_windows([(np.zeros((1000, 1)), np.zeros((1000, 1)), np.zeros((1000, 2)))], 50, 10)
+    assert sum(len(c.x0) for c in chunk_windows(win, 4)) == len(win.x0)
+
+
+def test_the_sums_optimiser_is_the_residual_optimiser():
+    """`levenberg_marquardt` is `levenberg_marquardt_sums` on r'r, J'J and J'r: the same
+    iterates to the last bit."""
+    t = np.linspace(0, 1, 80)
+    y = 1.5 * np.exp(-2.0 * t) + 0.3 * np.sin(5 * t)
+
+    def fun(th, jac):
+        e = np.exp(-th[1] * t)
+        r = th[0] * e + th[2] * np.sin(5 * t) - y
+        return r, (np.column_stack([e, -th[0] * t * e, np.sin(5 * t)]) if jac else None)
+
+    def sums(th, jac):
+        r, J = fun(th, jac)
+        return (r @ r, J.T @ J, J.T @ r) if jac else (r @ r, None, None)
+
+    a, ta = levenberg_marquardt(fun, np.ones(3), ridge=np.full(3, 1e-3))
+    b, tb = levenberg_marquardt_sums(sums, np.ones(3), ridge=np.full(3, 1e-3))
+    np.testing.assert_array_equal(a, b)
+    assert ta.cost == tb.cost
+    np.testing.assert_allclose(a, [1.5, 2.0, 0.3], atol=1e-3)
+
+
+def _record(duffing_map, K=3000, seed=5):
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=K)
+    return u, duffing_map(0.5 * u) + 0.003 * rng.normal(size=K)
+
+
+def _fit(u, y):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ti.TaylorIOModel(n_states=2, degrees=(1, 2, 3), branches=None, max_iter=20).fit(u, y)
+
+
+def test_a_fit_over_many_chunks_is_the_fit_over_one(duffing_map, monkeypatch):
+    u, y = _record(duffing_map)
+    one = _fit(u, y)
+    monkeypatch.setattr(sums_mod, "CHUNK_BYTES", 1 << 14)
+    many = _fit(u, y)
+    stages = many.diagnostics_["candidates"]["taylor"]["stages"]
+    assert stages[0]["chunks"] > 5 and stages[-1]["chunks"] == stages[-1]["windows"]
+    assert one.diagnostics_["candidates"]["taylor"]["stages"][-1]["chunks"] == 1
+    assert many.diagnostics_["held_out_mse"] == pytest.approx(
+        one.diagnostics_["held_out_mse"], rel=1e-6
+    )
+    np.testing.assert_allclose(
+        many.simulate(u[:500]).y, one.simulate(u[:500]).y, rtol=1e-5, atol=1e-6
+    )
+
+
+def test_dask_arrays_fit_on_the_local_cluster_as_in_process(duffing_map, monkeypatch):
+    da = pytest.importorskip("dask.array")
+    from dask.distributed import Client, LocalCluster
+
+    u, y = _record(duffing_map)
+    ref = _fit(u, y)
+    assert ref.diagnostics_["window_sums"] == "this process"
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        with Client(cluster):
+            dist = _fit(da.from_array(u, chunks=1000), da.from_array(y, chunks=1000))
+            monkeypatch.setattr(
+                sums_mod, "CHUNK_BYTES", 1 << 16
+            )  # chunks of 3 windows: a tree of sums
+            s = WindowSums(*_small_problem(), client=Client.current())
+            _, H, g = s(np.zeros(s.form.n_params), True)
+    assert s.n_chunks >= 5
+    assert "2 workers" in dist.diagnostics_["window_sums"]
+    assert dist.diagnostics_["held_out_mse"] == pytest.approx(
+        ref.diagnostics_["held_out_mse"], rel=1e-9
+    )
+    np.testing.assert_allclose(dist.simulate(u[:500]).y, ref.simulate(u[:500]).y, rtol=1e-8)
+    form, win, bound = _small_problem()
+    r, J = window_residuals(form, np.zeros(form.n_params), win, bound, True)
+    np.testing.assert_allclose(H, J.T @ J, rtol=1e-10, atol=1e-12 * np.abs(H).max())
+    np.testing.assert_allclose(g, J.T @ r, rtol=1e-10, atol=1e-12)
+
+
+def _small_problem():
+    rng = np.random.default_rng(8)
+    form = _structure((2,))
+    K = 2000
+    win = make_windows(
+        [(rng.normal(size=(K, 1)), rng.normal(size=(K, 1)), rng.normal(size=(K, 2)))], 100, 10
+    )
+    return form, win, 1e3
