@@ -51,7 +51,15 @@ def _loop(u: np.ndarray, y: np.ndarray) -> None:
 
 
 def peak_mb() -> float:
-    """This process's peak resident memory, MB (Linux reports KiB)."""
+    """This process's peak resident memory, MB: ``VmHWM`` where Linux has it (a worker's
+    own, where ``ru_maxrss`` can carry the parent's across a fork), else ``ru_maxrss``."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 

@@ -146,13 +146,13 @@ def test_dask_arrays_fit_on_the_local_cluster_as_in_process(duffing_map, monkeyp
     ) as cluster:
         with Client(cluster):
             dist = _fit(da.from_array(u, chunks=1000), da.from_array(y, chunks=1000))
-            monkeypatch.setattr(
-                sums_mod, "CHUNK_BYTES", 1 << 16
-            )  # chunks of 3 windows: a tree of sums
+            monkeypatch.setattr(sums_mod, "CLUSTER_CHUNK_BYTES", 1 << 16)  # 3 windows a chunk
             s = WindowSums(*_small_problem(), client=Client.current())
             _, H, g = s(np.zeros(s.form.n_params), True)
     assert s.n_chunks >= 5
     assert "2 workers" in dist.diagnostics_["window_sums"]
+    for stage in dist.diagnostics_["candidates"]["taylor"]["stages"]:  # two a worker at least
+        assert stage["chunks"] >= min(4, stage["windows"])
     assert dist.diagnostics_["held_out_mse"] == pytest.approx(
         ref.diagnostics_["held_out_mse"], rel=1e-9
     )
@@ -171,3 +171,17 @@ def _small_problem():
         [(rng.normal(size=(K, 1)), rng.normal(size=(K, 1)), rng.normal(size=(K, 2)))], 100, 10
     )
     return form, win, 1e3
+
+
+def test_a_long_records_start_reads_its_first_samples_and_keeps_short_pieces_whole():
+    from taylorid.latent._stages import START_SAMPLES, start_excerpt
+
+    def piece(K, r):
+        return (np.arange(K)[:, None], np.arange(K)[:, None], slice(100, 100 + K), r)
+
+    est = [piece(500, 0), piece(10**7, 1), piece(3 * 10**6, 2)]
+    head = start_excerpt(est)
+    assert [len(e[1]) for e in head] == [500, 99_750, 99_750]
+    assert sum(len(e[1]) for e in head) == START_SAMPLES
+    assert head[1][2] == slice(100, 100 + 99_750) and head[1][1][-1, 0] == 99_749
+    assert start_excerpt(est[:1]) is not None and len(start_excerpt(est[:1])[0][1]) == 500

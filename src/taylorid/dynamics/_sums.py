@@ -10,11 +10,12 @@ chunk's Jacobian at a time, not a Jacobian of 10^7 rows.
 `WindowSums` runs the chunks in this process (the compiled kernel spreads each
 chunk's windows over the cores, BLAS its Gram product), or, given a
 ``dask.distributed`` client, on the cluster's workers: the chunks are
-scattered once, each evaluation sends the parameters, every worker simulates
-its chunks and returns their sums, and the sums are added as a binary tree of
-tasks, as the least-squares path reduces its blocks
-(`taylorid.solvers.streaming.DaskSource`). Re-estimating the windows'
-initial states runs on the workers too, so the windows never travel back.
+scattered once (chunks of `CLUSTER_CHUNK_BYTES`, at least two per worker),
+each evaluation sends the parameters, every worker simulates its chunks and
+returns their sums, and the sums are added as a binary tree of tasks, as the
+least-squares path reduces its blocks (`taylorid.solvers.streaming.DaskSource`).
+Re-estimating the windows' initial states runs on the workers too, so the
+windows never travel back.
 
 With one chunk the sums are those of the whole Jacobian, bit for bit.
 """
@@ -29,6 +30,7 @@ from ._windows import Windows, refresh_initial_states, window_residuals
 
 __all__ = [
     "CHUNK_BYTES",
+    "CLUSTER_CHUNK_BYTES",
     "WindowSums",
     "chunk_sums",
     "chunk_windows",
@@ -43,10 +45,17 @@ __all__ = [
 CHUNK_BYTES = 1 << 27
 
 
-def windows_per_chunk(length: int, n_outputs: int, n_params: int) -> int:
-    """How many windows of ``length`` samples a chunk holds within `CHUNK_BYTES`."""
+#: ... and on a cluster, 32 MiB: a worker holds its share of the windows and one chunk's
+#: Jacobian at a time (a 10^7-sample record's windows are about 150 chunks then), and
+#: many chunks spread evenly over the workers.
+CLUSTER_CHUNK_BYTES = 1 << 25
+
+
+def windows_per_chunk(length: int, n_outputs: int, n_params: int, limit: int | None = None) -> int:
+    """How many windows of ``length`` samples a chunk holds within ``limit`` bytes of
+    Jacobian (`CHUNK_BYTES` by default)."""
     per_window = 8.0 * length * n_outputs * max(n_params, 1)
-    return max(1, int(CHUNK_BYTES // per_window))
+    return max(1, int((CHUNK_BYTES if limit is None else limit) // per_window))
 
 
 def chunk_windows(win: Windows, per_chunk: int) -> list[Windows]:
@@ -119,8 +128,16 @@ class WindowSums:
         self.form, self.bound, self.client = form, bound, client
         self.n_windows = len(win.x0)
         self.n_residuals = win.n_residuals
-        _, W, p = win.y.shape
-        chunks = chunk_windows(win, windows_per_chunk(W, p, form.n_params))
+        B, W, p = win.y.shape
+        if client is None:
+            per = windows_per_chunk(W, p, form.n_params)
+        else:  # small chunks, at least two per worker
+            workers = max(len(client.scheduler_info().get("workers", {})), 1)
+            per = min(
+                windows_per_chunk(W, p, form.n_params, CLUSTER_CHUNK_BYTES),
+                max(1, -(-B // (2 * workers))),
+            )
+        chunks = chunk_windows(win, per)
         self.n_chunks = len(chunks)
         if client is None:
             self._chunks: list[Any] = chunks

@@ -31,7 +31,7 @@ from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import FitPlan, Settings
-from ._stages import ROUND, passed_stress_test, refine
+from ._stages import ROUND, passed_stress_test, refine, start_excerpt
 from .subspace import projection, projection_bytes
 
 __all__ = [
@@ -124,7 +124,8 @@ def init_state(
     """
     degs = s.taylor_degrees
     m, p = s.n_inputs, s.n_outputs
-    us, ys = [e[0] for e in est], [e[1] for e in est]
+    head = start_excerpt(est)  # a long record's start reads its first START_SAMPLES
+    us, ys = [e[0] for e in head], [e[1] for e in head]
     auto = s.n_states == "auto"
     top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states
     short, n_samples = min(len(y) for y in ys), sum(len(y) for y in ys)
@@ -216,7 +217,9 @@ def _taylor_start(
     form, theta = _state_form(s, lin, degs, s.extra_terms)
     starts = {"linear": theta}
     if s.time == "discrete":
-        starts["least squares on smoothed states"] = states_least_squares(s, form, est, states)
+        starts["least squares on smoothed states"] = states_least_squares(
+            s, form, start_excerpt(est), states
+        )
     scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
     start = min(scores, key=lambda k: scores[k])
     return form, starts[start], {"held_out_mse": scores, "chosen": start}

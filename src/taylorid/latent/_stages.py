@@ -41,6 +41,7 @@ __all__ = [
     "refine",
     "robust",
     "split_records",
+    "start_excerpt",
 ]
 
 #: The stress test calls a candidate escaped when its states pass this many times the
@@ -64,6 +65,13 @@ MIN_BLOCK = 10
 #: judge a model by, most of them spent estimating each window's state, and cut the
 #: little estimation data in two.
 MIN_HELD_BLOCK = 100
+#: The start of a long record (the subspace projections of the order and horizon search,
+#: the least squares on smoothed states) reads its first 200,000 estimation samples; the
+#: smoother and the simulation-error stages read every sample. The projections' memory and
+#: time grow with the samples (5 GiB and 38 s for 10^6 samples at the horizons tried), a
+#: linear start's error falls as one over their square root: what the refinement corrects
+#: is the start's bias, which more samples do not remove. No benchmark record is so long.
+START_SAMPLES = 200_000
 
 
 def _stage_summary(length: int, burn: int, win: WindowSums, rounds: list[dict[str, Any]]) -> dict:
@@ -116,6 +124,26 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
         for sl in (slice(a, a + h), slice(K - h, K)):
             held.append((U[sl], Y[sl], sl, r))
     return est, held
+
+
+def start_excerpt(est: list, most: int = START_SAMPLES) -> list:
+    """The estimation pieces a long record's linear-algebra start reads: at most ``most``
+    samples in all, each piece cut to its first ``L`` samples, ``L`` the largest length
+    that keeps the total within ``most`` (short pieces stay whole, so none becomes too
+    short for the horizons). See `START_SAMPLES`."""
+    lengths = sorted(len(e[1]) for e in est)
+    if sum(lengths) <= most:
+        return est
+    cap, left = 0, most
+    for i, k in enumerate(lengths):  # water-filling: the longest pieces share what is left
+        share = left // (len(lengths) - i)
+        if k > share:
+            cap = share
+            break
+        left -= k
+    return [
+        (U[:cap], Y[:cap], slice(sl.start, sl.start + min(cap, len(Y))), r) for U, Y, sl, r in est
+    ]
 
 
 def optimiser_bytes(windows: int, length: int, n: int, m: int, p: int, n_params: int) -> float:
