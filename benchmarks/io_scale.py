@@ -32,7 +32,7 @@ from taylorid import TaylorIOModel
 def record(K: int) -> tuple[np.ndarray, np.ndarray]:
     """The Duffing-like map of the tests, driven by a uniform input, with output noise."""
     rng = np.random.default_rng(0)
-    u = rng.uniform(-0.7, 0.7, size=K)
+    u = rng.uniform(-0.6, 0.6, size=K)  # 0.7 escapes once in 10^7 samples
     y = np.empty(K)
     try:
         from numba import njit

@@ -220,6 +220,15 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             Sample time (required for ``time="continuous"``; default 1).
         input_names, output_names : sequence of str, optional
             Names for ``equations()`` and the model file.
+
+        Notes
+        -----
+        Dask arrays for ``u`` and ``y`` under an active ``dask.distributed`` client
+        run the simulation-error stages' windows on its workers (their Gauss-Newton
+        sums reduced as a tree; ``diagnostics_["window_sums"]`` says where); the rest
+        runs here, and the model is the in-process one to rounding. A record longer
+        than 200,000 estimation samples starts from its first 200,000 (the subspace
+        and least-squares start); every sample is fitted.
         """
         t_start = _time.perf_counter()
         settings = check_settings(self)
@@ -265,18 +274,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         Y = np.vstack([r.y for r in records])
         self.u_mean_, self.u_std_ = _spread(U, self.input_names_, "Input")
         self.y_mean_, self.y_std_ = _spread(Y, self.output_names_, "Output")
-        same = [
-            (i, j)
-            for i in range(U.shape[1])
-            for j in range(Y.shape[1])
-            if np.array_equal(U[:, i], Y[:, j])
-        ]
-        if same:
-            i, j = same[0]
-            raise DataError(
-                f"Input {self.input_names_[i]!r} and output {self.output_names_[j]!r} are the "
-                "same signal: the model would be the identity. Give the output another column."
-            )
+        _check_distinct(U, Y, self.input_names_, self.output_names_)
 
     def _scale_u(self, U: np.ndarray) -> np.ndarray:
         return (U - self.u_mean_) / self.u_std_
@@ -509,6 +507,17 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 #: A column whose deviation is below this fraction of its largest magnitude is constant
 #: to working precision (rounding of a constant gives about 1e-16): nothing to identify.
 CONSTANT = 1e-12
+
+
+def _check_distinct(U: np.ndarray, Y: np.ndarray, u_names: list, y_names: list) -> None:
+    """Refuse an output that is one of the inputs: the model would be the identity."""
+    for i in range(U.shape[1]):
+        for j in range(Y.shape[1]):
+            if np.array_equal(U[:, i], Y[:, j]):
+                raise DataError(
+                    f"Input {u_names[i]!r} and output {y_names[j]!r} are the same signal: the "
+                    "model would be the identity. Give the output another column."
+                )
 
 
 def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.ndarray]:
