@@ -214,3 +214,32 @@ def test_python_api_save_load_of_the_lagged_form(tmp_path, duffing_map):
     b = again.predict(u[1000:], y[1000:], init_window=3)
     assert np.array_equal(a, b)
     assert again.feature_names_ == model.feature_names_
+
+
+def test_fit_on_a_dask_scheduler_gives_the_in_process_model(files, fitted):
+    pytest.importorskip("distributed")
+    from dask.distributed import LocalCluster
+
+    out = files["dir"] / "m_dask.json"
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
+                   "--states", 2, "--max-iter", 40, "-o", out, "--json",
+                   "--scheduler", cluster.scheduler_address, check=0)  # fmt: skip
+    d = json.loads(proc.stdout)["diagnostics"]
+    assert "(2 workers)" in d["window_sums"]
+    assert fitted[1]["diagnostics"]["window_sums"] == "this process"
+    assert d["held_out_mse"] == pytest.approx(fitted[1]["diagnostics"]["held_out_mse"], rel=1e-9)
+
+
+def test_an_unreachable_scheduler_is_one_line_before_the_file_is_read(files, tmp_path):
+    pytest.importorskip("distributed")
+    proc = run("fit", tmp_path / "absent.csv", "--input", "force", "--output", "pos",
+               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "--scheduler 'tcp://127.0.0.1:9'" in lines[0], proc.stderr
+    proc = run("fit", files["est"], "--state", "pos", "--input", "force", "--dt", 4,
+               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
+    assert proc.returncode == 2 and "--scheduler" in proc.stderr and "Traceback" not in proc.stderr

@@ -77,17 +77,24 @@ def fit_io_file(
     *,
     time_column: str | None = None,
     dt: float | None = None,
+    client: Any = None,
     **params: Any,
 ) -> tuple[TaylorIOModel, list[str]]:
     """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised.
 
-    ``params`` are the estimator's parameters.
+    ``params`` are the estimator's parameters; with a ``dask.distributed`` ``client``
+    (`connect_scheduler`), the columns go in as Dask arrays, so that the fit's windows
+    run on its workers.
     """
     if not outputs:
         raise DataError("an input-output fit needs --output columns (and --input columns).")
     if time_column is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
     u, y, u_names, y_names, dt_t = io_columns(read_table(data), inputs, outputs, time_column)
+    if client is not None:
+        import dask.array as da
+
+        u, y = da.from_array(u), da.from_array(y)
     model = TaylorIOModel(**params)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -95,6 +102,24 @@ def fit_io_file(
             u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
         )
     return model, _unique(str(w.message) for w in caught)
+
+
+def connect_scheduler(address: str) -> Any:
+    """A ``dask.distributed`` client of the scheduler at ``address`` (``tcp://host:8786``),
+    made as the current one; one line naming the address when it cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DataError(
+            "--scheduler needs dask.distributed: pip install 'taylorid[dask]'."
+        ) from None
+    try:
+        return Client(address, timeout=10, set_as_default=True)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DataError(
+            f"--scheduler {address!r}: cannot reach a Dask scheduler ({reason})."
+        ) from None
 
 
 def _unique(messages: Any) -> list[str]:

@@ -144,6 +144,13 @@ def fit(
             "auto (default, tanh), none, or kinds such as tanh,abs."
         ),
     ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="Input-output models: a Dask scheduler's address (tcp://host:8786) whose "
+            "workers simulate the fit's windows (taylorid[dask])."
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
     """Fit a model to a data file, save it, print its equations and diagnostics.
@@ -248,7 +255,7 @@ _STATE_ONLY = (
     "spacing",
     "seed",
 )
-_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter", "branches")
+_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter", "branches", "scheduler")
 
 
 def _branches_option(text: str, lagged: bool) -> Any:
@@ -284,7 +291,7 @@ def _fit_io(
     Every parameter not given on the command line is the estimator's own default.
     """
     from ..latent._model import TaylorIOModel
-    from ._io_jobs import fit_io_file
+    from ._io_jobs import connect_scheduler, fit_io_file
 
     if not outputs:
         raise DataError(
@@ -319,8 +326,15 @@ def _fit_io(
         if not states.isdigit() or int(states) < 1:
             raise DataError(f"--states takes a positive integer or auto, got {states!r}.")
         params["n_states"] = int(states)
-    with status(f"fitting {data.name}"):
-        model, warned = fit_io_file(data, inputs, outputs, time_column=time, dt=dt, **params)
+    client = connect_scheduler(given["scheduler"]) if "scheduler" in given else None
+    try:
+        with status(f"fitting {data.name}"):
+            model, warned = fit_io_file(
+                data, inputs, outputs, time_column=time, dt=dt, client=client, **params
+            )
+    finally:
+        if client is not None:
+            client.close()
     for w in warned:
         echo(f"warning: {w}", err=True)
     columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
