@@ -146,10 +146,9 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
-        orders[pick] = _refined_order(s, search, pick, scaled, est, held)
+        orders[pick] = _refined_order(s, search, pick, scaled, est, held, False)
         if pick + 1 <= n_data:  # a quick refinement: a halving shows in a round
-            quick = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
-            orders[pick + 1] = _refined_order(quick, search, pick + 1, scaled, est, held)
+            orders[pick + 1] = _refined_order(s, search, pick + 1, scaled, est, held, True)
         errors = {k: o.errors() for k, o in orders.items()}
         diag["order_refinement"] = {str(k): e for k, e in errors.items()}
         best = {k: min(e.values(), default=np.inf) for k, e in errors.items()}
@@ -257,7 +256,7 @@ class _Order:
 
 
 def _refined_order(
-    s: Settings, search: OrderSearch, n: int, scaled: list, est: list, held: list
+    s: Settings, search: OrderSearch, n: int, scaled: list, est: list, held: list, quick: bool
 ) -> _Order:
     """Order ``n`` with its linear model and, where the fit has Taylor terms and the data
     enough samples for them, its Taylor candidate refined by simulation error (`refine`),
@@ -266,9 +265,15 @@ def _refined_order(
     A nonlinear plant's order is the one its nonlinear model needs: a hysteresis is a
     state that no linear model shows (the Bouc-Wen oscillator's linear models of 2 and 3
     states are within 10 %; their cubic models a factor of 16 apart once refined).
+    ``quick``: one round (`ROUND` iterations) of the short windows' stage only, enough to
+    show a halving; the plan keeps all its stages for a refinement in full.
     """
     h = search.best_horizon(n)
     order = _Order(h, *_order_plan(s, search.model(h, n), scaled, est, held))
+    stages = order.plan.stages
+    if quick:
+        s = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
+        order.plan.stages = stages[:1]
     form, theta = _state_form(s, order.lin, (), ())
     order.refined["linear"] = (form, *refine(s, form, theta, order.plan))
     if s.taylor_degrees or s.extra_terms:
@@ -276,6 +281,7 @@ def _refined_order(
         form, theta, _ = order.taylor
         if form.n_params <= MAX_TAYLOR_PARAMETERS and not _data_poor(form, order.plan):
             order.refined["taylor"] = (form, *refine(s, form, theta, order.plan))
+    order.plan.stages = stages
     return order
 
 
