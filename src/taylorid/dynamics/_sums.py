@@ -109,18 +109,19 @@ class WindowSums:
 
     Examples
     --------
-    >>> from taylorid.dynamics import LaggedStructure, make_windows, window_residuals
-    >>> from taylorid.dynamics._sums import WindowSums
-    >>> form = LaggedStructure(1, 1, 1, 1, degrees=(1,))
+    >>> from taylorid import MonomialLibrary
+    >>> from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
+    >>> lib = MonomialLibrary((1, 2)).build(3)  # over [x1, x2, u]
+    >>> F, G = np.zeros((2, lib.n_output_features_)), np.zeros((1, lib.n_output_features_))
+    >>> form = StateSpaceStructure(2, 1, 1, lib, lib, F, G, F == 0, G == 0)
     >>> rng = np.random.default_rng(0)
-    >>> u = rng.normal(size=(200, 1)); y = np.zeros((200, 1))
-    >>> for k in range(1, 200):
-    ...     y[k] = 0.5 * y[k - 1] + u[k - 1]
-    >>> win = make_windows([(u, y, np.hstack([np.roll(y, 1, 0), np.roll(u, 1, 0)]))], 40, 5)
-    >>> theta = np.zeros(form.n_params)
-    >>> rr, H, g = WindowSums(form, win, np.inf)(theta, True)
+    >>> u, y, x = rng.normal(size=(500, 1)), rng.normal(size=(500, 1)), rng.normal(size=(500, 2))
+    >>> win = make_windows([(u, y, x)], 40, 5)
+    >>> theta = 0.01 * rng.normal(size=form.n_params)
+    >>> sums = WindowSums(form, win, np.inf)
+    >>> rr, H, g = sums(theta, True)
     >>> r, J = window_residuals(form, theta, win, np.inf, True)
-    >>> bool(np.allclose(H, J.T @ J) and np.isclose(rr, r @ r))
+    >>> bool(np.allclose(H, J.T @ J) and np.allclose(g, J.T @ r) and np.isclose(rr, r @ r))
     True
     """
 

@@ -18,7 +18,8 @@ A state-space structure over monomials runs in the compiled kernel
 (`taylorid.dynamics._kernels`, Numba) where it is installed; everything else,
 and every structure without Numba, in the NumPy loop below.
 
-`taylorid.solvers.levenberg_marquardt` minimises the windows' squared error.
+`taylorid.solvers.levenberg_marquardt_sums` minimises the windows' squared error on
+their Gauss-Newton sums (`taylorid.dynamics._sums.WindowSums`, chunk by chunk).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ takes a block source (`streaming`), so in-memory, re-read and Dask data share on
 from . import streaming
 from ._fitting import FittedEquations, solve_equations
 from ._frols import frols
-from ._lm import Trace, levenberg_marquardt
+from ._lm import Trace, levenberg_marquardt, levenberg_marquardt_sums
 from ._solvers import (
     STLSQ,
     ExactSolver,
@@ -31,6 +31,7 @@ __all__ = [
     "frols",
     "get_solver",
     "levenberg_marquardt",
+    "levenberg_marquardt_sums",
     "list_solvers",
     "register_solver",
     "solve_equations",

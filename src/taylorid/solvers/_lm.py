@@ -55,19 +55,14 @@ class Trace:
 def levenberg_marquardt(
     fun: Callable[[np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
     theta0: np.ndarray,
-    *,
-    held_out: Callable[[np.ndarray], float] | None = None,
-    max_iter: int = 100,
-    patience: int = 10,
-    rtol: float = 1e-7,
-    ridge: np.ndarray | None = None,
+    **options: Any,
 ) -> tuple[np.ndarray, Trace]:
     """Minimise ``|r(theta)|^2`` by Levenberg-Marquardt with column scaling.
 
     ``fun(theta, jac)`` returns the residuals and, with ``jac``, their
     Jacobian; `levenberg_marquardt_sums` does the work on ``r'r``, ``J'J`` and
-    ``J'r``, which is all it needs (see there for the algorithm and the
-    options).
+    ``J'r``, which is all it needs, and takes the ``options`` (``held_out``,
+    ``max_iter``, ``patience``, ``rtol``, ``ridge``; see there).
 
     Examples
     --------
@@ -85,15 +80,7 @@ def levenberg_marquardt(
         rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
         return (rr, J.T @ J, J.T @ r) if jac else (rr, None, None)
 
-    return levenberg_marquardt_sums(
-        sums,
-        theta0,
-        held_out=held_out,
-        max_iter=max_iter,
-        patience=patience,
-        rtol=rtol,
-        ridge=ridge,
-    )
+    return levenberg_marquardt_sums(sums, theta0, **options)
 
 
 def levenberg_marquardt_sums(
