@@ -20,11 +20,11 @@ simulations) runs in this process in both fits.
 from __future__ import annotations
 
 import argparse
-import resource
 import time
 import warnings
 
 import numpy as np
+from run import peak_rss_mb  # a script beside this one (a spawned worker has its path)
 
 from taylorid import TaylorIOModel
 
@@ -50,19 +50,6 @@ def _loop(u: np.ndarray, y: np.ndarray) -> None:
         a, b = 0.8 * a + 0.3 * b, -0.3 * a + 0.8 * b + u[k] - 0.2 * a**3
 
 
-def peak_mb() -> float:
-    """This process's peak resident memory, MB: ``VmHWM`` where Linux has it (a worker's
-    own, where ``ru_maxrss`` can carry the parent's across a fork), else ``ru_maxrss``."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
 def fit(u, y, max_iter: int) -> tuple[TaylorIOModel, float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -86,14 +73,14 @@ def main() -> None:
     K = int(args.samples)
     u, y = record(K)
     local, t_local = fit(u, y, args.max_iter)
-    mem_local = peak_mb()
+    mem_local = peak_rss_mb()
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
         with Client(cluster) as client:
             U, Y = da.from_array(u, chunks=K // 8), da.from_array(y, chunks=K // 8)
             dist, t_dist = fit(U, Y, args.max_iter)
-            workers = client.run(peak_mb)
+            workers = client.run(peak_rss_mb)
     d = dist.diagnostics_
     stages = [(s["window"], s["windows"], s["chunks"]) for s in d["candidates"]["taylor"]["stages"]]
     print(f"samples {K}, parameters {dist.form_.n_params}, max_iter {args.max_iter}")

@@ -55,19 +55,13 @@ def _reset_peak() -> float:
     except OSError:
         pass
     cur = _status_mb("VmRSS")
-    return _rss_mb() if cur is None else cur
+    return peak_rss_mb() if cur is None else cur
 
 
-def _rss_mb() -> float:
+def peak_rss_mb() -> float:
     """Peak RSS of this process in MB (VmHWM: unlike ru_maxrss it is not inherited over exec)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = _status_mb("VmHWM")
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 if peak is None else peak
 
 
 def _make_data(n: int, folder: Path | None = None):
@@ -88,7 +82,7 @@ def _make_data(n: int, folder: Path | None = None):
 def _rss_anon_mb() -> float:
     """Anonymous resident memory in MB: RSS less the (reclaimable) pages of mapped files."""
     v = _status_mb("RssAnon")
-    return _rss_mb() if v is None else v
+    return peak_rss_mb() if v is None else v
 
 
 def _selection(n: int, mapped: bool) -> dict:
@@ -244,7 +238,7 @@ def _one(method: str, n: int, ref_file: str | None) -> dict:
         coef = _fit_once(method, x, u, xd, n)
         seconds = min(seconds, time.perf_counter() - t0)
         if rep == 0:  # before any floor call: the method's own memory
-            extra = max(_rss_mb() - base, 0.0)
+            extra = max(peak_rss_mb() - base, 0.0)
         if paired:  # the floor in the same process, call for call: the same machine load
             t0 = time.perf_counter()
             floor()
