@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ..solvers._lm import residual_sums
+from ..utils._optional import is_dask
 from ._windows import Windows, refresh_initial_states, window_residuals
 
 __all__ = [
@@ -72,25 +74,16 @@ def chunk_windows(win: Windows, per_chunk: int) -> list[Windows]:
 def chunk_sums(
     form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool
 ) -> tuple[float, np.ndarray | None, np.ndarray | None]:
-    """``(r'r, J'J, J'r)`` of one chunk's windows; without ``jac``, ``(r'r, None, None)``.
-
-    ``r'r`` is infinite where a residual is not finite (a diverging trial).
-    """
+    """``(r'r, J'J, J'r)`` of one chunk's windows (`residual_sums`); without ``jac``,
+    ``(r'r, None, None)``."""
     r, J = window_residuals(form, theta, win, bound, jac)
-    rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
-    if not jac:
-        return rr, None, None
-    return rr, J.T @ J, J.T @ r
+    return residual_sums(r, J)
 
 
 def _add(a: tuple, b: tuple) -> tuple:
     if a[1] is None:
         return a[0] + b[0], None, None
     return a[0] + b[0], a[1] + b[1], a[2] + b[2]
-
-
-def _refresh(form: Any, theta: np.ndarray, win: Windows, bound: Any) -> Windows:
-    return refresh_initial_states(form, theta, win, bound)
 
 
 class WindowSums:
@@ -131,19 +124,15 @@ class WindowSums:
         self.n_residuals = win.n_residuals
         B, W, p = win.y.shape
         if client is None:
-            per = windows_per_chunk(W, p, form.n_params)
-        else:  # small chunks, at least two per worker
+            self._chunks: list[Any] = chunk_windows(win, windows_per_chunk(W, p, form.n_params))
+        else:  # small chunks, at least two per worker, scattered once
             workers = max(len(client.scheduler_info().get("workers", {})), 1)
             per = min(
                 windows_per_chunk(W, p, form.n_params, CLUSTER_CHUNK_BYTES),
                 max(1, -(-B // (2 * workers))),
             )
-        chunks = chunk_windows(win, per)
-        self.n_chunks = len(chunks)
-        if client is None:
-            self._chunks: list[Any] = chunks
-        else:
-            self._chunks = client.scatter(chunks)
+            self._chunks = client.scatter(chunk_windows(win, per))
+        self.n_chunks = len(self._chunks)
 
     def __call__(
         self, theta: np.ndarray, jac: bool
@@ -172,10 +161,14 @@ class WindowSums:
         """Re-estimate every window's initial state with the model ``theta``
         (`refresh_initial_states`), where the chunks are."""
         if self.client is None:
-            self._chunks = [_refresh(self.form, theta, c, self.bound) for c in self._chunks]
+            self._chunks = [
+                refresh_initial_states(self.form, theta, c, self.bound) for c in self._chunks
+            ]
         else:
             self._chunks = [
-                self.client.submit(_refresh, self.form, theta, c, self.bound, pure=False)
+                self.client.submit(
+                    refresh_initial_states, self.form, theta, c, self.bound, pure=False
+                )
                 for c in self._chunks
             ]
 
@@ -184,10 +177,9 @@ class WindowSums:
         return self(theta, False)[0] / self.n_residuals
 
 
-def _is_dask(a: Any) -> bool:
-    if isinstance(a, list | tuple):
-        return any(_is_dask(v) for v in a)
-    return type(a).__module__.split(".")[0] == "dask"
+def _holds_dask(a: Any) -> bool:
+    """A Dask collection, or a list or tuple holding one (several records)."""
+    return any(map(_holds_dask, a)) if isinstance(a, list | tuple) else is_dask(a)
 
 
 def dask_client(*data: Any) -> Any:
@@ -196,7 +188,7 @@ def dask_client(*data: Any) -> Any:
     least-squares path reduces Dask arrays on the active scheduler; None (this process)
     otherwise, or when no distributed client is active (a local Dask scheduler runs in
     this process anyway)."""
-    if not any(_is_dask(a) for a in data):
+    if not any(map(_holds_dask, data)):
         return None
     try:
         from distributed import get_client

@@ -270,18 +270,17 @@ def _refined_order(
     """
     h = search.best_horizon(n)
     order = _Order(h, *_order_plan(s, search.model(h, n), scaled, est, held))
-    stages = order.plan.stages
+    plan = order.plan
     if quick:
         s = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
-        order.plan.stages = stages[:1]
+        plan = dataclasses.replace(plan, stages=plan.stages[:1])
     form, theta = _state_form(s, order.lin, (), ())
-    order.refined["linear"] = (form, *refine(s, form, theta, order.plan))
+    order.refined["linear"] = (form, *refine(s, form, theta, plan))
     if s.taylor_degrees or s.extra_terms:
-        order.taylor = _taylor_start(s, order.lin, s.taylor_degrees, est, order.states, order.plan)
+        order.taylor = _taylor_start(s, order.lin, s.taylor_degrees, est, order.states, plan)
         form, theta, _ = order.taylor
-        if form.n_params <= MAX_TAYLOR_PARAMETERS and not _data_poor(form, order.plan):
-            order.refined["taylor"] = (form, *refine(s, form, theta, order.plan))
-    order.plan.stages = stages
+        if form.n_params <= MAX_TAYLOR_PARAMETERS and not _data_poor(form, plan):
+            order.refined["taylor"] = (form, *refine(s, form, theta, plan))
     return order
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Trace", "levenberg_marquardt", "levenberg_marquardt_sums"]
+__all__ = ["Trace", "levenberg_marquardt", "levenberg_marquardt_sums", "residual_sums"]
 
 #: Damping trials per iteration before giving up: the damping grows by 4**12, about 1.7e7.
 MAX_DAMPING_TRIALS = 12
@@ -77,10 +77,18 @@ def levenberg_marquardt(
 
     def sums(th: np.ndarray, jac: bool) -> tuple[float, np.ndarray | None, np.ndarray | None]:
         r, J = fun(th, jac)
-        rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
-        return (rr, J.T @ J, J.T @ r) if jac else (rr, None, None)
+        return residual_sums(r, J if jac else None)
 
     return levenberg_marquardt_sums(sums, theta0, **options)
+
+
+def residual_sums(
+    r: np.ndarray, J: np.ndarray | None
+) -> tuple[float, np.ndarray | None, np.ndarray | None]:
+    """``(r'r, J'J, J'r)`` of residuals and their Jacobian; ``(r'r, None, None)`` without
+    one. ``r'r`` is infinite where a residual is not finite (a diverging trial)."""
+    rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
+    return (rr, None, None) if J is None else (rr, J.T @ J, J.T @ r)
 
 
 def levenberg_marquardt_sums(

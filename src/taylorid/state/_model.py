@@ -27,6 +27,7 @@ from ..reporting._printing import EquationsMixin
 from ..reporting._validation import ValidationReport, validate_states
 from ..solvers._fitting import solve_equations
 from ..solvers._solvers import LeastSquares, Solver, get_solver
+from ..utils._optional import is_dask
 from ..utils._params import ParamsMixin, clone
 from ..utils._validation import (
     as_2d,
@@ -85,10 +86,6 @@ def _abs_max(arrays: Sequence[np.ndarray], step: int = 1 << 16) -> np.ndarray:
 def _raw_abs_max(x: Any, *_: Any) -> np.ndarray:
     """Largest ``|x|`` per column of a task's raw state block (the rest are ignored)."""
     return _abs_max([np.asarray(x, dtype=np.float64)])
-
-
-def _is_dask(a: Any) -> bool:
-    return type(a).__module__.split(".")[0] == "dask"
 
 
 class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
@@ -236,7 +233,7 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
         """
         names_kw = {"state_names": state_names, "input_names": input_names}
         names_kw["output_names"] = output_names
-        if _is_dask(x):
+        if is_dask(x):
             return self.fit_dask(x, u, x_dot=x_dot, t=t, y=y, **names_kw)
         form = self._formulation()
         trajs, names = collect(x, u, x_dot, t, y, *names_kw.values())

@@ -16,6 +16,11 @@ _EXTRAS = {
 }
 
 
+def is_dask(a: object) -> bool:
+    """Whether ``a`` is a Dask collection (an array, a dataframe), without importing Dask."""
+    return type(a).__module__.split(".")[0] == "dask"
+
+
 def require(module: str) -> ModuleType:
     """Import ``module`` or raise ImportError naming the extra that installs it."""
     try:
