@@ -255,3 +255,22 @@ def test_a_bouc_wen_oscillator_gets_its_hysteresis_state():
     assert model.diagnostics_["selection"]["chosen"] != "linear"
     err, err_lin = _against_linear(model, u[4000:], y[4000:])
     assert err < 0.2 * err_lin, (err, err_lin)
+
+
+def test_a_long_record_starts_from_an_excerpt_and_still_beats_its_linear_model(
+    duffing_map, monkeypatch
+):
+    """A long record (here 8,000 samples with the excerpt cut to 1,500, as 10^7 samples
+    are cut to 200,000) starts from its first samples and is fitted on all of them."""
+    import taylorid.latent._stages as stages
+
+    monkeypatch.setattr(stages, "START_SAMPLES", 1500)
+    rng = np.random.default_rng(11)
+    u = rng.uniform(-0.6, 0.6, 10_000)
+    y = duffing_map(u) + 0.003 * rng.normal(size=len(u))
+    model = _auto(u[:8000], y[:8000], branches=None)
+    assert model.diagnostics_["start_samples"] == 1500
+    stage = model.diagnostics_["candidates"]["taylor"]["stages"][0]
+    assert stage["windows"] * (stage["window"] - stage["burn"]) > 4 * 1500  # all of it fitted
+    ours, linear = _against_linear(model, u[8000:], y[8000:])
+    assert ours < 0.5 * linear, (ours, linear)

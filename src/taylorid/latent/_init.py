@@ -126,6 +126,7 @@ def init_state(
     m, p = s.n_inputs, s.n_outputs
     head = start_excerpt(est)  # a long record's start reads its first START_SAMPLES
     us, ys = [e[0] for e in head], [e[1] for e in head]
+    diag["start_samples"] = sum(len(y) for y in ys)
     auto = s.n_states == "auto"
     top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states
     short, n_samples = min(len(y) for y in ys), sum(len(y) for y in ys)

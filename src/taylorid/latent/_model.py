@@ -228,7 +228,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         sums reduced as a tree; ``diagnostics_["window_sums"]`` says where); the rest
         runs here, and the model is the in-process one to rounding. A record longer
         than 200,000 estimation samples starts from its first 200,000 (the subspace
-        and least-squares start); every sample is fitted.
+        and least-squares start, ``diagnostics_["start_samples"]``); every sample is
+        fitted.
         """
         t_start = _time.perf_counter()
         settings = check_settings(self)

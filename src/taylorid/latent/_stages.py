@@ -126,11 +126,12 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
     return est, held
 
 
-def start_excerpt(est: list, most: int = START_SAMPLES) -> list:
+def start_excerpt(est: list, most: int | None = None) -> list:
     """The estimation pieces a long record's linear-algebra start reads: at most ``most``
     samples in all, each piece cut to its first ``L`` samples, ``L`` the largest length
     that keeps the total within ``most`` (short pieces stay whole, so none becomes too
     short for the horizons). See `START_SAMPLES`."""
+    most = START_SAMPLES if most is None else int(most)
     lengths = sorted(len(e[1]) for e in est)
     if sum(lengths) <= most:
         return est
