@@ -37,6 +37,7 @@ from .differentiation import (
 )
 from .dynamics import (
     BranchedStructure,
+    HystereticStructure,
     IOSimulation,
     LaggedStructure,
     Linearization,
@@ -87,6 +88,7 @@ __all__ = [
     "Differentiator",
     "ExactSolver",
     "FiniteDifference",
+    "HystereticStructure",
     "IOSimulation",
     "IllConditionedWarning",
     "KalmanSmoother",

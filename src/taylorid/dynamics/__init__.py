@@ -3,12 +3,13 @@
 `TaylorSystem` is what both estimators produce (``system_``) and what simulation,
 linearisation, validation, reports, export and files take. Its equations are a
 `Structure`: `StateSpaceStructure` (states, latent or measured), `BranchedStructure`
-(with branches on learned directions beside the Taylor terms) or `LaggedStructure`
-(the lagged-output form). `Record` is one experiment's data, `Simulation` every
-simulation's result.
+(with branches on learned directions beside the Taylor terms), `HystereticStructure`
+(with a Bouc-Wen hysteresis state too) or `LaggedStructure` (the lagged-output form).
+`Record` is one experiment's data, `Simulation` every simulation's result.
 """
 
 from ._branches import BranchedStructure, add_branches
+from ._hysteresis import HystereticStructure, add_hysteresis
 from ._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
 from ._record import IOSimulation, Record, Simulation, SimulationResult, as_records, check_dt
 from ._structures import LaggedStructure, StateSpaceStructure, Structure
@@ -25,6 +26,7 @@ from .simulation import simulate_model, simulate_ode
 
 __all__ = [
     "BranchedStructure",
+    "HystereticStructure",
     "IOSimulation",
     "LaggedStructure",
     "LinearStateSpace",
@@ -38,6 +40,7 @@ __all__ = [
     "TaylorSystem",
     "Windows",
     "add_branches",
+    "add_hysteresis",
     "as_records",
     "check_dt",
     "d2c",

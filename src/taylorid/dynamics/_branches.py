@@ -107,7 +107,7 @@ class BranchedStructure(StateSpaceStructure):
         n, m, r = self.n, self.m, self.r
         W = theta[self._oW : self._oV].reshape(n, r)
         V = theta[self._oV : self._ob].reshape(n + m, r)
-        return W, V, theta[self._ob :]
+        return W, V, theta[self._ob : self._ob + r]
 
     def split(self, theta: np.ndarray) -> tuple[tuple, np.ndarray]:
         F, G = self.unpack(theta)
@@ -130,6 +130,8 @@ class BranchedStructure(StateSpaceStructure):
         """The Taylor part's rate and sensitivity (`StateSpaceStructure`) plus the branches'."""
         F, W, V, b = Fb
         v, dv = super().rate_sensitivity(x, u, F, S, basis)
+        if not self.r:  # no branches (a `HystereticStructure` may have none)
+            return v, dv
         z = np.hstack([x, u]) if self.m else x
         h, dh = self.activations(z @ V + b, S is not None)
         v = v + h @ W.T
@@ -141,7 +143,7 @@ class BranchedStructure(StateSpaceStructure):
         rows = np.arange(n)[:, None]
         dv[:, rows, self._oW + rows * r + np.arange(r)] += h[:, None, :]
         dv[:, :, self._oV : self._ob] += (Wd[:, :, None, :] * z[:, None, :, None]).reshape(B, n, -1)
-        dv[:, :, self._ob : self.n_params] += Wd
+        dv[:, :, self._ob : self._ob + r] += Wd
         return v, dv
 
     def jacobians(

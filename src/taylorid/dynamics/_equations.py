@@ -77,7 +77,8 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     s = system.structure
     F, G = s.split(system.theta)
     if isinstance(F, tuple):  # a BranchedStructure's (F, W, V, b): the branches' weights last
-        F = np.hstack([F[0], F[1]])
+        eta = [np.eye(len(F[0]))[:, -1:]] if len(F) == 5 else []  # then a hysteresis' eta
+        F = np.hstack([F[0], F[1], *eta])
     xs, _ = _variables(system)
     discrete = system.time == "discrete"
     out = []
@@ -140,17 +141,20 @@ def _term_argument(term: Any, number: Any) -> str:
 def _branch_names(system: Any, lib: Any, kind: str) -> list[str]:
     """The branches' names as ``f``'s last features (none for other structures or ``g``)."""
     s = system.structure
-    if lib is not getattr(s, "lib_f", None) or not getattr(s, "kinds", ()):
+    if lib is not getattr(s, "lib_f", None):
         return []
     form = {"text": "h{}", "latex": "h_{{{}}}", "python": "h[{}]", "c": "h[{}]"}[kind]
-    return [form.format(k + 1 if kind in ("text", "latex") else k) for k in range(s.r)]
+    kinds = getattr(s, "kinds", ())
+    out = [form.format(k + 1 if kind in ("text", "latex") else k) for k in range(len(kinds))]
+    return out + ([r"\eta" if kind == "latex" else "eta"] if hasattr(s, "hysteresis") else [])
 
 
 def _branch_code(system: Any, kind: str) -> list[str]:
     """Lines computing the branches ``h`` from ``z`` in Python or C (none without branches)."""
     s = system.structure
+    eta = _eta_code(system, kind) if hasattr(s, "hysteresis") else []
     if not getattr(s, "kinds", ()):
-        return []
+        return eta
     _, V, b = s.branches(system.theta)
     num = _py_float if kind == "python" else _c_double
     values = []
@@ -160,17 +164,43 @@ def _branch_code(system: Any, kind: str) -> list[str]:
         bare = name == "abs_times"  # the one branch form that writes its argument bare
         values.append(_kind_form(name, f"({a})" if bare else a, kind))
     if kind == "python":
-        return ["    h = np.array([", *[f"        {v}," for v in values], "    ])"]
-    return [f"    double h[{s.r}];", *[f"    h[{k}] = {v};" for k, v in enumerate(values)]]
+        return ["    h = np.array([", *[f"        {v}," for v in values], "    ])", *eta]
+    return [f"    double h[{s.r}];", *[f"    h[{k}] = {v};" for k, v in enumerate(values)], *eta]
+
+
+def _eta_code(system: Any, kind: str) -> list[str]:
+    """Lines computing a `HystereticStructure`'s drive ``v``, loop rate ``a`` and update
+    ``eta`` (``phi(a) eta`` in discrete time) in Python or C."""
+    s = system.structure
+    c, beta, gamma = s.hysteresis(system.theta)
+    py = kind == "python"
+    num, absf, exp1 = (_py_float, "abs", "np.expm1") if py else (_c_double, "fabs", "expm1")
+    drive = " + ".join(f"({num(c[j])})*z[{j}]" for j in np.flatnonzero(c)) or num(0.0)
+    zi = f"z[{s.n - 1}]"
+    sign = f"np.sign({zi})" if py else f"(double)(({zi} > 0) - ({zi} < 0))"
+    a = f"({num(beta)})*{absf}(v) + ({num(gamma)})*v*{sign}"
+    eta = f"v - a*{zi}"
+    if not s.continuous:  # the loop's exact step over a sample: phi(a) = (1 - exp(-a)) / a
+        phi = f"(-{exp1}(-a)/a if {absf}(a) > 1e-12 else 1.0)" if py else (
+            f"({absf}(a) > 1e-12 ? -{exp1}(-a)/a : 1.0)")  # fmt: skip
+        eta = f"{phi}*({eta})"
+    if py:
+        return [f"    v = {drive}", f"    a = {a}", f"    eta = {eta}"]
+    return [f"    double v = {drive};", f"    double a = {a};", f"    double eta = {eta};"]
 
 
 def _branch_lines(system: Any, names: list[str], precision: int, latex: bool) -> list[str]:
     """Each branch's definition, ``h1 = tanh(0.5 x1[k] - 0.2 u~[k] + 0.1)``, as text or LaTeX."""
     s = system.structure
+    eta = [s.hysteresis_label(system.theta, names, precision)] if hasattr(s, "hysteresis") else []
+    if latex and eta:  # eta, a and v: an aligned line each
+        parts = s.hysteresis_parts(system.theta, names, precision)
+        symbol = {"eta": "\\eta"}
+        eta = [f"{symbol.get(k, k)} &= {latex_text(v)} \\\\" for k, v in parts]
     if not getattr(s, "kinds", ()):
-        return []
+        return eta
     if not latex:
-        return s.branch_labels(system.theta, names, precision)
+        return s.branch_labels(system.theta, names, precision) + eta
     out = []
     lines = s.branch_labels(system.theta, [latex_text(nm) for nm in names], precision)
     for k, (kind, line) in enumerate(zip(s.kinds, lines, strict=True)):
@@ -178,7 +208,7 @@ def _branch_lines(system: Any, names: list[str], precision: int, latex: bool) ->
         forms = {"abs": f"\\left|{arg}\\right|", "abs_times": f"({arg})\\left|{arg}\\right|"}
         rhs = forms.get(kind, "\\" + kind + f"({arg})")
         out.append(f"h_{{{k + 1}}} &= {rhs} \\\\")
-    return out
+    return out + eta
 
 
 def _at(features: list[str], arg: str) -> list[str]:

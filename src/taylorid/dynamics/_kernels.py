@@ -9,7 +9,7 @@ as one Numba-compiled loop, with the windows spread over the cores.
 
 It applies to `StateSpaceStructure` with monomial bases (no extra terms, whose
 kinds are Python callables), and to `BranchedStructure` with ``tanh`` branches;
-every other structure takes the NumPy path. Numba
+and to `HystereticStructure` on those; every other structure takes the NumPy path. Numba
 is optional (the ``fast`` extra): without it, or with ``TAYLORID_KERNEL=numpy``
 in the environment, or under `use_kernel("numpy")`, the NumPy path runs. The
 two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
@@ -120,8 +120,13 @@ def run_windows(
     X = np.empty((B, W, n)) if states else np.empty((1, 1, 1))
     xf = np.empty((B, n))
     S = np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1))
-    if isinstance(F, tuple):  # a `BranchedStructure`'s (F, W, V, b)
-        F, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in F)
+    hy = (False, np.zeros(n + form.m), 0.0, 0.0, 0, 0)
+    if isinstance(F, tuple):  # a `BranchedStructure`'s (F, W, V, b) (and hysteresis)
+        if len(F) == 5:  # a `HystereticStructure`'s (c, beta, gamma)
+            c, beta, gamma = F[4]
+            hy = (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
+                  int(form._oc), int(form._obeta))  # fmt: skip
+        F, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in F[:4])
         br = (Wb, Vb, bb, int(form._oW), int(form._oV), int(form._ob))
     else:
         br = (np.zeros((n, 0)), np.zeros((n + form.m, 0)), np.zeros(0), 0, 0, 0)
@@ -152,6 +157,7 @@ def run_windows(
         X,
         xf,
         br,
+        hy,
     )
     return y, (dy if jac else None), (X if states else xf)
 

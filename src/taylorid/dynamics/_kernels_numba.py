@@ -70,9 +70,11 @@ def _apply(M, phi, dphi, S, jac, out, dout):  # pragma: no cover (compiled)
 
 @nb.njit(cache=True, nogil=True)
 def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
-          vs):  # fmt: skip  # pragma: no cover
-    """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` and, with ``jac``, its sensitivity
-    ``dv = f_x S (+ f_theta)``; ``br`` is ``(W, V, b, offset of W, of V, of b)``."""
+          vs, hy, discrete):  # fmt: skip  # pragma: no cover
+    """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
+    state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``; ``br`` is
+    ``(W, V, b, offset of W, of V, of b)``, ``hy`` ``(on, c, beta, gamma, offset of c,
+    of beta)`` (`HystereticStructure`)."""
     n, m = x.shape[0], uk.shape[0]
     for j in range(n):
         z[j] = x[j]
@@ -108,11 +110,53 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
                     for j in range(n + m):
                         dv[i, oV + j * r + k] += c * z[j]
                     dv[i, ob + k] += c
+    on, hc, beta, gamma, oc, obeta = hy
+    if on:  # the hysteresis, term by term as `HystereticStructure.eta`
+        _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta, discrete)
+
+
+@nb.njit(cache=True, nogil=True)
+def _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta,
+                discrete):  # fmt: skip  # pragma: no cover
+    """``phi(a) eta`` (discrete; ``eta`` continuous) into the last state's row of ``v``,
+    and its sensitivity into ``dv``."""
+    n, d, P = x.shape[0], z.shape[0], S.shape[1]
+    drive = 0.0
+    for j in range(d):
+        drive += z[j] * hc[j]
+    zz = x[n - 1]
+    sz, sv = np.sign(zz), np.sign(drive)
+    a = beta * abs(drive) + gamma * drive * sz
+    e = drive - a * zz
+    phi, dphi = 1.0, 0.0
+    if discrete:
+        if abs(a) < 1e-4:
+            phi, dphi = 1.0 - a / 2.0 + a * a / 6.0, -0.5 + a / 3.0 - a * a / 8.0
+        else:
+            em = np.exp(-min(a, 700.0))
+            phi, dphi = -np.expm1(-a) / a, (em * (1.0 + a) - 1.0) / (a * a)
+    v[n - 1] += phi * e
+    if not jac:
+        return
+    d_a = dphi * e - phi * zz
+    d_v = phi + d_a * (beta * sv + gamma * sz)
+    d_z = -phi * a
+    for q in range(P):
+        acc = 0.0
+        for j in range(n):
+            acc += hc[j] * S[j, q]
+        dv[n - 1, q] += d_v * acc + d_z * S[n - 1, q]
+    if param_jac:
+        for j in range(d):
+            dv[n - 1, oc + j] += d_v * z[j]
+        d_b, d_g = d_a * abs(drive), d_a * drive * sz  # in beta, gamma; theta holds (p, q)
+        dv[n - 1, obeta] += d_b * beta + d_g * gamma
+        dv[n - 1, obeta + 1] += d_b * gamma + d_g * beta
 
 
 @nb.njit(cache=True, parallel=True)
 def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
-         jac, param_jac, keep_states, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
+         jac, param_jac, keep_states, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
     B, W, m = u.shape
     n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
     Pf = rf.shape[0]
@@ -149,7 +193,8 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                     dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
             # the state update
             if not continuous:
-                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br, vs)
+                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
+                      vs, hy, True)  # fmt: skip
                 x[:] = v
                 if jac:
                     S[:, :] = dv
@@ -161,7 +206,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                             if jac:
                                 Ss[:, :] = S
                         _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
-                              dphi, br, vs)  # fmt: skip
+                              dphi, br, vs, hy, False)  # fmt: skip
                         wgt = 1.0 if stage in (0, 3) else 2.0
                         step = 0.5 * h if stage < 2 else h
                         if stage == 0:

@@ -17,10 +17,18 @@ import numpy as np
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._branches import BRANCH_KINDS, BranchedStructure, add_branches
+from ._hysteresis import HystereticStructure, with_hysteresis
 from ._linear import LinearStateSpace
 from ._structures import LaggedStructure, StateSpaceStructure
 
-__all__ = ["branches_json", "read_branches", "system_from_dict", "system_to_dict"]
+__all__ = [
+    "branches_json",
+    "hysteresis_json",
+    "read_branches",
+    "read_structure_terms",
+    "system_from_dict",
+    "system_to_dict",
+]
 
 _LINEAR = ("A", "B", "C", "D", "Q", "R", "S")
 
@@ -61,9 +69,9 @@ def system_to_dict(system: Any) -> dict[str, Any]:
         )
     else:
         F, G = s.unpack(system.theta)
-        branches = branches_json(s, system.theta)
-        if branches is not None:
-            d["branches"] = branches
+        for key, terms in (("branches", branches_json), ("hysteresis", hysteresis_json)):
+            if terms(s, system.theta) is not None:
+                d[key] = terms(s, system.theta)
         d.update(
             structure="state-space",
             n_states=int(s.n),
@@ -82,10 +90,42 @@ def system_to_dict(system: Any) -> dict[str, Any]:
 
 def branches_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
     """A `BranchedStructure`'s branches as JSON values (None for any other structure)."""
-    if not isinstance(form, BranchedStructure):
+    if not isinstance(form, BranchedStructure) or not form.kinds:
         return None
     W, V, b = form.branches(theta)
     return {"kinds": list(form.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
+
+
+def hysteresis_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
+    """A `HystereticStructure`'s hysteresis as JSON values (None for any other structure)."""
+    if not isinstance(form, HystereticStructure):
+        return None
+    c, beta, gamma = form.hysteresis(theta)
+    return {"c": c.tolist(), "beta": beta, "gamma": gamma}
+
+
+def read_structure_terms(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
+    """``form`` and ``theta`` with the file's ``branches`` and ``hysteresis`` (the last
+    state; each absent or null for a plain structure), every field checked."""
+    form, theta = read_branches(r, form, theta)
+    if not r.has("hysteresis"):
+        return form, theta
+    sub = r.sub("hysteresis")
+    n, m = form.n, form.m
+    if n < 2:
+        raise r.fail("hysteresis", "needs at least one state beside the hysteresis (the last).")
+    c = sub.array("c", (n + m,))
+    beta, gamma = sub.number("beta"), sub.number("gamma")
+    if not beta > abs(gamma):
+        raise sub.fail("beta", f"must exceed |gamma| = {abs(gamma):g} (a bounded loop).")
+    kinds = getattr(form, "kinds", ())
+    branches = form.branches(theta) if kinds else None
+    base = StateSpaceStructure(
+        n, m, form.p, form.lib_f, form.lib_g, *form.unpack(theta), form.free_f, form.free_g,
+        continuous=form.continuous, dt=form.dt, substeps=form.substeps,
+        feedthrough=form.feedthrough,
+    )  # fmt: skip
+    return with_hysteresis(base, theta[: base.n_params], c, beta, gamma, kinds, branches)
 
 
 def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
@@ -179,10 +219,11 @@ def system_from_dict(d: Any, where: str = "system") -> dict[str, Any]:
             feedthrough=feed and lib_g.n_features_in_ == n + m,
         )
         theta = form.pack(form.F0, form.G0)
-        form, theta = read_branches(r, form, theta)
+        form, theta = read_structure_terms(r, form, theta)
     linear = None
     if r.has("linear"):
         sub = r.sub("linear")
+        n -= isinstance(form, HystereticStructure)  # the hysteresis extends the linear model
         shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
         shapes.update(R=(p, p), S=(n, p))
         mats = {k: sub.array(k, s) for k, s in shapes.items()}

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..dynamics._linear import LinearStateSpace
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._systemdict import branches_json, read_branches
+from ..dynamics._systemdict import branches_json, hysteresis_json, read_structure_terms
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._init import lagged_basis, state_space_bases
 
@@ -54,9 +54,9 @@ def io_section(model: Any) -> dict[str, Any]:
     else:
         F, G = form.unpack(model.theta_)
         lin = model.linear_
-        branches = branches_json(form, model.theta_)
-        if branches is not None:
-            d["branches"] = branches
+        for key, terms in (("branches", branches_json), ("hysteresis", hysteresis_json)):
+            if terms(form, model.theta_) is not None:
+                d[key] = terms(form, model.theta_)
         d.update(
             coef=F.tolist(),
             coef_output=G.tolist(),
@@ -132,10 +132,11 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         F = r.array("coef", (n, lib_f.n_output_features_))
         G = r.array("coef_output", (p, lib_g.n_output_features_))
         sub = r.sub("linear")
-        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
-        shapes.update(R=(p, p), S=(n, p))
+        q = n - r.has("hysteresis")  # the linear model the hysteresis state extends
+        shapes = {"A": (q, q), "B": (q, m), "C": (p, q), "D": (p, m), "Q": (q, q)}
+        shapes.update(R=(p, p), S=(q, p))
         mats = {k: sub.array(k, s) for k, s in shapes.items()}
-        linear = LinearStateSpace(**mats, singular_values=np.ones(n))
+        linear = LinearStateSpace(**mats, singular_values=np.ones(q))
         form = StateSpaceStructure(
             n,
             m,
@@ -152,7 +153,7 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
             feedthrough=feed,
         )
         theta = form.pack(F, G)
-        form, theta = read_branches(r, form, theta)
+        form, theta = read_structure_terms(r, form, theta)
         if getattr(form, "kinds", ()):
             params["branches"] = form.kinds
     return {
