@@ -83,3 +83,34 @@ def _duffing_map(u, x0=(0.0, 0.0)):
 def duffing_map():
     """``y = duffing_map(u, x0=(0, 0))``: the input-output tests' discrete system."""
     return _duffing_map
+
+
+def _bouc_wen_record(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndarray]:
+    """The Bouc-Wen oscillator of the benchmark (its constants), a random-phase multisine of
+    5 to 150 Hz and 50 N RMS in, the displacement out with 1 % noise. The hysteresis is a
+    third state: ``z' = alpha v - beta (gamma |v| z + delta v |z|)``."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(K) / fs
+    u = sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f in np.arange(5, 150, 0.73))
+    u = 50.0 * u / u.std()
+
+    def rhs(s: np.ndarray, f: float) -> np.ndarray:
+        y, v, z = s
+        dz = 5e4 * v - 1e3 * (0.8 * abs(v) * z - 1.1 * v * abs(z))
+        return np.array([v, (f - 10.0 * v - 5e4 * y - z) / 2.0, dz])
+
+    s, out, h = np.zeros(3), np.empty(K), 1 / fs / 10
+    for i in range(K):
+        out[i] = s[0]
+        for _ in range(10):
+            k1 = rhs(s, u[i])
+            k2 = rhs(s + h / 2 * k1, u[i])
+            k3 = rhs(s + h / 2 * k2, u[i])
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + rhs(s + h * k3, u[i]))
+    return u, out + 0.01 * out.std() * rng.normal(size=K)
+
+
+@pytest.fixture(scope="session")
+def bouc_wen():
+    """``bouc_wen(K, seed)``: a record of the Bouc-Wen oscillator (`_bouc_wen_record`)."""
+    return _bouc_wen_record

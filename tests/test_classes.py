@@ -81,7 +81,8 @@ def test_an_over_parametrised_fit_is_judged_against_its_linear_model(closed_loop
     assert {"linear", "taylor", "taylor, ridge 0.001", "taylor, ridge 0.01"} <= set(
         sel["held_out_mse"]
     )
-    errors = {k: v for k, v in sel["held_out_mse"].items() if k in sel["bounded"]}
+    kept = set(sel["bounded"]) - set(sel["not_kept"])  # an extra state must halve the error
+    errors = {k: v for k, v in sel["held_out_mse"].items() if k in kept}
     assert sel["chosen"] == min(errors, key=errors.get)
     assert errors[sel["chosen"]] <= errors["linear"]
     assert model.candidates_[sel["chosen"]] is model
@@ -217,37 +218,12 @@ def test_a_saturating_vessel_is_not_left_with_a_diverging_cubic():
     assert err < 1.2 * err_narx, (err, err_narx)  # measured: 0.106 against 0.102
 
 
-def _bouc_wen(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndarray]:
-    """The Bouc-Wen oscillator of the benchmark (its constants), a random-phase multisine of
-    5 to 150 Hz and 50 N RMS in, the displacement out with 1 % noise. The hysteresis is a
-    third state: ``z' = alpha v - beta (gamma |v| z + delta v |z|)``."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(K) / fs
-    u = sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) for f in np.arange(5, 150, 0.73))
-    u = 50.0 * u / u.std()
-
-    def rhs(s: np.ndarray, f: float) -> np.ndarray:
-        y, v, z = s
-        dz = 5e4 * v - 1e3 * (0.8 * abs(v) * z - 1.1 * v * abs(z))
-        return np.array([v, (f - 10.0 * v - 5e4 * y - z) / 2.0, dz])
-
-    s, out, h = np.zeros(3), np.empty(K), 1 / fs / 10
-    for i in range(K):
-        out[i] = s[0]
-        for _ in range(10):
-            k1 = rhs(s, u[i])
-            k2 = rhs(s + h / 2 * k1, u[i])
-            k3 = rhs(s + h / 2 * k2, u[i])
-            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + rhs(s + h * k3, u[i]))
-    return u, out + 0.01 * out.std() * rng.normal(size=K)
-
-
-def test_a_bouc_wen_oscillator_gets_its_hysteresis_state():
+def test_a_bouc_wen_oscillator_gets_its_hysteresis_state(bouc_wen):
     # the hysteresis is a third state, which linear models do not show (2 and 3 states
     # refined are within 10 %): the order is chosen by the Taylor models too, 2 and 3 states
     # a factor of 16 apart after their refinement. With 2 states the best fit reached 0.18
     # against 0.30; with 3 it measures 0.019 against 0.27
-    u, y = _bouc_wen(6000, 0)
+    u, y = bouc_wen(6000, 0)
     model = _auto(u[:4000], y[:4000])
     assert model.n_states_ == 3, model.diagnostics_["order_refinement"]
     refined = model.diagnostics_["order_refinement"]

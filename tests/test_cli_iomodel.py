@@ -126,6 +126,11 @@ def test_lagged_form_from_the_command_line(files):
             "--branches applies to the state form",
         ),
         (["--state", "pos", "--time", "t", "--branches", "tanh"], "--branches is for input"),
+        (["--input", "force", "--output", "pos", "--hysteresis", "yes"], "auto, on or off"),
+        (
+            ["--input", "force", "--output", "pos", "--lags", "2,2", "--hysteresis", "on"],
+            "--hysteresis applies to the state form",
+        ),
     ],
 )
 def test_user_errors_are_one_line(files, args, message):

@@ -144,6 +144,13 @@ def fit(
             "auto (default, tanh), none, or kinds such as tanh,abs."
         ),
     ] = None,
+    hysteresis: Annotated[
+        str | None,
+        typer.Option(
+            help="Input-output models: a candidate with a Bouc-Wen hysteresis state, kept if "
+            "it wins on held-out data: auto (default, on in the state form), on or off."
+        ),
+    ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -255,7 +262,16 @@ _STATE_ONLY = (
     "spacing",
     "seed",
 )
-_IO_ONLY = ("states", "lags", "continuous", "feedthrough", "max_iter", "branches", "scheduler")
+_IO_ONLY = (
+    "states",
+    "lags",
+    "continuous",
+    "feedthrough",
+    "max_iter",
+    "branches",
+    "hysteresis",
+    "scheduler",
+)
 
 
 def _branches_option(text: str, lagged: bool) -> Any:
@@ -315,6 +331,13 @@ def _fit_io(
     lags, states = given.get("lags"), given.get("states")
     if "branches" in given:
         params["branches"] = _branches_option(given["branches"], lags is not None)
+    if "hysteresis" in given:
+        choice = {"auto": "auto", "on": True, "off": False}.get(given["hysteresis"])
+        if choice is None:
+            raise DataError(f"--hysteresis takes auto, on or off, got {given['hysteresis']!r}.")
+        if choice is True and lags is not None:
+            raise DataError("--hysteresis applies to the state form; leave it out with --lags.")
+        params["hysteresis"] = choice
     if lags is not None:
         if states is not None:
             raise DataError("give --lags (the lagged form) or --states, not both.")

@@ -30,7 +30,7 @@ from ..exceptions import DataError
 from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
-from ._settings import FitPlan, Settings
+from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import ROUND, passed_stress_test, refine, start_excerpt
 from .subspace import projection, projection_bytes
 
@@ -68,16 +68,6 @@ MAX_TAYLOR_PARAMETERS = 2000
 #: that so short a window cannot pin down (slow modes an integrator drifts with) count
 #: against the order that has them.
 INIT_PROTOCOL = 50
-#: With ``n_states="auto"``, the order the subspace models choose and the next one are each
-#: refined by simulation error, as linear models and (where the data hold enough samples
-#: for its terms) as Taylor models, and judged as a user runs them; the next order wins
-#: only if its best candidate halves the held-out error of the chosen order's best. A
-#: strongly nonlinear plant (stick-slip friction) can make every subspace model so poor
-#: that one state looks as good as two (refined: ten times worse); a hysteresis is a state
-#: no linear model shows (`_refined_order`); a smooth plant's best linear approximation
-#: gains a few per cent per extra state (Silverbox: 8 % from 2 to 4) that its Taylor
-#: model does not need.
-OVERRULE = 0.5
 #: An order's linear model has n (n + m + p) parameters; the search tries none with
 #: fewer than 5 scored samples (times outputs) per parameter.
 ORDER_SAMPLES = 5
@@ -173,7 +163,7 @@ def init_state(
     order = orders.get(pick) or _Order(h, *_order_plan(s, search.model(h, pick), scaled, est, held))
     lin, states, prep = order.lin, order.states, order.plan
     n = lin.n_states
-    if s.branches:
+    if s.branches or s.hysteresis:
         prep.branch_directions = branch_directions(lin, prep.records)
     form, start, diag["initialisation"] = order.taylor or _taylor_start(
         s, lin, degs, est, states, prep
@@ -670,6 +660,7 @@ def window_state(
         pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
         return form.lag_states(pad(U), pad(Y))[w]
     x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
+    x0 = np.r_[x0, np.zeros(form.n - len(x0))]  # a hysteresis state starts at 0
     bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
 
     def fun(x: np.ndarray, jac: bool):

@@ -96,6 +96,12 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         Named terms beside the monomials of ``f`` (friction: ``Term("tanh", j, eps)``),
         over ``[x, u]`` in scaled coordinates (state form) or over the lagged
         regressors (lagged form). Any registered kind (`register_term_kind`).
+    branches : "auto", sequence of str or None, default "auto"
+        State form: candidates with branches ``W h(V'[x, u] + b)`` on learned directions
+        (`BranchedStructure`; ``"auto"``: tanh ones), kept if they win on held-out data.
+    hysteresis : "auto" or bool, default "auto"
+        State form: candidates with a Bouc-Wen hysteresis state (`HystereticStructure`),
+        kept if they win on held-out data; ``"auto"`` is True in the state form.
     time : {"discrete", "continuous"}
         Continuous time integrates ``f`` by RK4 on the sample grid, input held.
     substeps : int, default 1
@@ -168,6 +174,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         include_bias: bool = True,
         extra_terms: Sequence[Any] | None = None,
         branches: str | Sequence[str] | None = "auto",
+        hysteresis: bool | str = "auto",
         time: str = "discrete",
         substeps: int = 1,
         horizon: int | None = None,
@@ -188,6 +195,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self.include_bias = include_bias
         self.extra_terms = extra_terms
         self.branches = branches
+        self.hysteresis = hysteresis
         self.time = time
         self.substeps = substeps
         self.horizon = horizon
@@ -386,15 +394,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         check_is_fitted(self, "theta_")
         U = self._scale_u(as_2d(u, "u", allow_1d=True))
         Y = self._scale_y(as_2d(y, "y", allow_1d=True))
-        w = int(init_window)
-        need = self.min_init_window
-        if w < need or w > len(Y):
-            raise DataError(
-                f"init_window={w} is too short for this model's {self.n_states_} states: it "
-                f"needs at least {need} samples (and at most the record's {len(Y)})."
-                if w < need
-                else f"init_window={w} is longer than the record ({len(Y)} samples)."
-            )
+        w = _check_init_window(int(init_window), self.min_init_window, len(Y), self.n_states_)
         return window_state(self.form_, self.theta_, getattr(self, "linear_", None), U, Y, w)
 
     def rest_state(self, u: Any = None) -> np.ndarray:
@@ -508,6 +508,18 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 #: A column whose deviation is below this fraction of its largest magnitude is constant
 #: to working precision (rounding of a constant gives about 1e-16): nothing to identify.
 CONSTANT = 1e-12
+
+
+def _check_init_window(w: int, need: int, K: int, n: int) -> int:
+    """``w`` if an init window of ``w`` samples serves ``n`` states on a ``K``-sample record."""
+    if w < need or w > K:
+        raise DataError(
+            f"init_window={w} is too short for this model's {n} states: it needs at least "
+            f"{need} samples (and at most the record's {K})."
+            if w < need
+            else f"init_window={w} is longer than the record ({K} samples)."
+        )
+    return w
 
 
 def _check_distinct(U: np.ndarray, Y: np.ndarray, u_names: list, y_names: list) -> None:

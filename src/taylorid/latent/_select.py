@@ -27,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from ..dynamics._branches import START_WEIGHT, add_branches
-from ._settings import FitPlan, Settings
+from ..dynamics._hysteresis import START_SHAPE, add_hysteresis, hysteresis_trajectory, loop
+from ..dynamics._windows import Windows
+from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
 
 __all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
@@ -36,6 +38,15 @@ __all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
 START_WEIGHTS = (START_WEIGHT, 1e-4, 1e-5, 1e-6)
 #: ... until the start's held-out error is within this factor of the model it extends.
 START_TOLERANCE = 2.0
+#: A held-out MSE (outputs scaled to unit deviation) below this is a free run's rounding:
+#: a model there is exact, and one more state has nothing to halve.
+EXACT = 1e-12
+#: The hysteresis' start grid (`_hysteresis_start`): loop shapes ``(beta, gamma)``, from
+#: loading that saturates first (``gamma > 0``: at ``1 / (beta + gamma)``) to loading that
+#: stiffens first (``gamma < 0``; bounded loops all, ``beta > |gamma|``) ...
+HYSTERESIS_SHAPES = tuple((b, r * b) for b in (0.25, 0.5, 1.0, 2.0) for r in (-0.8, -0.3, 0.3, 0.8))
+#: ... and drive scales, times the one in which a typical swing is 2.
+HYSTERESIS_SCALES = (0.25, 1.0, 4.0)
 
 
 @dataclasses.dataclass
@@ -66,13 +77,16 @@ def refine_and_select(
     """
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
+    ridges: dict[str, Any] = {}  # each candidate's regularisation (None: none)
 
-    def candidate(name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s):
+    def candidate(
+        name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s, on=plan
+    ):
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
         else:  # its held-out MSE is the one the stages' stress test ranked by
-            theta, table[name] = refine(s, form, theta0, plan, ridge)
-        refined[name] = (form, theta)
+            theta, table[name] = refine(s, form, theta0, on, ridge)
+        refined[name], ridges[name] = (form, theta), ridge
 
     def passed(k: str) -> bool:
         return passed_stress_test(table[k])
@@ -83,20 +97,32 @@ def refine_and_select(
     if not any(passed(k) and table[k]["held_out_mse"] < linear_mse for k in table):
         for name, (form, theta0, *ridge) in plan.fallbacks.items():  # lower degrees
             candidate(name, form, theta0, ridge[0] if ridge else None)
-    bases = _branch_bases(s, candidates, plan, refined, table, passed)
+    bases = _branch_bases(s, refined, ridges, table, passed, s.branches)
+    warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
     if bases:
         r = plan.branch_directions.shape[1]
         kinds = branch_kinds(s, r)
         V = plan.branch_directions[:, np.arange(len(kinds)) % r]
-        warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1) if s.max_iter else 0)
     for base, form, theta, ridge in bases:
         bform, btheta = _branch_start(form, theta, kinds, V, plan, table[base]["held_out_mse"])
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
         candidate(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # warm start
+    short = {}  # hysteresis candidates that did not halve the error of the one they extend
+    for base, form, theta, ridge in _branch_bases(s, refined, ridges, table, passed, s.hysteresis):
+        if form.lib_f.terms_ or form.lib_g.terms_:
+            continue  # extra terms (Python callables) have no place for the loop's state
+        hform, htheta, hplan = _hysteresis_start(form, theta, plan, table[base]["held_out_mse"])
+        if ridge is not None:
+            ridge = (ridge[0], np.r_[ridge[1], np.zeros(hform.n_params - form.n_params)])
+        name = f"{base} + hysteresis state"
+        candidate(name, hform, htheta, ridge, warm, hplan)
+        e, e_base = table[name]["held_out_mse"], table[base]["held_out_mse"]
+        if not (e_base > EXACT and e < OVERRULE * e_base):  # halved, and above rounding
+            short[name] = base
     errors = {k: v["held_out_mse"] for k, v in table.items()}
     bounded = {k for k in table if passed(k)}
-    pool = {k: e for k, e in errors.items() if np.isfinite(e) and k in bounded}
+    pool = {k: e for k, e in errors.items() if np.isfinite(e) and k in bounded - set(short)}
     if not pool:  # nothing passed the stress test: the lowest error, with robust's warning
         pool = {k: e for k, e in errors.items() if np.isfinite(e)} or {list(candidates)[-1]: 0}
     chosen = min(pool, key=lambda k: pool[k])
@@ -104,8 +130,10 @@ def refine_and_select(
     diag["selection"] = {
         "held_out_mse": errors,
         "bounded": sorted(bounded),
+        "not_kept": {k: f"did not halve the held-out error of {b!r}" for k, b in short.items()},
         "chosen": chosen,
-        "reason": _reason(chosen, errors, bounded),
+        "reason": _reason(chosen, {k: e for k, e in errors.items() if k not in short}, bounded)
+        + "".join(f"; {k!r} did not halve the error of {b!r}" for k, b in short.items()),
     }
     diag.update(table[chosen])
     form, theta = refined[chosen]
@@ -131,6 +159,76 @@ def _branch_start(
     return bform, btheta
 
 
+def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) -> tuple:
+    """``form`` with a hysteresis state (`add_hysteresis`), its start and its windows.
+
+    The drive is along the first output's change over a sample (a velocity, from
+    ``plan.branch_directions``), in units where a typical swing (the drive's sum over a
+    run of one sign) is 2. The loop's shape and scale are the paper's step, least
+    squares on the smoothed states: for each of `HYSTERESIS_SHAPES` and
+    `HYSTERESIS_SCALES`, the loop run along the estimation states, and the coupling
+    ``w`` that best explains what the model it extends leaves of the state equation
+    (``x[k+1] - f(x[k], u[k])``, or the derivative's difference quotient); the best pair
+    starts. Its coupling, shrunk tenfold until the start's held-out error is within
+    `START_TOLERANCE` of the model it extends (then `START_WEIGHTS`, as for branches).
+    The windows' ``z`` starts are that loop along each estimation piece from 0, the
+    held-out ones' 0 (each round re-estimates both).
+    """
+    p = plan.records[0][1].shape[1]
+    d = plan.branch_directions[: form.n + form.m, p]
+    drives = [np.hstack([X, U]) @ d for U, _, X in plan.records]
+    swing = np.mean(np.concatenate([_run_sums(v) for v in drives]))
+    d = d * (2.0 / swing if swing > 0 else 1.0)
+    step = None if form.continuous else 1.0
+    left = []  # what the model it extends leaves of each piece's state equation
+    for U, _, X in plan.records:
+        nxt = np.diff(X, axis=0) / form.dt if form.continuous else X[1:]
+        left.append(nxt - form.rate(X[:-1], U[:-1], theta))
+    best = (-np.inf, 1.0, *START_SHAPE, np.zeros(form.n))
+    R = np.vstack(left)
+    for scale in HYSTERESIS_SCALES:
+        for beta, gamma in HYSTERESIS_SHAPES:
+            z = np.concatenate([loop(scale * v, beta, gamma, step, form.dt)[:-1] for v in drives])
+            if not np.all(np.abs(z) < 1e100):  # a loop that grows without bound
+                continue
+            zz = float(z @ z)
+            if not zz > 0:
+                continue
+            w = z @ R / zz  # each state's coupling
+            gain = float(w @ w) * zz  # the squares it explains
+            if gain > best[0]:
+                best = (gain, scale, beta, gamma, w)
+    _, scale, beta, gamma, w = best
+    hform, htheta = add_hysteresis(form, theta, scale * d, 0.0, beta, gamma)
+    records = [(U, Y, np.hstack([X, hysteresis_trajectory(hform, htheta, X, U)[:, None]]))
+               for U, Y, X in plan.records]  # fmt: skip
+    held = plan.held
+    held = Windows(np.hstack([held.x0, np.zeros((len(held.x0), 1))]), held.u, held.y, held.burn)
+    hplan = dataclasses.replace(plan, records=records, held=held, refined={}, fallbacks={})
+    # the coupling w: the free entries of F's z column in the other states' rows
+    coupling = np.flatnonzero((hform._cf == _z_column(hform)) & (hform._rf < hform.n - 1))
+    peak = max(float(np.abs(w).max()), START_WEIGHTS[0])
+    for trial_w in [w * 10.0**-k for k in range(3)] + [w / peak * c for c in START_WEIGHTS]:
+        trial = htheta.copy()
+        trial[coupling] = trial_w
+        if held_out_mse(hform, trial, hplan) <= START_TOLERANCE * base:
+            break
+    return hform, trial, hplan
+
+
+def _z_column(form: Any) -> int:
+    """The column of ``form.lib_f`` that is the hysteresis state alone (degree 1)."""
+    unit = np.zeros(form.lib_f.powers_.shape[1], dtype=int)
+    unit[form.n - 1] = 1
+    return int(np.flatnonzero((form.lib_f.powers_ == unit).all(axis=1))[0])
+
+
+def _run_sums(v: np.ndarray) -> np.ndarray:
+    """The sums of ``|v|`` over each run of one sign (a swing's travel)."""
+    cut = np.flatnonzero(np.diff(np.sign(v)) != 0) + 1
+    return np.array([np.abs(part).sum() for part in np.split(v, cut) if len(part)])
+
+
 def branch_kinds(s: Settings, r: int) -> tuple[str, ...]:
     """The branches' kinds: ``r`` tanh ones for ``"auto"``, else those asked for."""
     return ("tanh",) * r if s.branches == "auto" else tuple(s.branches)
@@ -142,12 +240,11 @@ def _describe(kinds: tuple[str, ...]) -> str:
     return "branches " + ", ".join(kinds)
 
 
-def _branch_bases(
-    s: Settings, candidates: dict, plan: FitPlan, refined: dict, table: dict, passed: Any
-):
-    """The refined candidates that get branches: the linear one and the best other that
-    passed the stress test and beats it, each with its own regularisation (state form)."""
-    if not s.branches or s.structure != "state":
+def _branch_bases(s: Settings, refined: dict, ridges: dict, table: dict, passed: Any, asked: Any):
+    """The refined candidates that get branches (or a hysteresis state, refined after the
+    branched ones): the linear one and the best other so far that passed the stress test
+    and beats it, each with its own regularisation (state form; none unless ``asked``)."""
+    if not asked or s.structure != "state":
         return []
     linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
     others = [k for k in refined if k != "linear" and passed(k)]
@@ -155,13 +252,7 @@ def _branch_bases(
     bases = (["linear"] if "linear" in refined else []) + (
         [min(others, key=lambda k: table[k]["held_out_mse"])] if others else []
     )
-    out = []
-    for base in bases:
-        form, theta = refined[base]
-        entry = candidates.get(base) or plan.fallbacks.get(base) or ()
-        ridge = entry[2] if len(entry) > 2 else None
-        out.append((base, form, theta, ridge))
-    return out
+    return [(base, *refined[base], ridges[base]) for base in bases]
 
 
 def _reason(chosen: str, errors: dict[str, float], bounded: set[str]) -> str:

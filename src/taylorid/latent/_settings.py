@@ -21,8 +21,20 @@ from ..dynamics._branches import check_branch_kinds
 from ..dynamics._windows import Windows
 from ..exceptions import DataError
 
-__all__ = ["FitPlan", "Settings", "check_settings"]
+__all__ = ["OVERRULE", "FitPlan", "Settings", "check_settings"]
 
+#: With ``n_states="auto"``, the order the subspace models choose and the next one are each
+#: refined by simulation error, as linear models and (where the data hold enough samples
+#: for its terms) as Taylor models, and judged as a user runs them; the next order wins
+#: only if its best candidate halves the held-out error of the chosen order's best. A
+#: strongly nonlinear plant (stick-slip friction) can make every subspace model so poor
+#: that one state looks as good as two (refined: ten times worse); a hysteresis is a state
+#: no linear model shows (`_refined_order`); a smooth plant's best linear approximation
+#: gains a few per cent per extra state (Silverbox: 8 % from 2 to 4) that its Taylor
+#: model does not need.
+#: A hysteresis state is one more state too: it is kept only if it halves the held-out
+#: error of the candidate it extends (`taylorid.latent._select`).
+OVERRULE = 0.5
 #: The largest Taylor degree an input-output model takes: beyond it the basis of even a
 #: few states explodes and the polynomial extrapolates wildly.
 MAX_IO_DEGREE = 9
@@ -51,6 +63,7 @@ class Settings:
     stress_factor: float | None
     extra_terms: tuple[Any, ...] = ()
     branches: tuple[str, ...] | str = ()  # "auto": tanh ones, as many as the directions
+    hysteresis: bool = False  # a candidate with a Bouc-Wen hysteresis state (state form)
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
@@ -171,6 +184,13 @@ def check_settings(model: Any) -> Settings:
             raise DataError(f"branches: {exc}") from None
         if branches and model.structure != "state":
             raise DataError("branches apply to the state form (structure='state').")
+    hysteresis = getattr(model, "hysteresis", False)
+    if isinstance(hysteresis, str) and hysteresis == "auto":
+        hysteresis = model.structure == "state"  # the lagged form has no latent state to add
+    elif not isinstance(hysteresis, bool | np.bool_):
+        raise DataError(f"hysteresis must be 'auto', True or False, got {hysteresis!r}.")
+    elif hysteresis and model.structure != "state":
+        raise DataError("hysteresis applies to the state form (structure='state').")
     c = model.stress_factor
     if c is not None and (isinstance(c, bool) or not isinstance(c, int | float) or not c > 0):
         raise DataError(f"stress_factor must be a positive number or None, got {c!r}.")
@@ -194,4 +214,5 @@ def check_settings(model: Any) -> Settings:
         stress_factor=None if c is None else float(c),
         extra_terms=tuple(getattr(model, "extra_terms", None) or ()),
         branches=branches,
+        hysteresis=bool(hysteresis),
     )

@@ -363,8 +363,13 @@ def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) ->
     (continuous, per sample) to the power ``n_samples``: above `MAX_GROWTH`, a
     model that is unstable about its operating point, whose free run on a record as
     long as the estimation data would run away, however well it fits short windows.
+    A hysteresis state (`HystereticStructure`) is left out: at rest it holds its value
+    (eigenvalue 1, or 0 in continuous time) whatever its loops; the free runs of the
+    stress test judge it.
     """
     fx = form.jacobians(x[None], np.zeros((1, form.m)), theta)[0][0]
+    if hasattr(form, "hysteresis"):  # a hysteresis holds its value at rest (its memory):
+        fx = fx[:-1, :-1]  # neutral there by design, dissipative only when driven
     eig = np.linalg.eigvals(fx)
     if not np.all(np.isfinite(eig)):
         return np.inf
