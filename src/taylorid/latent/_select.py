@@ -109,7 +109,9 @@ def refine_and_select(
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
         candidate(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # warm start
     short = {}  # hysteresis candidates that did not halve the error of the one they extend
-    for base, form, theta, ridge in _branch_bases(s, refined, ridges, table, passed, s.hysteresis):
+    best = _branch_bases(s, refined, ridges, table, passed, s.hysteresis)[-1:]
+    for base, form, theta, ridge in best:  # the best so far: on the linear model where others
+        # won, it never won on the four benchmarks and costs a refinement (Silverbox, 13 s)
         if form.lib_f.terms_ or form.lib_g.terms_:
             continue  # extra terms (Python callables) have no place for the loop's state
         hform, htheta, hplan = _hysteresis_start(form, theta, plan, table[base]["held_out_mse"])
@@ -241,9 +243,10 @@ def _describe(kinds: tuple[str, ...]) -> str:
 
 
 def _branch_bases(s: Settings, refined: dict, ridges: dict, table: dict, passed: Any, asked: Any):
-    """The refined candidates that get branches (or a hysteresis state, refined after the
-    branched ones): the linear one and the best other so far that passed the stress test
-    and beats it, each with its own regularisation (state form; none unless ``asked``)."""
+    """The refined candidates that get branches (a hysteresis state, refined after the
+    branched ones, extends the last): the linear one and the best other so far that passed
+    the stress test and beats it, each with its own regularisation (state form; none
+    unless ``asked``)."""
     if not asked or s.structure != "state":
         return []
     linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
