@@ -1,4 +1,6 @@
+import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -114,3 +116,44 @@ def _bouc_wen_record(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, 
 def bouc_wen():
     """``bouc_wen(K, seed)``: a record of the Bouc-Wen oscillator (`_bouc_wen_record`)."""
     return _bouc_wen_record
+
+
+def _refused_after(model, path, section, change, field):
+    """Save ``model`` to ``path``, ``change`` its file's ``model.<section>`` dict, and check
+    that reading it back is refused with a `ModelFileError` naming ``field``."""
+    from taylorid import ModelFileError, load_model, save_model
+
+    save_model(model, path)
+    doc = json.loads(path.read_text(), parse_constant=float)
+    change(doc["model"][section])
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ModelFileError, match=re.escape(f"field '{field}'")):
+        load_model(path)
+
+
+@pytest.fixture(scope="session")
+def refused_after():
+    """``refused_after(model, path, section, change, field)``: a tampered file is refused."""
+    return _refused_after
+
+
+def _kernels_agree(form, theta, x0, u):
+    """Check that the compiled kernel gives the NumPy path's outputs (1e-12) and their
+    Jacobian in the parameters and the initial states (1e-10 of its largest entry)."""
+    from taylorid.dynamics import simulate_windows
+    from taylorid.dynamics._kernels import kernel_applies, use_kernel
+
+    pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")
+    assert kernel_applies(form)
+    out = {}
+    for k in ("numpy", "numba"):
+        with use_kernel(k):
+            out[k] = simulate_windows(form, theta, x0, u, sensitivities=True, wrt_x0=True)
+    np.testing.assert_allclose(out["numba"][0], out["numpy"][0], rtol=0, atol=1e-12)
+    assert np.abs(out["numba"][1] - out["numpy"][1]).max() < 1e-10 * np.abs(out["numpy"][1]).max()
+
+
+@pytest.fixture(scope="session")
+def kernels_agree():
+    """``kernels_agree(form, theta, x0, u)``: the compiled kernel equals the NumPy path."""
+    return _kernels_agree

@@ -1,13 +1,10 @@
 """Branches on learned directions (`BranchedStructure`): exact gradients, files, equations."""
 
-import json
-import re
-
 import numpy as np
 import pytest
 
 import taylorid as ti
-from taylorid import DataError, ModelFileError
+from taylorid import DataError
 from taylorid.dynamics import simulate_windows
 from taylorid.dynamics._branches import BRANCH_KINDS, BranchedStructure, add_branches
 from taylorid.dynamics._kernels import kernel_applies, use_kernel
@@ -55,17 +52,8 @@ def test_the_sensitivities_are_exact(kinds, continuous):
 
 
 @pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
-def test_the_compiled_kernel_gives_the_numpy_jacobian(continuous):
-    pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")
-    form, theta, x0, u = _branched(("tanh",) * 3, continuous, seed=1)
-    assert kernel_applies(form)
-    out = {}
-    for k in ("numpy", "numba"):
-        with use_kernel(k):
-            out[k] = simulate_windows(form, theta, x0, u, sensitivities=True, wrt_x0=True)
-    np.testing.assert_allclose(out["numba"][0], out["numpy"][0], rtol=0, atol=1e-12)
-    scale = np.abs(out["numpy"][1]).max()
-    assert np.abs(out["numba"][1] - out["numpy"][1]).max() < 1e-10 * scale
+def test_the_compiled_kernel_gives_the_numpy_jacobian(continuous, kernels_agree):
+    kernels_agree(*_branched(("tanh",) * 3, continuous, seed=1))
     assert not kernel_applies(_branched(("abs",), continuous)[0])  # only tanh is compiled
 
 
@@ -127,15 +115,10 @@ def test_a_branched_model_is_saved_read_and_exported(branched_model, tmp_path):
         (lambda b: b.update(V=b["V"][:1]), "model.branches.V"),
     ],
 )
-def test_tampered_branches_are_refused_naming_the_field(branched_model, tmp_path, change, field):
-    model, _, _ = branched_model
-    path = tmp_path / "b.json"
-    ti.save_model(model, path)
-    doc = json.loads(path.read_text())
-    change(doc["model"]["branches"])
-    path.write_text(json.dumps(doc))
-    with pytest.raises(ModelFileError, match=re.escape(f"field '{field}'")):
-        ti.load_model(path)
+def test_tampered_branches_are_refused_naming_the_field(
+    branched_model, tmp_path, change, field, refused_after
+):
+    refused_after(branched_model[0], tmp_path / "b.json", "branches", change, field)
 
 
 def test_branch_options_are_refused_at_once():

@@ -1,18 +1,16 @@
 """The hysteresis state (`HystereticStructure`): exact gradients, the loop, fits, files, exports."""
 
-import json
-import re
 import warnings
 
 import numpy as np
 import pytest
 
 import taylorid as ti
-from taylorid import DataError, ModelFileError
+from taylorid import DataError
 from taylorid.dynamics import simulate_windows
 from taylorid.dynamics._branches import add_branches
 from taylorid.dynamics._hysteresis import HystereticStructure, add_hysteresis
-from taylorid.dynamics._kernels import kernel_applies, use_kernel
+from taylorid.dynamics._kernels import use_kernel
 from taylorid.dynamics._structures import StateSpaceStructure
 from taylorid.latent._init import state_space_bases
 
@@ -63,16 +61,8 @@ def test_the_sensitivities_are_exact(continuous, branches):
 
 
 @pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
-def test_the_compiled_kernel_gives_the_numpy_jacobian(continuous):
-    pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")
-    form, theta, x0, u = _hysteretic(continuous, True, seed=1)
-    assert kernel_applies(form)
-    out = {}
-    for k in ("numpy", "numba"):
-        with use_kernel(k):
-            out[k] = simulate_windows(form, theta, x0, u, sensitivities=True, wrt_x0=True)
-    np.testing.assert_allclose(out["numba"][0], out["numpy"][0], rtol=0, atol=1e-12)
-    assert np.abs(out["numba"][1] - out["numpy"][1]).max() < 1e-10 * np.abs(out["numpy"][1]).max()
+def test_the_compiled_kernel_gives_the_numpy_jacobian(continuous, kernels_agree):
+    kernels_agree(*_hysteretic(continuous, True, seed=1))
 
 
 def test_zero_coupling_leaves_the_model_it_extends():
@@ -175,16 +165,9 @@ def test_a_hysteretic_model_is_saved_read_and_exported(hysteretic_model, tmp_pat
     ],
 )
 def test_a_tampered_hysteresis_is_refused_naming_the_field(
-    hysteretic_model, tmp_path, change, field
+    hysteretic_model, tmp_path, change, field, refused_after
 ):
-    model, _, _ = hysteretic_model
-    path = tmp_path / "h.json"
-    ti.save_model(model, path)
-    doc = json.loads(path.read_text(), parse_constant=lambda c: float(c))
-    change(doc["model"]["hysteresis"])
-    path.write_text(json.dumps(doc))
-    with pytest.raises(ModelFileError, match=re.escape(f"field '{field}'")):
-        ti.load_model(path)
+    refused_after(hysteretic_model[0], tmp_path / "h.json", "hysteresis", change, field)
 
 
 def test_hysteresis_options_are_refused_at_once():
