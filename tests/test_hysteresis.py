@@ -105,8 +105,8 @@ def test_the_discrete_loop_is_the_exact_step_and_saturates_at_one_over_beta_plus
 @pytest.fixture(scope="module")
 def hysteretic_model(bouc_wen):
     """The Bouc-Wen oscillator, two states and a linear basis: a hysteresis state is its
-    missing piece. With it the held-out error fell from 0.098 to 0.024, later data's NRMSE
-    from 0.30 to 0.15."""
+    missing piece. With it the held-out error fell from 0.098 to 0.027, later data's NRMSE
+    from 0.30 to 0.19."""
     u, y = bouc_wen(6000, 0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
