@@ -77,7 +77,7 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     s = system.structure
     F, G = s.split(system.theta)
     if isinstance(F, tuple):  # a BranchedStructure's (F, W, V, b): the branches' weights last
-        eta = [np.eye(len(F[0]))[:, -1:]] if len(F) == 5 else []  # then a hysteresis' eta
+        eta = [np.eye(len(F[0]))[:, -1:]] if hasattr(s, "hysteresis") else []  # then eta
         F = np.hstack([F[0], F[1], *eta])
     xs, _ = _variables(system)
     discrete = system.time == "discrete"

@@ -89,6 +89,15 @@ class HystereticStructure(BranchedStructure):
         e = math.exp(p)
         return theta[self._oc : self._obeta], e * math.cosh(q), e * math.sinh(q)
 
+    @property
+    def coupling(self) -> np.ndarray:
+        """Where ``theta`` holds the coupling ``w``: the free entries of ``F``'s ``z`` column
+        (``z`` alone, degree 1) in the other states' rows."""
+        powers = self.lib_f.powers_
+        col = np.flatnonzero((powers == np.eye(powers.shape[1], dtype=powers.dtype)[self.n - 1])
+                             .all(axis=1))[0]  # fmt: skip
+        return np.flatnonzero((self._cf == col) & (self._rf < self.n - 1))
+
     def split(self, theta: np.ndarray) -> tuple[tuple, np.ndarray]:
         (F, W, V, b), G = super().split(theta)
         return (F, W, V, b, self.hysteresis(theta)), G
@@ -271,12 +280,12 @@ def hysteresis_trajectory(
     c, beta, gamma = form.hysteresis(theta)
     n = form.n
     drive = X @ c[: n - 1] + (U @ c[n:] if form.m else 0.0)
-    return loop(drive, beta, gamma, None if form.continuous else 1.0, form.dt)
+    return loop(drive, beta, gamma, form.continuous, form.dt)
 
 
-def loop(drive: np.ndarray, beta: float, gamma: float, step: float | None, dt: float = 1.0):
+def loop(drive: np.ndarray, beta: float, gamma: float, continuous: bool, dt: float = 1.0):
     """The hysteresis ``z`` (K,) a drive ``v`` (K,) gives from ``z = 0``: the exact step of
-    the loop per sample (``step=1.0``, discrete time) or Euler's with ``dt`` (``None``).
+    the loop per sample (discrete time) or Euler's over ``dt`` (continuous).
 
     Scalar arithmetic, as fast as a NumPy loop is slow for one trajectory: the fit's
     start runs a grid of them.
@@ -287,13 +296,13 @@ def loop(drive: np.ndarray, beta: float, gamma: float, step: float | None, dt: f
         out[k] = z
         a = beta * abs(v) + (gamma * v if z > 0 else -gamma * v if z < 0 else 0.0)
         e = v - a * z
-        if step is None:
+        if continuous:
             z += dt * e
         elif abs(a) < SMALL_A:
             z += (1.0 - a / 2.0 + a * a / 6.0) * e
-        else:
-            z += -math.expm1(-min(a, 700.0)) / a * e if a > -700.0 else math.inf
-        if not math.isfinite(z):  # a loop that grows without bound: the rest of it too
+        else:  # a >= 0: beta > |gamma| (`shape_parameters`)
+            z += -math.expm1(-a) / a * e
+        if not math.isfinite(z):  # Euler's step diverging: the rest of it too
             out[k + 1 :] = math.inf
             break
     return out

@@ -122,7 +122,7 @@ def run_windows(
     S = np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1))
     hy = (False, np.zeros(n + form.m), 0.0, 0.0, 0, 0)
     if isinstance(F, tuple):  # a `BranchedStructure`'s (F, W, V, b) (and hysteresis)
-        if len(F) == 5:  # a `HystereticStructure`'s (c, beta, gamma)
+        if hasattr(form, "hysteresis"):  # a `HystereticStructure`'s (c, beta, gamma) last
             c, beta, gamma = F[4]
             hy = (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
                   int(form._oc), int(form._obeta))  # fmt: skip

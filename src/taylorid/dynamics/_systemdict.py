@@ -26,6 +26,7 @@ __all__ = [
     "hysteresis_json",
     "read_branches",
     "read_structure_terms",
+    "structure_terms_json",
     "system_from_dict",
     "system_to_dict",
 ]
@@ -69,9 +70,7 @@ def system_to_dict(system: Any) -> dict[str, Any]:
         )
     else:
         F, G = s.unpack(system.theta)
-        for key, terms in (("branches", branches_json), ("hysteresis", hysteresis_json)):
-            if terms(s, system.theta) is not None:
-                d[key] = terms(s, system.theta)
+        d.update(structure_terms_json(s, system.theta))
         d.update(
             structure="state-space",
             n_states=int(s.n),
@@ -94,6 +93,13 @@ def branches_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
         return None
     W, V, b = form.branches(theta)
     return {"kinds": list(form.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
+
+
+def structure_terms_json(form: Any, theta: np.ndarray) -> dict[str, Any]:
+    """The structure terms a file holds beside the Taylor coefficients: ``branches`` and
+    ``hysteresis``, each only where ``form`` has them."""
+    terms = {"branches": branches_json(form, theta), "hysteresis": hysteresis_json(form, theta)}
+    return {k: v for k, v in terms.items() if v is not None}
 
 
 def hysteresis_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
@@ -120,12 +126,7 @@ def read_structure_terms(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, 
         raise sub.fail("beta", f"must exceed |gamma| = {abs(gamma):g} (a bounded loop).")
     kinds = getattr(form, "kinds", ())
     branches = form.branches(theta) if kinds else None
-    base = StateSpaceStructure(
-        n, m, form.p, form.lib_f, form.lib_g, *form.unpack(theta), form.free_f, form.free_g,
-        continuous=form.continuous, dt=form.dt, substeps=form.substeps,
-        feedthrough=form.feedthrough,
-    )  # fmt: skip
-    return with_hysteresis(base, theta[: base.n_params], c, beta, gamma, kinds, branches)
+    return with_hysteresis(form, theta, c, beta, gamma, kinds, branches)
 
 
 def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..dynamics._linear import LinearStateSpace
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._systemdict import branches_json, hysteresis_json, read_structure_terms
+from ..dynamics._systemdict import read_structure_terms, structure_terms_json
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._init import lagged_basis, state_space_bases
 
@@ -54,9 +54,7 @@ def io_section(model: Any) -> dict[str, Any]:
     else:
         F, G = form.unpack(model.theta_)
         lin = model.linear_
-        for key, terms in (("branches", branches_json), ("hysteresis", hysteresis_json)):
-            if terms(form, model.theta_) is not None:
-                d[key] = terms(form, model.theta_)
+        d.update(structure_terms_json(form, model.theta_))
         d.update(
             coef=F.tolist(),
             coef_output=G.tolist(),

@@ -181,7 +181,6 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
     drives = [np.hstack([X, U]) @ d for U, _, X in plan.records]
     swing = np.mean(np.concatenate([_run_sums(v) for v in drives]))
     d = d * (2.0 / swing if swing > 0 else 1.0)
-    step = None if form.continuous else 1.0
     left = []  # what the model it extends leaves of each piece's state equation
     for U, _, X in plan.records:
         nxt = np.diff(X, axis=0) / form.dt if form.continuous else X[1:]
@@ -190,8 +189,9 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
     R = np.vstack(left)
     for scale in HYSTERESIS_SCALES:
         for beta, gamma in HYSTERESIS_SHAPES:
-            z = np.concatenate([loop(scale * v, beta, gamma, step, form.dt)[:-1] for v in drives])
-            if not np.all(np.abs(z) < 1e100):  # a loop that grows without bound
+            zs = [loop(scale * v, beta, gamma, form.continuous, form.dt)[:-1] for v in drives]
+            z = np.concatenate(zs)
+            if not np.all(np.abs(z) < 1e100):  # Euler's step diverging (continuous time)
                 continue
             zz = float(z @ z)
             if not zz > 0:
@@ -207,8 +207,7 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
     held = plan.held
     held = Windows(np.hstack([held.x0, np.zeros((len(held.x0), 1))]), held.u, held.y, held.burn)
     hplan = dataclasses.replace(plan, records=records, held=held, refined={}, fallbacks={})
-    # the coupling w: the free entries of F's z column in the other states' rows
-    coupling = np.flatnonzero((hform._cf == _z_column(hform)) & (hform._rf < hform.n - 1))
+    coupling = hform.coupling
     peak = max(float(np.abs(w).max()), START_WEIGHTS[0])
     for trial_w in [w * 10.0**-k for k in range(3)] + [w / peak * c for c in START_WEIGHTS]:
         trial = htheta.copy()
@@ -216,13 +215,6 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
         if held_out_mse(hform, trial, hplan) <= START_TOLERANCE * base:
             break
     return hform, trial, hplan
-
-
-def _z_column(form: Any) -> int:
-    """The column of ``form.lib_f`` that is the hysteresis state alone (degree 1)."""
-    unit = np.zeros(form.lib_f.powers_.shape[1], dtype=int)
-    unit[form.n - 1] = 1
-    return int(np.flatnonzero((form.lib_f.powers_ == unit).all(axis=1))[0])
 
 
 def _run_sums(v: np.ndarray) -> np.ndarray:
