@@ -25,6 +25,7 @@ __all__ = [
     "branches_json",
     "hysteresis_json",
     "read_branches",
+    "read_linear",
     "read_structure_terms",
     "structure_terms_json",
     "system_from_dict",
@@ -129,6 +130,14 @@ def read_structure_terms(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, 
     return with_hysteresis(form, theta, c, beta, gamma, kinds, branches)
 
 
+def read_linear(sub: Fields, n: int, m: int, p: int) -> LinearStateSpace:
+    """The linear model a file holds (``A`` .. ``S`` of ``n`` states), each shape checked."""
+    shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
+    shapes.update(R=(p, p), S=(n, p))
+    mats = {k: sub.array(k, s) for k, s in shapes.items()}
+    return LinearStateSpace(**mats, singular_values=np.ones(n))
+
+
 def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
     """``form`` and ``theta`` with the file's ``branches`` (unchanged when it has none),
     every field checked: kinds among `BRANCH_KINDS`, ``W``, ``V``, ``b`` of their shapes."""
@@ -223,12 +232,8 @@ def system_from_dict(d: Any, where: str = "system") -> dict[str, Any]:
         form, theta = read_structure_terms(r, form, theta)
     linear = None
     if r.has("linear"):
-        sub = r.sub("linear")
-        n -= isinstance(form, HystereticStructure)  # the hysteresis extends the linear model
-        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m), "Q": (n, n)}
-        shapes.update(R=(p, p), S=(n, p))
-        mats = {k: sub.array(k, s) for k, s in shapes.items()}
-        linear = LinearStateSpace(**mats, singular_values=np.ones(n))
+        q = n - isinstance(form, HystereticStructure)  # the hysteresis extends the linear model
+        linear = read_linear(r.sub("linear"), q, m, p)
     return {
         "structure": form,
         "theta": theta,

@@ -14,9 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._linear import LinearStateSpace
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._systemdict import read_structure_terms, structure_terms_json
+from ..dynamics._systemdict import read_linear, read_structure_terms, structure_terms_json
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._init import lagged_basis, state_space_bases
 
@@ -129,12 +128,8 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         lib_f, lib_g = state_space_bases(n, m, tuple(degrees), bias, terms, feed, nlo)
         F = r.array("coef", (n, lib_f.n_output_features_))
         G = r.array("coef_output", (p, lib_g.n_output_features_))
-        sub = r.sub("linear")
         q = n - r.has("hysteresis")  # the linear model the hysteresis state extends
-        shapes = {"A": (q, q), "B": (q, m), "C": (p, q), "D": (p, m), "Q": (q, q)}
-        shapes.update(R=(p, p), S=(q, p))
-        mats = {k: sub.array(k, s) for k, s in shapes.items()}
-        linear = LinearStateSpace(**mats, singular_values=np.ones(q))
+        linear = read_linear(r.sub("linear"), q, m, p)
         form = StateSpaceStructure(
             n,
             m,
