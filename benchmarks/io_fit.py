@@ -7,7 +7,10 @@ Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``)
   ``numpy.linalg.lstsq``, timed here as the best of 3;
 - `TaylorIOModel` with the benchmark's settings, timed once, with each stage's
   iterations, Jacobians, seconds per iteration, and the cost of one Jacobian
-  against one simulation of the same windows.
+  against one simulation of the same windows;
+- the lagged form on the NARX's regressors (lags (4, 5) with ``u[k]``, degrees
+  1 to 3, FROLS, tanh branches), refined by simulation error, timed with the
+  compiled kernel and with the NumPy path.
 
     python benchmarks/io_fit.py [--data ../shared/data/silverbox]
 """
@@ -23,7 +26,7 @@ import numpy as np
 
 from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
-from taylorid.dynamics._kernels import active_kernel
+from taylorid.dynamics._kernels import active_kernel, use_kernel
 from taylorid.studies.benchmarks import SHARED
 from taylorid.studies.datasets import load_benchmark
 
@@ -89,6 +92,26 @@ def main() -> None:
         f"one simulation of {len(win.x0)} windows {reps[0]:.3f} s; with the Jacobian "
         f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x"
     )
+    lagged(u, y, bench, t_narx)
+
+
+def lagged(u: np.ndarray, y: np.ndarray, bench: object, t_narx: float) -> None:
+    """The lagged form on the NARX's regressors, with each kernel, against the NARX."""
+    times, chosen = {}, {}
+    for kernel in ("numba", "numpy") if active_kernel() == "numba" else ("numpy",):
+        with warnings.catch_warnings(), use_kernel(kernel):
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            model = TaylorIOModel(structure="lagged", lags=(4, 5), degrees=(1, 2, 3))
+            model.fit(u, y, dt=bench.ts)
+            times[kernel] = time.perf_counter() - t0
+        sel = model.diagnostics_["selection"]
+        chosen[kernel] = f"{sel['chosen']} (held-out {sel['held_out_mse'][sel['chosen']]:.4g})"
+    for kernel, t in times.items():
+        print(f"lagged form, {kernel} kernel: {t:.1f} s = {t / t_narx:.1f} x the NARX lstsq; "
+              f"chosen {chosen[kernel]}")  # fmt: skip
+    if len(times) == 2:
+        print(f"compiled lagged kernel: {times['numpy'] / times['numba']:.1f} x the NumPy path")
 
 
 if __name__ == "__main__":

@@ -118,6 +118,35 @@ def bouc_wen():
     return _bouc_wen_record
 
 
+def _friction_mass_record(K: int, seed: int, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """A mass on a spring with Coulomb, viscous and Stribeck friction: force in, position out.
+
+    ``F(v) = (Fc + (Fs - Fc) exp(-(v / vs)^2)) sign(v) + c v`` (the sign as a tanh of width
+    0.002, far below the velocities that matter), with Fs > Fc: the mass sticks and slips.
+    The force is a random staircase held 20 to 80 samples; 0.2 % noise on the position.
+    """
+    rng = np.random.default_rng(seed)
+    levels = rng.uniform(-1.5, 1.5, K // 20 + 1)
+    u = np.repeat(levels, rng.integers(20, 80, len(levels)))[:K]
+    fc, fs, vs, c, k = 0.4, 0.6, 0.1, 0.3, 2.0
+    x = v = 0.0
+    y, h = np.empty(K), dt / 10
+    for i in range(K):
+        y[i] = x
+        for _ in range(10):
+            friction = (fc + (fs - fc) * np.exp(-((v / vs) ** 2))) * np.tanh(v / 0.002) + c * v
+            v += h * (u[i] - k * x - friction)
+            x += h * v
+    return u, y + 0.002 * rng.normal(size=K)
+
+
+@pytest.fixture(scope="session")
+def friction_mass():
+    """``friction_mass(K, seed, dt=0.01)``: a record of the mass with Coulomb, viscous and
+    Stribeck friction (`_friction_mass_record`)."""
+    return _friction_mass_record
+
+
 def _refused_after(model, path, section, change, field):
     """Save ``model`` to ``path``, ``change`` its file's ``model.<section>`` dict, and check
     that reading it back is refused with a `ModelFileError` naming ``field``."""

@@ -149,33 +149,11 @@ def test_lightly_damped_multi_output_structure_gets_the_states_its_modes_need():
     assert set(grown.diagnostics_["horizon_selection"]) >= {"12", "24"}
 
 
-def _friction_mass(K: int, seed: int, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """A mass on a spring with Coulomb, viscous and Stribeck friction: force in, position out.
-
-    ``F(v) = (Fc + (Fs - Fc) exp(-(v / vs)^2)) sign(v) + c v`` (the sign as a tanh of width
-    0.002, far below the velocities that matter), with Fs > Fc: the mass sticks and slips.
-    The force is a random staircase held 20 to 80 samples; 0.2 % noise on the position.
-    """
-    rng = np.random.default_rng(seed)
-    levels = rng.uniform(-1.5, 1.5, K // 20 + 1)
-    u = np.repeat(levels, rng.integers(20, 80, len(levels)))[:K]
-    fc, fs, vs, c, k = 0.4, 0.6, 0.1, 0.3, 2.0
-    x = v = 0.0
-    y, h = np.empty(K), dt / 10
-    for i in range(K):
-        y[i] = x
-        for _ in range(10):
-            friction = (fc + (fs - fc) * np.exp(-((v / vs) ** 2))) * np.tanh(v / 0.002) + c * v
-            v += h * (u[i] - k * x - friction)
-            x += h * v
-    return u, y + 0.002 * rng.normal(size=K)
-
-
-def test_a_mass_with_coulomb_and_stribeck_friction_gets_friction_branches():
+def test_a_mass_with_coulomb_and_stribeck_friction_gets_friction_branches(friction_mass):
     # a polynomial in latent states cannot make a sign: the subspace models alone chose one
     # state here, the refined linear models two, and tanh branches on learned directions
     # (one starts along the output's rate, a velocity) carry the friction
-    u, y = _friction_mass(4000, 0)
+    u, y = friction_mass(4000, 0)
     model = _auto(u[:2500], y[:2500])
     sel = model.diagnostics_["selection"]
     assert model.n_states_ == 2, model.diagnostics_["order_refinement"]
@@ -183,6 +161,25 @@ def test_a_mass_with_coulomb_and_stribeck_friction_gets_friction_branches():
     err, err_lin = _against_linear(model, u[2500:], y[2500:])
     assert err < 0.6 * err_lin, (err, err_lin)  # measured: 0.083 against 0.31
     assert "tanh(" in model.equations()
+
+
+def test_a_lagged_form_of_the_friction_mass_gets_friction_on_the_output_difference(
+    friction_mass,
+):
+    # the lagged (NARX) form measures no velocity: its branches start along y[k-1] - y[k-2],
+    # by least squares on the measured lags. Sampled at 20 Hz, where friction moves the
+    # one-step equation visibly. Its refinement is sensitive (one seed's branches hardly
+    # grow), so four records: measured ratios to the linear model 1.04, 0.52, 0.35, 0.78
+    ratios = []
+    for seed in range(4):
+        u, y = friction_mass(6000, seed, dt=0.05)
+        model = _auto(u[:3750], y[:3750], structure="lagged", lags=(2, 2))
+        sel = model.diagnostics_["selection"]
+        assert "branches" in sel["chosen"], sel
+        err, err_lin = _against_linear(model, u[3750:], y[3750:])
+        ratios.append(err / err_lin)
+    assert max(ratios) < 1.1 and np.mean(ratios) < 0.8, ratios  # measured mean: 0.67
+    assert "tanh(" in model.equations() and "y~[k-2]" in model.equations()
 
 
 def _vessel(K: int, seed: int, dt: float = 4.0) -> tuple[np.ndarray, np.ndarray]:

@@ -122,8 +122,8 @@ def test_lagged_form_from_the_command_line(files):
         (["--input", "force", "--output", "pos", "--time", "t", "--dt", "4"], "not both"),
         (["--input", "force", "--output", "pos", "--branches", "sign"], "a sign has no deriv"),
         (
-            ["--input", "force", "--output", "pos", "--lags", "2,2", "--branches", "tanh"],
-            "--branches applies to the state form",
+            ["--input", "force", "--output", "pos", "--lags", "2,2", "--branches", "abs,sign"],
+            "a sign has no derivative",
         ),
         (["--state", "pos", "--time", "t", "--branches", "tanh"], "--branches is for input"),
         (["--input", "force", "--output", "pos", "--hysteresis", "yes"], "auto, on or off"),

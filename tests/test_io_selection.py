@@ -60,7 +60,9 @@ def test_the_lagged_form_has_its_linear_candidate_too(rng):
         warnings.simplefilter("ignore")
         model = TaylorIOModel(structure="lagged", lags=(2, 2), max_iter=10).fit(u, y)
     sel = model.diagnostics_["selection"]
-    assert set(sel["held_out_mse"]) == {"linear", "taylor"}
-    assert sel["chosen"] == "taylor"  # the cubic is real
+    assert set(sel["held_out_mse"]) == {"linear", "taylor"} | {  # and each with branches
+        f"{k} + 3 tanh branches" for k in ("linear", "taylor")
+    }
+    assert sel["chosen"].startswith("taylor")  # the cubic is real (branches may add to it)
     assert sel["held_out_mse"]["taylor"] < 0.01 * sel["held_out_mse"]["linear"]
     assert model.candidates_["linear"].degrees_ == (1,)

@@ -82,7 +82,9 @@ def test_continuous_time_form(rng):
 def test_lagged_form_selects_the_true_terms(rng):
     u = 0.8 * rng.normal(size=6000)
     y = _narx(u)
-    model = TaylorIOModel(structure="lagged", lags=(2, 2), degrees=(1, 2, 3), feedthrough=False)
+    model = TaylorIOModel(  # FROLS's terms are the subject: no branch candidates (50 s more)
+        structure="lagged", lags=(2, 2), degrees=(1, 2, 3), feedthrough=False, branches=None
+    )
     model.fit(u[:5000], y[:5000])
     names = [nm for nm, c in zip(model.feature_names_, model.coef_[0], strict=True) if c != 0]
     for true in ("y~[k-1]^3", "y~[k-2] u~[k-1]"):

@@ -36,6 +36,7 @@ from .differentiation import (
     list_differentiators,
 )
 from .dynamics import (
+    BranchedLaggedStructure,
     BranchedStructure,
     HystereticStructure,
     IOSimulation,
@@ -83,6 +84,7 @@ from .utils import _compat
 __all__ = [
     "STLSQ",
     "ActiveBasis",
+    "BranchedLaggedStructure",
     "BranchedStructure",
     "DataError",
     "Differentiator",

@@ -140,8 +140,9 @@ def fit(
     branches: Annotated[
         str | None,
         typer.Option(
-            help="Input-output models: branches on learned directions (friction, saturation): "
-            "auto (default, tanh), none, or kinds such as tanh,abs."
+            help="Input-output models: branches on learned directions (friction, saturation; "
+            "with --lags, along the output's difference too): auto (default, tanh), none, or "
+            "kinds such as tanh,abs."
         ),
     ] = None,
     hysteresis: Annotated[
@@ -274,7 +275,7 @@ _IO_ONLY = (
 )
 
 
-def _branches_option(text: str, lagged: bool) -> Any:
+def _branches_option(text: str) -> Any:
     """``--branches``: ``auto``, ``none`` or kinds, checked before any file is read."""
     from ..dynamics._branches import check_branch_kinds
 
@@ -284,8 +285,6 @@ def _branches_option(text: str, lagged: bool) -> Any:
         kinds = check_branch_kinds([k.strip() for k in text.split(",")])
     except ValueError as exc:
         raise DataError(f"--branches: {exc}") from None
-    if lagged:
-        raise DataError("--branches applies to the state form; leave it out with --lags.")
     return kinds
 
 
@@ -330,7 +329,7 @@ def _fit_io(
         params["time"] = "continuous"
     lags, states = given.get("lags"), given.get("states")
     if "branches" in given:
-        params["branches"] = _branches_option(given["branches"], lags is not None)
+        params["branches"] = _branches_option(given["branches"])
     if "hysteresis" in given:
         choice = {"auto": "auto", "on": True, "off": False}.get(given["hysteresis"])
         if choice is None:

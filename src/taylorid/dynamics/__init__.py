@@ -4,11 +4,12 @@
 linearisation, validation, reports, export and files take. Its equations are a
 `Structure`: `StateSpaceStructure` (states, latent or measured), `BranchedStructure`
 (with branches on learned directions beside the Taylor terms), `HystereticStructure`
-(with a Bouc-Wen hysteresis state too) or `LaggedStructure` (the lagged-output form).
+(with a Bouc-Wen hysteresis state too), `LaggedStructure` (the lagged-output form) or
+`BranchedLaggedStructure` (that form with branches).
 `Record` is one experiment's data, `Simulation` every simulation's result.
 """
 
-from ._branches import BranchedStructure, add_branches
+from ._branches import BranchedLaggedStructure, BranchedStructure, add_branches
 from ._hysteresis import HystereticStructure, add_hysteresis
 from ._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
 from ._record import IOSimulation, Record, Simulation, SimulationResult, as_records, check_dt
@@ -25,6 +26,7 @@ from ._windows import (
 from .simulation import simulate_model, simulate_ode
 
 __all__ = [
+    "BranchedLaggedStructure",
     "BranchedStructure",
     "HystereticStructure",
     "IOSimulation",

@@ -17,6 +17,10 @@ equation: an output map through them would feed the input through to the output
 where the model has no feedthrough, and a latent state can carry a saturated
 output.
 
+`BranchedLaggedStructure` puts the same branches in the lagged form's output
+equation, over its regressors: ``y[k] = Theta phi(z) + W h(V' z + b)``; a ``tanh``
+along ``y[k-1] - y[k-2]`` is friction on the velocity a position record holds.
+
 The kinds are the term registry's (`taylorid.basis._terms`) with scale 1, those
 that have a nonzero derivative (a ``sign`` branch could never learn its direction).
 """
@@ -29,9 +33,16 @@ from typing import Any
 import numpy as np
 
 from ..basis._terms import get_term_kind
-from ._structures import StateSpaceStructure
+from ._structures import LaggedStructure, StateSpaceStructure
 
-__all__ = ["BRANCH_KINDS", "BranchedStructure", "add_branches", "check_branch_kinds"]
+__all__ = [
+    "BRANCH_KINDS",
+    "BranchedLaggedStructure",
+    "BranchedStructure",
+    "add_branches",
+    "branch_shape",
+    "check_branch_kinds",
+]
 
 #: Kinds a branch may be: registered, with a derivative that is not zero everywhere, and with
 #: a Python and a C form for `equations`.
@@ -56,8 +67,90 @@ def check_branch_kinds(kinds: Any) -> tuple[str, ...]:
     return out
 
 
+class _BranchTerms:
+    """What branches are on any structure: ``W`` (rows, r), ``V`` (over, r) and ``b`` (r)
+    after the structure's own parameters, and their values and sensitivities.
+
+    ``rows`` are the equations the branches enter (the states; a lagged form's outputs),
+    ``over`` the variables their directions weigh (``[x, u]``; the lagged regressors).
+    """
+
+    kinds: tuple[str, ...]
+    n_params: int
+
+    def _init_branches(self, rows: int, over: int) -> None:
+        r = len(self.kinds)
+        self.r, self._branch_shape = r, (rows, over)
+        self._oW = self.n_params
+        self._oV = self._oW + rows * r
+        self._ob = self._oV + over * r
+        self.n_params = self._ob + r
+        self._fns = [get_term_kind(k) for k in self.kinds]
+
+    def zero_branches(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        (rows, over), r = self._branch_shape, self.r
+        return np.zeros((rows, r)), np.zeros((over, r)), np.zeros(r)
+
+    def branches(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``W`` (rows, r), ``V`` (over, r), ``b`` (r) from ``theta``."""
+        (rows, over), r = self._branch_shape, self.r
+        W = theta[self._oW : self._oV].reshape(rows, r)
+        V = theta[self._oV : self._ob].reshape(over, r)
+        return W, V, theta[self._ob : self._ob + r]
+
+    def activations(self, a: np.ndarray, jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Each branch's value at its argument ``a`` (B, r), and its derivative."""
+        if all(k == "tanh" for k in self.kinds):
+            h = np.tanh(a)
+            return h, (1.0 - h * h if jac else None)
+        h, dh = np.empty_like(a), np.empty_like(a) if jac else None
+        for k, fn in enumerate(self._fns):
+            h[:, k] = fn.value(a[:, k], 1.0)
+            if jac:
+                dh[:, k] = fn.derivative(a[:, k], 1.0)
+        return h, dh
+
+    def _add_branches(self, z, Vx, branches, v, dv, S):
+        """``v + W h(z V + b)`` and its sensitivity ``dv`` (B, rows, P) given the state's
+        ``S``; ``Vx`` are the rows of ``V`` that weigh the state (``dz/dx`` selects them)."""
+        W, V, b = branches
+        h, dh = self.activations(z @ V + b, S is not None)
+        v = v + h @ W.T
+        if S is None:
+            return v, None
+        (rows, _), r, B = self._branch_shape, self.r, len(z)
+        Wd = W[None] * dh[:, None, :]  # (B, rows, r): d(W h)_i / d a_k
+        dv += (Wd @ Vx.T) @ S
+        at = np.arange(rows)[:, None]
+        dv[:, at, self._oW + at * r + np.arange(r)] += h[:, None, :]
+        dv[:, :, self._oV : self._ob] += (Wd[:, :, None, :] * z[:, None, :, None]).reshape(
+            B, rows, -1
+        )
+        dv[:, :, self._ob : self._ob + r] += Wd
+        return v, dv
+
+    def _branch_slopes(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``W diag(h') `` at ``z`` (B, rows, r): times ``V'`` the branches' Jacobian."""
+        W, V, b = self.branches(theta)
+        return W[None] * self.activations(z @ V + b, True)[1][:, None, :]
+
+    def branch_labels(self, theta: np.ndarray, names: list[str], precision: int = 4) -> list[str]:
+        """``h1 = tanh(0.5 x1 - 0.2 u~ + 0.1)``: each branch's definition, as text."""
+        _, V, b = self.branches(theta)
+        out = []
+        for k, kind in enumerate(self.kinds):
+            terms = [(V[j, k], nm) for j, nm in enumerate(names)] + [(b[k], "1")]
+            body = " ".join(
+                f"{'-' if c < 0 else '+'} {abs(c):.{precision}g}" + ("" if nm == "1" else f" {nm}")
+                for c, nm in terms
+                if c != 0
+            ).lstrip("+ ")
+            out.append(f"h{k + 1} = {kind}({body or '0'})")
+        return out
+
+
 @dataclass
-class BranchedStructure(StateSpaceStructure):
+class BranchedStructure(_BranchTerms, StateSpaceStructure):
     """``x+ = F phi([x, u]) + W h(V'[x, u] + b)``; ``y = G psi([x, u])`` (see the module).
 
     ``theta`` is ``[free F, free G, W (row-major), V (row-major), b]``; `add_branches`
@@ -84,13 +177,7 @@ class BranchedStructure(StateSpaceStructure):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        n, m, r = self.n, self.m, len(self.kinds)
-        self.r = r
-        self._oW = self.n_params
-        self._oV = self._oW + n * r
-        self._ob = self._oV + (n + m) * r
-        self.n_params = self._ob + r
-        self._fns = [get_term_kind(k) for k in self.kinds]
+        self._init_branches(self.n, self.n + self.m)
 
     # ---------------------------------------------------------------- params
     def pack(self, F: np.ndarray, G: np.ndarray, branches: tuple | None = None) -> np.ndarray:
@@ -98,94 +185,127 @@ class BranchedStructure(StateSpaceStructure):
         base = super().pack(F, G)
         return np.concatenate([base, np.ravel(W), np.ravel(V), np.ravel(b)])
 
-    def zero_branches(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n, m, r = self.n, self.m, self.r
-        return np.zeros((n, r)), np.zeros((n + m, r)), np.zeros(r)
-
-    def branches(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``W`` (n, r), ``V`` (n + m, r), ``b`` (r) from ``theta``."""
-        n, m, r = self.n, self.m, self.r
-        W = theta[self._oW : self._oV].reshape(n, r)
-        V = theta[self._oV : self._ob].reshape(n + m, r)
-        return W, V, theta[self._ob : self._ob + r]
-
     def split(self, theta: np.ndarray) -> tuple[tuple, np.ndarray]:
         F, G = self.unpack(theta)
         return (F, *self.branches(theta)), G
 
     # ------------------------------------------------------------- equations
-    def activations(self, a: np.ndarray, jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """Each branch's value at its argument ``a`` (B, r), and its derivative."""
-        if all(k == "tanh" for k in self.kinds):
-            h = np.tanh(a)
-            return h, (1.0 - h * h if jac else None)
-        h, dh = np.empty_like(a), np.empty_like(a) if jac else None
-        for k, fn in enumerate(self._fns):
-            h[:, k] = fn.value(a[:, k], 1.0)
-            if jac:
-                dh[:, k] = fn.derivative(a[:, k], 1.0)
-        return h, dh
-
     def rate_sensitivity(self, x, u, Fb, S, basis=None):
         """The Taylor part's rate and sensitivity (`StateSpaceStructure`) plus the branches'."""
-        F, W, V, b = Fb
+        F, *branches = Fb
         v, dv = super().rate_sensitivity(x, u, F, S, basis)
         if not self.r:  # no branches (a `HystereticStructure` may have none)
             return v, dv
         z = np.hstack([x, u]) if self.m else x
-        h, dh = self.activations(z @ V + b, S is not None)
-        v = v + h @ W.T
-        if S is None:
-            return v, None
-        n, r, B = self.n, self.r, len(x)
-        Wd = W[None] * dh[:, None, :]  # (B, n, r): d(W h)_i / d a_k
-        dv += (Wd @ V[:n].T) @ S
-        rows = np.arange(n)[:, None]
-        dv[:, rows, self._oW + rows * r + np.arange(r)] += h[:, None, :]
-        dv[:, :, self._oV : self._ob] += (Wd[:, :, None, :] * z[:, None, :, None]).reshape(B, n, -1)
-        dv[:, :, self._ob : self._ob + r] += Wd
-        return v, dv
+        return self._add_branches(z, branches[1][: self.n], branches, v, dv, S)
 
     def jacobians(
         self, x: np.ndarray, u: np.ndarray, theta: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The Taylor part's exact Jacobians plus the branches' ``W diag(h') V'``."""
         fx, fu, gx, gu = super().jacobians(x, u, theta)
-        W, V, b = self.branches(theta)
-        z = np.hstack([x, u]) if self.m else x
-        Wd = W[None] * self.activations(z @ V + b, True)[1][:, None, :]
-        n = self.n
+        V, n = self.branches(theta)[1], self.n
+        Wd = self._branch_slopes(np.hstack([x, u]) if self.m else x, theta)
         return fx + Wd @ V[:n].T, fu + Wd @ V[n:].T, gx, gu
 
-    def branch_labels(self, theta: np.ndarray, names: list[str], precision: int = 4) -> list[str]:
-        """``h1 = tanh(0.5 x1 - 0.2 u~ + 0.1)``: each branch's definition, as text."""
-        _, V, b = self.branches(theta)
-        out = []
-        for k, kind in enumerate(self.kinds):
-            terms = [(V[j, k], nm) for j, nm in enumerate(names)] + [(b[k], "1")]
-            body = " ".join(
-                f"{'-' if c < 0 else '+'} {abs(c):.{precision}g}" + ("" if nm == "1" else f" {nm}")
-                for c, nm in terms
-                if c != 0
-            ).lstrip("+ ")
-            out.append(f"h{k + 1} = {kind}({body or '0'})")
-        return out
+
+@dataclass
+class BranchedLaggedStructure(_BranchTerms, LaggedStructure):
+    """The lagged form with branches: ``y[k] = Theta phi(z) + W h(V' z + b)``, ``z`` its
+    regressors (`LaggedStructure.regressors`).
+
+    ``theta`` is ``[free Theta, W (p, r), V (nz, r), b]``. A ``tanh`` along the output's
+    difference ``y[k-1] - y[k-2]`` is friction on the velocity a lagged form measures.
+
+    Examples
+    --------
+    ``y[k] = 0.9 y[k-1] + 0.1 u[k-1] - 0.05 tanh(20 (y[k-1] - y[k-2]))``:
+
+    >>> from taylorid import MonomialLibrary
+    >>> from taylorid.dynamics import LaggedStructure
+    >>> lib = MonomialLibrary((1,)).build(3)  # over [y[k-1], y[k-2], u[k-1]]
+    >>> Theta = np.array([[0.9, 0.0, 0.1]])
+    >>> base = LaggedStructure(2, 1, 1, 1, lib, Theta, Theta != 0, feedthrough=False)
+    >>> form, theta = add_branches(base, base.pack(Theta), ("tanh",),
+    ...                            np.array([[20.0], [-20.0], [0.0]]), W=-0.05)
+    >>> window = np.array([[0.1, 0.0, 0.0]])  # y[k-1], y[k-2], u[k-1]
+    >>> form.output(window, np.zeros((1, 1)), theta).round(4)
+    array([[0.0418]])
+    """
+
+    kinds: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._init_branches(self.p, self.lib.n_features_in_)
+
+    def pack(self, Theta: np.ndarray, branches: tuple | None = None) -> np.ndarray:
+        W, V, b = branches if branches is not None else self.zero_branches()
+        return np.concatenate([super().pack(Theta), np.ravel(W), np.ravel(V), np.ravel(b)])
+
+    def split(self, theta: np.ndarray) -> tuple[tuple, tuple]:
+        Fb = (self.unpack(theta), *self.branches(theta))
+        return Fb, Fb
+
+    def _state_rows(self, V: np.ndarray) -> np.ndarray:
+        """The rows of ``V`` (over the regressors) that weigh the lag window's entries."""
+        ny = self.na * self.p
+        shift = self.m if (self.feedthrough and self.m and self.nb) else 0
+        return np.vstack([V[:ny], V[ny + shift :]])
+
+    def evaluate(self, x, S, u, Fb, _Fb=None):
+        """`LaggedStructure.evaluate` plus the branches in ``y[k]`` and its sensitivities."""
+        Theta, *branches = Fb
+        y, dy, xn, Sn = super().evaluate(x, S, u, Theta)
+        if not self.r:
+            return y, dy, xn, Sn
+        z = self.regressors(x, u)
+        y, dy = self._add_branches(z, self._state_rows(branches[1]), branches, y, dy, S)
+        xn[:, : self.p] = y
+        if dy is not None:
+            Sn[:, : self.p] = dy
+        return y, dy, xn, Sn
+
+    def jacobians(
+        self, x: np.ndarray, u: np.ndarray, theta: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """`LaggedStructure.jacobians` plus the branches' ``W diag(h') V'`` in ``y[k]``."""
+        fx, fu, gx, gu = super().jacobians(x, u, theta)
+        V, p = self.branches(theta)[1], self.p
+        Wd = self._branch_slopes(self.regressors(x, u), theta)
+        gx = gx + Wd @ self._state_rows(V).T
+        ny = self.na * p
+        if self.feedthrough and self.m and self.nb:
+            gu = gu + Wd @ V[ny : ny + self.m].T
+        fx[:, :p], fu[:, :p] = gx, gu
+        return fx, fu, gx, gu
 
 
 def add_branches(
-    form: StateSpaceStructure,
+    form: StateSpaceStructure | LaggedStructure,
     theta: np.ndarray,
     kinds: tuple[str, ...],
     V: np.ndarray,
-    W: np.ndarray | None = None,
+    W: np.ndarray | float | None = None,
     b: np.ndarray | None = None,
-) -> tuple[BranchedStructure, np.ndarray]:
-    """``form`` with branches of ``kinds`` along the columns of ``V`` (n + m, r), and theta.
+) -> tuple[BranchedStructure | BranchedLaggedStructure, np.ndarray]:
+    """``form`` with branches of ``kinds`` along the columns of ``V``, and theta.
 
-    ``theta`` holds ``form``'s coefficients; the weights ``W`` default to
-    `START_WEIGHT` and the offsets ``b`` to zero: the model it extends, to that
-    relative size (where a fit starts). A model file gives all three.
+    ``V`` is (n + m, r) over ``[x, u]`` for a state-space ``form``, (nz, r) over the
+    regressors for a lagged one. ``theta`` holds ``form``'s coefficients; the weights
+    ``W`` (a matrix, or one number for all) default to `START_WEIGHT` and the offsets
+    ``b`` to zero: the model it extends, to that relative size (where a fit starts). A
+    model file gives all three.
     """
+    r = len(kinds)
+    if W is None or np.ndim(W) == 0:
+        W = np.full((branch_shape(form)[0], r), START_WEIGHT if W is None else float(W))
+    b = np.zeros(r) if b is None else b
+    V = np.asarray(V, float)
+    if isinstance(form, LaggedStructure):
+        out = BranchedLaggedStructure(form.na, form.nb, form.m, form.p, form.lib, form.Theta0,
+                                      form.free, form.feedthrough, kinds=tuple(kinds))  # fmt: skip
+        return out, out.pack(form.unpack(theta), (W, V, b))
     out = BranchedStructure(
         form.n,
         form.m,
@@ -203,7 +323,13 @@ def add_branches(
         kinds=tuple(kinds),
     )
     F, G = form.unpack(theta)
-    r = len(kinds)
-    W = np.full((form.n, r), START_WEIGHT) if W is None else W
-    b = np.zeros(r) if b is None else b
-    return out, out.pack(F, G, (W, np.asarray(V, float), b))
+    return out, out.pack(F, G, (W, V, b))
+
+
+def branch_shape(form: StateSpaceStructure | LaggedStructure) -> tuple[int, int]:
+    """Branches on ``form``: how many equations they enter (rows of ``W``) and how many
+    variables their directions weigh (rows of ``V``): the states and ``[x, u]``, or a
+    lagged form's outputs and regressors."""
+    if isinstance(form, LaggedStructure):
+        return form.p, form.lib.n_features_in_
+    return form.n, form.n + form.m

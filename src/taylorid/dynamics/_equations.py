@@ -76,7 +76,7 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     """``(left-hand side, coefficient row, library, equation index)`` of every equation."""
     s = system.structure
     F, G = s.split(system.theta)
-    if isinstance(F, tuple):  # a BranchedStructure's (F, W, V, b): the branches' weights last
+    if isinstance(F, tuple):  # a branched structure's (F, W, V, b): the branches' weights last
         eta = [np.eye(len(F[0]))[:, -1:]] if hasattr(s, "hysteresis") else []  # then eta
         F = np.hstack([F[0], F[1], *eta])
     xs, _ = _variables(system)
@@ -107,10 +107,19 @@ def _column_names(system: Any, lib: Any) -> list[str]:
     s = system.structure
     xs, us = _variables(system)
     if isinstance(s, LaggedStructure):
-        ys = [f"{nm}~" for nm in system.output_names]
-        return lib.get_feature_names(s.regressor_names(ys, us))
+        names = lib.get_feature_names(_branch_variables(system))
+        return names + _branch_names(system, lib, "text")
     names = xs + us
     return lib.get_feature_names(names[: lib.n_features_in_]) + _branch_names(system, lib, "text")
+
+
+def _branch_variables(system: Any, arg: str = "") -> list[str]:
+    """The variables a branch's direction weighs: ``[x, u]`` (at ``arg``), or the lagged
+    form's regressors."""
+    s, (xs, us) = system.structure, _variables(system)
+    if isinstance(s, LaggedStructure):
+        return s.regressor_names([f"{nm}~" for nm in system.output_names], us)
+    return _at(xs + us, arg)
 
 
 #: Each term kind's form in Python and C, of its argument ``{a}``: extra terms and branches.
@@ -141,7 +150,7 @@ def _term_argument(term: Any, number: Any) -> str:
 def _branch_names(system: Any, lib: Any, kind: str) -> list[str]:
     """The branches' names as ``f``'s last features (none for other structures or ``g``)."""
     s = system.structure
-    if lib is not getattr(s, "lib_f", None):
+    if lib is not getattr(s, "lib_f", getattr(s, "lib", None)):  # the rows branches enter
         return []
     form = {"text": "h{}", "latex": "h_{{{}}}", "python": "h[{}]", "c": "h[{}]"}[kind]
     kinds = getattr(s, "kinds", ())
@@ -256,8 +265,7 @@ def _text(system: Any, precision: int, tol: float) -> str:
     for lhs, coef, lib, _ in _rows(system):
         names = _column_names(system, lib)
         lines.append(f"{lhs} = " + _poly(coef, _at(names, arg), precision, tol))
-    xs, us = _variables(system)
-    lines += _branch_lines(system, _at(xs + us, arg), precision, latex=False)
+    lines += _branch_lines(system, _branch_variables(system, arg), precision, latex=False)
     return "\n".join(lines + _scaling_lines(system))
 
 
@@ -495,14 +503,13 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
     and gives user units, ``f`` takes the user's ``u`` and returns the next window.
     """
     s = system.structure
-    Theta = s.unpack(system.theta)
+    Theta = np.array([coef for _, coef, _, _ in _rows(system)])  # then the branches' weights
     ys = [f"{nm}~" for nm in system.output_names]
-    _, us = _variables(system)
-    regressors = s.regressor_names(ys, us)
+    regressors = _branch_variables(system)
     ny, n, m, p = s.na * s.p, s.n, s.m, s.p
     feed = bool(s.feedthrough and m and s.nb)
     if format == "latex":
-        feats = _features(s.lib, regressors, "latex")
+        feats = _features(s.lib, regressors, "latex") + _branch_names(system, s.lib, "latex")
         out = ["\\begin{aligned}"]
         for j in range(p):
             terms = [
@@ -513,16 +520,22 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
             ]  # fmt: skip
             rhs = " ".join(terms).lstrip("+ ") if terms else "0"
             out.append(f"{latex_text(ys[j])}[k] &= {rhs} \\\\")
+        out += _branch_lines(system, regressors, precision, latex=True)
         out.append("\\end{aligned}")
         out.append("% " + "; ".join(_scaling_lines(system)))
         return "\n".join(out)
     kind = "python" if format == "python" else "c"
-    feats = [
-        (_monomial(r, regressors, "python") if kind == "python" else _c_monomial(r))
-        for r in s.lib.powers_
-    ] + [
-        (_extra(t, regressors, "python") if kind == "python" else _c_extra(t)) for t in s.lib.terms_
-    ]
+    feats = (
+        [
+            (_monomial(r, regressors, "python") if kind == "python" else _c_monomial(r))
+            for r in s.lib.powers_
+        ]
+        + [
+            (_extra(t, regressors, "python") if kind == "python" else _c_extra(t))
+            for t in s.lib.terms_
+        ]
+        + _branch_names(system, s.lib, kind)
+    )
     num = _py_float if kind == "python" else _c_double
     rows = [
         " + ".join(f"({num(Theta[j, i])})*{feats[i]}" for i in _kept(Theta[j], j, shown)) or "0.0"
@@ -544,6 +557,7 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
             "    x = np.atleast_1d(np.asarray(x, dtype=float))",
             "    us = (np.atleast_1d(u) - U_MEAN) / U_STD",
             f"    z = np.concatenate([{z}])",
+            *_branch_code(system, "python"),
             "    return Y_MEAN + Y_STD * np.array([",
         ]
         lines += [f"        {r}," for r in rows]
@@ -604,6 +618,7 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
         "    for (i = 0; i < NY; ++i) z[i] = x[i];",
         *zc,
         f"    for (i = NY; i < N; ++i) z[i + {off}] = x[i];",
+        *_branch_code(system, "c"),
     ]
     lines += [f"    ys[{j}] = {r};" for j, r in enumerate(rows)]
     lines += [

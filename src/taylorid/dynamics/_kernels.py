@@ -9,7 +9,9 @@ as one Numba-compiled loop, with the windows spread over the cores.
 
 It applies to `StateSpaceStructure` with monomial bases (no extra terms, whose
 kinds are Python callables), and to `BranchedStructure` with ``tanh`` branches;
-and to `HystereticStructure` on those; every other structure takes the NumPy path. Numba
+to `HystereticStructure` on those; and to `LaggedStructure` over monomials, with
+``tanh`` branches too (`BranchedLaggedStructure`). Every other structure takes the
+NumPy path. Numba
 is optional (the ``fast`` extra): without it, or with ``TAYLORID_KERNEL=numpy``
 in the environment, or under `use_kernel("numpy")`, the NumPy path runs. The
 two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
@@ -23,6 +25,8 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+
+from ._structures import LaggedStructure
 
 __all__ = [
     "KERNELS",
@@ -87,8 +91,12 @@ def active_kernel() -> str:
 
 
 def kernel_applies(form: Any) -> bool:
-    """Whether the compiled kernel can run ``form``: a state space over monomials only."""
-    libs = (getattr(form, "lib_f", None), getattr(form, "lib_g", None))
+    """Whether the compiled kernel can run ``form``: a state space or a lagged form over
+    monomials only, with tanh branches if any."""
+    if isinstance(form, LaggedStructure):
+        libs: tuple = (form.lib,)
+    else:
+        libs = (getattr(form, "lib_f", None), getattr(form, "lib_g", None))
     plain = all(lib is not None and not lib.terms_ for lib in libs)
     return plain and all(k == "tanh" for k in getattr(form, "kinds", ()))
 
@@ -108,58 +116,73 @@ def run_windows(
 
     ``S0`` (B, n, P) holds the initial sensitivities (None: no Jacobian);
     ``param_jac`` adds the parameters' own terms to the first ``form.n_params``
-    columns. ``F``, ``G`` are the full coefficient matrices.
+    columns. ``F``, ``G`` are the full coefficient matrices (a lagged form's
+    ``Theta``, or ``(Theta, W, V, b)`` with branches, twice).
     """
-    kernel = _compiled()
     B, W, _ = u.shape
     n, p = form.n, form.p
     jac = S0 is not None
     P = S0.shape[2] if jac else 1
-    y = np.empty((B, W, p))
+    out = _outputs(B, W, n, p, P, jac, states)
+    head = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(u, dtype=float),
+            np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1)))  # fmt: skip
+    tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states), *out)
+    if isinstance(form, LaggedStructure):
+        body, extra = _lagged_arguments(form, F)
+        _compiled()[1](*head, *body, *tail, *extra)
+    else:
+        body, extra = _state_arguments(form, F, G)
+        _compiled()[0](*head, *body, *tail, *extra)
+    y, dy, X, xf = out
+    return y, (dy if jac else None), (X if states else xf)
+
+
+def _branch_arguments(form: Any, Fb: Any, rows: int, over: int) -> tuple[np.ndarray, tuple]:
+    """The coefficient matrix and the kernels' branch tuple ``(W, V, b, offsets)`` (empty
+    branches for a structure without)."""
+    if not isinstance(Fb, tuple):
+        return Fb, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0)
+    M, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in Fb[:4])
+    return M, (Wb, Vb, bb, int(form._oW), int(form._oV), int(form._ob))
+
+
+def _state_arguments(form: Any, F: Any, G: np.ndarray) -> tuple[tuple, tuple]:
+    """`_run`'s arguments for a state-space structure (between the head and the tail)."""
+    n, m = form.n, form.m
+    hy = (False, np.zeros(n + m), 0.0, 0.0, 0, 0)
+    if hasattr(form, "hysteresis"):  # a `HystereticStructure`'s (c, beta, gamma) last
+        c, beta, gamma = F[4]
+        hy = (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
+              int(form._oc), int(form._obeta))  # fmt: skip
+    F, br = _branch_arguments(form, F, n, n + m)
+    ints = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    body = (np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(G, dtype=float),
+            ints(form.lib_f.powers_), ints(form.lib_g.powers_), ints(form._rf), ints(form._cf),
+            ints(form._rg), ints(form._cg), bool(form.feedthrough and m), bool(form.continuous),
+            float(form.dt / form.substeps), int(form.substeps))  # fmt: skip
+    return body, (br, hy)
+
+
+def _lagged_arguments(form: Any, Fb: Any) -> tuple[tuple, tuple]:
+    """`_run_lagged`'s arguments for a lagged form: its coefficients, basis, free entries,
+    and where each regressor comes from (``zmap``: a window entry, or ``-1 - i`` for
+    ``u_i[k]``)."""
+    n, m, ny = form.n, form.m, form.na * form.p
+    feed = bool(form.feedthrough and m and form.nb)
+    zmap = np.r_[np.arange(ny), -1 - np.arange(m if feed else 0), np.arange(ny, n)]
+    Theta, br = _branch_arguments(form, Fb, form.p, len(zmap))
+    ints = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    body = (np.ascontiguousarray(Theta, dtype=float), ints(form.lib.powers_), ints(form._r),
+            ints(form._c), ints(zmap), int(ny), int(form.nu_lags))  # fmt: skip
+    return body, (br,)
+
+
+def _outputs(B: int, W: int, n: int, p: int, P: int, jac: bool, states: bool) -> tuple:
+    """A kernel's output arrays: ``y``, ``dy``, the states ``X`` and the final ones ``xf``
+    (a placeholder for what is not asked)."""
     dy = np.empty((B, W, p, P)) if jac else np.empty((1, 1, 1, 1))
     X = np.empty((B, W, n)) if states else np.empty((1, 1, 1))
-    xf = np.empty((B, n))
-    S = np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1))
-    hy = (False, np.zeros(n + form.m), 0.0, 0.0, 0, 0)
-    if isinstance(F, tuple):  # a `BranchedStructure`'s (F, W, V, b) (and hysteresis)
-        if hasattr(form, "hysteresis"):  # a `HystereticStructure`'s (c, beta, gamma) last
-            c, beta, gamma = F[4]
-            hy = (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
-                  int(form._oc), int(form._obeta))  # fmt: skip
-        F, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in F[:4])
-        br = (Wb, Vb, bb, int(form._oW), int(form._oV), int(form._ob))
-    else:
-        br = (np.zeros((n, 0)), np.zeros((n + form.m, 0)), np.zeros(0), 0, 0, 0)
-    Ef = np.ascontiguousarray(form.lib_f.powers_, dtype=np.int64)
-    Eg = np.ascontiguousarray(form.lib_g.powers_, dtype=np.int64)
-    kernel(
-        np.ascontiguousarray(x0, dtype=float),
-        np.ascontiguousarray(u, dtype=float),
-        S,
-        np.ascontiguousarray(F, dtype=float),
-        np.ascontiguousarray(G, dtype=float),
-        Ef,
-        Eg,
-        np.ascontiguousarray(form._rf, dtype=np.int64),
-        np.ascontiguousarray(form._cf, dtype=np.int64),
-        np.ascontiguousarray(form._rg, dtype=np.int64),
-        np.ascontiguousarray(form._cg, dtype=np.int64),
-        bool(form.feedthrough and form.m),
-        bool(form.continuous),
-        float(form.dt / form.substeps),
-        int(form.substeps),
-        np.ascontiguousarray(lim, dtype=float),
-        jac,
-        bool(param_jac),
-        bool(states),
-        y,
-        dy,
-        X,
-        xf,
-        br,
-        hy,
-    )
-    return y, (dy if jac else None), (X if states else xf)
+    return np.empty((B, W, p)), dy, X, np.empty((B, n))
 
 
 def lti_recursion(M: np.ndarray, drive: np.ndarray, X0: np.ndarray) -> np.ndarray:

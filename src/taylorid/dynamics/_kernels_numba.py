@@ -1,5 +1,9 @@
 """The Numba source of the step kernel (imported only where Numba is installed).
 
+`_run_lagged` does the same for the lagged form (`LaggedStructure`, with tanh
+branches too): the regressors from the lag window and ``u[k]``, the output and its
+sensitivity, the window's shift.
+
 One compiled function runs every window of a `StateSpaceStructure` over its
 samples: the monomial bases and their Jacobians from a table of powers, the
 output ``G psi`` with its sensitivity ``g_x S + g_theta``, the state update
@@ -70,7 +74,7 @@ def _apply(M, phi, dphi, S, jac, out, dout):  # pragma: no cover (compiled)
 
 @nb.njit(cache=True, nogil=True)
 def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
-          vs, hy, discrete):  # fmt: skip  # pragma: no cover
+          vs, smap, hy, discrete):  # fmt: skip  # pragma: no cover
     """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
     state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``; ``br`` is
     ``(W, V, b, offset of W, of V, of b)``, ``hy`` ``(on, c, beta, gamma, offset of c,
@@ -85,21 +89,34 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
     if jac and param_jac:
         for k in range(rf.shape[0]):
             dv[rf[k], k] += phi[cf[k]]
+    _branches(z, smap, S, br, jac, param_jac, v, dv, vs)  # `BranchedStructure`'s
+    on, hc, beta, gamma, oc, obeta = hy
+    if on:  # the hysteresis, term by term as `HystereticStructure.eta`
+        _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta, discrete)
+
+
+@nb.njit(cache=True, nogil=True)
+def _branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no cover (compiled)
+    """``v += W tanh(V'z + b)`` and, with ``jac``, ``dv`` its sensitivity (term by term as
+    `_BranchTerms._add_branches`): ``z_j`` is the state's entry ``smap[j]``, or an input
+    where that is negative."""
     Wb, Vb, bb, oW, oV, ob = br
-    r, P = bb.shape[0], S.shape[1]
-    for k in range(r):  # the branches (`BranchedStructure`, tanh), term by term as NumPy's
+    r, P, rows, nz = bb.shape[0], S.shape[1], v.shape[0], z.shape[0]
+    for k in range(r):
         a = bb[k]
-        for j in range(n + m):
+        for j in range(nz):
             a += z[j] * Vb[j, k]
         hk = np.tanh(a)
         dk = 1.0 - hk * hk
         if jac:
             for q in range(P):
                 acc = 0.0
-                for j in range(n):
-                    acc += Vb[j, k] * S[j, q]
+                for j in range(nz):
+                    i = smap[j]
+                    if i >= 0:
+                        acc += Vb[j, k] * S[i, q]
                 vs[q] = acc
-        for i in range(n):
+        for i in range(rows):
             v[i] += Wb[i, k] * hk
             if jac:
                 c = Wb[i, k] * dk
@@ -107,12 +124,9 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
                     dv[i, q] += c * vs[q]
                 if param_jac:
                     dv[i, oW + i * r + k] += hk
-                    for j in range(n + m):
+                    for j in range(nz):
                         dv[i, oV + j * r + k] += c * z[j]
                     dv[i, ob + k] += c
-    on, hc, beta, gamma, oc, obeta = hy
-    if on:  # the hysteresis, term by term as `HystereticStructure.eta`
-        _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta, discrete)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -154,6 +168,30 @@ def _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta,
         dv[n - 1, obeta + 1] += d_b * gamma + d_g * beta
 
 
+@nb.njit(cache=True, nogil=True)
+def _clip(x, S, lim, jac):  # pragma: no cover (compiled)
+    """The clip: a state past its bound (or not finite) is held there, its sensitivity 0."""
+    n, P = x.shape[0], S.shape[1]
+    clipped = False
+    for i in range(n):
+        xi = x[i]
+        if not np.isfinite(xi):
+            x[i] = lim[i]
+        elif abs(xi) > lim[i]:
+            x[i] = lim[i] if xi > 0 else -lim[i]
+        else:
+            continue
+        clipped = True
+        if jac:
+            for q in range(P):
+                S[i, q] = 0.0
+    if clipped and jac:
+        for i in range(n):
+            for q in range(P):
+                if not np.isfinite(S[i, q]):
+                    S[i, q] = 0.0
+
+
 @nb.njit(cache=True, parallel=True)
 def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
          jac, param_jac, keep_states, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
@@ -176,6 +214,9 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         xacc, Sacc = np.empty(n), np.empty((n, P))
         nojac = np.empty((p, P))  # the output sensitivity's place when none is asked for
         vs = np.empty(P)  # a branch direction's sensitivity
+        smap = np.empty(n + m, dtype=np.int64)  # z = [x, u]: the state's entries, then inputs
+        for j in range(n + m):
+            smap[j] = j if j < n else -1
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -194,7 +235,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
             # the state update
             if not continuous:
                 _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
-                      vs, hy, True)  # fmt: skip
+                      vs, smap, hy, True)  # fmt: skip
                 x[:] = v
                 if jac:
                     S[:, :] = dv
@@ -206,7 +247,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                             if jac:
                                 Ss[:, :] = S
                         _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
-                              dphi, br, vs, hy, False)  # fmt: skip
+                              dphi, br, vs, smap, hy, False)  # fmt: skip
                         wgt = 1.0 if stage in (0, 3) else 2.0
                         step = 0.5 * h if stage < 2 else h
                         if stage == 0:
@@ -233,25 +274,84 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                         for i in range(n):
                             for q in range(P):
                                 S[i, q] = S[i, q] + (h / 6.0) * Sacc[i, q]
-            # the clip: a state past its bound (or not finite) is held there, its sensitivity 0
-            clipped = False
-            for i in range(n):
-                xi = x[i]
-                if not np.isfinite(xi):
-                    x[i] = lim[i]
-                elif abs(xi) > lim[i]:
-                    x[i] = lim[i] if xi > 0 else -lim[i]
-                else:
-                    continue
-                clipped = True
+            _clip(x, S, lim, jac)
+        xf[b] = x
+
+
+@nb.njit(cache=True, parallel=True)
+def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_jac,
+                keep_states, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
+    """The lagged form's windows (`LaggedStructure.evaluate`, with `BranchedLaggedStructure`'s
+    tanh branches): ``y[k] = Theta phi(z) + W tanh(V'z + b)`` over the regressors ``z``
+    (``zmap[j]``: the window entry ``z_j`` is, or ``-1 - i`` for the input ``u_i[k]``), its
+    sensitivity, the window's shift and the clip, term by term as the NumPy path."""
+    B, W, m = u.shape
+    n, p, P = x0.shape[1], Theta.shape[0], S0.shape[2]
+    L, nz = Theta.shape[1], E.shape[1]
+    top = max(1, E.max()) if E.size else 1
+    for b in nb.prange(B):
+        x = x0[b].copy()
+        S = S0[b].copy()
+        z, pw = np.empty(nz), np.empty((nz, top + 1))
+        phi, dphi = np.empty(L), np.empty((L, nz))
+        yk, dyk = np.empty(p), np.empty((p, P))
+        xn, Sn = np.empty(n), np.empty((n, P))
+        vs = np.empty(P)
+        for k in range(W):
+            uk = u[b, k]
+            if keep_states:
+                X[b, k] = x
+            for j in range(nz):
+                z[j] = x[zmap[j]] if zmap[j] >= 0 else uk[-1 - zmap[j]]
+            _basis(z, E, pw, phi, dphi, nz, jac)
+            for i in range(p):
+                acc = 0.0
+                for c in range(L):
+                    acc += Theta[i, c] * phi[c]
+                yk[i] = acc
                 if jac:
                     for q in range(P):
-                        S[i, q] = 0.0
-            if clipped and jac:
-                for i in range(n):
-                    for q in range(P):
-                        if not np.isfinite(S[i, q]):
-                            S[i, q] = 0.0
+                        dyk[i, q] = 0.0
+                    for j in range(nz):
+                        if zmap[j] < 0:
+                            continue
+                        mx = 0.0
+                        for c in range(L):
+                            mx += Theta[i, c] * dphi[c, j]
+                        if mx != 0.0:
+                            for q in range(P):
+                                dyk[i, q] += mx * S[zmap[j], q]
+            if jac and param_jac:
+                for kk in range(rt.shape[0]):
+                    dyk[rt[kk], kk] += phi[ct[kk]]
+            _branches(z, zmap, S, br, jac, param_jac, yk, dyk, vs)
+            y[b, k] = yk
+            if jac:
+                dy[b, k] = dyk
+            # the window one sample on: y[k] first, the lags shifted, u[k] into the input lags
+            for i in range(p):
+                xn[i] = yk[i]
+            for i in range(p, ny):
+                xn[i] = x[i - p]
+            if nu_lags:
+                for i in range(m):
+                    xn[ny + i] = uk[i]
+                for i in range(ny + m, n):
+                    xn[i] = x[i - m]
+            if jac:
+                for q in range(P):
+                    for i in range(p):
+                        Sn[i, q] = dyk[i, q]
+                    for i in range(p, ny):
+                        Sn[i, q] = S[i - p, q]
+                    if nu_lags:
+                        for i in range(m):
+                            Sn[ny + i, q] = 0.0
+                        for i in range(ny + m, n):
+                            Sn[i, q] = S[i - m, q]
+                S[:, :] = Sn
+            x[:] = xn
+            _clip(x, S, lim, jac)
         xf[b] = x
 
 
@@ -269,8 +369,9 @@ def _lti(M, drive, X):  # pragma: no cover (compiled)
 
 
 def build() -> Any:
-    """The compiled window kernel (compiled on its first call, then cached on disk)."""
-    return _run
+    """The compiled window kernels, state form and lagged form (compiled on their first
+    call, then cached on disk)."""
+    return _run, _run_lagged
 
 
 def build_lti() -> Any:

@@ -236,7 +236,7 @@ class LaggedStructure:
 
     def unpack(self, theta: np.ndarray) -> np.ndarray:
         Theta = self.Theta0.copy()
-        Theta[self._r, self._c] = theta
+        Theta[self._r, self._c] = theta[: len(self._r)]  # a subclass may append parameters
         return Theta
 
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -307,13 +307,11 @@ class LaggedStructure:
 
     def rate(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The next lag window (B, n)."""
-        Theta = self.unpack(theta)
-        return self.evaluate(x, None, u, Theta)[2]
+        return self.evaluate(x, None, u, *self.split(theta))[2]
 
     def output(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``y[k]`` (B, p) from the window at ``k`` and ``u[k]``."""
-        Theta = self.unpack(theta)
-        return self.evaluate(x, None, u, Theta)[0]
+        return self.evaluate(x, None, u, *self.split(theta))[0]
 
     def jacobians(
         self, x: np.ndarray, u: np.ndarray, theta: np.ndarray

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
-from ._branches import BRANCH_KINDS, BranchedStructure, add_branches
+from ._branches import BRANCH_KINDS, add_branches, branch_shape
 from ._hysteresis import HystereticStructure, with_hysteresis
 from ._linear import LinearStateSpace
 from ._structures import LaggedStructure, StateSpaceStructure
@@ -68,6 +68,7 @@ def system_to_dict(system: Any) -> dict[str, Any]:
             basis=_basis(s.lib),
             coef=s.unpack(system.theta).tolist(),
             free=s.free.astype(int).tolist(),
+            **structure_terms_json(s, system.theta),
         )
     else:
         F, G = s.unpack(system.theta)
@@ -89,8 +90,8 @@ def system_to_dict(system: Any) -> dict[str, Any]:
 
 
 def branches_json(form: Any, theta: np.ndarray) -> dict[str, Any] | None:
-    """A `BranchedStructure`'s branches as JSON values (None for any other structure)."""
-    if not isinstance(form, BranchedStructure) or not form.kinds:
+    """A branched structure's branches as JSON values (None for any other structure)."""
+    if not getattr(form, "kinds", ()):
         return None
     W, V, b = form.branches(theta)
     return {"kinds": list(form.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
@@ -140,7 +141,10 @@ def read_linear(sub: Fields, n: int, m: int, p: int) -> LinearStateSpace:
 
 def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
     """``form`` and ``theta`` with the file's ``branches`` (unchanged when it has none),
-    every field checked: kinds among `BRANCH_KINDS`, ``W``, ``V``, ``b`` of their shapes."""
+    every field checked: kinds among `BRANCH_KINDS`, ``W``, ``V``, ``b`` of their shapes.
+    A lagged form has no latent state for a hysteresis: that field is refused."""
+    if isinstance(form, LaggedStructure) and r.has("hysteresis"):
+        raise r.fail("hysteresis", "has no place in the lagged form (it is a latent state).")
     if not r.has("branches"):
         return form, theta
     sub = r.sub("branches")
@@ -150,8 +154,8 @@ def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndar
     for i, k in enumerate(kinds):
         if not isinstance(k, str) or k not in BRANCH_KINDS:
             raise sub.fail(f"kinds[{i}]", f"must be one of {', '.join(BRANCH_KINDS)}.")
-    n, m, k = form.n, form.m, len(kinds)
-    W, V, b = sub.array("W", (n, k)), sub.array("V", (n + m, k)), sub.array("b", (k,))
+    (rows, over), k = branch_shape(form), len(kinds)
+    W, V, b = sub.array("W", (rows, k)), sub.array("V", (over, k)), sub.array("b", (k,))
     return add_branches(form, theta, tuple(kinds), V, W, b)
 
 
@@ -205,7 +209,7 @@ def system_from_dict(d: Any, where: str = "system") -> dict[str, Any]:
         )
         if form.n != n:
             raise r.fail("state_names", f"name {n} states; lags {[na, nb]} give {form.n}.")
-        theta = form.pack(form.Theta0)
+        form, theta = read_branches(r, form, form.pack(form.Theta0))
     else:
         if r.integer("n_states", 1, MAX_DIMENSION * MAX_DIMENSION) != n:
             raise r.fail("n_states", f"must equal the {n} state names.")

@@ -15,9 +15,15 @@ from typing import Any
 import numpy as np
 
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._systemdict import read_linear, read_structure_terms, structure_terms_json
+from ..dynamics._systemdict import (
+    read_branches,
+    read_linear,
+    read_structure_terms,
+    structure_terms_json,
+)
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
-from ._init import lagged_basis, state_space_bases
+from ._init import state_space_bases
+from ._lagged import lagged_basis
 
 __all__ = ["io_parts", "io_section"]
 
@@ -50,6 +56,7 @@ def io_section(model: Any) -> dict[str, Any]:
         d["lags"] = [form.na, form.nb]
         d["coef"] = form.unpack(model.theta_).tolist()
         d["free"] = form.free.astype(int).tolist()
+        d.update(structure_terms_json(form, model.theta_))
     else:
         F, G = form.unpack(model.theta_)
         lin = model.linear_
@@ -122,7 +129,7 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         form = LaggedStructure(na, nb, m, p, lib, Theta, free.astype(bool), feedthrough=feed_eff)
         if form.n != n:
             raise r.fail("n_states", f"is {n}, but lags {[na, nb]} give {form.n}.")
-        theta = form.pack(Theta)
+        form, theta = read_branches(r, form, form.pack(Theta))
         params["lags"] = (na, nb)
     else:
         lib_f, lib_g = state_space_bases(n, m, tuple(degrees), bias, terms, feed, nlo)
@@ -147,8 +154,8 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         )
         theta = form.pack(F, G)
         form, theta = read_structure_terms(r, form, theta)
-        if getattr(form, "kinds", ()):
-            params["branches"] = form.kinds
+    if getattr(form, "kinds", ()):
+        params["branches"] = form.kinds
     return {
         "params": params,
         "form": form,

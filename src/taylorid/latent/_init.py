@@ -3,9 +3,9 @@
 State form: subspace identification (with the order chosen on held-out data
 when asked), stabilised; the Kalman smoother's states; the Taylor terms by
 least squares on those states (the paper's step), kept only if they simulate
-better on held-out data than the linear model alone. Lagged form: the
-one-step least-squares fit on measured lags, with FROLS term selection.
-Each returns the form, its start parameters and the windows to optimise on.
+better on held-out data than the linear model alone. It returns the forms,
+their start parameters and the windows to optimise on. The lagged form starts
+in `taylorid.latent._lagged`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from ..dynamics._linear import (
 from ..dynamics._structures import LaggedStructure, StateSpaceStructure
 from ..dynamics._windows import make_windows, simulate_windows, window_mse
 from ..exceptions import DataError
-from ..solvers._frols import frols
 from ..solvers._lm import levenberg_marquardt
 from ..utils._memory import SHARE, available_memory
 from ._settings import OVERRULE, FitPlan, Settings
@@ -36,9 +35,7 @@ from .subspace import projection, projection_bytes
 
 __all__ = [
     "held_out_free_run",
-    "init_lagged",
     "init_state",
-    "lagged_basis",
     "lstsq_scaled",
     "state_space_bases",
     "window_state",
@@ -85,9 +82,6 @@ BURN_SHARE = 4
 #: Short windows are twice the burn-in, and at least this long, so that a window holds
 #: several periods of the dominant dynamics.
 SHORT_WINDOW = 128
-#: The lagged form's short window: its state is measured, so it needs no burn-in, and
-#: 256 samples is long enough for the simulation error to weigh the slow dynamics.
-LAGGED_WINDOW = 256
 #: Long windows are this many short ones: the second stage fits behaviour over longer
 #: horizons, where a short-window fit can still drift.
 LONG_FACTOR = 8
@@ -469,13 +463,6 @@ def state_space_bases(
     return lib_f, lib_g.build(n + (m if feedthrough else 0))
 
 
-def lagged_basis(
-    n_vars: int, taylor_degrees: tuple[int, ...], bias: bool, terms: Any
-) -> MonomialLibrary:
-    """The basis of the lagged form over its ``n_vars`` regressors (fit and file reader)."""
-    return MonomialLibrary((1, *taylor_degrees), bias, list(terms or ()) or None).build(n_vars)
-
-
 def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
     """Held-out simulation MSE of a linear model, each block started from the state its
     first samples give (`protocol_window`), scored after them; a block too short for
@@ -568,67 +555,6 @@ def windows(
     plan = FitPlan([(short, burn), (long_, burn)], recs, held_windows, bound, initial_state)
     plan.score = lambda form, theta: held_out_free_run(form, theta, lin, scaled, held, bound)
     return plan
-
-
-def init_lagged(
-    s: Settings, est: list, held: list, diag: dict[str, Any]
-) -> tuple[dict[str, tuple[LaggedStructure, np.ndarray]], FitPlan]:
-    """The lagged-form start: one-step least squares on measured lags, FROLS term selection.
-
-    The linear terms always stay; FROLS with AIC picks the nonlinear ones per
-    output. When the basis has terms beyond the linear part, the linear ARX model
-    of the same lags (one-step least squares) is a second candidate, ``"linear"``.
-    Short windows are 256 samples unless ``window`` is given, long ones 8 times
-    that; no burn-in (the lag window is measured).
-    """
-    na, nb = (int(v) for v in s.lags)
-    m, p = s.n_inputs, s.n_outputs
-    feed = bool(s.feedthrough) and nb > 0
-    nz = na * p + nb * m
-    probe = LaggedStructure(na, nb, m, p, lagged_basis(nz, (), False, None), np.zeros((p, nz)),
-                            np.ones((p, nz), bool), feedthrough=feed)  # fmt: skip
-    k0 = max(na, nb - (0 if feed else 1), 1)
-    Z, T, lag_states = [], [], []
-    for U, Y, _, r in est:
-        if len(Y) <= k0 + 10:
-            raise DataError(f"Record {r} is too short for lags {s.lags}: {len(Y)} samples to fit.")
-        X = probe.lag_states(U, Y)  # depends on the lags only, not on the coefficients
-        lag_states.append(X)
-        Z.append(probe.regressors(X[k0:], U[k0:]))
-        T.append(Y[k0:])
-    Z, T = np.vstack(Z), np.vstack(T)
-    candidates = {}
-    degs, terms = s.taylor_degrees, s.extra_terms
-    for name, d, t in ([("linear", (), ())] if degs or terms else []) + [("taylor", degs, terms)]:
-        lib = lagged_basis(nz, d, s.include_bias, t)
-        Phi = lib.transform(Z)
-        free = np.ones((p, lib.n_output_features_), dtype=bool)
-        if s.term_selection == "frols" and name == "taylor" and (degs or terms):
-            free[:] = False
-            keep = np.zeros(Phi.shape[1], dtype=bool)
-            keep[lib.linear_columns_] = True  # the linear part always stays
-            for j in range(p):
-                sel, _ = frols(Phi, T[:, j], keep=keep)
-                free[j, sel] = True
-            diag["frols_terms"] = int(free.sum())
-        Theta = np.zeros(free.shape)
-        for j in range(p):
-            cols = np.flatnonzero(free[j])
-            Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
-        form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed)
-        candidates[name] = (form, form.pack(Theta))
-    recs = [(U, Y, X) for (U, Y, _, _), X in zip(est, lag_states, strict=True)]
-    hrecs = [(U, Y, probe.lag_states(U, Y)) for U, Y, _, _ in held]
-    span = min(len(r[1]) for r in recs) - k0
-    hspan = min(len(r[1]) for r in hrecs) - k0
-    recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
-    hrecs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in hrecs]
-    short = int(min(s.window or LAGGED_WINDOW, span))
-    long_ = int(min(LONG_FACTOR * short, span))
-    bound = BOUND_FACTOR * max(float(np.abs(r[1]).max()) for r in recs)
-    prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
-    diag["initialisation"] = {"chosen": "one-step least squares"}
-    return candidates, prep
 
 
 def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:

@@ -42,7 +42,8 @@ from ..reporting import metrics
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_parts, io_section
-from ._init import init_lagged, init_state, window_state
+from ._init import init_state, window_state
+from ._lagged import init_lagged
 from ._predict import predict_k_step
 from ._select import refine_and_select, sibling
 from ._settings import check_settings

@@ -13,10 +13,11 @@ fitted to.
 
 The candidates: the linear model and the Taylor basis asked for (with Tikhonov
 regularisation too, on data-poor fits); all degrees but the top one when no Taylor
-candidate beats the linear model (a cubic that escapes); and, in the state form,
-branches on learned directions (`BranchedStructure`) on the linear model and on the
-best other candidate, each started from that candidate's refined parameters (the
-branches' weights as large as the start's held-out error allows, `_branch_start`).
+candidate beats the linear model (a cubic that escapes); and branches on learned
+directions (`BranchedStructure`, and `BranchedLaggedStructure` in the lagged form) on
+the linear model and on the best other candidate, each started from that candidate's
+refined parameters (the branches' weights as large as the start's held-out error
+allows, `_branch_start`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 
 from ..dynamics._branches import START_WEIGHT, add_branches
 from ..dynamics._hysteresis import START_SHAPE, add_hysteresis, hysteresis_trajectory, loop
+from ..dynamics._structures import LaggedStructure
 from ..dynamics._windows import Windows
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
@@ -41,6 +43,12 @@ START_TOLERANCE = 2.0
 #: A held-out MSE (outputs scaled to unit deviation) below this is a free run's rounding:
 #: a model there is exact, and one more state has nothing to halve.
 EXACT = 1e-12
+#: A lagged form's branch directions start at one of these multiples of unit deviation
+#: (`_one_step_branches`): along a difference of lags (a velocity), from a smooth drag to
+#: a friction's near-sign; along a level, a saturation's knee at one or a third of a
+#: deviation (a near-sign of a level is a relay, and its slope at rest destabilises).
+BRANCH_SHARPNESS = (1.0, 3.0, 10.0, 30.0, 100.0)
+LEVEL_SHARPNESS = (1.0, 3.0)
 #: The hysteresis' start grid (`_hysteresis_start`): loop shapes ``(beta, gamma)``, from
 #: loading that saturates first (``gamma > 0``: at ``1 / (beta + gamma)``) to loading that
 #: stiffens first (``gamma < 0``; bounded loops all, ``beta > |gamma|``) ...
@@ -153,12 +161,46 @@ def _branch_start(
     EMPS, weights of 1e-3 made the start's held-out free run thousands of times worse
     than the cubic it extends, and its refinement never recovered (51 mm against 4.97).
     """
-    r = len(kinds)
-    for w in START_WEIGHTS:
-        bform, btheta = add_branches(form, theta, kinds, V, W=np.full((form.n, r), w))
+    W = None
+    if isinstance(form, LaggedStructure):  # measured lags: the paper's step gives W and V
+        V, W = _one_step_branches(form, theta, kinds, V, plan)
+    for w in START_WEIGHTS if W is None else [W * 10.0**-k for k in range(4)]:
+        bform, btheta = add_branches(form, theta, kinds, V, W=w)
         if held_out_mse(bform, btheta, plan) <= START_TOLERANCE * base:
             break
     return bform, btheta
+
+
+def _one_step_branches(
+    form: Any, theta: np.ndarray, kinds: tuple[str, ...], V: np.ndarray, plan: FitPlan
+) -> tuple[np.ndarray, np.ndarray]:
+    """A lagged form's branch start by least squares on its measured lags: each direction's
+    sharpness from `BRANCH_SHARPNESS` or `LEVEL_SHARPNESS` (the one whose branch alone
+    best explains what the model it extends leaves of the one-step equation), then the
+    weights ``W`` of all branches together by least squares on that residual.
+
+    A friction's sign needs a steep branch; from a unit-deviation direction and small
+    weights the refinement has to grow both at once (the fit is bilinear), and on the
+    friction mass it did not.
+    """
+    Z = np.vstack([form.regressors(X, U) for U, _, X in plan.records])
+    R = np.vstack([Y - form.output(X, U, theta) for U, Y, X in plan.records])
+    probe = add_branches(form, theta, kinds, V)[0]
+    scaled = V.copy()
+    for k in range(V.shape[1]):
+        best = -np.inf
+        rate = abs(V[:, k].sum()) <= 1e-9 * np.abs(V[:, k]).sum()  # a difference of lags
+        for c in BRANCH_SHARPNESS if rate else LEVEL_SHARPNESS:
+            probe_V = np.zeros_like(V)
+            probe_V[:, k] = c * V[:, k]
+            h = probe.activations(Z @ probe_V, False)[0][:, k]
+            hh = float(h @ h)
+            gain = float(np.sum((h @ R) ** 2)) / hh if hh > 0 else -np.inf
+            if gain > best:
+                best, scaled[:, k] = gain, c * V[:, k]
+    H = probe.activations(Z @ scaled, False)[0]
+    W = np.linalg.lstsq(H, R, rcond=None)[0].T  # (p, r)
+    return scaled, W
 
 
 def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) -> tuple:
@@ -237,9 +279,9 @@ def _describe(kinds: tuple[str, ...]) -> str:
 def _branch_bases(s: Settings, refined: dict, ridges: dict, table: dict, passed: Any, asked: Any):
     """The refined candidates that get branches (a hysteresis state, refined after the
     branched ones, extends the last): the linear one and the best other so far that passed
-    the stress test and beats it, each with its own regularisation (state form; none
-    unless ``asked``)."""
-    if not asked or s.structure != "state":
+    the stress test and beats it, each with its own regularisation (none unless
+    ``asked``)."""
+    if not asked:
         return []
     linear_mse = table["linear"]["held_out_mse"] if "linear" in table else np.inf
     others = [k for k in refined if k != "linear" and passed(k)]

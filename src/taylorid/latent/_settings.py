@@ -100,7 +100,7 @@ class FitPlan:
     held: Windows
     bound: float
     initial_state: Any = None  # (form, theta, U, Y, w) -> x0 from a record's first samples
-    branch_directions: Any = None  # (n + m, r): where the branches start (state form)
+    branch_directions: Any = None  # (n + m or nz, r): where the branches start
     refined: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, theta, diag)
     fallbacks: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, start)
     score: Any = None  # (form, theta) -> held-out MSE as a user runs the model (state form)
@@ -182,8 +182,6 @@ def check_settings(model: Any) -> Settings:
             branches = check_branch_kinds(branches)
         except (TypeError, ValueError) as exc:
             raise DataError(f"branches: {exc}") from None
-        if branches and model.structure != "state":
-            raise DataError("branches apply to the state form (structure='state').")
     hysteresis = getattr(model, "hysteresis", False)
     if isinstance(hysteresis, str) and hysteresis == "auto":
         hysteresis = model.structure == "state"  # the lagged form has no latent state to add
