@@ -285,13 +285,17 @@ def held_out_free_run(
     The interior block is reached after half the record and the tail after all of it, so
     a drift that takes thousands of samples (an integrating plant's) counts as it does on
     a test record, while a block simulated from its own first samples would hide it.
+    The lagged form reads its state at the end of the init window from the measured lags
+    and runs on from there.
     """
     errs = []
     for r in sorted({b[3] for b in held}):
         U, Y = scaled[r]
         w = max(protocol_window(len(Y)), form.n)
         x0 = window_state(form, theta, linear, U, Y, w)
-        ys = simulate_windows(form, theta, x0[None], U[None], bound=bound)[0][0]
+        k0 = w if isinstance(form, LaggedStructure) else 0  # a lag window is sample w's state
+        ys = simulate_windows(form, theta, x0[None], U[None, k0:], bound=bound)[0][0]
+        ys = np.vstack([Y[:k0], ys])  # the init window itself, never a held-out block's
         errs += [np.mean((ys[sl] - Y[sl]) ** 2) for _, _, sl, rr in held if rr == r]
     e = float(np.mean(errs))
     return e if np.isfinite(e) else np.inf

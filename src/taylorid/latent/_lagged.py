@@ -17,7 +17,7 @@ from ..dynamics._structures import LaggedStructure
 from ..dynamics._windows import make_windows
 from ..exceptions import DataError
 from ..solvers._frols import frols
-from ._init import BOUND_FACTOR, LONG_FACTOR, lstsq_scaled
+from ._init import BOUND_FACTOR, LONG_FACTOR, held_out_free_run, lstsq_scaled
 from ._settings import FitPlan, Settings
 
 __all__ = ["LAGGED_WINDOW", "init_lagged", "lagged_basis", "lagged_directions"]
@@ -35,7 +35,7 @@ def lagged_basis(
 
 
 def init_lagged(
-    s: Settings, est: list, held: list, diag: dict[str, Any]
+    s: Settings, scaled: list, est: list, held: list, diag: dict[str, Any]
 ) -> tuple[dict[str, tuple[LaggedStructure, np.ndarray]], FitPlan]:
     """The lagged-form start: one-step least squares on measured lags, FROLS term selection.
 
@@ -92,6 +92,9 @@ def init_lagged(
     bound = BOUND_FACTOR * max(float(np.abs(r[1]).max()) for r in recs)
     prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
     prep.branch_directions = lagged_directions(na, nb, m, p, Z)
+    # judged as the state form is, and as a user runs it: the lags of each record's first
+    # samples, then one free run of the whole record, scored on its held-out blocks
+    prep.score = lambda form, theta: held_out_free_run(form, theta, None, scaled, held, bound)
     diag["initialisation"] = {"chosen": "one-step least squares"}
     return candidates, prep
 

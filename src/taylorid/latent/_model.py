@@ -259,7 +259,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         _early_budget(settings, sum(len(e[1]) for e in est))
         diag: dict[str, Any] = {"window_sums": run_location(client)}
         if settings.structure == "lagged":
-            candidates, plan = init_lagged(settings, est, held, diag)
+            candidates, plan = init_lagged(settings, scaled, est, held, diag)
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start

@@ -103,7 +103,7 @@ class FitPlan:
     branch_directions: Any = None  # (n + m or nz, r): where the branches start
     refined: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, theta, diag)
     fallbacks: dict[str, Any] = dataclasses.field(default_factory=dict)  # name: (form, start)
-    score: Any = None  # (form, theta) -> held-out MSE as a user runs the model (state form)
+    score: Any = None  # (form, theta) -> held-out MSE as a user runs the model
 
 
 def _is_int(v: Any) -> bool:

@@ -382,8 +382,8 @@ def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) ->
 
 def held_out_mse(form: Any, theta: np.ndarray, prep: FitPlan) -> float:
     """Held-out simulation MSE as a user runs the model on a new record: the plan's
-    ``score`` (state form: each record free-run whole from the state its first samples
-    give, scored on its held-out blocks), or the lagged form's measured lags.
+    ``score`` (each record free-run whole from the state its first samples give, the
+    lagged form's from its measured lags, scored on its held-out blocks).
 
     Without a ``score``, each window's state is re-estimated by the model itself from
     its burn-in (`refresh_initial_states`, from the plan's smoothed states).
