@@ -16,6 +16,33 @@ def data_folder() -> Path | None:
     return folder if folder.is_dir() else None
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Compile the step kernels once per test process, before any test times a fit.
+
+    Numba compiles them on first use (34 s for the state form's, 23 s more for the lagged
+    form's, on an idle machine) and caches them on disk, so the command-line tests'
+    subprocesses load them instead of each compiling under a timeout.
+    """
+    from taylorid.dynamics import LaggedStructure, simulate_windows
+    from taylorid.dynamics._branches import add_branches
+    from taylorid.dynamics._kernels import active_kernel
+
+    if active_kernel() != "numba":
+        return
+    from taylorid import MonomialLibrary, StateSpaceStructure
+
+    lib = MonomialLibrary((1, 2)).build(2)
+    F = np.zeros((1, lib.n_output_features_))
+    base = StateSpaceStructure(1, 1, 1, lib, lib, F, F, F == 0, F == 0)
+    lagged = LaggedStructure(1, 1, 1, 1, lib, F, F == 0, feedthrough=True)
+    u = np.zeros((1, 3, 1))
+    for form in (base, lagged):
+        branched, theta = add_branches(form, np.zeros(form.n_params), ("tanh",), np.ones((2, 1)))
+        for jac in (False, True):
+            simulate_windows(branched, theta, np.zeros((1, form.n)), u, sensitivities=jac)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

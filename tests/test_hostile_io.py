@@ -333,6 +333,6 @@ def test_fuzzed_option_values_give_one_line(option, value, logs):
                 "-o", logs["dir"] / "fz.json"]  # fmt: skip
         if option != "--dt":
             args[4:4] = ["--dt", "1"]
-    proc = run(*args, timeout=60)
+    proc = run(*args, timeout=180)  # a fit that compiles the kernels: 34 s on an idle machine
     assert "Traceback" not in proc.stderr
     assert proc.returncode in (0, 1, 2)
