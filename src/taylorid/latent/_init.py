@@ -37,6 +37,7 @@ __all__ = [
     "held_out_free_run",
     "init_state",
     "lstsq_scaled",
+    "run_start",
     "state_space_bases",
     "window_state",
 ]
@@ -293,7 +294,7 @@ def held_out_free_run(
         U, Y = scaled[r]
         w = max(protocol_window(len(Y)), form.n)
         x0 = window_state(form, theta, linear, U, Y, w)
-        k0 = w if isinstance(form, LaggedStructure) else 0  # a lag window is sample w's state
+        k0 = run_start(form, w)
         ys = simulate_windows(form, theta, x0[None], U[None, k0:], bound=bound)[0][0]
         ys = np.vstack([Y[:k0], ys])  # the init window itself, never a held-out block's
         errs += [np.mean((ys[sl] - Y[sl]) ** 2) for _, _, sl, rr in held if rr == r]
@@ -567,6 +568,13 @@ def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:
     s = np.where(s > 0, s, 1.0)
     coef = np.linalg.lstsq(Phi / s, T, rcond=None)[0]
     return (coef / s[:, None]).T
+
+
+def run_start(form: Any, w: int) -> int:
+    """The first sample a free run simulates after an init window of ``w`` samples: 0 for
+    a state-space form (`window_state` gives its state at sample 0), ``w`` for the lagged
+    form (its state at sample ``w`` is the measured lag window; before it, measured)."""
+    return int(w) if isinstance(form, LaggedStructure) else 0
 
 
 def window_state(

@@ -42,7 +42,7 @@ from ..reporting import metrics
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_parts, io_section
-from ._init import init_state, window_state
+from ._init import init_state, run_start, window_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
 from ._select import refine_and_select, sibling
@@ -440,8 +440,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             if len(Y) != K:
                 raise DataError(f"u has {K} samples but y has {len(Y)}.")
             x0 = self.initial_state(U, Y, int(init_window))
-            if isinstance(self.form_, LaggedStructure):
-                start = int(init_window)  # the first simulated sample; before it, measured
+            start = run_start(self.form_, init_window)  # before it, the measured outputs
         if start:
             sim = self.system_.simulate(U[start:], x0)
             sim.t, sim.u = np.arange(K) * self.dt_, U
