@@ -4,7 +4,7 @@ The optimiser of `TaylorIOModel`'s simulation-error stages and of the
 initial-state estimates of its windows (`refine_simulation_error` uses SciPy's
 trust region on the same exact Jacobians).
 ``fun(theta, jac)`` gives the residuals and, when asked, their exact Jacobian;
-the Jacobian is computed only at accepted points.
+the Jacobian is computed at accepted points, and with a first trial likely to be one.
 """
 
 from __future__ import annotations
@@ -112,8 +112,10 @@ def levenberg_marquardt_sums(
     Each iteration solves the damped normal equations through one
     eigendecomposition of the scaled Gauss-Newton matrix, so several damping
     values cost little; a trial that is not finite or not better is
-    rejected and the damping raised. Trials are judged on ``r'r`` alone; the
-    Gauss-Newton sums are computed only at the point accepted. With ``held_out``, the
+    rejected and the damping raised. Trials are judged on ``r'r`` alone. The
+    Gauss-Newton sums are computed at the point accepted: in the same pass as the
+    first trial of an iteration when the previous iteration's first trial was
+    accepted (then it usually is again), else after the trial that is. With ``held_out``, the
     returned parameters are those of the best held-out cost seen, and the loop stops
     after ``patience`` iterations without improving it. ``ridge`` (one weight per
     parameter) adds Tikhonov regularisation toward zero: the cost becomes
@@ -141,7 +143,7 @@ def levenberg_marquardt_sums(
     best = theta.copy()
     best_val = held_out(theta) if held_out is not None else cost
     trace.held_out.append(best_val)
-    lam, stall, since_best = 1e-3, 0, 0
+    lam, stall, since_best, first_accepted = 1e-3, 0, 0, True
     for it in range(1, max_iter + 1):
         t0 = time.perf_counter()
         g = Jr + p2 * theta
@@ -150,22 +152,30 @@ def levenberg_marquardt_sums(
         d = np.sqrt(np.maximum(np.diag(H), 1e-300))
         w, V = np.linalg.eigh(H / np.outer(d, d))
         gs = V.T @ (g / d)
-        accepted = False
-        for _ in range(MAX_DAMPING_TRIALS):
+        accepted, sums_new = False, None
+        for trial_no in range(MAX_DAMPING_TRIALS):
             step = -(V @ (gs / (np.maximum(w, 0.0) + lam))) / d
             trial = theta + step
-            c_new = total(sums(trial, False)[0], trial)  # r'r only: most trials are rejected
+            # the first trial after an accepted first trial carries its Gauss-Newton sums
+            # (one pass instead of two when it is accepted again); later ones r'r only
+            with_jac = trial_no == 0 and first_accepted
+            out = sums(trial, with_jac)
+            trace.jacobians += with_jac
+            c_new = total(out[0], trial)
             if c_new < cost:
-                accepted = True
+                accepted, sums_new = True, (out if with_jac else None)
                 break
             lam *= DAMPING_UP
         if not accepted:
             trace.stopped = "no decrease at the largest damping"
             break
+        first_accepted = trial_no == 0
         lam = max(lam / DAMPING_DOWN, 1e-12)
         rel = (cost - c_new) / max(cost, 1e-300)
-        _, H0, Jr = sums(trial, True)  # the Gauss-Newton sums, at the accepted point only
-        trace.jacobians += 1
+        if sums_new is None:  # the Gauss-Newton sums, at the accepted point
+            sums_new = sums(trial, True)
+            trace.jacobians += 1
+        _, H0, Jr = sums_new
         theta, cost = trial, c_new
         trace.cost.append(cost)
         val = held_out(theta) if held_out is not None else cost
