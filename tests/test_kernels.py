@@ -77,3 +77,23 @@ def test_linear_recursion_equals_the_numpy_loop():
             x = M @ x + drive[k]
         np.testing.assert_allclose(ref[-1], x, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_hysteresis_loop_compiled_is_the_scalar_loop_to_the_bit(continuous):
+    """The fit's hysteresis start runs a grid of loops along the whole record: compiled,
+    they must be the Python loop's steps exactly (shapes with |gamma| < beta, a gamma of
+    either sign, the small-``a`` series, and Euler's step diverging to inf)."""
+    from taylorid.dynamics._hysteresis import loop
+
+    drive = 0.3 * np.random.default_rng(2).normal(size=5000)
+    drive[100:120] = 1e-6  # a << 1e-4: the series branch
+    cases = [(0.5, 0.2, 0.01), (2.0, -1.0, 0.01), (0.0, 0.0, 0.01), (1.0, 0.5, 1e4)]
+    for beta, gamma, dt in cases:
+        with use_kernel("numpy"):
+            ref = loop(drive * (1e3 if dt > 1 else 1.0), beta, gamma, continuous, dt)
+        with use_kernel("numba"):
+            got = loop(drive * (1e3 if dt > 1 else 1.0), beta, gamma, continuous, dt)
+        np.testing.assert_array_equal(got, ref)
+        if continuous and dt > 1:
+            assert np.isinf(ref[-1])  # the diverging case did diverge

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ._branches import BranchedStructure
+from ._kernels import hysteresis_loop
 from ._structures import StateSpaceStructure
 
 __all__ = ["HystereticStructure", "add_hysteresis", "hysteresis_trajectory", "with_hysteresis"]
@@ -288,8 +289,11 @@ def loop(drive: np.ndarray, beta: float, gamma: float, continuous: bool, dt: flo
     the loop per sample (discrete time) or Euler's over ``dt`` (continuous).
 
     Scalar arithmetic, as fast as a NumPy loop is slow for one trajectory: the fit's
-    start runs a grid of them.
+    start runs a grid of them, compiled where Numba is (`hysteresis_loop`).
     """
+    out = hysteresis_loop(drive, beta, gamma, continuous, dt, SMALL_A)
+    if out is not None:
+        return out
     out = np.empty(len(drive))
     z = 0.0
     for k, v in enumerate(np.asarray(drive, dtype=float).tolist()):

@@ -31,6 +31,7 @@ from ._structures import LaggedStructure
 __all__ = [
     "KERNELS",
     "active_kernel",
+    "hysteresis_loop",
     "kernel_applies",
     "lti_recursion",
     "run_windows",
@@ -40,7 +41,13 @@ __all__ = [
 #: The kernels one can ask for: ``"auto"`` (Numba where installed), ``"numba"``, ``"numpy"``.
 KERNELS = ("auto", "numba", "numpy")
 
-_state: dict[str, Any] = {"choice": None, "compiled": None, "lti": None, "tried": False}
+_state: dict[str, Any] = {
+    "choice": None,
+    "compiled": None,
+    "lti": None,
+    "loop": None,
+    "tried": False,
+}
 
 
 def _choice() -> str:
@@ -72,7 +79,7 @@ def _compiled() -> Any:
         except ImportError:  # numba absent: the NumPy path
             _state["compiled"] = None
         else:
-            _state["compiled"], _state["lti"] = build(), build_lti()
+            _state["compiled"], (_state["lti"], _state["loop"]) = build(), build_lti()
     return _state["compiled"]
 
 
@@ -205,3 +212,16 @@ def lti_recursion(M: np.ndarray, drive: np.ndarray, X0: np.ndarray) -> np.ndarra
         for k in range(K - 1):
             X[k + 1] = M @ X[k] + D[k]
     return X[:, :, 0] if vector else X
+
+
+def hysteresis_loop(
+    drive: np.ndarray, beta: float, gamma: float, continuous: bool, dt: float, small: float
+) -> np.ndarray | None:
+    """The compiled recursion of `taylorid.dynamics._hysteresis.loop` (the same scalar
+    steps), or None where the NumPy path runs: the caller then runs its own loop."""
+    if active_kernel() != "numba":
+        return None
+    drive = np.ascontiguousarray(drive, dtype=float)
+    out = np.empty(len(drive))
+    _state["loop"](drive, float(beta), float(gamma), bool(continuous), float(dt), small, out)
+    return out

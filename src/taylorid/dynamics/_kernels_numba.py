@@ -10,11 +10,14 @@ output ``G psi`` with its sensitivity ``g_x S + g_theta``, the state update
 ``F phi`` (discrete) or four RK4 stages of it per substep (continuous, input
 held), with the sensitivity ``f_x S + f_theta``, and the state clip of
 `taylorid.dynamics.simulation.clip_states`. Windows are independent, so they
-run in parallel (``prange``). The arithmetic is the NumPy path's, term by term.
+run in parallel (``prange``). The arithmetic is the NumPy path's, except that a
+sensitivity's sums come in another order (the step's Jacobian in the state gathered
+first, then one product with ``S``): the two agree to rounding.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba as nb
@@ -23,7 +26,7 @@ import numpy as np
 __all__ = ["build"]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _basis(z, E, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
     """Monomials ``prod z_j^E_lj`` into ``phi`` and, with ``jac``, d/dz_j (j < nx) into dphi."""
     d = z.shape[0]
@@ -50,91 +53,119 @@ def _basis(z, E, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
                     dphi[lcol, j] = w
 
 
-@nb.njit(cache=True, nogil=True)
-def _apply(M, phi, dphi, S, jac, out, dout):  # pragma: no cover (compiled)
-    """``out = M phi`` and, with ``jac``, ``dout = (M dphi) S``: a map and its sensitivity."""
+@nb.njit(cache=True, nogil=True, inline="always")
+def _map(M, phi, dphi, jac, out, A):  # pragma: no cover (compiled)
+    """``out = M phi`` and, with ``jac``, ``A = M dphi``: a map and its Jacobian in ``z``."""
     rows, L = M.shape
-    n, P = dphi.shape[1], S.shape[1]
+    n = dphi.shape[1]
     for i in range(rows):
         acc = 0.0
         for c in range(L):
             acc += M[i, c] * phi[c]
         out[i] = acc
         if jac:
-            for q in range(P):
-                dout[i, q] = 0.0
             for j in range(n):
                 mx = 0.0
                 for c in range(L):
                     mx += M[i, c] * dphi[c, j]
-                if mx != 0.0:
-                    for q in range(P):
-                        dout[i, q] += mx * S[j, q]
+                A[i, j] = mx
 
 
-@nb.njit(cache=True, nogil=True)
-def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br,
-          vs, smap, hy, discrete):  # fmt: skip  # pragma: no cover
+@nb.njit(cache=True, nogil=True, inline="always")
+def _times(A, S, out):  # pragma: no cover (compiled)
+    """``out = A S``: the chain rule through the state's Jacobian ``A`` (rows of ``S`` where
+    ``A`` is zero are skipped)."""
+    rows, n = A.shape
+    P = S.shape[1]
+    for i in range(rows):
+        for q in range(P):
+            out[i, q] = 0.0
+        for j in range(n):
+            c = A[i, j]
+            if c != 0.0:
+                for q in range(P):
+                    out[i, q] += c * S[j, q]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, A, hb, db,
+          smap, hy, discrete):  # fmt: skip  # pragma: no cover
     """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
-    state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``; ``br`` is
-    ``(W, V, b, offset of W, of V, of b)``, ``hy`` ``(on, c, beta, gamma, offset of c,
-    of beta)`` (`HystereticStructure`)."""
+    state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``, ``f_x``
+    gathered in ``A`` first so that ``S`` is multiplied once; ``br`` is ``(W, V, b, offset
+    of W, of V, of b)``, ``hy`` ``(on, c, beta, gamma, offset of c, of beta)``
+    (`HystereticStructure`)."""
     n, m = x.shape[0], uk.shape[0]
     for j in range(n):
         z[j] = x[j]
     for j in range(m):
         z[n + j] = uk[j]
     _basis(z, Ef, pw, phi, dphi, n, jac)
-    _apply(F, phi, dphi, S, jac, v, dv)
-    if jac and param_jac:
+    _map(F, phi, dphi, jac, v, A)
+    _branches(z, smap, br, jac, v, A, hb, db)  # `BranchedStructure`'s
+    on, hc, beta, gamma, oc, obeta = hy
+    d_v, d_a, drive, sz = 0.0, 0.0, 0.0, 0.0
+    if on:  # the hysteresis, term by term as `HystereticStructure.eta`
+        d_v, d_a, drive, sz = _hysteresis(x, z, jac, v, A, hc, beta, gamma, discrete)
+    if not jac:
+        return
+    _times(A, S, dv)
+    if param_jac:
         for k in range(rf.shape[0]):
             dv[rf[k], k] += phi[cf[k]]
-    _branches(z, smap, S, br, jac, param_jac, v, dv, vs)  # `BranchedStructure`'s
-    on, hc, beta, gamma, oc, obeta = hy
-    if on:  # the hysteresis, term by term as `HystereticStructure.eta`
-        _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta, discrete)
+        _branch_params(z, br, hb, db, dv)
+        if on:
+            for j in range(z.shape[0]):
+                dv[n - 1, oc + j] += d_v * z[j]
+            d_b, d_g = d_a * abs(drive), d_a * drive * sz  # in beta, gamma; theta holds (p, q)
+            dv[n - 1, obeta] += d_b * beta + d_g * gamma
+            dv[n - 1, obeta + 1] += d_b * gamma + d_g * beta
 
 
-@nb.njit(cache=True, nogil=True)
-def _branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no cover (compiled)
-    """``v += W tanh(V'z + b)`` and, with ``jac``, ``dv`` its sensitivity (term by term as
-    `_BranchTerms._add_branches`): ``z_j`` is the state's entry ``smap[j]``, or an input
-    where that is negative."""
-    Wb, Vb, bb, oW, oV, ob = br
-    r, P, rows, nz = bb.shape[0], S.shape[1], v.shape[0], z.shape[0]
+@nb.njit(cache=True, nogil=True, inline="always")
+def _branches(z, smap, br, jac, v, A, hb, db):  # pragma: no cover (compiled)
+    """``v += W tanh(V'z + b)`` and, with ``jac``, the branches' ``W diag(h') V'`` into the
+    Jacobian ``A`` (as `_BranchTerms._add_branches`): ``z_j`` is the state's entry
+    ``smap[j]``, or an input where that is negative; ``h`` and ``h'`` are kept in ``hb``,
+    ``db`` for `_branch_params`."""
+    Wb, Vb, bb = br[0], br[1], br[2]
+    r, rows, nz = bb.shape[0], v.shape[0], z.shape[0]
     for k in range(r):
         a = bb[k]
         for j in range(nz):
             a += z[j] * Vb[j, k]
         hk = np.tanh(a)
         dk = 1.0 - hk * hk
-        if jac:
-            for q in range(P):
-                acc = 0.0
-                for j in range(nz):
-                    i = smap[j]
-                    if i >= 0:
-                        acc += Vb[j, k] * S[i, q]
-                vs[q] = acc
+        hb[k], db[k] = hk, dk
         for i in range(rows):
             v[i] += Wb[i, k] * hk
             if jac:
                 c = Wb[i, k] * dk
-                for q in range(P):
-                    dv[i, q] += c * vs[q]
-                if param_jac:
-                    dv[i, oW + i * r + k] += hk
-                    for j in range(nz):
-                        dv[i, oV + j * r + k] += c * z[j]
-                    dv[i, ob + k] += c
+                for j in range(nz):
+                    if smap[j] >= 0:
+                        A[i, smap[j]] += c * Vb[j, k]
 
 
-@nb.njit(cache=True, nogil=True)
-def _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta,
-                discrete):  # fmt: skip  # pragma: no cover
-    """``phi(a) eta`` (discrete; ``eta`` continuous) into the last state's row of ``v``,
-    and its sensitivity into ``dv``."""
-    n, d, P = x.shape[0], z.shape[0], S.shape[1]
+@nb.njit(cache=True, nogil=True, inline="always")
+def _branch_params(z, br, hb, db, dv):  # pragma: no cover (compiled)
+    """The branches' own sensitivities (in ``W``, ``V``, ``b``) added to ``dv``."""
+    Wb, oW, oV, ob = br[0], br[3], br[4], br[5]
+    r, rows, nz = hb.shape[0], dv.shape[0], z.shape[0]
+    for k in range(r):
+        for i in range(rows):
+            c = Wb[i, k] * db[k]
+            dv[i, oW + i * r + k] += hb[k]
+            for j in range(nz):
+                dv[i, oV + j * r + k] += c * z[j]
+            dv[i, ob + k] += c
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _hysteresis(x, z, jac, v, A, hc, beta, gamma, discrete):  # pragma: no cover (compiled)
+    """``phi(a) eta`` (discrete; ``eta`` continuous) into the last state's row of ``v`` and,
+    with ``jac``, its state derivatives into ``A``; returns ``(d_v, d_a, drive, sign z)``
+    for the parameters' sensitivities."""
+    n, d = x.shape[0], z.shape[0]
     drive = 0.0
     for j in range(d):
         drive += z[j] * hc[j]
@@ -150,25 +181,16 @@ def _hysteresis(x, z, S, jac, param_jac, v, dv, hc, beta, gamma, oc, obeta,
             em = np.exp(-min(a, 700.0))
             phi, dphi = -np.expm1(-a) / a, (em * (1.0 + a) - 1.0) / (a * a)
     v[n - 1] += phi * e
-    if not jac:
-        return
     d_a = dphi * e - phi * zz
     d_v = phi + d_a * (beta * sv + gamma * sz)
-    d_z = -phi * a
-    for q in range(P):
-        acc = 0.0
+    if jac:
         for j in range(n):
-            acc += hc[j] * S[j, q]
-        dv[n - 1, q] += d_v * acc + d_z * S[n - 1, q]
-    if param_jac:
-        for j in range(d):
-            dv[n - 1, oc + j] += d_v * z[j]
-        d_b, d_g = d_a * abs(drive), d_a * drive * sz  # in beta, gamma; theta holds (p, q)
-        dv[n - 1, obeta] += d_b * beta + d_g * gamma
-        dv[n - 1, obeta + 1] += d_b * gamma + d_g * beta
+            A[n - 1, j] += d_v * hc[j]
+        A[n - 1, n - 1] += -phi * a
+    return d_v, d_a, drive, sz
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _clip(x, S, lim, jac):  # pragma: no cover (compiled)
     """The clip: a state past its bound (or not finite) is held there, its sensitivity 0."""
     n, P = x.shape[0], S.shape[1]
@@ -212,8 +234,9 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         v, dv = np.empty(n), np.empty((n, P))
         xs, Ss = np.empty(n), np.empty((n, P))
         xacc, Sacc = np.empty(n), np.empty((n, P))
-        nojac = np.empty((p, P))  # the output sensitivity's place when none is asked for
-        vs = np.empty(P)  # a branch direction's sensitivity
+        A, Ag = np.zeros((n, n)), np.zeros((p, n))  # f_x and g_x at the current sample
+        r = br[2].shape[0]
+        hb, db = np.empty(r), np.empty(r)  # the branches' h and h'
         smap = np.empty(n + m, dtype=np.int64)  # z = [x, u]: the state's entries, then inputs
         for j in range(n + m):
             smap[j] = j if j < n else -1
@@ -228,14 +251,16 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                 for j in range(m):
                     zg[n + j] = uk[j]
             _basis(zg, Eg, pwg, psi, dpsi, n, jac)
-            _apply(G, psi, dpsi, S, jac, y[b, k], dy[b, k] if jac else nojac)
-            if jac and param_jac:
-                for kk in range(rg.shape[0]):
-                    dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
+            _map(G, psi, dpsi, jac, y[b, k], Ag)
+            if jac:
+                _times(Ag, S, dy[b, k])
+                if param_jac:
+                    for kk in range(rg.shape[0]):
+                        dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
             # the state update
             if not continuous:
                 _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
-                      vs, smap, hy, True)  # fmt: skip
+                      A, hb, db, smap, hy, True)  # fmt: skip
                 x[:] = v
                 if jac:
                     S[:, :] = dv
@@ -247,7 +272,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                             if jac:
                                 Ss[:, :] = S
                         _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
-                              dphi, br, vs, smap, hy, False)  # fmt: skip
+                              dphi, br, A, hb, db, smap, hy, False)  # fmt: skip
                         wgt = 1.0 if stage in (0, 3) else 2.0
                         step = 0.5 * h if stage < 2 else h
                         if stage == 0:
@@ -284,7 +309,8 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
     """The lagged form's windows (`LaggedStructure.evaluate`, with `BranchedLaggedStructure`'s
     tanh branches): ``y[k] = Theta phi(z) + W tanh(V'z + b)`` over the regressors ``z``
     (``zmap[j]``: the window entry ``z_j`` is, or ``-1 - i`` for the input ``u_i[k]``), its
-    sensitivity, the window's shift and the clip, term by term as the NumPy path."""
+    sensitivity, the window's shift and the clip, as the NumPy path (the sensitivity through
+    ``y[k]``'s Jacobian in the window, gathered first)."""
     B, W, m = u.shape
     n, p, P = x0.shape[1], Theta.shape[0], S0.shape[2]
     L, nz = Theta.shape[1], E.shape[1]
@@ -296,7 +322,9 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
         phi, dphi = np.empty(L), np.empty((L, nz))
         yk, dyk = np.empty(p), np.empty((p, P))
         xn, Sn = np.empty(n), np.empty((n, P))
-        vs = np.empty(P)
+        Az, A = np.zeros((p, nz)), np.zeros((p, n))  # y[k]'s Jacobian in z, in the window
+        r = br[2].shape[0]
+        hb, db = np.empty(r), np.empty(r)
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -304,27 +332,21 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
             for j in range(nz):
                 z[j] = x[zmap[j]] if zmap[j] >= 0 else uk[-1 - zmap[j]]
             _basis(z, E, pw, phi, dphi, nz, jac)
-            for i in range(p):
-                acc = 0.0
-                for c in range(L):
-                    acc += Theta[i, c] * phi[c]
-                yk[i] = acc
-                if jac:
-                    for q in range(P):
-                        dyk[i, q] = 0.0
+            _map(Theta, phi, dphi, jac, yk, Az)
+            if jac:
+                for i in range(p):
+                    for j in range(n):
+                        A[i, j] = 0.0
                     for j in range(nz):
-                        if zmap[j] < 0:
-                            continue
-                        mx = 0.0
-                        for c in range(L):
-                            mx += Theta[i, c] * dphi[c, j]
-                        if mx != 0.0:
-                            for q in range(P):
-                                dyk[i, q] += mx * S[zmap[j], q]
-            if jac and param_jac:
-                for kk in range(rt.shape[0]):
-                    dyk[rt[kk], kk] += phi[ct[kk]]
-            _branches(z, zmap, S, br, jac, param_jac, yk, dyk, vs)
+                        if zmap[j] >= 0:
+                            A[i, zmap[j]] = Az[i, j]
+            _branches(z, zmap, br, jac, yk, A, hb, db)
+            if jac:
+                _times(A, S, dyk)
+                if param_jac:
+                    for kk in range(rt.shape[0]):
+                        dyk[rt[kk], kk] += phi[ct[kk]]
+                    _branch_params(z, br, hb, db, dyk)
             y[b, k] = yk
             if jac:
                 dy[b, k] = dyk
@@ -368,6 +390,28 @@ def _lti(M, drive, X):  # pragma: no cover (compiled)
                 X[k + 1, i, j] = acc
 
 
+@nb.njit(cache=True, nogil=True)
+def _loop(drive, beta, gamma, continuous, dt, small, out):  # pragma: no cover (compiled)
+    """`taylorid.dynamics._hysteresis.loop`'s recursion, scalar by scalar as there."""
+    z = 0.0
+    K = drive.shape[0]
+    for k in range(K):
+        out[k] = z
+        v = drive[k]
+        a = beta * abs(v) + (gamma * v if z > 0 else -gamma * v if z < 0 else 0.0)
+        e = v - a * z
+        if continuous:
+            z += dt * e
+        elif abs(a) < small:
+            z += (1.0 - a / 2.0 + a * a / 6.0) * e
+        else:
+            z += -math.expm1(-a) / a * e
+        if not math.isfinite(z):
+            for j in range(k + 1, K):
+                out[j] = math.inf
+            break
+
+
 def build() -> Any:
     """The compiled window kernels, state form and lagged form (compiled on their first
     call, then cached on disk)."""
@@ -375,5 +419,5 @@ def build() -> Any:
 
 
 def build_lti() -> Any:
-    """The compiled linear recursion."""
-    return _lti
+    """The compiled linear recursion and hysteresis loop."""
+    return _lti, _loop
