@@ -49,6 +49,34 @@ def test_loader_errors(tmp_path):
         load_benchmark("wh", tmp_path)
 
 
+def test_a_periodic_test_set_is_scored_on_the_models_steady_state():
+    """Bouc-Wen's multisine test is "one steady-state period" (its document): a model is
+    compared with it in its own periodic steady state, not in its transient from rest. A
+    lightly damped linear model (pole radius 0.995) keeps its start for ~1,000 samples of a
+    200-sample period; the steady state comes from repeating the period."""
+    from taylorid import TaylorIOModel
+    from taylorid.studies.benchmarks import _simulate
+    from taylorid.studies.datasets import Benchmark, Record
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(3000, 1))
+    c, s = 0.995 * np.cos(0.3), 0.995 * np.sin(0.3)
+    x, y = np.zeros(2), np.empty(3000)
+    for k in range(3000):
+        y[k] = x[0]
+        x = np.array([c * x[0] - s * x[1], s * x[0] + c * x[1] + u[k, 0]])
+    model = TaylorIOModel(degrees=(1,), n_states=2, max_iter=5).fit(u[:, 0], y)
+    period = rng.normal(size=(200, 1))
+    rec = Record(period, np.zeros(200), 1.0, "ms")
+    common = dict(train=[], tests={"ms": rec}, ts=1.0, units={}, init_window=0, metric="",
+                  scale=1.0)  # fmt: skip
+    steady = _simulate(model, rec, Benchmark(name="p", periodic=("ms",), **common))
+    rest = _simulate(model, rec, Benchmark(name="r", **common))
+    long = model.simulate(np.tile(period, (40, 1)), x0=model.rest_state()).y[-200:, 0]
+    np.testing.assert_allclose(steady, long, rtol=0, atol=1e-9 * np.abs(long).max())
+    assert np.abs(rest - long).max() > 0.1 * np.abs(long).max()  # the transient, left out
+
+
 def test_benchmark_command(shared_data, tmp_path):
     import json
     import subprocess

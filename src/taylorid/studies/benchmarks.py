@@ -23,7 +23,7 @@ import numpy as np
 from ..exceptions import DataError
 from ..files._safe import check_output_dir, save_figure
 from ..latent._model import TaylorIOModel
-from .datasets import Benchmark, Record, load_benchmark
+from .datasets import Benchmark, Record, load_benchmark, periodic_response
 from .peers import PEERS, run_peer
 
 __all__ = ["RECIPES", "SHARED", "BenchmarkResult", "Recipe", "run_benchmark"]
@@ -85,8 +85,12 @@ class BenchmarkResult:
 
 
 def _simulate(model: TaylorIOModel, rec: Record, bench: Benchmark) -> np.ndarray:
-    """The protocol's simulation: the state from the init window, or from rest without one."""
+    """The protocol's simulation: the state from the init window, or from rest without one;
+    on a periodic test, the model's periodic steady state from rest (`periodic_response`)."""
     w = bench.init_window
+    if rec.name in bench.periodic:
+        run = lambda U: model.simulate(U, x0=model.rest_state()).y[:, 0]  # noqa: E731
+        return periodic_response(run, rec.u)[0]
     if w:
         return model.predict(rec.u, rec.y, init_window=max(w, model.min_init_window))[:, 0]
     return model.simulate(rec.u, x0=model.rest_state()).y[:, 0]

@@ -18,7 +18,7 @@ from ..exceptions import DataError
 from ..files._readers import Table, read_table
 from ..files._safe import check_readable
 
-__all__ = ["BENCHMARKS", "Benchmark", "Record", "load_benchmark"]
+__all__ = ["BENCHMARKS", "Benchmark", "Record", "load_benchmark", "periodic_response"]
 
 
 @dataclass
@@ -49,6 +49,9 @@ class Benchmark:
     scale: float  # factor that turns an RMSE in the data's unit into the metric's unit
     published: dict[str, Any] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    #: Test sets that hold one period of a periodic steady state: a model is scored on its
+    #: own steady state (`periodic_response`), not on its transient from rest.
+    periodic: tuple[str, ...] = ()
 
     def score(self, y: np.ndarray, y_sim: np.ndarray) -> float:
         """The protocol's metric: ``scale * RMSE(y[w:], y_sim[w:])`` after the init window."""
@@ -58,6 +61,48 @@ class Benchmark:
             return float("inf")
         with np.errstate(over="ignore"):
             return float(self.scale * np.sqrt(np.mean((y[w:k] - y_sim[w:k]) ** 2)))
+
+
+#: Periods a periodic test's input is repeated at most, and the change between the last two
+#: periods' outputs (relative to their peak) below which the response is steady.
+MAX_PERIODS, STEADY_RTOL = 64, 1e-9
+
+
+def periodic_response(
+    run: Any, u: np.ndarray, max_periods: int = MAX_PERIODS, rtol: float = STEADY_RTOL
+) -> tuple[np.ndarray, int]:
+    """A model's periodic steady state for one period of input ``u`` (K, m).
+
+    ``run(U)`` simulates the inputs ``U`` from the protocol's start and returns the
+    outputs; ``u`` is repeated 2, 4, ... times until the last two periods' outputs agree
+    to ``rtol`` of their peak (or ``max_periods``); returns the last period's outputs and
+    the periods run. A test record that is one steady-state period (Bouc-Wen's
+    multisine) is so compared with the model's steady state, not with its transient.
+
+    Examples
+    --------
+    >>> u = np.sin(2 * np.pi * np.arange(50) / 50)[:, None]
+    >>> def run(U):  # y[k] = 0.5 y[k-1] + u[k], from rest
+    ...     y, out = 0.0, []
+    ...     for v in U[:, 0]:
+    ...         y = 0.5 * y + v
+    ...         out.append(y)
+    ...     return np.array(out)
+    >>> y, periods = periodic_response(run, u)
+    >>> periods, bool(abs(y[0] - (0.5 * y[-1] + u[0, 0])) < 1e-12)
+    (4, True)
+    """
+    K = len(u)
+    periods = 2
+    while True:
+        y = np.asarray(run(np.tile(u, (periods, 1))))
+        last, before = y[-K:], y[-2 * K : -K]
+        with np.errstate(invalid="ignore", over="ignore"):
+            change = float(np.max(np.abs(last - before))) if np.all(np.isfinite(last)) else 0.0
+            peak = float(np.max(np.abs(last))) if np.all(np.isfinite(last)) else 0.0
+        if change <= rtol * peak or periods >= max_periods:
+            return last, periods
+        periods = min(2 * periods, max_periods)
 
 
 def _need(folder: Path, *names: str) -> list[Path]:
@@ -244,6 +289,7 @@ def load_bouc_wen(folder: str | Path) -> Benchmark:
         init_window=0,
         metric="RMSE [m]",
         scale=1.0,
+        periodic=("multisine",),  # "one steady-state period of 8192 samples" (its document)
         published={
             "decoupled PNLSS (Esfahani et al. 2017)": {"multisine": 1.87e-5},
             "dynoNet (Forgione & Piga 2021)": {"multisine": 4.52e-5},

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .datasets import Benchmark, Record
+from .datasets import Benchmark, Record, periodic_response
 
 __all__ = ["PEERS", "PeerResult", "run_peer"]
 
@@ -197,7 +197,17 @@ def run_peer(name: str, bench: Benchmark, validation_fraction: float = 0.2) -> P
     model = peer.fit(us, ys, **best) if len(bench.train) > 1 else peer.fit(est.u, est.y, **best)
     scores = {}
     for tname, rec in bench.tests.items():
-        u, y, pad = _padded(rec, best["lag"], bench.init_window)
-        ysim = peer.simulate(model, u, y, best["lag"])[pad:]
+        if tname in bench.periodic:  # its periodic steady state, as taylorid's is scored
+
+            def run(U: np.ndarray, rec: Record = rec) -> np.ndarray:
+                reps = len(U) // len(rec.u)
+                tiled = Record(U, np.tile(rec.y, reps), rec.ts, rec.name)
+                u, y, pad = _padded(tiled, best["lag"], bench.init_window)
+                return peer.simulate(model, u, y, best["lag"])[pad:]
+
+            ysim = periodic_response(run, rec.u)[0]
+        else:
+            u, y, pad = _padded(rec, best["lag"], bench.init_window)
+            ysim = peer.simulate(model, u, y, best["lag"])[pad:]
         scores[tname] = bench.score(rec.y, ysim)
     return PeerResult(peer.label, scores, best, held, time.perf_counter() - t0)
