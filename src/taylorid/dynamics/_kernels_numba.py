@@ -2,7 +2,9 @@
 
 `_run_lagged` does the same for the lagged form (`LaggedStructure`, with tanh
 branches too): the regressors from the lag window and ``u[k]``, the output and its
-sensitivity, the window's shift.
+sensitivity, the window's shift, term by term as the NumPy path. (Gathered as the
+state kernel's are, its sums moved the lagged class tests' refinements past their
+thresholds: measured, and kept term by term.)
 
 One compiled function runs every window of a `StateSpaceStructure` over its
 samples: the monomial bases and their Jacobians from a table of powers, the
@@ -303,14 +305,48 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
         xf[b] = x
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _lagged_branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no cover (compiled)
+    """The lagged kernel's branches: ``v += W tanh(V'z + b)`` and, with ``jac``, ``dv`` its
+    sensitivity term by term (as `_BranchTerms._add_branches`; the state kernel gathers them
+    in the step's Jacobian first, `_branches`): ``z_j`` is the window's entry ``smap[j]``, or
+    an input where that is negative."""
+    Wb, Vb, bb, oW, oV, ob = br
+    r, P, rows, nz = bb.shape[0], S.shape[1], v.shape[0], z.shape[0]
+    for k in range(r):
+        a = bb[k]
+        for j in range(nz):
+            a += z[j] * Vb[j, k]
+        hk = np.tanh(a)
+        dk = 1.0 - hk * hk
+        if jac:
+            for q in range(P):
+                acc = 0.0
+                for j in range(nz):
+                    i = smap[j]
+                    if i >= 0:
+                        acc += Vb[j, k] * S[i, q]
+                vs[q] = acc
+        for i in range(rows):
+            v[i] += Wb[i, k] * hk
+            if jac:
+                c = Wb[i, k] * dk
+                for q in range(P):
+                    dv[i, q] += c * vs[q]
+                if param_jac:
+                    dv[i, oW + i * r + k] += hk
+                    for j in range(nz):
+                        dv[i, oV + j * r + k] += c * z[j]
+                    dv[i, ob + k] += c
+
+
 @nb.njit(cache=True, parallel=True)
 def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_jac,
                 keep_states, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
     """The lagged form's windows (`LaggedStructure.evaluate`, with `BranchedLaggedStructure`'s
     tanh branches): ``y[k] = Theta phi(z) + W tanh(V'z + b)`` over the regressors ``z``
     (``zmap[j]``: the window entry ``z_j`` is, or ``-1 - i`` for the input ``u_i[k]``), its
-    sensitivity, the window's shift and the clip, as the NumPy path (the sensitivity through
-    ``y[k]``'s Jacobian in the window, gathered first)."""
+    sensitivity, the window's shift and the clip, term by term as the NumPy path."""
     B, W, m = u.shape
     n, p, P = x0.shape[1], Theta.shape[0], S0.shape[2]
     L, nz = Theta.shape[1], E.shape[1]
@@ -322,9 +358,7 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
         phi, dphi = np.empty(L), np.empty((L, nz))
         yk, dyk = np.empty(p), np.empty((p, P))
         xn, Sn = np.empty(n), np.empty((n, P))
-        Az, A = np.zeros((p, nz)), np.zeros((p, n))  # y[k]'s Jacobian in z, in the window
-        r = br[2].shape[0]
-        hb, db = np.empty(r), np.empty(r)
+        vs = np.empty(P)
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -332,21 +366,27 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
             for j in range(nz):
                 z[j] = x[zmap[j]] if zmap[j] >= 0 else uk[-1 - zmap[j]]
             _basis(z, E, pw, phi, dphi, nz, jac)
-            _map(Theta, phi, dphi, jac, yk, Az)
-            if jac:
-                for i in range(p):
-                    for j in range(n):
-                        A[i, j] = 0.0
+            for i in range(p):
+                acc = 0.0
+                for c in range(L):
+                    acc += Theta[i, c] * phi[c]
+                yk[i] = acc
+                if jac:
+                    for q in range(P):
+                        dyk[i, q] = 0.0
                     for j in range(nz):
-                        if zmap[j] >= 0:
-                            A[i, zmap[j]] = Az[i, j]
-            _branches(z, zmap, br, jac, yk, A, hb, db)
-            if jac:
-                _times(A, S, dyk)
-                if param_jac:
-                    for kk in range(rt.shape[0]):
-                        dyk[rt[kk], kk] += phi[ct[kk]]
-                    _branch_params(z, br, hb, db, dyk)
+                        if zmap[j] < 0:
+                            continue
+                        mx = 0.0
+                        for c in range(L):
+                            mx += Theta[i, c] * dphi[c, j]
+                        if mx != 0.0:
+                            for q in range(P):
+                                dyk[i, q] += mx * S[zmap[j], q]
+            if jac and param_jac:
+                for kk in range(rt.shape[0]):
+                    dyk[rt[kk], kk] += phi[ct[kk]]
+            _lagged_branches(z, zmap, S, br, jac, param_jac, yk, dyk, vs)
             y[b, k] = yk
             if jac:
                 dy[b, k] = dyk
