@@ -35,6 +35,7 @@ import numpy as np
 from ..basis._library import MonomialLibrary
 from ._branches import BranchedStructure
 from ._kernels import hysteresis_loop
+from ._loop import loop_steps
 from ._structures import StateSpaceStructure
 
 __all__ = ["HystereticStructure", "add_hysteresis", "hysteresis_trajectory", "with_hysteresis"]
@@ -295,18 +296,5 @@ def loop(drive: np.ndarray, beta: float, gamma: float, continuous: bool, dt: flo
     if out is not None:
         return out
     out = np.empty(len(drive))
-    z = 0.0
-    for k, v in enumerate(np.asarray(drive, dtype=float).tolist()):
-        out[k] = z
-        a = beta * abs(v) + (gamma * v if z > 0 else -gamma * v if z < 0 else 0.0)
-        e = v - a * z
-        if continuous:
-            z += dt * e
-        elif abs(a) < SMALL_A:
-            z += (1.0 - a / 2.0 + a * a / 6.0) * e
-        else:  # a >= 0: beta > |gamma| (`shape_parameters`)
-            z += -math.expm1(-a) / a * e
-        if not math.isfinite(z):  # Euler's step diverging: the rest of it too
-            out[k + 1 :] = math.inf
-            break
+    loop_steps(np.asarray(drive, dtype=float).tolist(), beta, gamma, continuous, dt, SMALL_A, out)
     return out

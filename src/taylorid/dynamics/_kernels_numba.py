@@ -19,11 +19,12 @@ first, then one product with ``S``): the two agree to rounding.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numba as nb
 import numpy as np
+
+from ._loop import loop_steps
 
 __all__ = ["build"]
 
@@ -125,6 +126,16 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, 
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _activation(z, Vb, bb, k):  # pragma: no cover (compiled)
+    """Branch ``k``'s ``h = tanh(V_k'z + b_k)`` and its slope ``1 - h^2``."""
+    a = bb[k]
+    for j in range(z.shape[0]):
+        a += z[j] * Vb[j, k]
+    hk = np.tanh(a)
+    return hk, 1.0 - hk * hk
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _branches(z, smap, br, jac, v, A, hb, db):  # pragma: no cover (compiled)
     """``v += W tanh(V'z + b)`` and, with ``jac``, the branches' ``W diag(h') V'`` into the
     Jacobian ``A`` (as `_BranchTerms._add_branches`): ``z_j`` is the state's entry
@@ -133,11 +144,7 @@ def _branches(z, smap, br, jac, v, A, hb, db):  # pragma: no cover (compiled)
     Wb, Vb, bb = br[0], br[1], br[2]
     r, rows, nz = bb.shape[0], v.shape[0], z.shape[0]
     for k in range(r):
-        a = bb[k]
-        for j in range(nz):
-            a += z[j] * Vb[j, k]
-        hk = np.tanh(a)
-        dk = 1.0 - hk * hk
+        hk, dk = _activation(z, Vb, bb, k)
         hb[k], db[k] = hk, dk
         for i in range(rows):
             v[i] += Wb[i, k] * hk
@@ -314,11 +321,7 @@ def _lagged_branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no c
     Wb, Vb, bb, oW, oV, ob = br
     r, P, rows, nz = bb.shape[0], S.shape[1], v.shape[0], z.shape[0]
     for k in range(r):
-        a = bb[k]
-        for j in range(nz):
-            a += z[j] * Vb[j, k]
-        hk = np.tanh(a)
-        dk = 1.0 - hk * hk
+        hk, dk = _activation(z, Vb, bb, k)
         if jac:
             for q in range(P):
                 acc = 0.0
@@ -430,26 +433,8 @@ def _lti(M, drive, X):  # pragma: no cover (compiled)
                 X[k + 1, i, j] = acc
 
 
-@nb.njit(cache=True, nogil=True)
-def _loop(drive, beta, gamma, continuous, dt, small, out):  # pragma: no cover (compiled)
-    """`taylorid.dynamics._hysteresis.loop`'s recursion, scalar by scalar as there."""
-    z = 0.0
-    K = drive.shape[0]
-    for k in range(K):
-        out[k] = z
-        v = drive[k]
-        a = beta * abs(v) + (gamma * v if z > 0 else -gamma * v if z < 0 else 0.0)
-        e = v - a * z
-        if continuous:
-            z += dt * e
-        elif abs(a) < small:
-            z += (1.0 - a / 2.0 + a * a / 6.0) * e
-        else:
-            z += -math.expm1(-a) / a * e
-        if not math.isfinite(z):
-            for j in range(k + 1, K):
-                out[j] = math.inf
-            break
+#: `taylorid.dynamics._loop.loop_steps` compiled: the hysteresis start's loop.
+_loop = nb.njit(cache=True, nogil=True)(loop_steps)
 
 
 def build() -> Any:
