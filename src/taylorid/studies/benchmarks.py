@@ -87,13 +87,16 @@ class BenchmarkResult:
 def _simulate(model: TaylorIOModel, rec: Record, bench: Benchmark) -> np.ndarray:
     """The protocol's simulation: the state from the init window, or from rest without one;
     on a periodic test, the model's periodic steady state from rest (`periodic_response`)."""
+
+    def from_rest(U: np.ndarray) -> np.ndarray:
+        return model.simulate(U, x0=model.rest_state()).y[:, 0]
+
     w = bench.init_window
     if rec.name in bench.periodic:
-        run = lambda U: model.simulate(U, x0=model.rest_state()).y[:, 0]  # noqa: E731
-        return periodic_response(run, rec.u)[0]
+        return periodic_response(from_rest, rec.u)[0]
     if w:
         return model.predict(rec.u, rec.y, init_window=max(w, model.min_init_window))[:, 0]
-    return model.simulate(rec.u, x0=model.rest_state()).y[:, 0]
+    return from_rest(rec.u)
 
 
 def _label(labels: dict[str, str], candidate: str) -> str:

@@ -97,10 +97,9 @@ def periodic_response(
     while True:
         y = np.asarray(run(np.tile(u, (periods, 1))))
         last, before = y[-K:], y[-2 * K : -K]
-        with np.errstate(invalid="ignore", over="ignore"):
-            change = float(np.max(np.abs(last - before))) if np.all(np.isfinite(last)) else 0.0
-            peak = float(np.max(np.abs(last))) if np.all(np.isfinite(last)) else 0.0
-        if change <= rtol * peak or periods >= max_periods:
+        if not np.all(np.isfinite(last)) or periods >= max_periods:  # diverged, or the cap
+            return last, periods
+        if np.max(np.abs(last - before)) <= rtol * np.max(np.abs(last)):
             return last, periods
         periods = min(2 * periods, max_periods)
 
