@@ -18,7 +18,8 @@ def data_folder() -> Path | None:
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    """Compile the step kernels once per test process, before any test times a fit.
+    """Compile the step kernels (and the linear recursion and hysteresis loop) once per test
+    process, before any test times a fit.
 
     Numba compiles them on first use (34 s for the state form's, 23 s more for the lagged
     form's, on an idle machine) and caches them on disk, so the command-line tests'
@@ -41,6 +42,12 @@ def compiled_kernels():
         branched, theta = add_branches(form, np.zeros(form.n_params), ("tanh",), np.ones((2, 1)))
         for jac in (False, True):
             simulate_windows(branched, theta, np.zeros((1, form.n)), u, sensitivities=jac)
+    # and the other compiled functions a fit calls: the linear recursion, the hysteresis loop
+    from taylorid.dynamics._hysteresis import loop
+    from taylorid.dynamics._kernels import lti_recursion
+
+    lti_recursion(np.eye(2), np.zeros((3, 2)), np.zeros(2))
+    loop(np.zeros(3), 0.5, 0.1, False)
 
 
 @pytest.fixture
