@@ -63,7 +63,9 @@ def io_section(model: Any) -> dict[str, Any]:
         d.update(structure_terms_json(form, model.theta_))
         d.update(
             coef=F.tolist(),
+            free=form.free_f.astype(int).tolist(),
             coef_output=G.tolist(),
+            free_output=form.free_g.astype(int).tolist(),
             output_feature_names=list(model.output_feature_names_),
             linear={k: getattr(lin, k).tolist() for k in ("A", "B", "C", "D", "Q", "R", "S")},
         )
@@ -123,10 +125,7 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         lib = lagged_basis(n_vars, tuple(degrees), bias, terms)
         L = lib.n_output_features_
         Theta = r.array("coef", (p, L))
-        free = r.array("free", (p, L))
-        if not np.all((free == 0) | (free == 1)):
-            raise r.fail("free", "must hold only 0 and 1.")
-        form = LaggedStructure(na, nb, m, p, lib, Theta, free.astype(bool), feedthrough=feed_eff)
+        form = LaggedStructure(na, nb, m, p, lib, Theta, _free(r, "free", Theta), feed_eff)
         if form.n != n:
             raise r.fail("n_states", f"is {n}, but lags {[na, nb]} give {form.n}.")
         form, theta = read_branches(r, form, form.pack(Theta))
@@ -137,21 +136,11 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         G = r.array("coef_output", (p, lib_g.n_output_features_))
         q = n - r.has("hysteresis")  # the linear model the hysteresis state extends
         linear = read_linear(r.sub("linear"), q, m, p)
+        free_f, free_g = (_free(r, k, M) for k, M in (("free", F), ("free_output", G)))
         form = StateSpaceStructure(
-            n,
-            m,
-            p,
-            lib_f,
-            lib_g,
-            F,
-            G,
-            np.ones_like(F, bool),
-            np.ones_like(G, bool),
-            continuous=time == "continuous",
-            dt=dt,
-            substeps=substeps,
-            feedthrough=feed,
-        )
+            n, m, p, lib_f, lib_g, F, G, free_f, free_g, continuous=time == "continuous",
+            dt=dt, substeps=substeps, feedthrough=feed,
+        )  # fmt: skip
         theta = form.pack(F, G)
         form, theta = read_structure_terms(r, form, theta)
     if getattr(form, "kinds", ()):
@@ -166,3 +155,14 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         "linear": linear,
         "feature_names": r.names("feature_names", at_most=MAX_DIMENSION**2),
     }
+
+
+def _free(r: Any, key: str, coef: np.ndarray) -> np.ndarray:
+    """Which entries of ``coef`` are parameters: the file's 0/1 mask ``key`` (the others
+    fixed at their value: a pruned term at zero); every entry where a file has none."""
+    if not r.has(key):
+        return np.ones(coef.shape, dtype=bool)
+    free = r.array(key, coef.shape)
+    if not np.all((free == 0) | (free == 1)):
+        raise r.fail(key, "must hold only 0 and 1.")
+    return free.astype(bool)
