@@ -126,6 +126,7 @@ def test_lagged_form_from_the_command_line(files):
             "a sign has no derivative",
         ),
         (["--state", "pos", "--time", "t", "--branches", "tanh"], "--branches is for input"),
+        (["--state", "pos", "--time", "t", "--no-prune"], "--prune is for input"),
         (["--input", "force", "--output", "pos", "--hysteresis", "yes"], "auto, on or off"),
         (
             ["--input", "force", "--output", "pos", "--lags", "2,2", "--hysteresis", "on"],
@@ -190,6 +191,8 @@ def _tampered(src, tmp_path, change):
         (lambda m: m["linear"].update(A=[[1.0]]), "linear.A"),
         (lambda m: m.update(feature_names=["x"]), "feature_names"),
         (lambda m: m.pop("substeps"), "substeps"),
+        (lambda m: m.update(free=[[2] * len(m["coef"][0])] * len(m["coef"])), "free"),
+        (lambda m: m.update(free_output=[[1]]), "free_output"),
     ],
 )
 def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, change, field):

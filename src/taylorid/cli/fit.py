@@ -152,6 +152,14 @@ def fit(
             "it wins on held-out data: auto (default, on in the state form), on or off."
         ),
     ] = None,
+    prune: Annotated[
+        bool | None,
+        typer.Option(
+            "--prune/--no-prune",
+            help="Input-output models: remove the chosen model's negligible terms, kept only "
+            "if held-out data agree (default on).",
+        ),
+    ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -271,6 +279,7 @@ _IO_ONLY = (
     "max_iter",
     "branches",
     "hysteresis",
+    "prune",
     "scheduler",
 )
 
@@ -322,7 +331,7 @@ def _fit_io(
         params["degrees"] = parse_degrees(degrees)
     if bias is not None:
         params["include_bias"] = bias
-    for key in ("feedthrough", "max_iter"):
+    for key in ("feedthrough", "max_iter", "prune"):
         if key in given:
             params[key] = given[key]
     if given.get("continuous"):

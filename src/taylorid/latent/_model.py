@@ -45,6 +45,7 @@ from ._file import io_parts, io_section
 from ._init import init_state, run_start, window_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
+from ._prune import prune_choice
 from ._select import refine_and_select, sibling
 from ._settings import check_settings
 from ._stages import check_optimiser_budget, split_records
@@ -103,6 +104,12 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     hysteresis : "auto" or bool, default "auto"
         State form: candidates with a Bouc-Wen hysteresis state (`HystereticStructure`),
         kept if they win on held-out data; ``"auto"`` is True in the state form.
+    prune : bool, default True
+        Remove the winner's negligible terms (nonlinear Taylor coefficients, whole
+        branches): those whose removal, the others refitted, raises the estimation
+        error by 1 % in all (Optimal Brain Surgeon), kept only if the pruned model,
+        refined again, is within 1 % of the winner on held-out data
+        (``diagnostics_["pruning"]``; the pruned terms are fixed at zero).
     time : {"discrete", "continuous"}
         Continuous time integrates ``f`` by RK4 on the sample grid, input held.
     substeps : int, default 1
@@ -176,6 +183,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         extra_terms: Sequence[Any] | None = None,
         branches: str | Sequence[str] | None = "auto",
         hysteresis: bool | str = "auto",
+        prune: bool = True,
         time: str = "discrete",
         substeps: int = 1,
         horizon: int | None = None,
@@ -197,6 +205,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self.extra_terms = extra_terms
         self.branches = branches
         self.hysteresis = hysteresis
+        self.prune = prune
         self.time = time
         self.substeps = substeps
         self.horizon = horizon
@@ -263,7 +272,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
-        choice = refine_and_select(settings, candidates, plan, diag)
+        choice = prune_choice(settings, refine_and_select(settings, candidates, plan, diag), diag)
         degrees = {k: (1,) if k.startswith("linear") else settings.degrees for k in choice.refined}
         self.degrees_ = degrees[choice.name]  # as the file says
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
@@ -358,20 +367,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         diag["n_parameters"] = int(form.n_params)
         self.diagnostics_ = diag
         self._system = TaylorSystem(
-            form,
-            theta,
-            input_names=self.input_names_,
-            output_names=self.output_names_,
-            state_names=self.state_names_,
-            time=self.time,
-            dt=self.dt_,
-            u_offset=self.u_mean_,
-            u_scale=self.u_std_,
-            y_offset=self.y_mean_,
-            y_scale=self.y_std_,
-            linear=getattr(self, "linear_", None),
-            substeps=int(self.substeps),
-        )
+            form, theta, input_names=self.input_names_, output_names=self.output_names_,
+            state_names=self.state_names_, time=self.time, dt=self.dt_, u_offset=self.u_mean_,
+            u_scale=self.u_std_, y_offset=self.y_mean_, y_scale=self.y_std_,
+            linear=getattr(self, "linear_", None), substeps=int(self.substeps),
+        )  # fmt: skip
 
     @property
     def system_(self) -> TaylorSystem:

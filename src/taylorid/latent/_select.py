@@ -65,6 +65,8 @@ class Choice:
     form: Any
     theta: np.ndarray
     refined: dict[str, tuple[Any, np.ndarray]]
+    plans: dict[str, FitPlan] = dataclasses.field(default_factory=dict)  # each one's windows
+    ridges: dict[str, Any] = dataclasses.field(default_factory=dict)  # each one's penalty
 
 
 def refine_and_select(
@@ -86,6 +88,7 @@ def refine_and_select(
     table: dict[str, dict[str, Any]] = {}
     refined: dict[str, tuple[Any, np.ndarray]] = {}
     ridges: dict[str, Any] = {}  # each candidate's regularisation (None: none)
+    plans: dict[str, FitPlan] = {}  # the windows each was refined on
 
     def candidate(
         name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s, on=plan
@@ -94,7 +97,7 @@ def refine_and_select(
             form, theta, table[name] = plan.refined[name]
         else:  # its held-out MSE is the one the stages' stress test ranked by
             theta, table[name] = refine(s, form, theta0, on, ridge)
-        refined[name], ridges[name] = (form, theta), ridge
+        refined[name], ridges[name], plans[name] = (form, theta), ridge, on
 
     def passed(k: str) -> bool:
         return passed_stress_test(table[k])
@@ -147,7 +150,7 @@ def refine_and_select(
     }
     diag.update(table[chosen])
     form, theta = refined[chosen]
-    return Choice(chosen, form, theta, refined)
+    return Choice(chosen, form, theta, refined, plans, ridges)
 
 
 def _branch_start(

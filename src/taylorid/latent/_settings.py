@@ -64,6 +64,7 @@ class Settings:
     extra_terms: tuple[Any, ...] = ()
     branches: tuple[str, ...] | str = ()  # "auto": tanh ones, as many as the directions
     hysteresis: bool = False  # a candidate with a Bouc-Wen hysteresis state (state form)
+    prune: bool = True  # the winner's negligible terms removed (`taylorid.latent._prune`)
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
@@ -189,6 +190,9 @@ def check_settings(model: Any) -> Settings:
         raise DataError(f"hysteresis must be 'auto', True or False, got {hysteresis!r}.")
     elif hysteresis and model.structure != "state":
         raise DataError("hysteresis applies to the state form (structure='state').")
+    prune = getattr(model, "prune", True)
+    if not isinstance(prune, bool | np.bool_):
+        raise DataError(f"prune must be True or False, got {prune!r}.")
     c = model.stress_factor
     if c is not None and (isinstance(c, bool) or not isinstance(c, int | float) or not c > 0):
         raise DataError(f"stress_factor must be a positive number or None, got {c!r}.")
@@ -213,4 +217,5 @@ def check_settings(model: Any) -> Settings:
         extra_terms=tuple(getattr(model, "extra_terms", None) or ()),
         branches=branches,
         hysteresis=bool(hysteresis),
+        prune=bool(prune),
     )

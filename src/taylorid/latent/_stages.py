@@ -39,6 +39,7 @@ __all__ = [
     "optimiser_bytes",
     "passed_stress_test",
     "refine",
+    "ridge_weights",
     "robust",
     "split_records",
     "start_excerpt",
@@ -215,7 +216,7 @@ def minimise(
                 held_out=held_cost,
                 max_iter=min(ROUND, budget),
                 patience=int(s.patience),
-                ridge=_ridge_weights(ridge, win.n_residuals),
+                ridge=ridge_weights(ridge, win.n_residuals),
             )
             rounds.append(trace.as_dict())
             candidates.append(theta)
@@ -258,7 +259,7 @@ def passed_stress_test(diag: dict[str, Any]) -> bool:
     return bool((diag["stress_test"] or {}).get("passed", True))
 
 
-def _ridge_weights(ridge: tuple[float, np.ndarray] | None, n_residuals: int) -> np.ndarray | None:
+def ridge_weights(ridge: tuple[float, np.ndarray] | None, n_residuals: int) -> np.ndarray | None:
     """Per-parameter weights of ``|r|^2 + |p theta|^2`` for a stage's residual count."""
     if ridge is None:
         return None
@@ -278,7 +279,7 @@ def effective_parameters(
     H = win(theta, True)[1]
     d = np.sqrt(np.maximum(np.diag(H), 1e-300))
     Hs = H / np.outer(d, d)
-    p = _ridge_weights(ridge, win.n_residuals)
+    p = ridge_weights(ridge, win.n_residuals)
     Ps = np.zeros(len(d)) if p is None else p**2 / d**2
     return float(np.trace(np.linalg.pinv(Hs + np.diag(Ps), rcond=1e-10, hermitian=True) @ Hs))
 
