@@ -190,7 +190,7 @@ def drop_parameters(
 
 def _without_branches(
     form: Any, theta: np.ndarray, keep: np.ndarray, new: dict, dropped: list[int]
-):
+) -> tuple[Any, np.ndarray]:
     """``form`` with the branches ``dropped`` removed (and the Taylor changes ``new``)."""
     kept = [k for k in range(form.r) if k not in dropped]
     W, V, b = (a.copy() for a in form.branches(theta))
