@@ -361,7 +361,7 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
         phi, dphi = np.empty(L), np.empty((L, nz))
         yk, dyk = np.empty(p), np.empty((p, P))
         xn, Sn = np.empty(n), np.empty((n, P))
-        vs = np.empty(P)
+        vs, A = np.empty(P), np.empty((p, nz))
         for k in range(W):
             uk = u[b, k]
             if keep_states:
@@ -369,23 +369,15 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
             for j in range(nz):
                 z[j] = x[zmap[j]] if zmap[j] >= 0 else uk[-1 - zmap[j]]
             _basis(z, E, pw, phi, dphi, nz, jac)
-            for i in range(p):
-                acc = 0.0
-                for c in range(L):
-                    acc += Theta[i, c] * phi[c]
-                yk[i] = acc
-                if jac:
+            _map(Theta, phi, dphi, jac, yk, A)
+            if jac:  # term by term (see `_lagged_branches`): each regressor's row of S
+                for i in range(p):
                     for q in range(P):
                         dyk[i, q] = 0.0
                     for j in range(nz):
-                        if zmap[j] < 0:
-                            continue
-                        mx = 0.0
-                        for c in range(L):
-                            mx += Theta[i, c] * dphi[c, j]
-                        if mx != 0.0:
+                        if zmap[j] >= 0 and A[i, j] != 0.0:
                             for q in range(P):
-                                dyk[i, q] += mx * S[zmap[j], q]
+                                dyk[i, q] += A[i, j] * S[zmap[j], q]
             if jac and param_jac:
                 for kk in range(rt.shape[0]):
                     dyk[rt[kk], kk] += phi[ct[kk]]
