@@ -184,3 +184,22 @@ def test_named_extra_terms_and_the_linear_part_are_never_pruned():
     nf = len(form._cf)  # the state equation's entries first, then the output's
     for cols in (form._cf[idx[idx < nf]], form._cg[idx[idx >= nf] - nf]):
         assert sorted(set(cols.tolist())) == list(range(4, 10))  # the six quadratics
+
+
+def test_a_lagged_model_file_still_needs_its_free_mask(tmp_path):
+    # the state form's masks may be absent (files before them); the lagged form's never were
+    import json
+
+    from taylorid.exceptions import ModelFileError
+
+    u, y = _cubic_oscillator(400)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel(structure="lagged", lags=(2, 2), degrees=(1, 2), branches=None,
+                              max_iter=3).fit(u, y)  # fmt: skip
+    model.save(tmp_path / "lag.json")
+    doc = json.loads((tmp_path / "lag.json").read_text())
+    del doc["model"]["free"]
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    with pytest.raises(ModelFileError, match="field 'model.free'"):
+        load_model(tmp_path / "bad.json")

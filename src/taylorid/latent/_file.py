@@ -125,7 +125,8 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         lib = lagged_basis(n_vars, tuple(degrees), bias, terms)
         L = lib.n_output_features_
         Theta = r.array("coef", (p, L))
-        form = LaggedStructure(na, nb, m, p, lib, Theta, _free(r, "free", Theta), feed_eff)
+        free = _free(r, "free", Theta, required=True)  # the terms FROLS kept
+        form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed_eff)
         if form.n != n:
             raise r.fail("n_states", f"is {n}, but lags {[na, nb]} give {form.n}.")
         form, theta = read_branches(r, form, form.pack(Theta))
@@ -157,10 +158,11 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
     }
 
 
-def _free(r: Any, key: str, coef: np.ndarray) -> np.ndarray:
+def _free(r: Any, key: str, coef: np.ndarray, required: bool = False) -> np.ndarray:
     """Which entries of ``coef`` are parameters: the file's 0/1 mask ``key`` (the others
-    fixed at their value: a pruned term at zero); every entry where a file has none."""
-    if not r.has(key):
+    fixed at their value: a pruned term at zero); every entry where a file has none and
+    the mask is not ``required`` (a state-space model's file before the masks)."""
+    if not (required or r.has(key)):
         return np.ones(coef.shape, dtype=bool)
     free = r.array(key, coef.shape)
     if not np.all((free == 0) | (free == 1)):
