@@ -298,12 +298,7 @@ def _attempt(
     kept = bool(bounded and e <= (1 + PRUNE_TOLERANCE) * e_win and e <= e_lin)
     attempt = {"name": pname, "parameters": (int(form.n_params), int(pform.n_params)),
                "held_out_mse": (float(e_win), float(e)), "kept": kept}  # fmt: skip
-    choice = dataclasses.replace(
-        choice,
-        refined={**choice.refined, pname: (pform, ptheta)},
-        plans={**choice.plans, pname: pplan},
-        ridges={**choice.ridges, pname: pridge},
-    )
+    choice = dataclasses.replace(choice, refined={**choice.refined, pname: (pform, ptheta)})
     if not kept:
         why = (
             "failed the stress test" if not bounded else f"held-out MSE {e:.4g} against {e_win:.4g}"
