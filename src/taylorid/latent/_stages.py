@@ -31,6 +31,7 @@ from ._settings import FitPlan, Settings
 __all__ = [
     "ESCAPE_FACTOR",
     "ROUND",
+    "ROUND_GAIN",
     "check_optimiser_budget",
     "effective_parameters",
     "held_out_mse",
@@ -57,6 +58,9 @@ MAX_GROWTH = 10.0
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial
 #: states: enough for the parameters to move, few enough that the initial states follow.
 ROUND = 15
+#: A stage ends when a round lowers its best held-out error by less than this share: a
+#: crawl the selection cannot see (its rules compare candidates at 1 % and coarser).
+ROUND_GAIN = 1e-3
 #: The fewest samples a record may have: two estimation pieces and two held-out blocks of
 #: at least ``MIN_BLOCK // 2`` samples each.
 MIN_RECORD = 40
@@ -185,8 +189,10 @@ def minimise(
 
     Each round first re-estimates every window's initial state from its own
     burn-in samples with the current model (held-out windows too), then runs
-    up to ``ROUND`` iterations; a stage ends when a round no longer improves
-    the held-out error, or its iterations are spent. ``ridge = (alpha, w)``
+    up to ``ROUND`` iterations; a stage ends when a round returns its start (no
+    iterate improved the held-out error: the next round would repeat it from the same
+    parameters), when it lowers the best held-out error by less than `ROUND_GAIN`, or
+    when its iterations are spent. ``ridge = (alpha, w)``
     adds ``alpha * sum((w * theta)^2)`` to the mean squared error (Tikhonov toward
     zero, ``w`` the scale of each parameter's term). ``diag`` gets the stages, the
     stress test, the held-out MSE and the effective number of parameters.
@@ -221,8 +227,10 @@ def minimise(
             rounds.append(trace.as_dict())
             candidates.append(theta)
             budget -= max(len(trace.cost) - 1, 1)
+            if trace.best_iteration == 0:
+                break  # the round returned its start: another would repeat it from there
             val = min(trace.held_out)
-            if val >= best_val * (1 - 1e-3):
+            if val >= best_val * (1 - ROUND_GAIN):
                 break
             best_val = val
         stages.append(_stage_summary(length, burn, win, rounds))
