@@ -41,6 +41,15 @@ __all__ = [
 #: The kernels one can ask for: ``"auto"`` (Numba where installed), ``"numba"``, ``"numpy"``.
 KERNELS = ("auto", "numba", "numpy")
 
+#: How Numba's OpenMP threads wait between parallel window passes, set before the OpenMP
+#: runtime loads unless the user set it. libgomp's default is to spin, and its spinning
+#: threads take the two cores OpenBLAS needs next for the Gram product ``J'J`` (27 ms
+#: instead of 13 for Silverbox's short windows) and slow the next pass too: Silverbox's
+#: whole fit took 53 s spinning, 37 s waiting passively, with the same figures (threads
+#: change no arithmetic here). Where another library loaded the OpenMP runtime first, its
+#: setting stands.
+OMP_WAIT = ("OMP_WAIT_POLICY", "PASSIVE")
+
 _state: dict[str, Any] = {
     "choice": None,
     "compiled": None,
@@ -74,6 +83,7 @@ def _compiled() -> Any:
     """The compiled kernel, built on first use; None where Numba is not installed."""
     if not _state["tried"]:
         _state["tried"] = True
+        os.environ.setdefault(*OMP_WAIT)  # before Numba's first parallel pass loads OpenMP
         try:
             from ._kernels_numba import build, build_lti
         except ImportError:  # numba absent: the NumPy path
