@@ -317,7 +317,10 @@ def robust(
     Only the candidates still in the running are simulated. ``diag`` gets the
     test's record and the returned candidate's held-out MSE.
     """
-    scores = [held_out_mse(form, th, prep) for th in candidates]
+    scores: list[float] = []
+    for i, th in enumerate(candidates):  # a round that returned its start repeats it
+        same = i > 0 and np.array_equal(th, candidates[i - 1])
+        scores.append(scores[-1] if same else held_out_mse(form, th, prep))
     order = sorted(range(len(candidates)), key=lambda i: (scores[i], -i))
     if s.stress_factor is None:
         diag["stress_test"], diag["held_out_mse"] = None, scores[order[0]]
