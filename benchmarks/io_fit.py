@@ -12,7 +12,7 @@ Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``)
   1 to 3, FROLS, tanh branches), refined by simulation error, timed with the
   compiled kernel and with the NumPy path.
 
-    python benchmarks/io_fit.py [--data ../shared/data/silverbox]
+    python benchmarks/io_fit.py [--data ../shared/data/silverbox] [--state-only]
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
 from taylorid.dynamics._kernels import active_kernel, use_kernel
+from taylorid.solvers._lm import residual_sums
 from taylorid.studies.benchmarks import SHARED
 from taylorid.studies.datasets import load_benchmark
 
@@ -51,7 +52,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "silverbox"
     ap.add_argument("--data", default=str(default), help="the Silverbox folder")
-    folder = Path(ap.parse_args().data)
+    ap.add_argument(
+        "--state-only", action="store_true", help="skip the lagged form's two fits (7 min)"
+    )
+    args = ap.parse_args()
+    folder = Path(args.data)
     if not folder.is_dir():
         print(f"skipped: no Silverbox data at {folder} (give --data)")
         return
@@ -86,13 +91,19 @@ def main() -> None:
     reps = []
     for jac in (False, True):
         t0 = time.perf_counter()
-        simulate_windows(model.form_, model.theta_, win.x0, win.u, sensitivities=jac)
+        _, dy, _ = simulate_windows(model.form_, model.theta_, win.x0, win.u, sensitivities=jac)
         reps.append(time.perf_counter() - t0)
+    J = dy.reshape(-1, dy.shape[-1])
+    t0 = time.perf_counter()
+    residual_sums(np.zeros(len(J)), J)  # the Gauss-Newton sums LM forms from it
+    gram = time.perf_counter() - t0
     print(
         f"one simulation of {len(win.x0)} windows {reps[0]:.3f} s; with the Jacobian "
-        f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x"
+        f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x; its Gram product J'J "
+        f"({J.shape[0]} x {J.shape[1]}) {gram:.3f} s"
     )
-    lagged(u, y, bench, t_narx)
+    if not args.state_only:
+        lagged(u, y, bench, t_narx)
 
 
 def lagged(u: np.ndarray, y: np.ndarray, bench: object, t_narx: float) -> None:
