@@ -70,3 +70,17 @@ def test_the_old_cli_flag_still_works(tmp_path):
             main()
         model = taylorid.load_model(tmp_path / f"m{flag}.json")
         assert model.differentiation_.registry_name == "fd"
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "4"), ("9", "9")])
+def test_importing_the_package_sets_how_openblas_waits_and_a_users_value_stands(given, expected):
+    import os
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_THREAD_TIMEOUT"}
+    if given is not None:
+        env["OPENBLAS_THREAD_TIMEOUT"] = given
+    code = "import os, taylorid; print(os.environ['OPENBLAS_THREAD_TIMEOUT'])"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == expected

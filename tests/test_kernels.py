@@ -97,3 +97,26 @@ def test_hysteresis_loop_compiled_is_the_scalar_loop_to_the_bit(continuous):
         np.testing.assert_array_equal(got, ref)
         if continuous and dt > 1:
             assert np.isinf(ref[-1])  # the diverging case did diverge
+
+
+def test_numbas_threads_wait_passively_unless_the_user_said_otherwise():
+    import subprocess
+    import sys
+
+    code = (
+        "import os; from taylorid.dynamics._kernels import _compiled; _compiled(); "
+        "print(os.environ['OMP_WAIT_POLICY'])"
+    )
+
+    def run(env: dict[str, str]) -> str:
+        import os
+
+        base = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+        out = subprocess.run(
+            [sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    assert run({}) == "PASSIVE"
+    assert run({"OMP_WAIT_POLICY": "ACTIVE"}) == "ACTIVE"

@@ -13,6 +13,19 @@ The subpackages, lowest layer first: ``utils`` (private), ``basis``,
 
 from __future__ import annotations
 
+import os
+
+# How OpenBLAS's threads wait between products, set before NumPy loads OpenBLAS (its
+# only chance: OpenBLAS reads it once, when it loads; a value already set stands). A
+# simulation-error fit alternates a parallel kernel pass over its windows with the Gram
+# product J'J of its Jacobian; after each product OpenBLAS's threads spin (2**28 cycles
+# by default) on the cores the next pass needs: a pass of Silverbox's short windows took
+# 43 ms right after a product, 22 ms alone. At 2**4 they sleep at once: Silverbox's fit
+# took 23 s instead of 37, with the same figures to every digit (waiting changes no
+# arithmetic). Where NumPy is imported before taylorid, set OPENBLAS_THREAD_TIMEOUT=4 in
+# the environment instead; the `taylorid` command imports this package first.
+os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
+
 from . import differentiation
 from ._version import __version__
 from .basis import (
