@@ -29,8 +29,8 @@ docs: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
-	$(PY) benchmarks/io_fit.py
-	$(PY) benchmarks/io_scale.py --samples 1e6
+	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_fit.py
+	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_scale.py --samples 1e6
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache docs/_build docs/auto_examples docs/generated

@@ -12,12 +12,16 @@ Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``)
   1 to 3, FROLS, tanh branches), refined by simulation error, timed with the
   compiled kernel and with the NumPy path.
 
-    python benchmarks/io_fit.py [--data ../shared/data/silverbox] [--state-only]
+    OPENBLAS_THREAD_TIMEOUT=4 python benchmarks/io_fit.py [--data ...] [--state-only]
+
+(NumPy is imported here before taylorid, so the variable that `import taylorid` sets
+for OpenBLAS must come from the environment: ``make bench`` sets it.)
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import warnings
 from pathlib import Path
@@ -69,6 +73,7 @@ def main() -> None:
         model = TaylorIOModel(degrees=(1, 2, 3), **SHARED).fit(u, y, dt=bench.ts)
         t_fit = time.perf_counter() - t0
     print(f"samples {len(y)}, order chosen {model.n_states_}, parameters {model.form_.n_params}")
+    print(f"OPENBLAS_THREAD_TIMEOUT={os.environ.get('OPENBLAS_THREAD_TIMEOUT', 'unset')}")
     print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
     print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
     d = model.diagnostics_
