@@ -221,7 +221,9 @@ def load_emps(folder: str | Path) -> Benchmark:
         metric="RMSE [mm]",
         scale=1000.0,
         published={
-            "dynoNet (Forgione & Piga 2021)": {"pulses": 2.64},
+            # its published test script loads DATA_EMPS.mat, the estimation record, for
+            # "test" (forgi86/dynonet examples/EMPS/EMPS_test.py): not a pulses figure
+            "dynoNet (Forgione & Piga 2021; on the estimation record)": {"pulses": 2.64},
             "CT SUBNET (Beintema et al. 2023)": {"pulses": 4.61},
             "polynomial NARX baseline (Champneys et al. 2024)": {"pulses": 5.17},
             "linear state space (Champneys et al. 2024)": {"pulses": 5.53},
