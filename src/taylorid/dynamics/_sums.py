@@ -28,6 +28,7 @@ import numpy as np
 
 from ..solvers._lm import residual_sums
 from ..utils._optional import is_dask
+from ._kernels import active_kernel
 from ._windows import Windows, refresh_initial_states, window_residuals
 
 __all__ = [
@@ -78,6 +79,24 @@ def chunk_sums(
     ``(r'r, None, None)``."""
     r, J = window_residuals(form, theta, win, bound, jac)
     return residual_sums(r, J)
+
+
+def _on_worker(fn: Any, *args: Any) -> Any:
+    """``fn(*args)`` on a Dask worker, the compiled kernel's threads first cut to the
+    worker's own: Numba starts as many as the machine has cores in every worker process,
+    so two one-thread workers on two cores ran four. Threads change no arithmetic (each
+    window is one thread's)."""
+    if active_kernel() != "numba":  # (loading it sets how its threads wait, first)
+        return fn(*args)
+    import numba
+    from distributed import get_worker
+
+    try:
+        want = int(get_worker().nthreads)
+    except (ValueError, AttributeError):  # not on a worker after all
+        return fn(*args)
+    numba.set_num_threads(max(1, min(want, numba.config.NUMBA_NUM_THREADS)))
+    return fn(*args)
 
 
 def _add(a: tuple, b: tuple) -> tuple:
@@ -146,7 +165,10 @@ class WindowSums:
                 acc = s if acc is None else _add(acc, s)
             return acc
         submit = self.client.submit
-        level = [submit(chunk_sums, form, theta, c, bound, jac, pure=False) for c in self._chunks]
+        level = [
+            submit(_on_worker, chunk_sums, form, theta, c, bound, jac, pure=False)
+            for c in self._chunks
+        ]
         while len(level) > 1:  # a binary tree of additions, on the workers
             nxt = [
                 submit(_add, level[i], level[i + 1], pure=False)
@@ -167,7 +189,7 @@ class WindowSums:
         else:
             self._chunks = [
                 self.client.submit(
-                    refresh_initial_states, self.form, theta, c, self.bound, pure=False
+                    _on_worker, refresh_initial_states, self.form, theta, c, self.bound, pure=False
                 )
                 for c in self._chunks
             ]
