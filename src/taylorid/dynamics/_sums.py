@@ -194,6 +194,12 @@ class WindowSums:
                 for c in self._chunks
             ]
 
+    def states(self) -> np.ndarray | None:
+        """The windows' initial states, in order; None where they are on a cluster."""
+        if self.client is not None:
+            return None
+        return np.concatenate([c.x0 for c in self._chunks])
+
     def mse(self, theta: np.ndarray) -> float:
         """Mean squared error of the windows after their burn-in."""
         return self(theta, False)[0] / self.n_residuals

@@ -189,13 +189,14 @@ def minimise(
 
     Each round first re-estimates every window's initial state from its own
     burn-in samples with the current model (held-out windows too), then runs
-    up to ``ROUND`` iterations; a stage ends when a round returns its start (no
-    iterate improved the held-out error: the next round would repeat it from the same
-    parameters), when it lowers the best held-out error by less than `ROUND_GAIN`, or
-    when its iterations are spent. ``ridge = (alpha, w)``
-    adds ``alpha * sum((w * theta)^2)`` to the mean squared error (Tikhonov toward
-    zero, ``w`` the scale of each parameter's term). ``diag`` gets the stages, the
-    stress test, the held-out MSE and the effective number of parameters.
+    up to ``ROUND`` iterations; a stage ends when a round would repeat the last one (it
+    returned its start, no iterate having improved the held-out error, and the windows'
+    states re-estimated from it are the same to the bit), when a round lowers the best
+    held-out error by less than `ROUND_GAIN`, or when its iterations are spent.
+    ``ridge = (alpha, w)`` adds ``alpha * sum((w * theta)^2)`` to the mean squared
+    error (Tikhonov toward zero, ``w`` the scale of each parameter's term). ``diag``
+    gets the stages, the stress test, the held-out MSE and the effective number of
+    parameters.
     """
     bound = prep.bound
     lengths = [len(y) for _, y, _ in prep.records]
@@ -209,9 +210,13 @@ def minimise(
         win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
         held = prep.held
         budget, best_val, rounds = int(s.max_iter), np.inf, []
+        returned = None  # the states a round started from, when it returned its start
         while budget > 0:
             win.refresh(theta)
             held = refresh_initial_states(form, theta, held, bound)
+            starts = (win.states(), held.x0)
+            if returned is not None and _same_states(returned, starts):
+                break  # the same parameters from the same states: the round would repeat
 
             def held_cost(th: np.ndarray, held: Windows = held) -> float:
                 return window_mse(form, th, held, bound)
@@ -227,8 +232,7 @@ def minimise(
             rounds.append(trace.as_dict())
             candidates.append(theta)
             budget -= max(len(trace.cost) - 1, 1)
-            if trace.best_iteration == 0:
-                break  # the round returned its start: another would repeat it from there
+            returned = starts if trace.best_iteration == 0 else None
             val = min(trace.held_out)
             if val >= best_val * (1 - ROUND_GAIN):
                 break
@@ -242,6 +246,12 @@ def minimise(
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
+
+
+def _same_states(a: tuple, b: tuple) -> bool:
+    """Whether two rounds start from the same windows' states, bit for bit (unknown, so
+    not, where the windows are on a cluster)."""
+    return a[0] is not None and b[0] is not None and all(map(np.array_equal, a, b))
 
 
 def refine(
