@@ -193,8 +193,8 @@ def _without_branches(
 ) -> tuple[Any, np.ndarray]:
     """``form`` with the branches ``dropped`` removed (and the Taylor changes ``new``)."""
     kept = [k for k in range(form.r) if k not in dropped]
-    W, V, b = (a.copy() for a in form.branches(theta))
-    W, V, b = W[:, kept], V[:, kept], b[kept]
+    W, V, b = form.branches(theta)
+    W, V, b = W[:, kept], V[:, kept], b[kept]  # copies: indexed by a list
     kinds = tuple(form.kinds[k] for k in kept)
     coef = theta[: len(keep)][keep]
     if isinstance(form, LaggedStructure):
@@ -219,7 +219,7 @@ def _without_branches(
 
 def gauss_newton(
     form: Any, theta: np.ndarray, plan: Any, client: Any = None
-) -> tuple[float, np.ndarray]:
+) -> tuple[float, np.ndarray, int]:
     """The cost ``r'r`` and Gauss-Newton matrix ``J'J`` at ``theta`` on the last stage's
     estimation windows (each window's initial state re-estimated first), and how many
     residuals they hold."""
