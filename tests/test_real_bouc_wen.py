@@ -7,7 +7,7 @@ so a regression fails; the published figures are in its SOURCE.md.
 
 def test_bouc_wen_measured_figures(benchmark_run):
     res, bw, bw_linear = benchmark_run("bouc_wen")
-    # measured 3.66e-6 (multisine, the model's periodic steady state: the test is one
+    # measured 3.65e-6 (multisine, the model's periodic steady state: the test is one
     # steady-state period) / 5.43e-6 m with three tanh branches and a hysteresis state
     # beside the cubic (its held-out error 0.46 times that of the cubic with branches, a
     # choice on the halving rule's edge; that one reaches 1.06e-5 / 6.75e-6); the cubic
