@@ -66,3 +66,56 @@ def test_the_lagged_form_has_its_linear_candidate_too(rng):
     assert sel["chosen"].startswith("taylor")  # the cubic is real (branches may add to it)
     assert sel["held_out_mse"]["taylor"] < 0.01 * sel["held_out_mse"]["linear"]
     assert model.candidates_["linear"].degrees_ == (1,)
+
+
+def _cubic_form(a, c):
+    """``x+ = a x + c x^3 + u``, ``y = x``: bounded for small inputs, escaping for large."""
+    lib_f, lib_g = state_space_bases(1, 1, (3,), False, None, False, False)
+    names = lib_f.get_feature_names(["x0", "u0"])
+    F = np.zeros((1, len(names)))
+    F[0, names.index("x0")], F[0, names.index("x0^3")], F[0, names.index("u0")] = a, c, 1.0
+    G = np.ones((1, 1))
+    return StateSpaceStructure(1, 1, 1, lib_f, lib_g, F, G, np.ones_like(F, bool),
+                               np.ones_like(G, bool), feedthrough=False)  # fmt: skip
+
+
+def test_the_stress_test_judges_each_parameter_vector_once(monkeypatch, rng):
+    from types import SimpleNamespace
+
+    from taylorid.latent import _stages
+
+    u = 0.1 * rng.normal(size=(500, 1))
+    x = np.zeros((500, 1))
+    for k in range(499):
+        x[k + 1] = 0.5 * x[k] - 0.1 * x[k] ** 3 + u[k]
+    prep = SimpleNamespace(records=[(u, x, x)], initial_state=None, stages=[(100, 10)])
+    s = SimpleNamespace(stress_factor=1.25)
+    calls = []
+    real = _stages.simulate_windows
+    counted = lambda *a, **k: calls.append(1) or real(*a, **k)  # noqa: E731
+    monkeypatch.setattr(_stages, "simulate_windows", counted)
+    soft = _cubic_form(0.5, -0.1)
+    stress = _stages.StressTest(s, soft, prep)
+    th = soft.pack(soft.F0, soft.G0)
+    assert stress(th) and stress(th.copy()) and len(calls) == 1  # the second from its cache
+    hard = _cubic_form(0.5, 1e4)  # x^3 with a large gain: a finite escape at this input
+    assert not _stages.StressTest(s, hard, prep)(hard.pack(hard.F0, hard.G0))
+
+
+def test_a_stage_ends_after_rounds_that_all_escape(monkeypatch, rng):
+    from taylorid.latent import _stages
+
+    monkeypatch.setattr(_stages, "ROUND_GAIN", -np.inf)  # no round ends a stage by its gain
+    monkeypatch.setattr(_stages.StressTest, "__call__", lambda self, th: False)
+    u = rng.normal(size=3000)
+    y = np.zeros(3000)
+    for k in range(2, 3000):
+        y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + u[k - 1]
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        model = TaylorIOModel(n_states=2, degrees=(1,), max_iter=100, patience=100).fit(u, y)
+    first, *later = model.diagnostics_["stages"]  # (an exact fit ends the next by repeating)
+    assert first["rounds"] == _stages.ESCAPED_ROUNDS and first["iterations"] < 100
+    assert first["stopped"] == f"{first['rounds']} rounds in a row escaped in the stress test"
+    assert all(st["rounds"] <= _stages.ESCAPED_ROUNDS for st in later)
+    assert any("No candidate model stays bounded" in str(w.message) for w in seen)

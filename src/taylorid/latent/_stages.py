@@ -29,9 +29,11 @@ from ..utils._memory import check_budget
 from ._settings import FitPlan, Settings
 
 __all__ = [
+    "ESCAPED_ROUNDS",
     "ESCAPE_FACTOR",
     "ROUND",
     "ROUND_GAIN",
+    "StressTest",
     "check_optimiser_budget",
     "effective_parameters",
     "held_out_mse",
@@ -61,6 +63,13 @@ ROUND = 15
 #: A stage ends when a round lowers its best held-out error by less than this share: a
 #: crawl the selection cannot see (its rules compare candidates at 1 % and coarser).
 ROUND_GAIN = 1e-3
+#: A stage ends when this many rounds in a row end on a model that fails the stress test
+#: (`StressTest`): the iterates have left the bounded models, `robust` passes over them,
+#: and the rounds that follow start from them. Two in a row were seen to recover (the
+#: friction-mass class test, the branched cubic on Bouc-Wen); three, over the suite's
+#: fits and the four benchmarks, never did (Bouc-Wen's cubic escaped in all 14 rounds:
+#: 15 s of a 55 s fit on models never returned).
+ESCAPED_ROUNDS = 3
 #: The fewest samples a record may have: two estimation pieces and two held-out blocks of
 #: at least ``MIN_BLOCK // 2`` samples each.
 MIN_RECORD = 40
@@ -192,7 +201,8 @@ def minimise(
     up to ``ROUND`` iterations; a stage ends when a round would repeat the last one (it
     returned its start, no iterate having improved the held-out error, and the windows'
     states re-estimated from it are the same to the bit), when a round lowers the best
-    held-out error by less than `ROUND_GAIN`, or when its iterations are spent.
+    held-out error by less than `ROUND_GAIN`, when `ESCAPED_ROUNDS` rounds in a row end
+    on models that fail the stress test, or when its iterations are spent.
     ``ridge = (alpha, w)`` adds ``alpha * sum((w * theta)^2)`` to the mean squared
     error (Tikhonov toward zero, ``w`` the scale of each parameter's term). ``diag``
     gets the stages, the stress test, the held-out MSE and the effective number of
@@ -206,10 +216,11 @@ def minimise(
     stages = []
     start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best: the fallbacks, in order
+    stress = None if s.stress_factor is None else StressTest(s, form, prep)
     for length, burn in prep.stages if s.max_iter > 0 else []:
         win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
         held = prep.held
-        budget, best_val, rounds = int(s.max_iter), np.inf, []
+        budget, best_val, rounds, escaped = int(s.max_iter), np.inf, [], 0
         returned = None  # the states a round started from, when it returned its start
         while budget > 0:
             win.refresh(theta)
@@ -237,11 +248,15 @@ def minimise(
             if val >= best_val * (1 - ROUND_GAIN):
                 break
             best_val = val
+            escaped = 0 if stress is None or budget <= 0 or stress(theta) else escaped + 1
+            if escaped >= ESCAPED_ROUNDS:
+                rounds[-1]["stopped"] = f"{escaped} rounds in a row escaped in the stress test"
+                break
         stages.append(_stage_summary(length, burn, win, rounds))
         prep.held = held
     diag["stages"] = stages
     prep.held = start_held
-    theta = robust(s, form, candidates, prep, diag)  # also its held-out MSE, in diag
+    theta = robust(s, form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
     if s.max_iter > 0:
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
@@ -302,12 +317,48 @@ def effective_parameters(
     return float(np.trace(np.linalg.pinv(Hs + np.diag(Ps), rcond=1e-10, hermitian=True) @ Hs))
 
 
+class StressTest:
+    """Whether a candidate stays bounded: `local_growth` about the operating point within
+    `MAX_GROWTH`, then free runs of each whole estimation piece (see `robust`). Each
+    parameter vector is judged once (the stages ask at their rounds' ends, `robust` again
+    when it ranks them)."""
+
+    def __init__(self, s: Settings, form: Any, prep: FitPlan) -> None:
+        self.form, self.prep, self.factor = form, prep, float(s.stress_factor)
+        self.horizon = max(len(Y) for _, Y, _ in prep.records)
+        self.limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
+        self.n_samples = sum(len(Y) for _, Y, _ in prep.records)
+        self.centre = np.mean(np.vstack([X for _, _, X in prep.records]), axis=0)
+        self._seen: dict[bytes, bool] = {}
+
+    def __call__(self, th: np.ndarray) -> bool:
+        key = np.ascontiguousarray(th).tobytes()
+        if key not in self._seen:
+            grows = local_growth(self.form, th, self.centre, self.n_samples) > MAX_GROWTH
+            self._seen[key] = not grows and self._bounded(th)
+        return self._seen[key]
+
+    def _bounded(self, th: np.ndarray) -> bool:
+        form, prep, c = self.form, self.prep, self.factor
+        for U, Y, X in prep.records:  # each whole piece, from its smoothed first state
+            starts = [(X[0], c * U)]
+            if prep.initial_state is not None:  # and, unstressed, as a user's record starts
+                w = min(max(prep.stages[0][1], form.n), len(Y) // 2)
+                starts.append((prep.initial_state(form, th, U, Y, w), U))
+            for x0, u in starts:
+                _, _, Xs = simulate_windows(form, th, x0[None], u[None], states=True)
+                if not (np.all(np.isfinite(Xs)) and np.abs(Xs).max() <= self.limit):
+                    return False
+        return True
+
+
 def robust(
     s: Settings,
     form: Any,
     candidates: list[np.ndarray],
     prep: FitPlan,
     diag: dict[str, Any],
+    stress: StressTest | None = None,
 ) -> np.ndarray:
     """The candidate with the lowest held-out error among those that stay bounded.
 
@@ -315,7 +366,8 @@ def robust(
     outside it: a finite escape, to infinity within a few hundred samples.
     The candidates (the start, then each round's best) are ranked by their
     held-out error (`held_out_mse`, each candidate estimating its own initial
-    states); in that order each is stress-tested until one passes. The test
+    states); in that order each is stress-tested (`StressTest`, ``stress`` if given)
+    until one passes. The test
     simulates each estimation piece whole, from its first smoothed state, with
     the input times ``stress_factor``, and again with the input as measured from
     the state its first samples give (`window_state`, as a user's record starts):
@@ -335,31 +387,13 @@ def robust(
     if s.stress_factor is None:
         diag["stress_test"], diag["held_out_mse"] = None, scores[order[0]]
         return candidates[order[0]]
-    c = float(s.stress_factor)
-    length = max(len(Y) for _, Y, _ in prep.records)
-    limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
-
-    def bounded(th: np.ndarray) -> bool:
-        for U, Y, X in prep.records:  # each whole piece, from its smoothed first state
-            starts = [(X[0], c * U)]
-            if prep.initial_state is not None:  # and, unstressed, as a user's record starts
-                w = min(max(prep.stages[0][1], form.n), len(Y) // 2)
-                starts.append((prep.initial_state(form, th, U, Y, w), U))
-            for x0, u in starts:
-                _, _, Xs = simulate_windows(form, th, x0[None], u[None], states=True)
-                if not (np.all(np.isfinite(Xs)) and np.abs(Xs).max() <= limit):
-                    return False
-        return True
-
-    n_samples = sum(len(Y) for _, Y, _ in prep.records)
-    centre = np.mean(np.vstack([X for _, _, X in prep.records]), axis=0)
+    stress = StressTest(s, form, prep) if stress is None else stress
+    c = stress.factor
     for rank, i in enumerate(order):
-        if local_growth(form, candidates[i], centre, n_samples) > MAX_GROWTH:
-            continue  # unstable about the operating point: it runs away on a long record
-        if bounded(candidates[i]):
+        if stress(candidates[i]):
             diag["stress_test"] = {
                 "factor": c,
-                "horizon": int(length),
+                "horizon": int(stress.horizon),
                 "passed": True,
                 "rejected": rank,
                 "chosen_round": int(i),
