@@ -15,6 +15,7 @@ CASES = [
     {"sensitivities": True, "wrt_x0": True},
     {"states": True},
     {"sensitivities": True, "bound": 0.3},  # clipped states: zero sensitivities there
+    {"sensitivities": True, "jac_from": 50},  # a burn-in's rows not kept
 ]
 
 
@@ -120,3 +121,23 @@ def test_numbas_threads_wait_passively_unless_the_user_said_otherwise():
 
     assert run({}) == "PASSIVE"
     assert run({"OMP_WAIT_POLICY": "ACTIVE"}) == "ACTIVE"
+
+
+@pytest.mark.parametrize("structure", ["state", "lagged"])
+def test_the_jacobian_after_a_burn_in_is_the_full_ones_rows_to_the_bit(structure, duffing_map):
+    rng = np.random.default_rng(5)
+    u = 0.3 * rng.normal(size=1500)
+    kw = {"structure": "lagged", "lags": (2, 2)} if structure == "lagged" else {"n_states": 2}
+    model = TaylorIOModel(degrees=(1, 3), max_iter=1, **kw).fit(u, duffing_map(u))
+    form, theta = model.form_, model.theta_
+    x0 = 0.1 * rng.normal(size=(4, form.n))
+    uw = 0.3 * rng.normal(size=(4, 120, 1))
+    for kernel in ("numpy", "numba"):
+        with use_kernel(kernel):
+            y, full, _ = simulate_windows(form, theta, x0, uw, sensitivities=True)
+            y2, part, _ = simulate_windows(form, theta, x0, uw, sensitivities=True, jac_from=40)
+        assert part.shape == (4, 80, 1, form.n_params)
+        np.testing.assert_array_equal(y2, y)
+        np.testing.assert_array_equal(part, full[:, 40:])
+    with pytest.raises(ValueError, match="jac_from must be between 0 and the window length 120"):
+        simulate_windows(form, theta, x0, uw, sensitivities=True, jac_from=121)

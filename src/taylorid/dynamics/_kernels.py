@@ -128,8 +128,10 @@ def run_windows(
     param_jac: bool,
     lim: np.ndarray,
     states: bool,
+    first: int = 0,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """Outputs (B, W, p), their Jacobian (B, W, p, P) or None, and the final or all states.
+    """Outputs (B, W, p), their Jacobian (B, W - first, p, P) or None (its rows from sample
+    ``first`` on), and the final or all states.
 
     ``S0`` (B, n, P) holds the initial sensitivities (None: no Jacobian);
     ``param_jac`` adds the parameters' own terms to the first ``form.n_params``
@@ -140,10 +142,11 @@ def run_windows(
     n, p = form.n, form.p
     jac = S0 is not None
     P = S0.shape[2] if jac else 1
-    out = _outputs(B, W, n, p, P, jac, states)
+    out = _outputs(B, W, n, p, P, jac, states, first)
     head = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(u, dtype=float),
             np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1)))  # fmt: skip
-    tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states), *out)
+    tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states),
+            int(first), *out)  # fmt: skip
     if isinstance(form, LaggedStructure):
         body, extra = _lagged_arguments(form, F)
         _compiled()[1](*head, *body, *tail, *extra)
@@ -194,10 +197,10 @@ def _lagged_arguments(form: Any, Fb: Any) -> tuple[tuple, tuple]:
     return body, (br,)
 
 
-def _outputs(B: int, W: int, n: int, p: int, P: int, jac: bool, states: bool) -> tuple:
-    """A kernel's output arrays: ``y``, ``dy``, the states ``X`` and the final ones ``xf``
-    (a placeholder for what is not asked)."""
-    dy = np.empty((B, W, p, P)) if jac else np.empty((1, 1, 1, 1))
+def _outputs(B: int, W: int, n: int, p: int, P: int, jac: bool, states: bool, first: int) -> tuple:
+    """A kernel's output arrays: ``y``, ``dy`` (from sample ``first`` on), the states ``X``
+    and the final ones ``xf`` (a placeholder for what is not asked)."""
+    dy = np.empty((B, W - first, p, P)) if jac else np.empty((1, 1, 1, 1))
     X = np.empty((B, W, n)) if states else np.empty((1, 1, 1))
     return np.empty((B, W, p)), dy, X, np.empty((B, n))
 

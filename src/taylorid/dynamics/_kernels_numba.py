@@ -81,13 +81,20 @@ def _times(A, S, out):  # pragma: no cover (compiled)
     rows, n = A.shape
     P = S.shape[1]
     for i in range(rows):
-        for q in range(P):
-            out[i, q] = 0.0
+        started = False
         for j in range(n):
             c = A[i, j]
             if c != 0.0:
-                for q in range(P):
-                    out[i, q] += c * S[j, q]
+                if started:
+                    for q in range(P):
+                        out[i, q] += c * S[j, q]
+                else:  # the first term written, not added to zeros (the same sums)
+                    for q in range(P):
+                        out[i, q] = c * S[j, q]
+                    started = True
+        if not started:
+            for q in range(P):
+                out[i, q] = 0.0
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -225,7 +232,7 @@ def _clip(x, S, lim, jac):  # pragma: no cover (compiled)
 
 @nb.njit(cache=True, parallel=True)
 def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
-         jac, param_jac, keep_states, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
+         jac, param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
     B, W, m = u.shape
     n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
     Pf = rf.shape[0]
@@ -259,20 +266,21 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
             if feed_g:
                 for j in range(m):
                     zg[n + j] = uk[j]
-            _basis(zg, Eg, pwg, psi, dpsi, n, jac)
-            _map(G, psi, dpsi, jac, y[b, k], Ag)
-            if jac:
-                _times(Ag, S, dy[b, k])
+            keep = jac and k >= first  # the output's sensitivity, after the burn-in only
+            _basis(zg, Eg, pwg, psi, dpsi, n, keep)
+            _map(G, psi, dpsi, keep, y[b, k], Ag)
+            if keep:
+                _times(Ag, S, dy[b, k - first])
                 if param_jac:
                     for kk in range(rg.shape[0]):
-                        dy[b, k, rg[kk], Pf + kk] += psi[cg[kk]]
+                        dy[b, k - first, rg[kk], Pf + kk] += psi[cg[kk]]
             # the state update
             if not continuous:
                 _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
                       A, hb, db, smap, hy, True)  # fmt: skip
                 x[:] = v
-                if jac:
-                    S[:, :] = dv
+                if jac:  # the new sensitivity is dv's buffer: swapped, not copied
+                    S, dv = dv, S
             else:
                 for _ in range(substeps):
                     for stage in range(4):
@@ -345,7 +353,7 @@ def _lagged_branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no c
 
 @nb.njit(cache=True, parallel=True)
 def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_jac,
-                keep_states, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
+                keep_states, first, y, dy, X, xf, br):  # fmt: skip  # pragma: no cover
     """The lagged form's windows (`LaggedStructure.evaluate`, with `BranchedLaggedStructure`'s
     tanh branches): ``y[k] = Theta phi(z) + W tanh(V'z + b)`` over the regressors ``z``
     (``zmap[j]``: the window entry ``z_j`` is, or ``-1 - i`` for the input ``u_i[k]``), its
@@ -383,8 +391,8 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
                     dyk[rt[kk], kk] += phi[ct[kk]]
             _lagged_branches(z, zmap, S, br, jac, param_jac, yk, dyk, vs)
             y[b, k] = yk
-            if jac:
-                dy[b, k] = dyk
+            if jac and k >= first:
+                dy[b, k - first] = dyk
             # the window one sample on: y[k] first, the lags shifted, u[k] into the input lags
             for i in range(p):
                 xn[i] = yk[i]

@@ -110,18 +110,25 @@ def simulate_windows(
     wrt_x0: bool = False,
     bound: np.ndarray | float = np.inf,
     states: bool = False,
+    jac_from: int = 0,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-    """Outputs (B, W, p), their Jacobian (B, W, p, P) or None, and the states.
+    """Outputs (B, W, p), their Jacobian (B, W - jac_from, p, P) or None, and the states.
 
     The states are the final ones (B, n), or with ``states`` the whole
     trajectory (B, W, n). ``wrt_x0`` appends the ``n`` initial states to the
     parameters of the Jacobian (for estimating an initial state from an init
-    window); without ``sensitivities`` the Jacobian is then only theirs.
+    window); without ``sensitivities`` the Jacobian is then only theirs. The
+    Jacobian's rows start at sample ``jac_from``: a window's burn-in is simulated with
+    its sensitivities, which the later samples need, but not scored, so its output
+    rows are neither kept nor copied out (`window_residuals`).
     """
     B, W, _ = u.shape
     n, p = form.n, form.p
     sa, oa = form.split(theta)
     jac = sensitivities or wrt_x0
+    first = int(jac_from)
+    if not 0 <= first <= W:
+        raise ValueError(f"jac_from must be between 0 and the window length {W}, got {first}.")
     lim = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
     if kernel_applies(form) and active_kernel() == "numba":
         S0 = None
@@ -130,7 +137,7 @@ def simulate_windows(
             S0 = np.zeros((B, n, P))
             if wrt_x0:
                 S0[:, :, P - n :] = np.eye(n)
-        return run_windows(form, sa, oa, x0, u, S0, sensitivities, lim, states)
+        return run_windows(form, sa, oa, x0, u, S0, sensitivities, lim, states, first)
     P = form.n_params + (n if wrt_x0 else 0)
     x = np.array(x0, dtype=float)
     S = None
@@ -139,15 +146,15 @@ def simulate_windows(
         if wrt_x0:
             S[:, :, P - n :] = np.eye(n)
     y = np.empty((B, W, p))
-    dy = np.empty((B, W, p, P)) if jac else None
+    dy = np.empty((B, W - first, p, P)) if jac else None
     X = np.empty((B, W, n)) if states else None
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(W):
             if X is not None:
                 X[:, k] = x
             y[:, k], dyk, x, S = form.evaluate(x, S, u[:, k], sa, oa)
-            if jac:
-                dy[:, k] = dyk
+            if jac and k >= first:
+                dy[:, k - first] = dyk
             x, S = clip_states(x, S, lim)
     if jac and not sensitivities:
         dy = dy[..., form.n_params :]
@@ -158,10 +165,12 @@ def window_residuals(
     form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Residuals (and Jacobian) of the windows after their burn-in, flattened."""
-    y, dy, _ = simulate_windows(form, theta, win.x0, win.u, sensitivities=jac, bound=bound)
     b = win.burn
+    y, dy, _ = simulate_windows(
+        form, theta, win.x0, win.u, sensitivities=jac, bound=bound, jac_from=b
+    )
     r = (y[:, b:] - win.y[:, b:]).reshape(-1)
-    J = dy[:, b:].reshape(len(r), -1) if jac else None
+    J = dy.reshape(len(r), -1) if jac else None  # its scored rows only: a view, no copy
     return r, J
 
 
