@@ -114,8 +114,7 @@ def test_a_stage_ends_after_rounds_that_all_escape(monkeypatch, rng):
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         model = TaylorIOModel(n_states=2, degrees=(1,), max_iter=100, patience=100).fit(u, y)
-    first, *later = model.diagnostics_["stages"]  # (an exact fit ends the next by repeating)
-    assert first["rounds"] == _stages.ESCAPED_ROUNDS and first["iterations"] < 100
-    assert first["stopped"] == f"{first['rounds']} rounds in a row escaped in the stress test"
-    assert all(st["rounds"] <= _stages.ESCAPED_ROUNDS for st in later)
+    (stage,) = model.diagnostics_["stages"]  # the long windows' stage is not started
+    assert stage["rounds"] == _stages.ESCAPED_ROUNDS and stage["iterations"] < 100
+    assert stage["stopped"] == f"{stage['rounds']} rounds in a row escaped in the stress test"
     assert any("No candidate model stays bounded" in str(w.message) for w in seen)

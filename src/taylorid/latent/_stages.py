@@ -63,12 +63,13 @@ ROUND = 15
 #: A stage ends when a round lowers its best held-out error by less than this share: a
 #: crawl the selection cannot see (its rules compare candidates at 1 % and coarser).
 ROUND_GAIN = 1e-3
-#: A stage ends when this many rounds in a row end on a model that fails the stress test
-#: (`StressTest`): the iterates have left the bounded models, `robust` passes over them,
-#: and the rounds that follow start from them. Two in a row were seen to recover (the
-#: friction-mass class test, the branched cubic on Bouc-Wen); three, over the suite's
-#: fits and the four benchmarks, never did (Bouc-Wen's cubic escaped in all 14 rounds:
-#: 15 s of a 55 s fit on models never returned).
+#: The refinement ends when this many rounds in a row end on a model that fails the stress
+#: test (`StressTest`): the iterates have left the bounded models, `robust` passes over
+#: them, and the rounds and stages that follow start from them. Two in a row were seen to
+#: recover (the friction-mass class test, the branched cubic on Bouc-Wen); three, over the
+#: suite's fits and the four benchmarks, never did, nor did a later stage after them
+#: (Bouc-Wen's cubic escaped in all 14 rounds of its two stages: 15 s of a 55 s fit on
+#: models never returned).
 ESCAPED_ROUNDS = 3
 #: The fewest samples a record may have: two estimation pieces and two held-out blocks of
 #: at least ``MIN_BLOCK // 2`` samples each.
@@ -201,8 +202,9 @@ def minimise(
     up to ``ROUND`` iterations; a stage ends when a round would repeat the last one (it
     returned its start, no iterate having improved the held-out error, and the windows'
     states re-estimated from it are the same to the bit), when a round lowers the best
-    held-out error by less than `ROUND_GAIN`, when `ESCAPED_ROUNDS` rounds in a row end
-    on models that fail the stress test, or when its iterations are spent.
+    held-out error by less than `ROUND_GAIN`, or when its iterations are spent; the
+    refinement ends, later stages and all, when `ESCAPED_ROUNDS` rounds in a row end on
+    models that fail the stress test.
     ``ridge = (alpha, w)`` adds ``alpha * sum((w * theta)^2)`` to the mean squared
     error (Tikhonov toward zero, ``w`` the scale of each parameter's term). ``diag``
     gets the stages, the stress test, the held-out MSE and the effective number of
@@ -254,6 +256,8 @@ def minimise(
                 break
         stages.append(_stage_summary(length, burn, win, rounds))
         prep.held = held
+        if escaped >= ESCAPED_ROUNDS:
+            break  # the later stages would start from an escaped model
     diag["stages"] = stages
     prep.held = start_held
     theta = robust(s, form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
