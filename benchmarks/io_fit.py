@@ -8,11 +8,15 @@ Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``)
 - `TaylorIOModel` with the benchmark's settings, timed once, with each stage's
   iterations, Jacobians, seconds per iteration, and the cost of one Jacobian
   against one simulation of the same windows;
+- Bouc-Wen's whole fit as its benchmark runs it (``--bouc-wen``, default
+  ``../shared/data/bouc_wen``; every candidate, the order search and pruning), against
+  issue 21's 40 s;
 - the lagged form on the NARX's regressors (lags (4, 5) with ``u[k]``, degrees
   1 to 3, FROLS, tanh branches), refined by simulation error, timed with the
   compiled kernel and with the NumPy path.
 
-    OPENBLAS_THREAD_TIMEOUT=4 python benchmarks/io_fit.py [--data ...] [--state-only]
+    OPENBLAS_THREAD_TIMEOUT=4 python benchmarks/io_fit.py [--data ...] [--bouc-wen ...]
+        [--state-only]
 
 (NumPy is imported here before taylorid, so the variable that `import taylorid` sets
 for OpenBLAS must come from the environment: ``make bench`` sets it.)
@@ -32,7 +36,7 @@ from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
 from taylorid.dynamics._kernels import active_kernel, use_kernel
 from taylorid.solvers._lm import residual_sums
-from taylorid.studies.benchmarks import SHARED
+from taylorid.studies.benchmarks import RECIPES, SHARED
 from taylorid.studies.datasets import load_benchmark
 
 
@@ -59,6 +63,7 @@ def main() -> None:
     ap.add_argument(
         "--state-only", action="store_true", help="skip the lagged form's two fits (7 min)"
     )
+    ap.add_argument("--bouc-wen", default=str(default.parent / "bouc_wen"), help="its folder")
     args = ap.parse_args()
     folder = Path(args.data)
     if not folder.is_dir():
@@ -107,8 +112,27 @@ def main() -> None:
         f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x; its Gram product J'J "
         f"({J.shape[0]} x {J.shape[1]}) {gram:.3f} s"
     )
+    bouc_wen(Path(args.bouc_wen))
     if not args.state_only:
         lagged(u, y, bench, t_narx)
+
+
+def bouc_wen(folder: Path) -> None:
+    """Bouc-Wen's whole fit, as `taylorid benchmark bouc_wen` runs it."""
+    if not folder.is_dir():
+        print(f"Bouc-Wen skipped: no data at {folder} (give --bouc-wen)")
+        return
+    bench = load_benchmark("bouc_wen", folder)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        model = TaylorIOModel(degrees=RECIPES["bouc_wen"].degrees, **SHARED).fit(
+            [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
+        )
+        t_fit = time.perf_counter() - t0
+    chosen = model.diagnostics_["selection"]["chosen"]
+    print(f"Bouc-Wen whole fit ({len(model.diagnostics_['candidates'])} candidates, chosen "
+          f"{chosen!r}): {t_fit:.1f} s, target 40 s")  # fmt: skip
 
 
 def lagged(u: np.ndarray, y: np.ndarray, bench: object, t_narx: float) -> None:
