@@ -112,6 +112,18 @@ def main() -> None:
         f"{reps[1]:.3f} s = {reps[1] / reps[0]:.1f} x; its Gram product J'J "
         f"({J.shape[0]} x {J.shape[1]}) {gram:.3f} s"
     )
+    # what the selection costs: the same fit with the order given and two candidates
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        two = TaylorIOModel(
+            degrees=(1, 2, 3), **{**SHARED, "n_states": model.n_states_},
+            branches=None, hysteresis=False, prune=False,
+        ).fit(u, y, dt=bench.ts)  # fmt: skip
+        t_two = time.perf_counter() - t0
+    print(f"the order given ({model.n_states_}), the linear and cubic candidates only (no "
+          f"branches, hysteresis, pruning): {t_two:.1f} s = {t_two / t_narx:.1f} x the NARX "
+          f"lstsq; chosen {two.diagnostics_['selection']['chosen']!r}")  # fmt: skip
     bouc_wen(Path(args.bouc_wen))
     if not args.state_only:
         lagged(u, y, bench, t_narx)
