@@ -65,12 +65,13 @@ ROUND = 15
 ROUND_GAIN = 1e-3
 #: The refinement ends when this many rounds in a row end on a model that fails the stress
 #: test (`StressTest`): the iterates have left the bounded models, `robust` passes over
-#: them, and the rounds and stages that follow start from them. Two in a row were seen to
-#: recover (the friction-mass class test, the branched cubic on Bouc-Wen); three, over the
-#: suite's fits and the four benchmarks, never did, nor did a later stage after them
-#: (Bouc-Wen's cubic escaped in all 14 rounds of its two stages: 15 s of a 55 s fit on
-#: models never returned).
-ESCAPED_ROUNDS = 3
+#: them, and the rounds and stages that follow start from them. Runs of two and of three
+#: were seen to recover: the friction-mass class test; Bouc-Wen's branched cubic, two with
+#: two BLAS threads, three with one (CI's setting, where a limit of 3 cut it and tripled
+#: the benchmark's error). Bouc-Wen's cubic escaped in all 14 rounds of its two stages
+#: under both (15 s of a 55 s fit on models never returned), and no stage after a run of
+#: escapes recovered. Two rounds of margin over the longest recovery seen.
+ESCAPED_ROUNDS = 5
 #: The fewest samples a record may have: two estimation pieces and two held-out blocks of
 #: at least ``MIN_BLOCK // 2`` samples each.
 MIN_RECORD = 40
