@@ -36,7 +36,7 @@ from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
 from taylorid.dynamics._kernels import active_kernel, use_kernel
 from taylorid.solvers._lm import residual_sums
-from taylorid.studies.benchmarks import RECIPES, SHARED
+from taylorid.studies.benchmarks import SHARED, run_benchmark
 from taylorid.studies.datasets import load_benchmark
 
 
@@ -130,21 +130,14 @@ def main() -> None:
 
 
 def bouc_wen(folder: Path) -> None:
-    """Bouc-Wen's whole fit, as `taylorid benchmark bouc_wen` runs it."""
+    """Bouc-Wen's whole fit, timed by `run_benchmark` (what `taylorid benchmark bouc_wen`
+    runs)."""
     if not folder.is_dir():
         print(f"Bouc-Wen skipped: no data at {folder} (give --bouc-wen)")
         return
-    bench = load_benchmark("bouc_wen", folder)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
-        model = TaylorIOModel(degrees=RECIPES["bouc_wen"].degrees, **SHARED).fit(
-            [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
-        )
-        t_fit = time.perf_counter() - t0
-    chosen = model.diagnostics_["selection"]["chosen"]
-    print(f"Bouc-Wen whole fit ({len(model.diagnostics_['candidates'])} candidates, chosen "
-          f"{chosen!r}): {t_fit:.1f} s, target 40 s")  # fmt: skip
+    info = run_benchmark("bouc_wen", folder).info
+    print(f"Bouc-Wen whole fit (chosen {info['chosen']!r}): {info['fit_seconds']:.1f} s, "
+          "target 40 s")  # fmt: skip
 
 
 def lagged(u: np.ndarray, y: np.ndarray, bench: object, t_narx: float) -> None:

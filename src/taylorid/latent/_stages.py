@@ -261,7 +261,7 @@ def minimise(
             break  # the later stages would start from an escaped model
     diag["stages"] = stages
     prep.held = start_held
-    theta = robust(s, form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
+    theta = robust(form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
     if s.max_iter > 0:
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
@@ -358,12 +358,11 @@ class StressTest:
 
 
 def robust(
-    s: Settings,
     form: Any,
     candidates: list[np.ndarray],
     prep: FitPlan,
     diag: dict[str, Any],
-    stress: StressTest | None = None,
+    stress: StressTest | None,
 ) -> np.ndarray:
     """The candidate with the lowest held-out error among those that stay bounded.
 
@@ -371,8 +370,8 @@ def robust(
     outside it: a finite escape, to infinity within a few hundred samples.
     The candidates (the start, then each round's best) are ranked by their
     held-out error (`held_out_mse`, each candidate estimating its own initial
-    states); in that order each is stress-tested (`StressTest`, ``stress`` if given)
-    until one passes. The test
+    states); in that order each is stress-tested (``stress``, a `StressTest`; None
+    where the fit has none, ``stress_factor=None``) until one passes. The test
     simulates each estimation piece whole, from its first smoothed state, with
     the input times ``stress_factor``, and again with the input as measured from
     the state its first samples give (`window_state`, as a user's record starts):
@@ -389,10 +388,9 @@ def robust(
         same = i > 0 and np.array_equal(th, candidates[i - 1])
         scores.append(scores[-1] if same else held_out_mse(form, th, prep))
     order = sorted(range(len(candidates)), key=lambda i: (scores[i], -i))
-    if s.stress_factor is None:
+    if stress is None:
         diag["stress_test"], diag["held_out_mse"] = None, scores[order[0]]
         return candidates[order[0]]
-    stress = StressTest(s, form, prep) if stress is None else stress
     c = stress.factor
     for rank, i in enumerate(order):
         if stress(candidates[i]):
