@@ -185,3 +185,105 @@ def test_a_long_records_start_reads_its_first_samples_and_keeps_short_pieces_who
     assert sum(len(e[1]) for e in head) == START_SAMPLES
     assert head[1][2] == slice(100, 100 + 99_750) and head[1][1][-1, 0] == 99_749
     assert start_excerpt(est[:1]) is not None and len(start_excerpt(est[:1])[0][1]) == 500
+
+
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+@pytest.mark.parametrize("jac", [False, True])
+def test_a_trial_past_its_threshold_stops_and_one_below_is_the_same_to_the_bit(
+    problem, kernel, jac, monkeypatch
+):
+    """`window_residuals` with ``above``: None once the batches' squared residuals pass it
+    (after the first batch when that one already does), else the one-pass residuals and
+    Jacobian, equal to the bit."""
+    import taylorid.dynamics._windows as windows_mod
+    from taylorid.dynamics._kernels import use_kernel
+
+    if kernel == "numba":
+        pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")
+    form, theta, win = problem
+    calls = []
+    real = windows_mod.simulate_windows
+
+    def counted(*a, **k):
+        calls.append(len(a[2]))
+        return real(*a, **k)
+
+    with use_kernel(kernel):
+        r, J = window_residuals(form, theta, win, 1e3, jac)
+        rr = float(r @ r)
+        same = window_residuals(form, theta, win, 1e3, jac, above=rr * (1 + 1e-9))
+        monkeypatch.setattr(windows_mod, "simulate_windows", counted)
+        stopped = window_residuals(form, theta, win, 1e3, jac, above=1e-3 * rr)
+    np.testing.assert_array_equal(same[0], r)
+    if jac:
+        np.testing.assert_array_equal(same[1], J)
+    else:
+        assert same[1] is None
+    assert stopped is None
+    assert len(calls) == 1 and calls[0] < len(win.x0) / 8  # the first batch told it
+
+
+def test_a_trial_that_diverges_stops_and_window_sums_add_the_threshold_over_chunks(
+    problem, monkeypatch
+):
+    form, theta, win = problem
+    assert window_residuals(form, theta + 50.0, win, np.inf, False, above=1e300) is None
+    whole = WindowSums(form, win, 1e3)(theta, True)
+    monkeypatch.setattr(sums_mod, "CHUNK_BYTES", 8 * 120 * form.n_params * 7)  # 7 windows each
+    s = WindowSums(form, win, 1e3)
+    rr, H, g = s(theta, True, above=whole[0] * (1 + 1e-9))
+    assert rr == pytest.approx(whole[0], rel=1e-12) and H is not None
+    np.testing.assert_allclose(H, whole[1], rtol=1e-10, atol=1e-12 * np.abs(H).max())
+    np.testing.assert_allclose(g, whole[2], rtol=1e-10, atol=1e-12 * np.abs(g).max())
+    # a threshold the first chunks stay under and the sum passes: found out at a later chunk
+    assert s(theta, True, above=0.9 * whole[0]) == (np.inf, None, None)
+    assert s(theta, False, above=0.9 * whole[0]) == (np.inf, None, None)
+
+
+def test_trials_that_stop_early_give_the_same_iterates_to_the_bit(problem):
+    """Levenberg-Marquardt with ``stops_early``: the same accepted steps, costs and
+    parameters, with rejected trials cut short."""
+    form, theta, win = problem
+    s = WindowSums(form, win, 1e3)
+    seen = {"stopped": 0}
+
+    def sums(th, jac, above=None):
+        out = s(th, jac, above)
+        seen["stopped"] += out[0] == np.inf
+        return out
+
+    a, ta = levenberg_marquardt_sums(s, theta, max_iter=25, ridge=np.full(len(theta), 1e-3))
+    b, tb = levenberg_marquardt_sums(
+        sums, theta, max_iter=25, ridge=np.full(len(theta), 1e-3), stops_early=True
+    )
+    np.testing.assert_array_equal(a, b)
+    assert ta.cost == tb.cost and len(ta.cost) > 10
+    assert seen["stopped"] > 0  # some trials were rejected, and stopped
+
+
+def test_the_jacobian_schedule_carries_where_it_is_expected_to_save_and_changes_nothing(problem):
+    from taylorid.solvers._lm import JacobianSchedule
+
+    sched = JacobianSchedule()
+    assert sched.carry()  # nothing measured yet: carry, as a small model wants
+    for _ in range(10):
+        sched.timed(True, 0.150)
+        sched.timed(False, 0.025)  # a Jacobian costs six passes ...
+    for accepted in [True] * 6 + [False] * 4:
+        sched.first_trial(accepted)
+    assert not sched.carry()  # ... and 4 in 10 first trials fail: 0.58 < 1 - 1/6
+    for _ in range(20):
+        sched.first_trial(True)
+    assert sched.carry()  # 27 of 32 accepted: 0.85 > 0.83
+    form, theta, win = problem
+    s = WindowSums(form, win, 1e3)
+
+    class Never(JacobianSchedule):
+        def carry(self) -> bool:
+            return False
+
+    a, ta = levenberg_marquardt_sums(s, theta, max_iter=20, stops_early=True)
+    b, tb = levenberg_marquardt_sums(s, theta, max_iter=20, stops_early=True, schedule=Never())
+    np.testing.assert_array_equal(a, b)
+    assert ta.cost == tb.cost
+    assert tb.jacobians == len(tb.cost)  # the start's, then one after each accepted trial

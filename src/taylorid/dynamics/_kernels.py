@@ -33,6 +33,7 @@ __all__ = [
     "active_kernel",
     "hysteresis_loop",
     "kernel_applies",
+    "kernel_threads",
     "lti_recursion",
     "run_windows",
     "use_kernel",
@@ -107,6 +108,15 @@ def active_kernel() -> str:
     return "numba"
 
 
+def kernel_threads() -> int:
+    """How many threads the compiled kernel spreads a pass's windows over (1 without it)."""
+    if active_kernel() != "numba":
+        return 1
+    import numba
+
+    return int(numba.get_num_threads())
+
+
 def kernel_applies(form: Any) -> bool:
     """Whether the compiled kernel can run ``form``: a state space or a lagged form over
     monomials only, with tanh branches if any."""
@@ -129,9 +139,11 @@ def run_windows(
     lim: np.ndarray,
     states: bool,
     first: int = 0,
+    into: tuple[np.ndarray, np.ndarray | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """Outputs (B, W, p), their Jacobian (B, W - first, p, P) or None (its rows from sample
-    ``first`` on), and the final or all states.
+    ``first`` on), and the final or all states; ``into`` gives the arrays the outputs and
+    the Jacobian are written to (C-contiguous, of those shapes).
 
     ``S0`` (B, n, P) holds the initial sensitivities (None: no Jacobian);
     ``param_jac`` adds the parameters' own terms to the first ``form.n_params``
@@ -143,6 +155,8 @@ def run_windows(
     jac = S0 is not None
     P = S0.shape[2] if jac else 1
     out = _outputs(B, W, n, p, P, jac, states, first)
+    if into is not None:
+        out = (into[0], into[1] if jac else out[1], *out[2:])
     head = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(u, dtype=float),
             np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1)))  # fmt: skip
     tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states),

@@ -73,12 +73,13 @@ def chunk_windows(win: Windows, per_chunk: int) -> list[Windows]:
 
 
 def chunk_sums(
-    form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool
+    form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool, above: float | None = None
 ) -> tuple[float, np.ndarray | None, np.ndarray | None]:
     """``(r'r, J'J, J'r)`` of one chunk's windows (`residual_sums`); without ``jac``,
-    ``(r'r, None, None)``."""
-    r, J = window_residuals(form, theta, win, bound, jac)
-    return residual_sums(r, J)
+    ``(r'r, None, None)``; ``(inf, None, None)`` once ``r'r`` is known to pass ``above``
+    (`window_residuals`)."""
+    out = window_residuals(form, theta, win, bound, jac, above)
+    return (np.inf, None, None) if out is None else residual_sums(*out)
 
 
 def _on_worker(fn: Any, *args: Any) -> Any:
@@ -154,14 +155,25 @@ class WindowSums:
         self.n_chunks = len(self._chunks)
 
     def __call__(
-        self, theta: np.ndarray, jac: bool
+        self, theta: np.ndarray, jac: bool, above: float | None = None
     ) -> tuple[float, np.ndarray | None, np.ndarray | None]:
-        """``(r'r, J'J, J'r)`` at ``theta``; without ``jac``, ``(r'r, None, None)``."""
+        """``(r'r, J'J, J'r)`` at ``theta``; without ``jac``, ``(r'r, None, None)``.
+
+        With ``above``, the simulation may stop as soon as ``r'r`` is known to pass
+        it, and the answer is then ``(inf, None, None)``: a trial that Levenberg-Marquardt
+        rejects, found out after the windows that show it (in this process; on a
+        cluster every chunk runs whole, at once).
+        """
         form, bound = self.form, self.bound
         if self.client is None:
             acc = None
             for c in self._chunks:
-                s = chunk_sums(form, theta, c, bound, jac)
+                if above is None:
+                    s = chunk_sums(form, theta, c, bound, jac)
+                else:  # what the chunks before left of the threshold
+                    s = chunk_sums(form, theta, c, bound, jac, above - (acc or (0.0,))[0])
+                    if not s[0] < np.inf:  # stopped, or diverged: rejected either way
+                        return np.inf, None, None
                 acc = s if acc is None else _add(acc, s)
             return acc
         submit = self.client.submit

@@ -24,7 +24,7 @@ from ..dynamics._windows import (
     window_mse,
 )
 from ..exceptions import DataError
-from ..solvers._lm import levenberg_marquardt_sums
+from ..solvers._lm import JacobianSchedule, levenberg_marquardt_sums
 from ..utils._memory import check_budget
 from ._settings import FitPlan, Settings
 
@@ -225,6 +225,7 @@ def minimise(
         held = prep.held
         budget, best_val, rounds, escaped = int(s.max_iter), np.inf, [], 0
         returned = None  # the states a round started from, when it returned its start
+        schedule = JacobianSchedule()  # when trials carry the Jacobian, learnt by the rounds
         while budget > 0:
             win.refresh(theta)
             held = refresh_initial_states(form, theta, held, bound)
@@ -242,6 +243,8 @@ def minimise(
                 max_iter=min(ROUND, budget),
                 patience=int(s.patience),
                 ridge=ridge_weights(ridge, win.n_residuals),
+                stops_early=True,
+                schedule=schedule,
             )
             rounds.append(trace.as_dict())
             candidates.append(theta)

@@ -16,7 +16,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Trace", "levenberg_marquardt", "levenberg_marquardt_sums", "residual_sums"]
+__all__ = [
+    "JacobianSchedule",
+    "Trace",
+    "levenberg_marquardt",
+    "levenberg_marquardt_sums",
+    "residual_sums",
+]
 
 #: Damping trials per iteration before giving up: the damping grows by 4**12, about 1.7e7.
 MAX_DAMPING_TRIALS = 12
@@ -24,6 +30,47 @@ MAX_DAMPING_TRIALS = 12
 #: asymmetric update: raise fast, lower slowly, so an accepted step is rarely followed by
 #: a rejected one).
 DAMPING_UP, DAMPING_DOWN = 4.0, 3.0
+#: With ``stops_early``, a trial's ``sums`` may stop once ``r'r`` passes the cost to beat by
+#: this share of it: far above the rounding of a sum of 10^7 squares computed in another
+#: order, so a trial stopped early is one the whole sum would reject too.
+EARLY_MARGIN = 1e-8
+
+
+@dataclass
+class JacobianSchedule:
+    """When a first trial carries the Gauss-Newton sums: where that is expected to cost less.
+
+    After an iteration whose first trial was accepted, the next first trial can be
+    evaluated with its Jacobian: one pass instead of two if it is accepted, a Jacobian
+    thrown away if not. With ``p`` the share of such trials accepted so far and ``S``,
+    ``J`` the seconds of a pass without and with the Jacobian, carrying it saves ``p S``
+    and wastes ``(1 - p)(J - S)`` on average: it is carried while ``p > 1 - S / J``. A
+    small model's Jacobian costs a few passes and most first trials are accepted; a
+    large one's costs ten (Bouc-Wen's hysteretic candidate: 150 ms against 25), where
+    four in ten are rejected. Only the schedule changes: the iterates are the same.
+    One schedule serves the rounds of one stage (the same windows and model).
+    """
+
+    tried: int = 0
+    accepted: int = 0
+    jac: list[float] = field(default_factory=list)
+    sim: list[float] = field(default_factory=list)
+
+    def carry(self) -> bool:
+        """Whether the next first trial (after an accepted one) carries the Jacobian."""
+        if not (self.jac and self.sim):
+            return True  # unmeasured: carry, as a small model wants
+        p = (self.accepted + 1) / (self.tried + 2)
+        return p > 1.0 - float(np.median(self.sim)) / float(np.median(self.jac))
+
+    def first_trial(self, accepted: bool) -> None:
+        """Record a first trial after an accepted one."""
+        self.tried += 1
+        self.accepted += bool(accepted)
+
+    def timed(self, jac: bool, seconds: float) -> None:
+        """Record a whole pass's seconds (with the Jacobian or without)."""
+        (self.jac if jac else self.sim).append(seconds)
 
 
 @dataclass
@@ -100,6 +147,8 @@ def levenberg_marquardt_sums(
     patience: int = 10,
     rtol: float = 1e-7,
     ridge: np.ndarray | None = None,
+    stops_early: bool = False,
+    schedule: JacobianSchedule | None = None,
 ) -> tuple[np.ndarray, Trace]:
     """Levenberg-Marquardt on the sums ``(r'r, J'J, J'r)`` that ``sums(theta, jac)`` gives.
 
@@ -115,11 +164,17 @@ def levenberg_marquardt_sums(
     rejected and the damping raised. Trials are judged on ``r'r`` alone. The
     Gauss-Newton sums are computed at the point accepted: in the same pass as the
     first trial of an iteration when the previous iteration's first trial was
-    accepted (then it usually is again), else after the trial that is. With ``held_out``, the
+    accepted (then it usually is again) and ``schedule`` (a `JacobianSchedule`, by
+    default a new one) expects that to cost less, else after the trial that is. With
+    ``held_out``, the
     returned parameters are those of the best held-out cost seen, and the loop stops
     after ``patience`` iterations without improving it. ``ridge`` (one weight per
     parameter) adds Tikhonov regularisation toward zero: the cost becomes
     ``|r|^2 + |ridge * theta|^2`` (the held-out cost is not penalised).
+    With ``stops_early``, trials call ``sums(theta, jac, above)``: ``above`` is an
+    ``r'r`` past which the trial is rejected whatever the rest of the sum, so ``sums``
+    may stop there and return ``(inf, None, None)`` (`WindowSums` does, after the windows
+    that show it); the iterates are the same as without.
 
     Examples
     --------
@@ -137,7 +192,16 @@ def levenberg_marquardt_sums(
     def total(rr: float, th: np.ndarray) -> float:
         return float(rr + p2 @ th**2) if np.isfinite(rr) else np.inf
 
-    rr, H0, Jr = sums(theta, True)
+    schedule = JacobianSchedule() if schedule is None else schedule
+
+    def timed(th: np.ndarray, jac: bool, *above: float) -> tuple:
+        t = time.perf_counter()
+        out = sums(th, jac, *above)
+        if out[0] < np.inf:  # a whole pass (not one stopped early)
+            schedule.timed(jac, time.perf_counter() - t)
+        return out
+
+    rr, H0, Jr = timed(theta, True)
     cost = total(rr, theta)
     trace = Trace(cost=[cost], jacobians=1)
     best = theta.copy()
@@ -158,10 +222,16 @@ def levenberg_marquardt_sums(
             trial = theta + step
             # the first trial after an accepted first trial carries its Gauss-Newton sums
             # (one pass instead of two when it is accepted again); later ones r'r only
-            with_jac = trial_no == 0 and first_accepted
-            out = sums(trial, with_jac)
+            with_jac = trial_no == 0 and first_accepted and schedule.carry()
+            if stops_early:  # past this r'r, total(r'r, trial) >= cost: rejected
+                above = cost - float(p2 @ trial**2) + EARLY_MARGIN * cost
+                out = timed(trial, with_jac, above)
+            else:
+                out = timed(trial, with_jac)
             trace.jacobians += with_jac
             c_new = total(out[0], trial)
+            if trial_no == 0 and first_accepted:
+                schedule.first_trial(c_new < cost)
             if c_new < cost:
                 accepted, sums_new = True, (out if with_jac else None)
                 break
@@ -173,7 +243,7 @@ def levenberg_marquardt_sums(
         lam = max(lam / DAMPING_DOWN, 1e-12)
         rel = (cost - c_new) / max(cost, 1e-300)
         if sums_new is None:  # the Gauss-Newton sums, at the accepted point
-            sums_new = sums(trial, True)
+            sums_new = timed(trial, True)
             trace.jacobians += 1
         _, H0, Jr = sums_new
         theta, cost = trial, c_new
