@@ -29,38 +29,83 @@ from ._loop import loop_steps
 __all__ = ["build"]
 
 
+@nb.njit(cache=True, nogil=True)
+def _support(E):  # pragma: no cover (compiled)
+    """Each monomial's variables with a nonzero power, in order: ``(index, power, count)``
+    tables (L, K), (L, K), (L,), K the most any monomial has."""
+    L, d = E.shape
+    K = 1
+    for lcol in range(L):
+        c = 0
+        for j in range(d):
+            c += E[lcol, j] != 0
+        K = max(K, c)
+    sj, se, ns = np.zeros((L, K), np.int64), np.zeros((L, K), np.int64), np.zeros(L, np.int64)
+    for lcol in range(L):
+        c = 0
+        for j in range(d):
+            if E[lcol, j] != 0:
+                sj[lcol, c], se[lcol, c] = j, E[lcol, j]
+                c += 1
+        ns[lcol] = c
+    return sj, se, ns
+
+
+@nb.njit(cache=True, nogil=True)
+def _columns(E, nx):  # pragma: no cover (compiled)
+    """For each of the first ``nx`` variables, the monomials with a nonzero power of it, in
+    order: ``(index (nx, L), count (nx,))``."""
+    L = E.shape[0]
+    cj, cn = np.zeros((max(nx, 1), max(L, 1)), np.int64), np.zeros(max(nx, 1), np.int64)
+    for j in range(nx):
+        for lcol in range(L):
+            if E[lcol, j] != 0:
+                cj[j, cn[j]] = lcol
+                cn[j] += 1
+    return cj, cn
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
-def _basis(z, E, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
-    """Monomials ``prod z_j^E_lj`` into ``phi`` and, with ``jac``, d/dz_j (j < nx) into dphi."""
+def _basis(z, sup, pw, phi, dphi, nx, jac):  # pragma: no cover (compiled)
+    """Monomials ``prod z_j^E_lj`` into ``phi`` and, with ``jac``, d/dz_j (j < nx) into dphi,
+    over each monomial's support ``sup`` (`_support`): the factors ``z_j^0 = 1`` that the
+    full product has are exact, so leaving them out gives the same products to the bit."""
+    sj, se, ns = sup[0], sup[1], sup[2]
     d = z.shape[0]
     top = pw.shape[1] - 1
     for j in range(d):
         pw[j, 0] = 1.0
         for e in range(1, top + 1):
             pw[j, e] = pw[j, e - 1] * z[j]
-    for lcol in range(E.shape[0]):
+    for lcol in range(ns.shape[0]):
+        c = ns[lcol]
         v = 1.0
-        for j in range(d):
-            v *= pw[j, E[lcol, j]]
+        for t in range(c):
+            v *= pw[sj[lcol, t], se[lcol, t]]
         phi[lcol] = v
         if jac:
             for j in range(nx):
-                e = E[lcol, j]
-                if e == 0:
-                    dphi[lcol, j] = 0.0
-                else:
-                    w = e * pw[j, e - 1]
-                    for i in range(d):
-                        if i != j:
-                            w *= pw[i, E[lcol, i]]
-                    dphi[lcol, j] = w
+                dphi[lcol, j] = 0.0
+            for t in range(c):
+                j = sj[lcol, t]
+                if j >= nx:
+                    break  # in order: the rest are inputs, not differentiated
+                e = se[lcol, t]
+                w = e * pw[j, e - 1]
+                for t2 in range(c):
+                    if t2 != t:
+                        w *= pw[sj[lcol, t2], se[lcol, t2]]
+                dphi[lcol, j] = w
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _map(M, phi, dphi, jac, out, A):  # pragma: no cover (compiled)
-    """``out = M phi`` and, with ``jac``, ``A = M dphi``: a map and its Jacobian in ``z``."""
+def _map(M, phi, dphi, jac, out, A, sup):  # pragma: no cover (compiled)
+    """``out = M phi`` and, with ``jac``, ``A = M dphi``: a map and its Jacobian in ``z``,
+    ``A[i, j]`` summed over the monomials that hold ``z_j`` (`_columns`, in ``sup``): the
+    others' terms are exact zeros, so the sums are the same (where ``M`` is finite)."""
     rows, L = M.shape
     n = dphi.shape[1]
+    cj, cn = sup[3], sup[4]
     for i in range(rows):
         acc = 0.0
         for c in range(L):
@@ -69,7 +114,8 @@ def _map(M, phi, dphi, jac, out, A):  # pragma: no cover (compiled)
         if jac:
             for j in range(n):
                 mx = 0.0
-                for c in range(L):
+                for t in range(cn[j]):
+                    c = cj[j, t]
                     mx += M[i, c] * dphi[c, j]
                 A[i, j] = mx
 
@@ -98,7 +144,7 @@ def _times(A, S, out):  # pragma: no cover (compiled)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, A, hb, db,
+def _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, A, hb, db,
           smap, hy, discrete):  # fmt: skip  # pragma: no cover
     """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
     state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``, ``f_x``
@@ -110,8 +156,8 @@ def _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, 
         z[j] = x[j]
     for j in range(m):
         z[n + j] = uk[j]
-    _basis(z, Ef, pw, phi, dphi, n, jac)
-    _map(F, phi, dphi, jac, v, A)
+    _basis(z, sf, pw, phi, dphi, n, jac)
+    _map(F, phi, dphi, jac, v, A, sf)
     _branches(z, smap, br, jac, v, A, hb, db)  # `BranchedStructure`'s
     on, hc, beta, gamma, oc, obeta = hy
     d_v, d_a, drive, sz = 0.0, 0.0, 0.0, 0.0
@@ -240,6 +286,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
     top_f = max(1, Ef.max()) if Ef.size else 1
     top_g = max(1, Eg.max()) if Eg.size else 1
     dg = Eg.shape[1]
+    sf, sg = _support(Ef) + _columns(Ef, n), _support(Eg) + _columns(Eg, n)
     for b in nb.prange(B):
         x = x0[b].copy()
         S = S0[b].copy()
@@ -267,8 +314,8 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                 for j in range(m):
                     zg[n + j] = uk[j]
             keep = jac and k >= first  # the output's sensitivity, after the burn-in only
-            _basis(zg, Eg, pwg, psi, dpsi, n, keep)
-            _map(G, psi, dpsi, keep, y[b, k], Ag)
+            _basis(zg, sg, pwg, psi, dpsi, n, keep)
+            _map(G, psi, dpsi, keep, y[b, k], Ag, sg)
             if keep:
                 _times(Ag, S, dy[b, k - first])
                 if param_jac:
@@ -276,7 +323,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                         dy[b, k - first, rg[kk], Pf + kk] += psi[cg[kk]]
             # the state update
             if not continuous:
-                _rate(x, uk, S, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
+                _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
                       A, hb, db, smap, hy, True)  # fmt: skip
                 x[:] = v
                 if jac:  # the new sensitivity is dv's buffer: swapped, not copied
@@ -288,7 +335,7 @@ def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substep
                             xs[:] = x
                             if jac:
                                 Ss[:, :] = S
-                        _rate(xs, uk, Ss, F, Ef, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
+                        _rate(xs, uk, Ss, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
                               dphi, br, A, hb, db, smap, hy, False)  # fmt: skip
                         wgt = 1.0 if stage in (0, 3) else 2.0
                         step = 0.5 * h if stage < 2 else h
@@ -362,6 +409,7 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
     n, p, P = x0.shape[1], Theta.shape[0], S0.shape[2]
     L, nz = Theta.shape[1], E.shape[1]
     top = max(1, E.max()) if E.size else 1
+    sup = _support(E) + _columns(E, nz)
     for b in nb.prange(B):
         x = x0[b].copy()
         S = S0[b].copy()
@@ -376,8 +424,8 @@ def _run_lagged(x0, u, S0, Theta, E, rt, ct, zmap, ny, nu_lags, lim, jac, param_
                 X[b, k] = x
             for j in range(nz):
                 z[j] = x[zmap[j]] if zmap[j] >= 0 else uk[-1 - zmap[j]]
-            _basis(z, E, pw, phi, dphi, nz, jac)
-            _map(Theta, phi, dphi, jac, yk, A)
+            _basis(z, sup, pw, phi, dphi, nz, jac)
+            _map(Theta, phi, dphi, jac, yk, A, sup)
             if jac:  # term by term (see `_lagged_branches`): each regressor's row of S
                 for i in range(p):
                     for q in range(P):
