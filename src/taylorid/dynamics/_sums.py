@@ -168,12 +168,11 @@ class WindowSums:
         if self.client is None:
             acc = None
             for c in self._chunks:
-                if above is None:
-                    s = chunk_sums(form, theta, c, bound, jac)
-                else:  # what the chunks before left of the threshold
-                    s = chunk_sums(form, theta, c, bound, jac, above - (acc or (0.0,))[0])
-                    if not s[0] < np.inf:  # stopped, or diverged: rejected either way
-                        return np.inf, None, None
+                # what the chunks before left of the threshold
+                left = None if above is None else above - (0.0 if acc is None else acc[0])
+                s = chunk_sums(form, theta, c, bound, jac, left)
+                if left is not None and not s[0] < np.inf:  # stopped, or diverged
+                    return np.inf, None, None
                 acc = s if acc is None else _add(acc, s)
             return acc
         submit = self.client.submit

@@ -192,12 +192,13 @@ def window_residuals(
         y, dy, _ = simulate_windows(
             form, theta, win.x0, win.u, sensitivities=jac, bound=bound, jac_from=b
         )
+        r = y[:, b:] - win.y[:, b:]
     else:
-        y = _batches_below(form, theta, win, bound, jac, float(above))
-        if y is None:
+        out = _batches_below(form, theta, win, bound, jac, float(above))
+        if out is None:
             return None
-        y, dy = y
-    r = (y[:, b:] - win.y[:, b:]).reshape(-1)
+        r, dy = out
+    r = r.reshape(-1)
     J = dy.reshape(len(r), -1) if jac else None  # its scored rows only: a view, no copy
     return r, J
 
@@ -205,11 +206,11 @@ def window_residuals(
 def _batches_below(
     form: Any, theta: np.ndarray, win: Windows, bound: Any, jac: bool, above: float
 ) -> tuple[np.ndarray, np.ndarray | None] | None:
-    """The windows' outputs and Jacobian batch by batch (`window_residuals`), or None once
-    the squared residuals so far pass ``above``."""
+    """The windows' scored residuals (B, W - burn, p) and Jacobian batch by batch
+    (`window_residuals`), or None once their squares so far pass ``above``."""
     B, W, p = win.y.shape
     b = win.burn
-    y = np.empty((B, W, p))
+    y, r = np.empty((B, W, p)), np.empty((B, W - b, p))
     dy = np.empty((B, W - b, p, form.n_params)) if jac else None
     t = kernel_threads() if kernel_applies(form) else 1  # a batch keeps every thread busy
     size = t * max(1, -(-B // (STOP_FIRST * t)))
@@ -220,12 +221,12 @@ def _batches_below(
             form, theta, win.x0[sl], win.u[sl], sensitivities=jac, bound=bound, jac_from=b,
             into=(y[sl], dy[sl] if jac else None),
         )  # fmt: skip
-        e = y[sl, b:] - win.y[sl, b:]
-        total += float(np.einsum("ijk,ijk->", e, e))
+        r[sl] = y[sl, b:] - win.y[sl, b:]
+        total += float(np.einsum("ijk,ijk->", r[sl], r[sl]))
         if not total <= above:  # past it, or not finite
             return None
         a, size = sl.stop, sl.stop  # each batch as many windows as those before it
-    return y, dy
+    return r, dy
 
 
 def window_mse(form: Any, theta: np.ndarray, win: Windows, bound: Any) -> float:

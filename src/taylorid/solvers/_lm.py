@@ -222,7 +222,8 @@ def levenberg_marquardt_sums(
             trial = theta + step
             # the first trial after an accepted first trial carries its Gauss-Newton sums
             # (one pass instead of two when it is accepted again); later ones r'r only
-            with_jac = trial_no == 0 and first_accepted and schedule.carry()
+            after_accepted = trial_no == 0 and first_accepted
+            with_jac = after_accepted and schedule.carry()
             if stops_early:  # past this r'r, total(r'r, trial) >= cost: rejected
                 above = cost - float(p2 @ trial**2) + EARLY_MARGIN * cost
                 out = timed(trial, with_jac, above)
@@ -230,7 +231,7 @@ def levenberg_marquardt_sums(
                 out = timed(trial, with_jac)
             trace.jacobians += with_jac
             c_new = total(out[0], trial)
-            if trial_no == 0 and first_accepted:
+            if after_accepted:
                 schedule.first_trial(c_new < cost)
             if c_new < cost:
                 accepted, sums_new = True, (out if with_jac else None)
