@@ -121,3 +121,50 @@ def test_d2c_inverts_zero_order_hold(rng):
     neg = _system(np.array([[-0.5]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1)))
     with pytest.raises(DataError, match="negative real eigenvalue"):
         d2c(neg, dt)
+
+
+def _output_error_reference(A, C, us, ys):
+    """B, D by least squares on regressors simulated column by column (a plain loop)."""
+    n, p, m = A.shape[0], C.shape[0], us[0].shape[1]
+    rows, rhs = [], []
+    for r, (u, y) in enumerate(zip(us, ys, strict=True)):
+        cols = []
+        for j in range(m):  # vec(B) column-major: B[i, j] at j n + i
+            for i in range(n):
+                x, out = np.zeros(n), np.zeros((len(u), p))
+                for k in range(len(u)):
+                    out[k] = C @ x
+                    x = A @ x + np.eye(n)[i] * u[k, j]
+                cols.append(out.reshape(-1))
+        cols += [np.kron(u[:, j], np.eye(p)[q]) for j in range(m) for q in range(p)]
+        for rr in range(len(us)):
+            for i in range(n):
+                x, out = np.eye(n)[i], np.zeros((len(u), p))
+                for k in range(len(u)):
+                    out[k] = C @ x if rr == r else 0.0
+                    x = A @ x
+                cols.append(out.reshape(-1))
+        rows.append(np.column_stack(cols))
+        rhs.append(y.reshape(-1))
+    theta = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    B = theta[: n * m].reshape(m, n).T
+    return B, theta[n * m : n * m + p * m].reshape(m, p).T
+
+
+@pytest.mark.parametrize("radius", [0.6, 0.999])  # fast modes, and a lightly damped one
+def test_output_error_b_d_by_spectra_equal_the_simulated_regressors(rng, radius):
+    """The subspace step's B, D (Markov parameters convolved with the inputs by FFT)
+    are the least-squares B, D on regressors simulated one column at a time."""
+    from taylorid.latent.subspace import _input_spectra, _output_error_bd
+
+    th = 0.3
+    A = np.zeros((3, 3))
+    A[:2, :2] = radius * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    A[2, 2] = -0.5
+    C = rng.normal(size=(2, 3))
+    us = [rng.normal(size=(700, 2)), rng.normal(size=(400, 2))]
+    ys = [rng.normal(size=(700, 2)), rng.normal(size=(400, 2))]
+    B, D = _output_error_bd(A, C, us, ys, _input_spectra(us))
+    B0, D0 = _output_error_reference(A, C, us, ys)
+    assert np.abs(B - B0).max() < 1e-10 * np.abs(B0).max()
+    assert np.abs(D - D0).max() < 1e-10 * np.abs(D0).max()

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from scipy import fft as sp_fft
 
 from ..dynamics._kernels import lti_recursion
 from ..dynamics._linear import (
@@ -170,6 +171,7 @@ class _Projection:
         self.ends = np.cumsum([b[0].shape[1] for b in blocks])
         self.m, self.p = m, p
         self.max_order = len(self.sv) - 1
+        self._spectra: list | None = None  # the inputs' spectra, on the first model
 
     def _check(self, i: int) -> None:
         us, ys = self.us, self.ys
@@ -205,7 +207,9 @@ class _Projection:
         A = reflect_unstable(A0, radius)
         # B, D and each record's initial state by least squares on the simulated output,
         # which is linear in them: the output error, not the equation error, is what counts.
-        B, D = _output_error_bd(A, C, self.us, self.ys)
+        if self._spectra is None:
+            self._spectra = _input_spectra(self.us)
+        B, D = _output_error_bd(A, C, self.us, self.ys, self._spectra)
         # Noise covariances from the state estimates x = Gamma^+ O_i (same basis as Gamma).
         M = (Usv[:, :n] / np.sqrt(sv[:n])).T @ W1 @ self.Lw
         X = (M @ self.Wp).T  # (columns, n): consecutive columns are consecutive times
@@ -221,29 +225,45 @@ class _Projection:
 
 
 def _output_error_bd(
-    A: np.ndarray, C: np.ndarray, us: list[np.ndarray], ys: list[np.ndarray]
+    A: np.ndarray, C: np.ndarray, us: list[np.ndarray], ys: list[np.ndarray], spectra: list
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``B, D`` minimising the simulated output's error, given ``A, C`` (x0 free per record)."""
+    """``B, D`` minimising the simulated output's error, given ``A, C`` (x0 free per record).
+
+    The simulated output is linear in ``B``, ``D`` and each record's ``x0``: with the
+    Markov parameters ``H[t] = C A^t``, ``y[k] = H[k] x0 + sum_(l<k) H[k-1-l] B u[l]
+    + D u[l]``. ``H`` is one recursion of ``p x n`` per sample, and its convolutions
+    with the inputs are products of spectra (``spectra``: `_input_spectra`, computed
+    once per record for every order), so an order costs ``K n p`` and FFTs of
+    ``n p`` columns instead of a recursion of ``n x n (m + 1)`` matrices per sample.
+    """
     n, p, m = A.shape[0], C.shape[0], us[0].shape[1]
     rows, rhs = [], []
-    for r, (u, y) in enumerate(zip(us, ys, strict=True)):
+    for r, (u, y, (L, U)) in enumerate(zip(us, ys, spectra, strict=True)):
         K = len(u)
-        # Z[k] = sum_{l<k} A^(k-1-l) (I kron u[l]): y depends on vec(B) through C Z[k].
-        # one recursion for both: [Z, A^k] with [Z, A^k][k+1] = A [Z, A^k][k] + [drive, 0]
-        drive = np.einsum("kj,ab->kajb", u, np.eye(n)).reshape(K, n, m * n)
-        start = np.hstack([np.zeros((n, n * m)), np.eye(n)])
-        ZA = lti_recursion(A, np.concatenate([drive, np.zeros((K, n, n))], axis=2), start)
-        Z, Ak = ZA[:, :, : n * m], ZA[:, :, n * m :]
-        regB = np.einsum("pn,knq->kpq", C, Z)  # (K, p, n m), vec(B) column-major in (n, m)
+        H = lti_recursion(A.T, np.zeros((K, n, p)), C.T).transpose(0, 2, 1)  # (K, p, n)
+        prod = sp_fft.rfft(H, L, axis=0)[:, :, None, :] * U[:, None, :, None]
+        regB = np.zeros((K, p, m, n))  # vec(B) column-major in (n, m): index j n + i
+        regB[1:] = sp_fft.irfft(prod, L, axis=0)[: K - 1]
         regD = np.einsum("km,pq->kpqm", u, np.eye(p)).reshape(K, p, p * m)
         regX = np.zeros((K, p, n * len(us)))
-        regX[:, :, r * n : (r + 1) * n] = np.einsum("pn,knq->kpq", C, Ak)
-        rows.append(np.concatenate([regB, regD, regX], axis=2).reshape(K * p, -1))
+        regX[:, :, r * n : (r + 1) * n] = H
+        rows.append(np.concatenate([regB.reshape(K, p, m * n), regD, regX], axis=2))
         rhs.append(y.reshape(-1))
-    theta = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    reg = np.vstack([a.reshape(-1, a.shape[2]) for a in rows])
+    theta = np.linalg.lstsq(reg, np.concatenate(rhs), rcond=None)[0]
     B = theta[: n * m].reshape(m, n).T
     D = theta[n * m : n * m + p * m].reshape(p, m)
     return B, D
+
+
+def _input_spectra(us: list[np.ndarray]) -> list[tuple[int, np.ndarray]]:
+    """Each record's FFT length (a linear convolution's, ``2 K - 1`` or more) and its
+    inputs' real spectra at that length: what every order's `_output_error_bd` shares."""
+    out = []
+    for u in us:
+        L = sp_fft.next_fast_len(2 * len(u) - 1, real=True)
+        out.append((L, sp_fft.rfft(u, L, axis=0)))
+    return out
 
 
 def _one(a: object) -> bool:
