@@ -135,10 +135,19 @@ def test_a_hysteretic_model_is_saved_read_and_exported(hysteretic_model, tmp_pat
     path = tmp_path / "h.json"
     ti.save_model(model, path)
     back = ti.load_model(path)
+    x0 = model.initial_state(u[:300], y[:300], 20)
     np.testing.assert_allclose(  # beta and gamma in the file, (p, q) in theta: to rounding
+        back.simulate(u[:300], x0=x0).y,
+        model.simulate(u[:300], x0=x0).y,
+        rtol=1e-9,
+        atol=1e-12 * np.abs(y).max(),
+    )
+    # each model estimates its own initial state, by an iteration that stops at its
+    # tolerance: the rounding of (p, q) moves that state by more (2.8e-9 measured)
+    np.testing.assert_allclose(
         back.predict(u[:300], y[:300], init_window=20),
         model.predict(u[:300], y[:300], init_window=20),
-        rtol=1e-9,
+        rtol=1e-6,
         atol=1e-12 * np.abs(y).max(),
     )
     text = model.equations()
