@@ -133,6 +133,57 @@ def test_levenberg_marquardt_stops_early_on_held_out_data():
     assert trace.cost == sorted(trace.cost, reverse=True)  # every accepted step decreases
 
 
+def test_damped_steps_by_cholesky_equal_those_by_eigendecomposition(rng):
+    """Each damping's step by Cholesky equals the eigendecomposition's to 1e-10, and a
+    rank-deficient Gauss-Newton matrix with a tiny damping (not positive definite in
+    rounding) falls back to the eigendecomposition's step."""
+    from taylorid.solvers._lm import DampedSystem
+
+    J = rng.normal(size=(300, 60))
+    H, g = J.T @ J, rng.normal(size=60)
+    for lam in (1e-6, 1e-3, 1.0, 1e3):
+        x_c = DampedSystem(H, g, cholesky=True).solve(lam)
+        x_e = DampedSystem(H, g, cholesky=False).solve(lam)
+        assert np.abs(x_c - x_e).max() < 1e-10 * np.abs(x_e).max(), lam
+    Jd = np.hstack([J[:, :30], J[:, :30]])  # every column twice: rank 30 of 60
+    Hd = Jd.T @ Jd
+    Hd[0, 0] -= 1e-9  # rounding that makes it indefinite
+    damped = DampedSystem(Hd, Jd.T @ rng.normal(size=300), cholesky=True)
+    x = damped.solve(1e-14)
+    assert damped._eig is not None and np.all(np.isfinite(x))  # the fallback solved it
+
+
+def test_levenberg_marquardt_factorises_each_damping_where_the_fit_is_data_poor(monkeypatch):
+    """A problem with more parameters per residual than `EIGH_FLOPS` allows takes the
+    Cholesky route, and reaches the same minimum as the eigendecomposition's."""
+    import taylorid.solvers._lm as lm
+    from taylorid.solvers._lm import EIGH_FLOPS, levenberg_marquardt_sums
+
+    routes = []
+
+    class Recorded(lm.DampedSystem):
+        def __init__(self, H, g, cholesky):
+            routes.append(cholesky)
+            super().__init__(H, g, cholesky)
+
+    monkeypatch.setattr(lm, "DampedSystem", Recorded)
+    rng = np.random.default_rng(5)
+    A, b = rng.normal(size=(200, 40)), rng.normal(size=200)
+
+    def sums(th, jac, *above):
+        r = A @ th - b
+        return (r @ r, A.T @ A, A.T @ r) if jac else (r @ r, None, None)
+
+    assert EIGH_FLOPS * 40 > 200  # 40 parameters on 200 residuals: the Cholesky route
+    th_c, _ = levenberg_marquardt_sums(sums, np.zeros(40), max_iter=50, n_residuals=200)
+    assert routes and all(routes)
+    routes.clear()
+    th_e, _ = levenberg_marquardt_sums(sums, np.zeros(40), max_iter=50)
+    assert routes and not any(routes)
+    exact = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert np.abs(th_c - exact).max() < 1e-8 and np.abs(th_e - exact).max() < 1e-8
+
+
 def test_levenberg_marquardt_rejects_non_finite_trials():
     # the first Gauss-Newton step from 0 lands at 6.4, where the "simulation" diverges
     def fun(th, jac):

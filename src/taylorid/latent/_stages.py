@@ -245,6 +245,7 @@ def minimise(
                 ridge=ridge_weights(ridge, win.n_residuals),
                 stops_early=True,
                 schedule=schedule,
+                n_residuals=win.n_residuals,
             )
             rounds.append(trace.as_dict())
             candidates.append(theta)

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 __all__ = [
+    "DampedSystem",
     "JacobianSchedule",
     "Trace",
     "levenberg_marquardt",
@@ -34,6 +36,11 @@ DAMPING_UP, DAMPING_DOWN = 4.0, 3.0
 #: this share of it: far above the rounding of a sum of 10^7 squares computed in another
 #: order, so a trial stopped early is one the whole sum would reject too.
 EARLY_MARGIN = 1e-8
+#: An eigendecomposition of the ``P x P`` Gauss-Newton matrix costs about this many times
+#: ``P^3`` flops, and the Gram product ``J'J`` of ``N`` residuals ``N P^2``: where the first
+#: is the larger (``P > N / EIGH_FLOPS``: a data-poor fit, 430 parameters on 1,200
+#: residuals), each damping is factorised by Cholesky instead (`DampedSystem`).
+EIGH_FLOPS = 9.0
 
 
 @dataclass
@@ -71,6 +78,49 @@ class JacobianSchedule:
     def timed(self, jac: bool, seconds: float) -> None:
         """Record a whole pass's seconds (with the Jacobian or without)."""
         (self.jac if jac else self.sim).append(seconds)
+
+
+class DampedSystem:
+    """The damped normal equations ``(H + lam I) x = g`` of one iteration (``H`` the
+    column-scaled Gauss-Newton matrix), for each damping ``lam`` tried.
+
+    ``cholesky=False``: one eigendecomposition (about ``9 P^3`` flops) serves every
+    damping, with ``H``'s negative rounding eigenvalues taken as zero. ``cholesky=True``:
+    one Cholesky factorisation per damping (``P^3 / 3``; 5 to 11 times less than the
+    eigendecomposition, measured at 150 to 2,000 parameters), for the fits where the
+    eigendecomposition would outweigh the rest of the iteration (`EIGH_FLOPS`). Where
+    rounding leaves ``H + lam I`` not positive definite (a rank-deficient ``H``, a tiny
+    ``lam``), the eigendecomposition solves, computed then and kept.
+
+    Examples
+    --------
+    >>> H = np.array([[2.0, 1.0], [1.0, 2.0]]); g = np.array([1.0, 0.0])
+    >>> x = DampedSystem(H, g, cholesky=True).solve(1.0)
+    >>> bool(np.allclose(x, np.linalg.solve(H + np.eye(2), g)))
+    True
+    >>> bool(np.allclose(DampedSystem(H, g, cholesky=False).solve(1.0), x))
+    True
+    """
+
+    def __init__(self, H: np.ndarray, g: np.ndarray, cholesky: bool) -> None:
+        self.H, self.g, self.cholesky = H, g, cholesky
+        self._eig = None if cholesky else np.linalg.eigh(H)
+
+    def solve(self, lam: float) -> np.ndarray:
+        """``x`` of ``(H + lam I) x = g``."""
+        if self.cholesky:
+            A = self.H.copy()
+            A[np.diag_indices_from(A)] += lam
+            try:
+                factor = scipy.linalg.cho_factor(A, check_finite=False)
+            except np.linalg.LinAlgError:
+                factor = None
+            if factor is not None and np.all(np.isfinite(factor[0])):
+                return scipy.linalg.cho_solve(factor, self.g, check_finite=False)
+        if self._eig is None:
+            self._eig = np.linalg.eigh(self.H)
+        w, V = self._eig
+        return V @ ((V.T @ self.g) / (np.maximum(w, 0.0) + lam))
 
 
 @dataclass
@@ -149,6 +199,7 @@ def levenberg_marquardt_sums(
     ridge: np.ndarray | None = None,
     stops_early: bool = False,
     schedule: JacobianSchedule | None = None,
+    n_residuals: int | None = None,
 ) -> tuple[np.ndarray, Trace]:
     """Levenberg-Marquardt on the sums ``(r'r, J'J, J'r)`` that ``sums(theta, jac)`` gives.
 
@@ -158,9 +209,11 @@ def levenberg_marquardt_sums(
     ``jac``, ``sums`` returns ``(r'r, None, None)``, ``r'r`` infinite where a
     residual is not finite.
 
-    Each iteration solves the damped normal equations through one
-    eigendecomposition of the scaled Gauss-Newton matrix, so several damping
-    values cost little; a trial that is not finite or not better is
+    Each iteration solves the damped normal equations of the scaled Gauss-Newton
+    matrix through one eigendecomposition, so several damping values cost little, or,
+    where ``n_residuals`` (the rows of ``J``) says that would outweigh the Gram
+    product (`EIGH_FLOPS`), one Cholesky factorisation per damping (`DampedSystem`); a
+    trial that is not finite or not better is
     rejected and the damping raised. Trials are judged on ``r'r`` alone. The
     Gauss-Newton sums are computed at the point accepted: in the same pass as the
     first trial of an iteration when the previous iteration's first trial was
@@ -188,6 +241,7 @@ def levenberg_marquardt_sums(
     """
     theta = np.array(theta0, dtype=float)
     p2 = np.zeros_like(theta) if ridge is None else np.asarray(ridge, float) ** 2
+    cholesky = n_residuals is not None and EIGH_FLOPS * theta.size > n_residuals
 
     def total(rr: float, th: np.ndarray) -> float:
         return float(rr + p2 @ th**2) if np.isfinite(rr) else np.inf
@@ -214,11 +268,10 @@ def levenberg_marquardt_sums(
         H = np.array(H0, dtype=float)
         H[np.diag_indices_from(H)] += p2
         d = np.sqrt(np.maximum(np.diag(H), 1e-300))
-        w, V = np.linalg.eigh(H / np.outer(d, d))
-        gs = V.T @ (g / d)
+        damped = DampedSystem(H / np.outer(d, d), g / d, cholesky)
         accepted, sums_new = False, None
         for trial_no in range(MAX_DAMPING_TRIALS):
-            step = -(V @ (gs / (np.maximum(w, 0.0) + lam))) / d
+            step = -damped.solve(lam) / d
             trial = theta + step
             # the first trial after an accepted first trial carries its Gauss-Newton sums
             # (one pass instead of two when it is accepted again); later ones r'r only
