@@ -247,10 +247,11 @@ def _output_error_bd(
         regD = np.einsum("km,pq->kpqm", u, np.eye(p)).reshape(K, p, p * m)
         regX = np.zeros((K, p, n * len(us)))
         regX[:, :, r * n : (r + 1) * n] = H
-        rows.append(np.concatenate([regB.reshape(K, p, m * n), regD, regX], axis=2))
+        rows.append(
+            np.concatenate([regB.reshape(K, p, m * n), regD, regX], axis=2).reshape(K * p, -1)
+        )
         rhs.append(y.reshape(-1))
-    reg = np.vstack([a.reshape(-1, a.shape[2]) for a in rows])
-    theta = np.linalg.lstsq(reg, np.concatenate(rhs), rcond=None)[0]
+    theta = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
     B = theta[: n * m].reshape(m, n).T
     D = theta[n * m : n * m + p * m].reshape(p, m)
     return B, D

@@ -104,7 +104,7 @@ class DampedSystem:
 
     def __init__(self, H: np.ndarray, g: np.ndarray, cholesky: bool) -> None:
         self.H, self.g, self.cholesky = H, g, cholesky
-        self._eig = None if cholesky else np.linalg.eigh(H)
+        self._eig = None if cholesky else self._eigen()
 
     def solve(self, lam: float) -> np.ndarray:
         """``x`` of ``(H + lam I) x = g``."""
@@ -118,9 +118,15 @@ class DampedSystem:
             if factor is not None and np.all(np.isfinite(factor[0])):
                 return scipy.linalg.cho_solve(factor, self.g, check_finite=False)
         if self._eig is None:
-            self._eig = np.linalg.eigh(self.H)
-        w, V = self._eig
-        return V @ ((V.T @ self.g) / (np.maximum(w, 0.0) + lam))
+            self._eig = self._eigen()
+        w, V, gs = self._eig
+        return V @ (gs / (np.maximum(w, 0.0) + lam))
+
+    def _eigen(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``H``'s eigenvalues and vectors and ``g`` in their basis: what every damping's
+        solve by the eigendecomposition shares."""
+        w, V = np.linalg.eigh(self.H)
+        return w, V, V.T @ self.g
 
 
 @dataclass
