@@ -106,6 +106,9 @@ def test_a_stage_ends_after_rounds_that_all_escape(monkeypatch, rng):
     from taylorid.latent import _stages
 
     monkeypatch.setattr(_stages, "ROUND_GAIN", -np.inf)  # no round ends a stage by its gain
+    # ... nor by repeating the last (noise-free data: a good start reaches the rounding
+    # floor within a few rounds, and the next would start where it did)
+    monkeypatch.setattr(_stages, "_same_states", lambda a, b: False)
     monkeypatch.setattr(_stages.StressTest, "__call__", lambda self, th: False)
     u = rng.normal(size=3000)
     y = np.zeros(3000)
