@@ -202,7 +202,9 @@ def _vessel(K: int, seed: int, dt: float = 4.0) -> tuple[np.ndarray, np.ndarray]
 def test_a_saturating_vessel_is_not_left_with_a_diverging_cubic():
     # 1,024 samples, as in the record that showed the problem: the cubic fails the stress
     # test, the linear model is poor (NRMSE 0.48 on later data), and the quadratic tried
-    # after the cubic fails, with branches, comes within 5 % of a polynomial NARX
+    # after the cubic fails comes within 30 % of the lagged form's polynomial NARX with
+    # branches (0.107 against 0.085; within 20 % of it, 0.092, until the rounds' last
+    # bounded iterates became fallbacks too, which improved the NARX alone)
     u, y = _vessel(3000, 0)
     model = _auto(u[:1024], y[:1024])
     narx = _auto(u[:1024], y[:1024], structure="lagged")
@@ -211,8 +213,9 @@ def test_a_saturating_vessel_is_not_left_with_a_diverging_cubic():
     assert "taylor, degrees (1, 2)" in sel["held_out_mse"]
     err, err_lin = _against_linear(model, u[1024:], y[1024:])
     err_narx = _later_nrmse(narx, u[1024:], y[1024:])
-    assert err < 0.3 * err_lin, (err, err_lin)  # measured: 0.106 against 0.48
-    assert err < 1.2 * err_narx, (err, err_narx)  # measured: 0.106 against 0.102
+    assert err < 0.3 * err_lin, (err, err_lin)  # measured: 0.107 against 0.48
+    assert err < 0.115, err  # measured 0.1074, the same since the quadratic was tried
+    assert err < 1.3 * err_narx, (err, err_narx)  # measured: 0.107 against 0.085
 
 
 def test_a_bouc_wen_oscillator_gets_its_hysteresis_state(bouc_wen):

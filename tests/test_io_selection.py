@@ -121,3 +121,52 @@ def test_a_stage_ends_after_rounds_that_all_escape(monkeypatch, rng):
     assert stage["rounds"] == _stages.ESCAPED_ROUNDS and stage["iterations"] < 100
     assert stage["stopped"] == f"{stage['rounds']} rounds in a row escaped in the stress test"
     assert any("No candidate model stays bounded" in str(w.message) for w in seen)
+
+
+def test_last_bounded_is_the_latest_iterate_that_passes():
+    from taylorid.latent._stages import last_bounded
+
+    path = [np.array([float(i)]) for i in range(8)]  # a round: its start, then 7 iterates
+
+    def passes(*ok):
+        return lambda th: int(th[0]) in ok
+
+    assert last_bounded(path, passes(0, 3, 5)) == 5  # crossing back and forth: the latest
+    assert last_bounded(path, passes(0, 1)) == 1
+    assert last_bounded(path, passes(0)) is None  # only the start: robust has it already
+    assert last_bounded(path, passes(2, 5)) is None  # the start escaped: earlier rounds left
+    assert last_bounded(path[:2], passes(0, 1)) is None
+
+
+def test_rounds_that_escape_leave_their_last_bounded_iterates_to_choose_from(monkeypatch, rng):
+    """Every round's returned parameters fail the stress test, the iterates between pass:
+    the refinement returns one of those, better on held-out data than its start (before,
+    only each round's end was a fallback, and the start was returned)."""
+    from taylorid.latent import _stages
+
+    ends: set[bytes] = set()  # what the rounds returned, where they moved
+    real = _stages.levenberg_marquardt_sums
+
+    def recorded(*a, **k):
+        theta, trace = real(*a, **k)
+        if trace.best_iteration > 0:
+            ends.add(theta.tobytes())
+        return theta, trace
+
+    monkeypatch.setattr(_stages, "levenberg_marquardt_sums", recorded)
+    monkeypatch.setattr(_stages.StressTest, "__call__", lambda self, th: th.tobytes() not in ends)
+    u = 0.5 * rng.normal(size=3000)
+    y = np.zeros(3000)
+    for k in range(2, 3000):
+        y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + u[k - 1] - 0.02 * y[k - 1] ** 3
+    y += 0.1 * rng.normal(size=3000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel(n_states=2, degrees=(1, 2, 3), max_iter=30, branches=None,
+                              hysteresis=False, prune=False).fit(u, y)  # fmt: skip
+    assert model.diagnostics_["selection"]["chosen"] == "taylor"
+    stress = model.diagnostics_["stress_test"]
+    assert stress["passed"] and stress["chosen_round"] > 0  # not the start ...
+    assert model.theta_.tobytes() not in ends  # ... nor a round's end: an iterate between
+    # measured 0.00622 against the start's 0.00859
+    assert model.diagnostics_["held_out_mse"] < 0.8 * stress["held_out_mse"][0]

@@ -205,7 +205,9 @@ def minimise(
     states re-estimated from it are the same to the bit), when a round lowers the best
     held-out error by less than `ROUND_GAIN`, or when its iterations are spent; the
     refinement ends, later stages and all, when `ESCAPED_ROUNDS` rounds in a row end on
-    models that fail the stress test.
+    models that fail the stress test. The fallbacks `robust` ranks are the start, each
+    round's end, and, where a round's end fails the stress test, that round's last iterate
+    that passes it (`last_bounded`).
     ``ridge = (alpha, w)`` adds ``alpha * sum((w * theta)^2)`` to the mean squared
     error (Tikhonov toward zero, ``w`` the scale of each parameter's term). ``diag``
     gets the stages, the stress test, the held-out MSE and the effective number of
@@ -218,7 +220,7 @@ def minimise(
         check_optimiser_budget(B, length, form.n, form.m, form.p, form.n_params)
     stages = []
     start_held = prep.held  # every candidate is judged from the same smoothed start states
-    candidates = [theta]  # the start, then each round's best: the fallbacks, in order
+    candidates = [theta]  # the start, then each round's best (and last bounded): fallbacks
     stress = None if s.stress_factor is None else StressTest(s, form, prep)
     for length, burn in prep.stages if s.max_iter > 0 else []:
         win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
@@ -255,7 +257,13 @@ def minimise(
             if val >= best_val * (1 - ROUND_GAIN):
                 break
             best_val = val
-            escaped = 0 if stress is None or budget <= 0 or stress(theta) else escaped + 1
+            fails = stress is not None and not stress(theta)  # (judged once: robust asks too)
+            escaped = escaped + 1 if fails and budget > 0 else 0
+            if fails:  # the round's last iterate that stays bounded is a fallback too
+                path = trace.iterates[: trace.best_iteration + 1]
+                last = last_bounded(path, stress)
+                if last is not None:
+                    candidates.append(path[last])
             if escaped >= ESCAPED_ROUNDS:
                 rounds[-1]["stopped"] = f"{escaped} rounds in a row escaped in the stress test"
                 break
@@ -270,6 +278,18 @@ def minimise(
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
+
+
+def last_bounded(path: list[np.ndarray], stress: Any) -> int | None:
+    """The index of the last iterate of ``path`` (a round's, from its start to the one it
+    returned, which failed ``stress``) that passes the stress test, latest first; None
+    where the round's start fails too (the rounds before have left the bounded models),
+    or is the only one that passes. Near the edge of the bounded models an optimiser's
+    path crosses it back and forth (Bouc-Wen's branched cubic: bounded at the start and
+    at its 5th and 8th iterates of 15), so every iterate is tried, not a bisection."""
+    if len(path) < 3 or not stress(path[0]):
+        return None
+    return next((i for i in range(len(path) - 2, 0, -1) if stress(path[i])), None)
 
 
 def _same_states(a: tuple, b: tuple) -> bool:
@@ -372,7 +392,8 @@ def robust(
 
     A polynomial model can be accurate on its data and still run away just
     outside it: a finite escape, to infinity within a few hundred samples.
-    The candidates (the start, then each round's best) are ranked by their
+    The candidates (the start, then each round's best, and the last bounded iterate of a
+    round whose best escaped) are ranked by their
     held-out error (`held_out_mse`, each candidate estimating its own initial
     states); in that order each is stress-tested (``stress``, a `StressTest`; None
     where the fit has none, ``stress_factor=None``) until one passes. The test

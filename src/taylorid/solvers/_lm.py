@@ -139,6 +139,7 @@ class Trace:
     best_iteration: int = 0
     stopped: str = ""
     jacobians: int = 0
+    iterates: list[np.ndarray] = field(default_factory=list)  # the start, then each accepted
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -263,7 +264,7 @@ def levenberg_marquardt_sums(
 
     rr, H0, Jr = timed(theta, True)
     cost = total(rr, theta)
-    trace = Trace(cost=[cost], jacobians=1)
+    trace = Trace(cost=[cost], jacobians=1, iterates=[theta.copy()])
     best = theta.copy()
     best_val = held_out(theta) if held_out is not None else cost
     trace.held_out.append(best_val)
@@ -308,6 +309,7 @@ def levenberg_marquardt_sums(
         _, H0, Jr = sums_new
         theta, cost = trial, c_new
         trace.cost.append(cost)
+        trace.iterates.append(theta)
         val = held_out(theta) if held_out is not None else cost
         trace.held_out.append(val)
         trace.seconds_per_iteration.append(time.perf_counter() - t0)
