@@ -168,3 +168,43 @@ def test_output_error_b_d_by_spectra_equal_the_simulated_regressors(rng, radius)
     B0, D0 = _output_error_reference(A, C, us, ys)
     assert np.abs(B - B0).max() < 1e-10 * np.abs(B0).max()
     assert np.abs(D - D0).max() < 1e-10 * np.abs(D0).max()
+
+
+def _hankel_reference(a, rows, cols):
+    """Block Hankel matrix (rows * width, cols) built block row by block row."""
+    return np.vstack([a[r : r + cols].T for r in range(rows)])
+
+
+@pytest.mark.parametrize("noise", [0.05, 0.0])  # noise-free: the outputs' Hankel rank-deficient
+def test_projection_from_one_qr_equals_the_three_regressions(mimo, rng, noise):
+    """The projection's oblique part, CVA weights and singular values, read off one QR
+    of the data, equal the textbook's three least-squares regressions (Yf on [Uf; Wp],
+    Yf on Uf, Wp on Uf) on the Hankel matrices, over two records; with noise-free
+    outputs too, whose past has the order's rank and is truncated alike."""
+    from taylorid.latent.subspace import _inv_sqrt, projection
+
+    i, m, p = 5, 2, 2
+    us = [rng.normal(size=(900, m)), rng.normal(size=(600, m))]
+    ys = [mimo.simulate(u)[1] + noise * rng.normal(size=(len(u), p)) for u in us]
+    blocks = []
+    for u, y in zip(us, ys, strict=True):
+        j = len(u) - 2 * i + 1
+        U, Y = _hankel_reference(u, 2 * i, j), _hankel_reference(y, 2 * i, j)
+        blocks.append((U[: i * m], U[i * m :], Y[: i * p], Y[i * p :]))
+    Up, Uf, Yp, Yf = (np.hstack([b[q] for b in blocks]) for q in range(4))
+    Wp = np.vstack([Up, Yp])
+    ncol = Wp.shape[1]
+    Lw = np.linalg.lstsq(np.vstack([Uf, Wp]).T, Yf.T, rcond=None)[0][Uf.shape[0] :].T
+    Ef = Yf.T - Uf.T @ np.linalg.lstsq(Uf.T, Yf.T, rcond=None)[0]
+    Wr = Wp.T - Uf.T @ np.linalg.lstsq(Uf.T, Wp.T, rcond=None)[0]
+    W1 = _inv_sqrt(Ef.T @ Ef / ncol)
+    Rw = np.linalg.qr(Wr / np.sqrt(ncol), mode="r")
+    Usv, sv, _ = np.linalg.svd(W1 @ Lw @ Rw.T, full_matrices=False)
+    proj = projection(us, ys, i)
+    assert np.abs(proj.Wp - Wp).max() == 0.0  # the same Hankel data
+    assert np.abs(proj.Lw - Lw).max() < 1e-10 * np.abs(Lw).max()
+    assert np.abs(proj.W1 - W1).max() < 1e-10 * np.abs(W1).max()
+    assert np.abs(proj.sv - sv).max() < 1e-10
+    # the order's singular subspace (without noise its correlations are all one, so
+    # only the subspace is defined, not each vector)
+    assert scipy.linalg.subspace_angles(proj.Usv[:, :4], Usv[:, :4]).max() < 1e-8

@@ -7,12 +7,12 @@ estimated states), and its matrices are the linear part that simulation-error
 minimisation starts from.
 
 The algorithm (Van Overschee and De Moor 1996; Larimore's canonical variate
-weighting): block Hankel matrices of ``horizon`` past and future samples;
-the oblique projection of the future outputs on the past along the future
-inputs, by one least-squares regression; an SVD of its CVA-weighted form gives
-the order (singular values) and a state estimate that is a linear function of
-the past window; one more regression of ``[x[k+1]; y[k]]`` on ``[x[k]; u[k]]``
-gives ``A, B, C, D`` and the noise covariances. Several records are stacked
+weighting): block Hankel matrices of ``horizon`` past and future samples; the
+oblique projection of the future outputs on the past along the future inputs
+and the CVA weights, all read off one QR factorisation of the data; an SVD of
+the weighted projection gives the order (singular values) and the observability
+matrix, hence ``A`` and ``C``; ``B``, ``D`` follow by output error, and the
+noise covariances from the state estimates. Several records are stacked
 column-wise, never joined end to end.
 """
 
@@ -44,9 +44,12 @@ __all__ = [
 ]
 
 
-def _hankel(a: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """Block Hankel matrix (rows * width, cols) of the signal ``a`` (K, width)."""
-    return np.vstack([a[r : r + cols].T for r in range(rows)])
+def _hankel_rows(a: np.ndarray, first: int, last: int, cols: int) -> np.ndarray:
+    """Block rows ``first`` to ``last - 1`` of the block Hankel matrix of ``a`` (K, width)
+    with ``cols`` columns, transposed (cols, (last - first) * width): row ``k`` is
+    ``a[k + first], ..., a[k + last - 1]``."""
+    win = np.lib.stride_tricks.sliding_window_view(a[first : cols + last - 1], last - first, 0)
+    return win.transpose(0, 2, 1).reshape(cols, -1)
 
 
 def n4sid(
@@ -148,27 +151,38 @@ class _Projection:
         self._check(i)
         us, ys = self.us, self.ys
         m, p = us[0].shape[1], ys[0].shape[1]
-        blocks = []
-        for uu, yy in zip(us, ys, strict=True):
-            j = len(uu) - 2 * i + 1
-            U, Y = _hankel(uu, 2 * i, j), _hankel(yy, 2 * i, j)
-            blocks.append(
-                (U[: i * m], U[i * m :], Y[: i * p], Y[i * p :], uu[i : i + j], yy[i : i + j])
-            )
-        Up, Uf, Yp, Yf = (np.hstack([b[q] for b in blocks]) for q in range(4))
-        self.Uk, self.Yk = (np.vstack([b[q] for b in blocks]) for q in (4, 5))
-        self.Wp = Wp = np.vstack([Up, Yp])
-        # Oblique projection: regress Yf on [Uf; Wp]; the Wp part is O_i = L_w Wp.
-        coef = np.linalg.lstsq(np.vstack([Uf, Wp]).T, Yf.T, rcond=None)[0]
-        self.Lw = coef[Uf.shape[0] :].T  # (i p, i (m + p))
-        # CVA weighting: W1 = (Yf Pi_Uf^perp Yf^T)^(-1/2); right factor from Wp Pi_Uf^perp.
-        Ef = Yf.T - Uf.T @ np.linalg.lstsq(Uf.T, Yf.T, rcond=None)[0]
-        Wr = Wp.T - Uf.T @ np.linalg.lstsq(Uf.T, Wp.T, rcond=None)[0]
-        ncol = Ef.shape[0]
-        self.W1 = _inv_sqrt(Ef.T @ Ef / ncol)
-        Rw = np.linalg.qr(Wr / np.sqrt(ncol), mode="r")
+        a, b = i * m, i * (m + p)  # Uf's columns, then Wp's = [Up, Yp]'s, then Yf's
+        # One row per Hankel column (the data matrix transposed), records stacked:
+        # [Uf, Up, Yp, Yf], the past in Wp's order.
+        lens = [len(uu) - 2 * i + 1 for uu in us]
+        Z = np.vstack([
+            np.hstack([_hankel_rows(uu, i, 2 * i, j), _hankel_rows(uu, 0, i, j),
+                       _hankel_rows(yy, 0, i, j), _hankel_rows(yy, i, 2 * i, j)])
+            for uu, yy, j in zip(us, ys, lens, strict=True)
+        ])  # fmt: skip
+        self.Uk = np.vstack([uu[i : i + j] for uu, j in zip(us, lens, strict=True)])
+        self.Yk = np.vstack([yy[i : i + j] for yy, j in zip(ys, lens, strict=True)])
+        self.Wp = Z[:, a : a + b].T
+        ncol = len(Z)
+        # The three regressions of the method are read off one QR factorisation Z = Q R:
+        # Yf on [Uf, Wp] (the oblique projection's Wp part, O_i = L_w Wp), and Yf and Wp on
+        # Uf (CVA's weights: W1 from Yf's residual, the right factor from Wp's). With Z's
+        # columns Q R, each is the same least-squares problem on blocks of R, solved with the
+        # tall problem's own rank threshold, so that nearly dependent data (noise-free
+        # outputs, whose Hankel matrix has the order's rank) are truncated as before.
+        R = np.linalg.qr(Z, mode="r")
+        rcond = np.finfo(float).eps * max(ncol, a + b)
+        ab = slice(0, a + b)
+        coef = np.linalg.lstsq(R[ab, ab], R[ab, a + b :], rcond=rcond)[0]
+        self.Lw = coef[a:].T  # (i p, i (m + p))
+        R11, R12, R13 = R[:a, :a], R[:a, a : a + b], R[:a, a + b :]
+        e_top = R13 - R11 @ np.linalg.lstsq(R11, R13, rcond=rcond)[0]  # Yf's residual on Uf
+        e_rest = R[a:, a + b :]  # (its part orthogonal to Uf's columns)
+        self.W1 = _inv_sqrt((e_top.T @ e_top + e_rest.T @ e_rest) / ncol)
+        w_top = R12 - R11 @ np.linalg.lstsq(R11, R12, rcond=rcond)[0]  # Wp's residual on Uf
+        Rw = np.linalg.qr(np.vstack([w_top, R[a : a + b, a : a + b]]) / np.sqrt(ncol), mode="r")
         self.Usv, self.sv, _ = np.linalg.svd(self.W1 @ self.Lw @ Rw.T, full_matrices=False)
-        self.ends = np.cumsum([b[0].shape[1] for b in blocks])
+        self.ends = np.cumsum(lens)
         self.m, self.p = m, p
         self.max_order = len(self.sv) - 1
         self._spectra: list | None = None  # the inputs' spectra, on the first model
