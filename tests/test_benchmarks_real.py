@@ -102,8 +102,9 @@ def test_benchmark_command(shared_data, tmp_path):
     assert proc.returncode == 0, proc.stderr
     payload = json.loads(proc.stdout.split("\nwrote")[0])
     assert payload["metric"] == "RMSE [output units]"
-    # measured 0.00942: every Taylor candidate of 7 states on 410 samples is no better on
-    # the held-out tail than the linear model, which is returned (0.0109 two versions ago)
+    # measured 0.0100: the linear model with three tanh branches beats the linear model on
+    # the held-out tail of 410 samples (1.15e-3 against 1.35e-3), not on the test (0.00942,
+    # returned at the last stop, whose start differed by rounding; 0.0109 before)
     chosen = next(iter(payload["scores"].values()))  # the model chosen on estimation data
     assert chosen["last_512"] < 0.0105
     assert (tmp_path / "benchmark_daisy_robot_arm.png").stat().st_size > 5000
