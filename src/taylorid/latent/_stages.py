@@ -257,7 +257,7 @@ def minimise(
             if val >= best_val * (1 - ROUND_GAIN):
                 break
             best_val = val
-            fails = stress is not None and not stress(theta)  # (judged once: robust asks too)
+            fails = stress is not None and not stress(theta)  # cached: robust reuses it
             escaped = escaped + 1 if fails and budget > 0 else 0
             if fails:  # the round's last iterate that stays bounded is a fallback too
                 path = trace.iterates[: trace.best_iteration + 1]
@@ -349,8 +349,8 @@ def effective_parameters(
 class StressTest:
     """Whether a candidate stays bounded: `local_growth` about the operating point within
     `MAX_GROWTH`, then free runs of each whole estimation piece (see `robust`). Each
-    parameter vector is judged once (the stages ask at their rounds' ends, `robust` again
-    when it ranks them)."""
+    parameter vector is judged once (the stages ask at their rounds' ends and, where one
+    fails, of that round's iterates (`last_bounded`); `robust` again when it ranks them)."""
 
     def __init__(self, s: Settings, form: Any, prep: FitPlan) -> None:
         self.form, self.prep, self.factor = form, prep, float(s.stress_factor)
