@@ -34,7 +34,7 @@ import numpy as np
 
 from taylorid import MonomialLibrary, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
-from taylorid.dynamics._kernels import active_kernel, use_kernel
+from taylorid.simulation._kernels import active_kernel, use_kernel
 from taylorid.solvers._lm import residual_sums
 from taylorid.studies.benchmarks import SHARED, run_benchmark
 from taylorid.studies.datasets import load_benchmark

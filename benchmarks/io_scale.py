@@ -5,7 +5,7 @@ uniform input and output noise) of ``--samples`` samples is fitted twice with
 the same settings (2 states, degrees 1-3, ``--max-iter`` iterations per stage):
 
 - from NumPy arrays: the windows' Gauss-Newton sums in this process, chunk by
-  chunk (`taylorid.dynamics._sums.WindowSums`);
+  chunk (`taylorid.simulation._sums.WindowSums`);
 - from Dask arrays under a ``dask.distributed`` client of 2 worker processes of
   one thread each: the chunks scattered once, their sums reduced on the workers.
 

@@ -17,7 +17,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 project = "taylorid"
 author = "taylorid developers"
-copyright = "2026, taylorid developers"  # noqa: A001
+copyright = "2026, taylorid developers"
 release = taylorid.__version__
 version = release
 

@@ -26,8 +26,8 @@ def compiled_kernels():
     subprocesses load them instead of each compiling under a timeout.
     """
     from taylorid.dynamics import LaggedStructure, simulate_windows
-    from taylorid.dynamics._branches import add_branches
-    from taylorid.dynamics._kernels import active_kernel
+    from taylorid.simulation._kernels import active_kernel
+    from taylorid.structures import add_branches
 
     if active_kernel() != "numba":
         return
@@ -43,8 +43,8 @@ def compiled_kernels():
         for jac in (False, True):
             simulate_windows(branched, theta, np.zeros((1, form.n)), u, sensitivities=jac)
     # and the other compiled functions a fit calls: the linear recursion, the hysteresis loop
-    from taylorid.dynamics._hysteresis import loop
-    from taylorid.dynamics._kernels import lti_recursion
+    from taylorid.simulation._kernels import lti_recursion
+    from taylorid.structures import loop
 
     lti_recursion(np.eye(2), np.zeros((3, 2)), np.zeros(2))
     loop(np.zeros(3), 0.5, 0.1, False)
@@ -188,8 +188,9 @@ def _refused_after(model, path, section, change, field):
 
     save_model(model, path)
     doc = json.loads(path.read_text(), parse_constant=float)
-    change(doc["model"][section])
+    change(doc["model"]["system"]["structure"][section])  # the structure's own fields
     path.write_text(json.dumps(doc))
+    field = field.replace("model.", "model.system.structure.", 1)
     with pytest.raises(ModelFileError, match=re.escape(f"field '{field}'")):
         load_model(path)
 
@@ -204,7 +205,7 @@ def _kernels_agree(form, theta, x0, u):
     """Check that the compiled kernel gives the NumPy path's outputs (1e-12) and their
     Jacobian in the parameters and the initial states (1e-10 of its largest entry)."""
     from taylorid.dynamics import simulate_windows
-    from taylorid.dynamics._kernels import kernel_applies, use_kernel
+    from taylorid.simulation._kernels import kernel_applies, use_kernel
 
     pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")
     assert kernel_applies(form)

@@ -2,7 +2,7 @@
 
 - no import cycle, counting function-level, lazy and ``TYPE_CHECKING`` imports;
 - a layer order that no import breaks (`LAYERS`), and peers of one layer stay apart;
-- at most 15 entries at the package's top level;
+- at most 17 entries at the package's top level;
 - no file over 700 lines, no class over 450;
 - no private name (``_f``) imported from another module (private *modules* of a
   subpackage are its own business, re-exported by its ``__init__``).
@@ -127,6 +127,8 @@ LAYERS = [
     {"differentiation", "design"},
     {"files"},
     {"solvers"},
+    {"simulation"},
+    {"structures"},
     {"dynamics"},
     {"reporting"},
     {"state", "latent"},
@@ -156,6 +158,7 @@ def test_no_import_breaks_the_layer_order():
     assert broken == []
 
 
-def test_at_most_15_entries_at_the_top_level():
+def test_at_most_17_entries_at_the_top_level():
+    # 14 subpackages, one per concern, beside __init__, _version and exceptions
     entries = [p.name for p in ROOT.iterdir() if p.name != "__pycache__"]
-    assert len(entries) <= 15, sorted(entries)
+    assert len(entries) <= 17, sorted(entries)

@@ -6,15 +6,16 @@ import pytest
 import taylorid as ti
 from taylorid import DataError, MonomialLibrary
 from taylorid.dynamics import simulate_windows
-from taylorid.dynamics._branches import (
+from taylorid.latent._init import state_space_bases
+from taylorid.simulation._kernels import kernel_applies, use_kernel
+from taylorid.structures import (
     BRANCH_KINDS,
     BranchedLaggedStructure,
     BranchedStructure,
+    LaggedStructure,
+    StateSpaceStructure,
     add_branches,
 )
-from taylorid.dynamics._kernels import kernel_applies, use_kernel
-from taylorid.dynamics._structures import LaggedStructure, StateSpaceStructure
-from taylorid.latent._init import state_space_bases
 
 
 def _branched(kinds, continuous, seed=0, scale=0.02):
@@ -203,7 +204,8 @@ def lagged_branched_model(friction_mass):
 def test_a_lagged_branched_model_is_saved_read_and_exported(lagged_branched_model, tmp_path):
     model, u, y = lagged_branched_model
     assert isinstance(model.form_, BranchedLaggedStructure)
-    assert _read_back_predicts_alike(model, tmp_path / "lb.json", u, y).branches == ("tanh",) * 3
+    back = _read_back_predicts_alike(model, tmp_path / "lb.json", u, y)
+    assert back.form_.branch_kinds == ("tanh",) * 3
     text = model.equations()
     rate = text.splitlines()[2]  # the second branch starts along y[k-1] - y[k-2]
     assert rate.startswith("h2 = tanh(") and "y~[k-2]" in rate and " h3" in text
@@ -245,7 +247,9 @@ def test_a_lagged_file_with_a_hysteresis_is_refused(lagged_branched_model, tmp_p
     path = tmp_path / "lh.json"
     ti.save_model(lagged_branched_model[0], path)
     doc = json.loads(path.read_text())
-    doc["model"]["hysteresis"] = {"c": [0.0] * 4, "beta": 1.0, "gamma": 0.0}
+    doc["model"]["system"]["structure"]["hysteresis"] = {"c": [0.0] * 4, "beta": 1.0, "gamma": 0.0}
     path.write_text(json.dumps(doc))
-    with pytest.raises(ti.ModelFileError, match="field 'model.hysteresis'.*lagged form"):
+    with pytest.raises(
+        ti.ModelFileError, match="field 'model.system.structure.hysteresis'.*lagged form"
+    ):
         ti.load_model(path)

@@ -56,10 +56,12 @@ def fitted(files):
     return out, json.loads(proc.stdout)
 
 
-def test_fit_writes_a_version_2_io_model(fitted):
+def test_fit_writes_a_version_3_io_model(fitted):
     out, payload = fitted
     doc = json.loads(out.read_text())
-    assert doc["version"] == FORMAT_VERSION == 2 and doc["kind"] == "io"
+    assert doc["version"] == FORMAT_VERSION == 3 and doc["kind"] == "io"
+    assert set(doc["model"]) == {"params", "system"}  # the estimator's parameters, its system
+    assert doc["model"]["system"]["structure"]["kind"] in ("state-space", "branched", "hysteretic")
     assert doc["provenance"]["columns"] == {"inputs": ["force"], "outputs": ["pos"], "time": None}
     assert payload["diagnostics"]["n_parameters"] > 0
     assert payload["equations"][0].startswith("x1[k+1] = ")
@@ -175,26 +177,39 @@ def _tampered(src, tmp_path, change):
     return path
 
 
+def _structure(m):
+    return m["system"]["structure"]
+
+
 @pytest.mark.parametrize(
     ("change", "field"),
     [
-        (lambda m: m.update(coef=[[float("nan")] * len(m["coef"][0])] * len(m["coef"])), "coef"),
-        (lambda m: m.update(coef=m["coef"][:1]), "coef"),
-        (lambda m: m.update(output_names=["pos\n    import os"]), "output_names[0]"),
-        (lambda m: m.update(input_names=[7]), "input_names[0]"),
-        (lambda m: m.update(degrees=[9], n_states=200), "degrees"),
-        (lambda m: m.update(degrees=[3, 3]), "degrees"),
-        (lambda m: m.update(degrees=["3"]), "degrees[0]"),
-        (lambda m: m.update(dt=-1), "dt"),
-        (lambda m: m.update(time="sometimes"), "time"),
-        (lambda m: m.update(u_std=[0.0]), "u_std"),
-        (lambda m: m["linear"].update(A=[[1.0]]), "linear.A"),
-        (lambda m: m.update(feature_names=["x"]), "feature_names"),
-        (lambda m: m.pop("substeps"), "substeps"),
-        (lambda m: m.update(free=[[2] * len(m["coef"][0])] * len(m["coef"])), "free"),
-        (lambda m: m.update(free_output=[[1]]), "free_output"),
+        (lambda m: _structure(m).update(coef=[[float("nan")] * len(_structure(m)["coef"][0])]
+                                        * len(_structure(m)["coef"])), "system.structure.coef"),
+        (lambda m: _structure(m).update(coef=_structure(m)["coef"][:1]), "system.structure.coef"),
+        (lambda m: m["system"].update(output_names=["pos\n    import os"]),
+         "system.output_names[0]"),
+        (lambda m: m["system"].update(input_names=[7]), "system.input_names[0]"),
+        (lambda m: _structure(m)["basis_f"].update(degrees=[0, 1, 9], n_vars=200),
+         "system.structure.basis_f.degrees"),
+        (lambda m: _structure(m)["basis_f"].update(degrees=[3, 3]),
+         "system.structure.basis_f.degrees"),
+        (lambda m: _structure(m)["basis_f"].update(degrees=["3"]),
+         "system.structure.basis_f.degrees[0]"),
+        (lambda m: _structure(m).update(kind="pickle"), "system.structure.kind"),
+        (lambda m: m["system"].update(dt=-1), "system.dt"),
+        (lambda m: m["system"].update(time="sometimes"), "system.time"),
+        (lambda m: m["system"]["scaling"].update(u_scale=[0.0]), "system.scaling.u_scale"),
+        (lambda m: m["system"]["linear"].update(A=[[1.0]]), "system.linear.A"),
+        (lambda m: m["system"].pop("substeps"), "system.substeps"),
+        (lambda m: _structure(m).update(free=[[2] * len(_structure(m)["coef"][0])]
+                                        * len(_structure(m)["coef"])), "system.structure.free"),
+        (lambda m: _structure(m).update(free_output=[[1]]), "system.structure.free_output"),
+        (lambda m: m["params"].update(max_iter=-1), "params"),
+        (lambda m: m["params"].update(__class__="os.system"), "params.__class__"),
+        (lambda m: m["params"].update(degrees={"a": 1}), "params.degrees"),
     ],
-)
+)  # fmt: skip
 def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, change, field):
     out, _ = fitted
     path = _tampered(out, tmp_path, change)
@@ -206,7 +221,7 @@ def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, cha
 
 def test_a_small_file_declaring_a_huge_basis_is_refused_before_building(fitted, tmp_path):
     out, _ = fitted
-    path = _tampered(out, tmp_path, lambda m: m.update(n_states=60000))
+    path = _tampered(out, tmp_path, lambda m: _structure(m)["basis_f"].update(n_vars=60000))
     with pytest.raises(ModelFileError, match="basis variables|at most"):
         load_model(path)
 

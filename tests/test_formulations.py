@@ -49,5 +49,5 @@ def test_discrete_time_model(duffing):
     _, d = duffing
     m = TaylorModel(degrees=(1, 2, 3), time="discrete").fit(d.x, d.u)
     assert m.equations().startswith("x1[k+1] = ")
-    res = m.simulate(d.x[0], len(d.t), d.u)
+    res = m.simulate(d.u, t=len(d.t), x0=d.x[0])
     assert res.success and np.max(metrics.nrmse(d.x, res.x)) < 0.02

@@ -26,6 +26,9 @@ from taylorid.reporting._printing import export_equations
 from taylorid.solvers import LeastSquares
 
 HOSTILE = "x\n    import os; os.system('echo pwned')  # \x1b[31m\\input{/etc/passwd}$\\write18{ls}"
+#: What a name may hold and still reach an export: printable, so no line break, but every
+#: character Python, LaTeX, C and HTML give a meaning to.
+PRINTABLE_HOSTILE = "x    import os; os.system('echo pwned')  # \\input{/etc/passwd}$\\write18{ls}"
 
 
 def run(*args):
@@ -161,10 +164,23 @@ def test_fuzzed_model_files_load_or_raise_model_file_error(state_file, tmp_path,
 # ------------------------------------------------------------------- exporters
 def _hostile_model(tmp_path, state_file):
     model = copy.deepcopy(state_file[2])
-    model.state_names_ = [HOSTILE, "b}$#%&_^~"]  # what a Python caller can set freely
+    model.state_names_ = [PRINTABLE_HOSTILE, "b}$#%&_^~"]  # what a Python caller can set
     model.input_names_ = ["\\write18{rm -rf /}"]
-    model.output_names_ = ["y\r\nimport sys; sys.exit(3)"]
+    model.output_names_ = ["y; import sys; sys.exit(3)"]
     return model
+
+
+def test_a_name_no_file_could_hold_is_refused_before_any_export(state_file):
+    """A line break or a control character in a name set from Python: the system that
+    every export takes refuses to be built, naming the name, as a model file would."""
+    model = copy.deepcopy(state_file[2])
+    model.state_names_ = [HOSTILE, "b"]
+    with pytest.raises(ModelFileError, match=r"state_names\[0\]' must be a printable string"):
+        export_equations(model, "python")
+    model.state_names_ = ["a", "b"]
+    model.output_names_ = ["y\r\nimport sys; sys.exit(3)"]
+    with pytest.raises(ModelFileError, match=r"output_names\[0\]' must be a printable string"):
+        export_equations(model, "latex")
 
 
 def test_python_export_of_hostile_names_imports_as_the_same_functions(state_file, tmp_path):
@@ -187,7 +203,7 @@ def test_python_export_of_hostile_names_imports_as_the_same_functions(state_file
 def test_latex_export_escapes_every_special_character(state_file, tmp_path):
     model = _hostile_model(tmp_path, state_file)
     tex = export_equations(model, "latex")
-    assert "\\input" not in tex and "\\write18" not in tex and "\x1b" not in tex
+    assert "\\input" not in tex and "\\write18" not in tex
     assert "\\textbackslash{}input\\{/etc/passwd\\}" in tex
     assert "b\\}\\$\\#\\%\\&\\_\\textasciicircum{}\\textasciitilde{}" in tex
 

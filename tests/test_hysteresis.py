@@ -8,11 +8,14 @@ import pytest
 import taylorid as ti
 from taylorid import DataError
 from taylorid.dynamics import simulate_windows
-from taylorid.dynamics._branches import add_branches
-from taylorid.dynamics._hysteresis import HystereticStructure, add_hysteresis
-from taylorid.dynamics._kernels import use_kernel
-from taylorid.dynamics._structures import StateSpaceStructure
 from taylorid.latent._init import state_space_bases
+from taylorid.simulation._kernels import use_kernel
+from taylorid.structures import (
+    HystereticStructure,
+    StateSpaceStructure,
+    add_branches,
+    add_hysteresis,
+)
 
 
 def _hysteretic(continuous, branches, seed=0):
@@ -173,6 +176,8 @@ def test_a_hysteretic_model_is_saved_read_and_exported(hysteretic_model, tmp_pat
         (lambda h: h.update(gamma=float("inf")), "model.hysteresis.gamma"),
         (lambda h: h.update(c=h["c"][:2]), "model.hysteresis.c"),
         (lambda h: h.update(beta=abs(h["gamma"]) / 2), "model.hysteresis.beta"),
+        (lambda h: h.update(shape=[0.0, float("nan")]), "model.hysteresis.shape"),
+        (lambda h: h.update(shape=[0.0]), "model.hysteresis.shape"),
     ],
 )
 def test_a_tampered_hysteresis_is_refused_naming_the_field(

@@ -6,9 +6,9 @@ import numpy as np
 
 from taylorid import TaylorIOModel
 from taylorid.dynamics import StateSpaceStructure
-from taylorid.dynamics._linear import LinearStateSpace, balance_states, kalman_smoother
 from taylorid.latent._init import state_space_bases
 from taylorid.latent._stages import MAX_GROWTH, local_growth, split_records
+from taylorid.simulation._linear import LinearStateSpace, balance_states, kalman_smoother
 
 
 def test_held_out_is_the_tail_and_an_interior_block():

@@ -5,7 +5,7 @@ import pytest
 
 from taylorid import TaylorIOModel
 from taylorid.dynamics import simulate_windows
-from taylorid.dynamics._kernels import active_kernel, kernel_applies, use_kernel
+from taylorid.simulation._kernels import active_kernel, kernel_applies, use_kernel
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba (pip install taylorid[fast])")
 
@@ -63,7 +63,7 @@ def test_kernel_choice_is_checked(monkeypatch):
 
 
 def test_linear_recursion_equals_the_numpy_loop():
-    from taylorid.dynamics._kernels import lti_recursion
+    from taylorid.simulation._kernels import lti_recursion
 
     rng = np.random.default_rng(5)
     M = 0.3 * rng.normal(size=(4, 4))
@@ -85,7 +85,7 @@ def test_hysteresis_loop_compiled_is_the_scalar_loop_to_the_bit(continuous):
     """The fit's hysteresis start runs a grid of loops along the whole record: compiled,
     they must be the Python loop's steps exactly (shapes with |gamma| < beta, a gamma of
     either sign, the small-``a`` series, and Euler's step diverging to inf)."""
-    from taylorid.dynamics._hysteresis import loop
+    from taylorid.structures import loop
 
     drive = 0.3 * np.random.default_rng(2).normal(size=5000)
     drive[100:120] = 1e-6  # a << 1e-4: the series branch
@@ -105,7 +105,7 @@ def test_numbas_threads_wait_passively_unless_the_user_said_otherwise():
     import sys
 
     code = (
-        "import os; from taylorid.dynamics._kernels import _compiled; _compiled(); "
+        "import os; from taylorid.simulation._kernels import _compiled; _compiled(); "
         "print(os.environ['OMP_WAIT_POLICY'])"
     )
 

@@ -8,10 +8,9 @@ import pytest
 
 from taylorid import MonomialLibrary, TaylorIOModel, load_model, metrics
 from taylorid.dynamics import LaggedStructure, StateSpaceStructure
-from taylorid.dynamics._branches import add_branches
-from taylorid.dynamics._hysteresis import add_hysteresis
-from taylorid.dynamics._windows import simulate_windows
 from taylorid.latent._prune import drop_parameters, prunable_groups, surgeon
+from taylorid.simulation._windows import simulate_windows
+from taylorid.structures import add_branches, add_hysteresis
 
 
 def test_the_surgeon_is_the_least_squares_refit_without_the_removed_terms():
@@ -199,7 +198,7 @@ def test_a_lagged_model_file_still_needs_its_free_mask(tmp_path):
                               max_iter=3).fit(u, y)  # fmt: skip
     model.save(tmp_path / "lag.json")
     doc = json.loads((tmp_path / "lag.json").read_text())
-    del doc["model"]["free"]
+    del doc["model"]["system"]["structure"]["free"]
     (tmp_path / "bad.json").write_text(json.dumps(doc))
-    with pytest.raises(ModelFileError, match="field 'model.free'"):
+    with pytest.raises(ModelFileError, match="field 'model.system.structure.free' is missing"):
         load_model(tmp_path / "bad.json")

@@ -37,7 +37,7 @@ def test_model_simulate_guard_uses_training_range(duffing):
     m.coef_[1] *= -1.0  # make it unstable
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        res = m.simulate(d.x[0], d.t, d.u)
+        res = m.simulate(d.u, t=d.t, x0=d.x[0])
     assert not res.success and any(issubclass(w.category, SimulationWarning) for w in rec)
     assert np.all(np.abs(res.x) <= 10 * np.abs(d.x).max(axis=0) + 1e-9)
 
@@ -47,7 +47,7 @@ def test_simulate_matches_truth_for_each_hold(duffing, hold):
     _, d = duffing
     m = TaylorModel(degrees=(1, 3)).fit(d.x, d.u, x_dot=d.x_dot)
     n = 2001
-    res = m.simulate(d.x[0], d.t[:n], d.u[:n], hold=hold, rtol=1e-8)
+    res = m.simulate(d.u[:n], t=d.t[:n], x0=d.x[0], hold=hold, rtol=1e-8)
     assert res.success
     tol = {"cubic": 1e-4, "linear": 1e-3, "zoh": 2e-2}[hold]
     assert np.max(metrics.nrmse(d.x[:n], res.x)) < tol

@@ -38,8 +38,11 @@ def test_both_estimators_produce_one_system_type(measured, latent):
 
 def test_measured_simulation_and_callables_go_through_the_system(measured):
     model, data = measured
-    direct = model.simulate(data.x[0], data.t[:2000], data.u[:2000])
-    through = model.system_.simulate(data.u[:2000], data.x[0], t=data.t[:2000])
+    direct = model.simulate(data.u[:2000], t=data.t[:2000], x0=data.x[0])
+    with pytest.warns(DeprecationWarning, match=r"simulate\(x0, t, u\) is deprecated"):
+        former = model.simulate(data.x[0], data.t[:2000], data.u[:2000])
+    np.testing.assert_array_equal(former.x, direct.x)
+    through = model.system_.simulate(data.u[:2000], x0=data.x[0], t=data.t[:2000])
     np.testing.assert_array_equal(direct.x, through.x)
     z = np.column_stack([data.x[:50], data.u[:50]])
     rows = model.basis_.transform(z) @ model.coef_.T
@@ -64,7 +67,7 @@ def test_latent_simulation_goes_through_the_system(latent):
     model, u, y = latent
     x0 = model.initial_state(u[2400:], y[2400:], 10)
     direct = model.simulate(u[2400:], x0=x0)
-    through = model.system_.simulate(u[2400:], x0)
+    through = model.system_.simulate(u[2400:], x0=x0)
     np.testing.assert_array_equal(direct.y, through.y)
     assert through.success and ti.metrics.nrmse(y[2410:, None], direct.y[10:])[0] < 0.02
     # f and g in user units: one step of the system from x0
@@ -139,7 +142,9 @@ def test_save_and_load_keep_the_system(which, measured, latent, tmp_path):
     else:
         t = np.linspace(0, 3, 300)
         x0 = [0.2, 0.0]
-        np.testing.assert_array_equal(back.simulate(u, x0, t=t).x, system.simulate(u, x0, t=t).x)
+        np.testing.assert_array_equal(
+            back.simulate(u, x0=x0, t=t).x, system.simulate(u, x0=x0, t=t).x
+        )
     assert back.equations("text") == system.equations("text")
 
 
@@ -150,8 +155,8 @@ def test_the_system_dict_round_trips_and_refuses_a_bad_field(which, measured, la
     back = TaylorSystem.from_dict(d)
     np.testing.assert_array_equal(back.theta, system.theta)
     assert back.equations("text") == system.equations("text")
-    d["coef"] = d["coef"][:-1]
-    with pytest.raises(ModelFileError, match="field 'system.coef' has shape"):
+    d["structure"]["coef"] = d["structure"]["coef"][:-1]
+    with pytest.raises(ModelFileError, match="field 'system.structure.coef' has shape"):
         TaylorSystem.from_dict(d)
 
 

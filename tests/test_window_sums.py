@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import taylorid as ti
-import taylorid.dynamics._sums as sums_mod
+import taylorid.simulation._sums as sums_mod
 from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
-from taylorid.dynamics._sums import WindowSums, chunk_windows, windows_per_chunk
 from taylorid.latent._init import state_space_bases
 from taylorid.latent._stages import optimiser_bytes
+from taylorid.simulation._sums import WindowSums, chunk_windows, windows_per_chunk
 from taylorid.solvers._lm import levenberg_marquardt, levenberg_marquardt_sums
 
 
@@ -54,7 +54,7 @@ def test_chunked_sums_equal_the_whole_jacobians(problem, monkeypatch):
 
 
 def test_refreshing_chunks_equals_refreshing_the_whole(problem, monkeypatch):
-    from taylorid.dynamics._windows import refresh_initial_states
+    from taylorid.simulation._windows import refresh_initial_states
 
     form, theta, win = problem
     whole = refresh_initial_states(form, theta, win, 1e3)
@@ -195,8 +195,8 @@ def test_a_trial_past_its_threshold_stops_and_one_below_is_the_same_to_the_bit(
     """`window_residuals` with ``above``: None once the batches' squared residuals pass it
     (after the first batch when that one already does), else the one-pass residuals and
     Jacobian, equal to the bit."""
-    import taylorid.dynamics._windows as windows_mod
-    from taylorid.dynamics._kernels import use_kernel
+    import taylorid.simulation._windows as windows_mod
+    from taylorid.simulation._kernels import use_kernel
 
     if kernel == "numba":
         pytest.importorskip("numba", reason="the compiled kernel needs numba (taylorid[fast])")

@@ -18,11 +18,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-import taylorid as ti  # noqa: E402
-from taylorid.studies.systems import Duffing  # noqa: E402
+import taylorid as ti
+from taylorid.studies.systems import Duffing
 
 HERE = Path(__file__).resolve().parent
 
@@ -114,8 +114,8 @@ def model_files() -> None:
     path = Path(tempfile.mkdtemp()) / "m.json"
     ti.save_model(model, path)
     back = ti.load_model(path)
-    a = model.simulate(data.x[0], t, data.u)
-    b = back.simulate(data.x[0], t, data.u)
+    a = model.simulate(data.u, t=t, x0=data.x[0])
+    b = back.simulate(data.u, t=t, x0=data.x[0])
     fig, axes = plt.subplots(1, 2, figsize=(9, 3))
     axes[0].plot(t, a.x[:, 0], "k", label="fitted model")
     axes[0].plot(t, b.x[:, 0], "r--", label=f"read back from {path.name}")

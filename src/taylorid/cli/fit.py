@@ -286,7 +286,7 @@ _IO_ONLY = (
 
 def _branches_option(text: str) -> Any:
     """``--branches``: ``auto``, ``none`` or kinds, checked before any file is read."""
-    from ..dynamics._branches import check_branch_kinds
+    from ..structures import check_branch_kinds
 
     if text in ("auto", "none"):
         return None if text == "none" else "auto"

@@ -222,7 +222,7 @@ def simulate(
         x_init = tab.columns(cols)[0][0]
     with warnings.catch_warnings(record=True) as caught, status("simulating"):
         warnings.simplefilter("always")
-        res = model.simulate(x_init, t, u, hold=hold)
+        res = model.simulate(u, t=t, x0=x_init, hold=hold)
     say_warnings(caught)
     names = [time, *model.state_names_] + [f"{s}_sim" for s in model.output_names_]
     cols = [res.t[:, None], res.x] + ([res.y] if res.y is not None else [])

@@ -9,13 +9,17 @@ linearisation, validation, reports, export and files take. Its equations are a
 `Record` is one experiment's data, `Simulation` every simulation's result.
 """
 
-from ._branches import BranchedLaggedStructure, BranchedStructure, add_branches
-from ._hysteresis import HystereticStructure, add_hysteresis
-from ._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
-from ._record import IOSimulation, Record, Simulation, SimulationResult, as_records, check_dt
-from ._structures import LaggedStructure, StateSpaceStructure, Structure
-from ._system import Linearization, TaylorSystem
-from ._windows import (
+from ..simulation._integrate import simulate_model, simulate_ode
+from ..simulation._linear import LinearStateSpace, StabilityWarning, d2c, kalman_smoother, stabilise
+from ..simulation._record import (
+    IOSimulation,
+    Record,
+    Simulation,
+    SimulationResult,
+    as_records,
+    check_dt,
+)
+from ..simulation._windows import (
     Windows,
     make_windows,
     refresh_initial_states,
@@ -23,7 +27,17 @@ from ._windows import (
     window_mse,
     window_residuals,
 )
-from .simulation import simulate_model, simulate_ode
+from ..structures import (
+    BranchedLaggedStructure,
+    BranchedStructure,
+    HystereticStructure,
+    LaggedStructure,
+    StateSpaceStructure,
+    Structure,
+    add_branches,
+    add_hysteresis,
+)
+from ._system import Linearization, TaylorSystem
 
 __all__ = [
     "BranchedLaggedStructure",

@@ -20,7 +20,6 @@ import numpy as np
 
 from ..basis._terms import get_term_kind
 from ..exceptions import DataError
-from ._structures import LaggedStructure
 
 __all__ = ["FORMATS", "c_string", "equation_rows", "latex_text", "render_equations"]
 
@@ -82,7 +81,7 @@ def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     xs, _ = _variables(system)
     discrete = system.time == "discrete"
     out = []
-    if isinstance(s, LaggedStructure):
+    if system.is_lagged:
         return [(f"{nm}~[k]", F[j], s.lib, j) for j, nm in enumerate(system.output_names)]
     for i, nm in enumerate(xs):
         out.append((f"{nm}[k+1]" if discrete else f"{nm}'", F[i], s.lib_f, i))
@@ -104,9 +103,8 @@ def equation_rows(system: Any) -> list[tuple[str, str, float]]:
 
 
 def _column_names(system: Any, lib: Any) -> list[str]:
-    s = system.structure
     xs, us = _variables(system)
-    if isinstance(s, LaggedStructure):
+    if system.is_lagged:
         names = lib.get_feature_names(_branch_variables(system))
         return names + _branch_names(system, lib, "text")
     names = xs + us
@@ -117,7 +115,7 @@ def _branch_variables(system: Any, arg: str = "") -> list[str]:
     """The variables a branch's direction weighs: ``[x, u]`` (at ``arg``), or the lagged
     form's regressors."""
     s, (xs, us) = system.structure, _variables(system)
-    if isinstance(s, LaggedStructure):
+    if system.is_lagged:
         return s.regressor_names([f"{nm}~" for nm in system.output_names], us)
     return _at(xs + us, arg)
 

@@ -17,9 +17,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
-from ._structures import LaggedStructure
-from ._windows import simulate_windows
-from .simulation import rk4_sensitivity_step
+from ..simulation._integrate import rk4_sensitivity_step
+from ..simulation._windows import simulate_windows
 
 __all__ = ["extended_kalman", "predict_ahead", "step_with_jacobian"]
 
@@ -107,7 +106,7 @@ def predict_ahead(
     """
     horizons = horizon if isinstance(horizon, tuple) else (horizon,)
     filtered = None
-    if not isinstance(structure, LaggedStructure):
+    if not structure.run_start(1):  # latent states: the filter estimates them
         if Q is None or R is None:
             raise DataError("k-step prediction of a state-space model needs its noise covariances.")
         filtered = extended_kalman(structure, theta, U, Y, Q, R, x0)  # one pass for all
@@ -125,7 +124,7 @@ def _ahead(
 ) -> np.ndarray:
     """One horizon's prediction, from the filter's output (state-space) or the lag windows."""
     K = len(Y)
-    if isinstance(structure, LaggedStructure):
+    if structure.run_start(1):  # the state is the measured lag window at every sample
         windows = structure.lag_states(U, Y)  # window at s holds y[s-1], ...: exact states
         starts = np.arange(K) - horizon + 1  # the window holding y[t - horizon]
         yhat = simulate_windows(structure, theta, windows[0][None], U[None])[0][0]

@@ -9,31 +9,35 @@ hand-off, equations and the system's own dictionary are written here once.
 
 Units: ``u`` and ``y`` are always the user's; ``x`` is in the model's coordinates
 (measured states as measured; latent states in the scaled coordinates the fit used).
+
+A system is self-sufficient: it holds its `Scaling` and its initial-state estimator
+(`WindowEstimator`), so it starts itself from measured samples; and it is its own
+file: a system is read back from its `to_dict` when it is built, so what the model
+file reader would refuse is refused here, before anything is written.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..exceptions import DataError
+from ..exceptions import DataError, ModelFileError
+from ..simulation._linear import LinearStateSpace
+from ..simulation._record import Simulation
+from ..structures import Structure
 from ..utils._optional import require
+from ..utils._validation import as_2d
 from ._equations import render_equations
-from ._linear import LinearStateSpace
-from ._record import Simulation
-from ._structures import LaggedStructure, Structure
+from ._initial import WindowEstimator
+from ._run import free_run, rest_state, simulate_measured
+from ._scaling import Scaling
 from ._systemdict import system_from_dict, system_to_dict
-from ._windows import simulate_windows
-from .simulation import simulate_model
 
 __all__ = ["Linearization", "TaylorSystem"]
-
-#: Newton iterations for an equilibrium; the map is a polynomial, so a root nearby
-#: converges quadratically in a handful, and 50 leaves room for a far start.
-EQUILIBRIUM_ITERATIONS = 50
 
 
 @dataclass
@@ -75,9 +79,10 @@ class TaylorSystem:
     time : {"continuous", "discrete"}
     dt : float or None
         Sample time (``None`` for a continuous system without one).
-    u_offset, u_scale, y_offset, y_scale : ndarray, optional
+    scaling : Scaling, optional
         Model coordinates are ``(u - u_offset) / u_scale`` and
-        ``(y - y_offset) / y_scale`` (default: the user's units).
+        ``(y - y_offset) / y_scale`` (default: the user's units). The four vectors may
+        be given one by one instead (``u_offset=``, ...), as before `Scaling`.
     state_scale : ndarray, optional
         Largest ``|x_i|`` seen in training, for measured states: their simulation is
         guarded (stops at 10 times it) and continuous ones are integrated by
@@ -87,6 +92,12 @@ class TaylorSystem:
         The linear model a latent fit started from (model coordinates).
     output_equation : bool
         Whether ``g`` was identified; without it ``y = x`` (measured states).
+
+    Raises
+    ------
+    ModelFileError
+        Where the system could not be saved and read back as it is (a non-finite
+        coefficient, a name a file cannot hold): the field is named.
 
     Examples
     --------
@@ -112,14 +123,12 @@ class TaylorSystem:
         state_names: Sequence[str],
         time: str,
         dt: float | None,
-        u_offset: np.ndarray | None = None,
-        u_scale: np.ndarray | None = None,
-        y_offset: np.ndarray | None = None,
-        y_scale: np.ndarray | None = None,
+        scaling: Scaling | None = None,
         state_scale: np.ndarray | None = None,
         linear: LinearStateSpace | None = None,
         output_equation: bool = True,
         substeps: int = 1,
+        **vectors: Any,
     ) -> None:
         if time not in ("continuous", "discrete"):
             raise ValueError(f"time must be 'continuous' or 'discrete', got {time!r}.")
@@ -130,15 +139,48 @@ class TaylorSystem:
         self.state_names = list(state_names)
         self.time = time
         self.dt = None if dt is None else float(dt)
-        m, p = structure.m, structure.p
-        self.u_offset = np.zeros(m) if u_offset is None else np.asarray(u_offset, float)
-        self.u_scale = np.ones(m) if u_scale is None else np.asarray(u_scale, float)
-        self.y_offset = np.zeros(p) if y_offset is None else np.asarray(y_offset, float)
-        self.y_scale = np.ones(p) if y_scale is None else np.asarray(y_scale, float)
+        self.scaling = scaling if scaling is not None else _scaling(structure, vectors)
         self.state_scale = None if state_scale is None else np.asarray(state_scale, float)
         self.linear = linear
+        self.initial_state_estimator = WindowEstimator(linear)
         self.output_equation = bool(output_equation)
         self.substeps = int(substeps)
+        self._check_reads_back()
+
+    def _check_reads_back(self) -> None:
+        """Read the system back from its own dictionary, as a model file would be read.
+
+        What the reader refuses is refused here, naming the field, and what it reads
+        is the same structure and parameters to the bit.
+        """
+        try:
+            back = system_from_dict(self.to_dict(), "TaylorSystem")
+        except ModelFileError as exc:
+            raise ModelFileError(f"This system could not be saved and read back: {exc}") from None
+        if not np.array_equal(back["theta"], self.theta) or back["structure"].kind != (
+            self.structure.kind
+        ):
+            raise ModelFileError(
+                f"This system could not be saved and read back: its {self.structure.kind} "
+                f"structure does not rebuild its own parameters from its to_dict()."
+            )
+
+    # ------------------------------------------------------------ scaling (views)
+    @property
+    def u_offset(self) -> np.ndarray:
+        return self.scaling.u_offset
+
+    @property
+    def u_scale(self) -> np.ndarray:
+        return self.scaling.u_scale
+
+    @property
+    def y_offset(self) -> np.ndarray:
+        return self.scaling.y_offset
+
+    @property
+    def y_scale(self) -> np.ndarray:
+        return self.scaling.y_scale
 
     # ------------------------------------------------------------ dimensions
     @property
@@ -174,15 +216,15 @@ class TaylorSystem:
     # ------------------------------------------------------------- coordinates
     def scale_u(self, u: np.ndarray) -> np.ndarray:
         """User inputs to model coordinates."""
-        return (u - self.u_offset) / self.u_scale
+        return self.scaling.scale_u(u)
 
     def scale_y(self, y: np.ndarray) -> np.ndarray:
         """User outputs to model coordinates."""
-        return (y - self.y_offset) / self.y_scale
+        return self.scaling.scale_y(y)
 
     def unscale_y(self, ys: np.ndarray) -> np.ndarray:
         """Model outputs to the user's units."""
-        return ys * self.y_scale + self.y_offset
+        return self.scaling.unscale_y(ys)
 
     def _batch(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray, bool]:
         """States (B, n) and scaled inputs (B, m) from one point or rows; whether one point."""
@@ -227,41 +269,7 @@ class TaylorSystem:
         branch or a cubic makes full steps overshoot). Raises `DataError` if it
         does not converge.
         """
-        m = self.n_inputs
-        u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
-        if u.shape != (m,):
-            raise DataError(f"Expected {m} input value(s) for the operating point, got {u.size}.")
-        us = self.scale_u(u)[None]
-        n = self.n_states
-        x = np.zeros((1, n))
-        eye = np.eye(n) if self.time == "discrete" else np.zeros((n, n))
-
-        def residual(x: np.ndarray) -> np.ndarray:
-            r = self.structure.rate(x, us, self.theta)[0]
-            return r - x[0] if self.time == "discrete" else r
-
-        r = residual(x)
-        for _ in range(EQUILIBRIUM_ITERATIONS):
-            if not np.all(np.isfinite(r)):
-                break
-            J = self.structure.jacobians(x, us, self.theta)[0][0] - eye
-            step = np.linalg.lstsq(J, -r, rcond=None)[0]
-            for _ in range(40):  # backtracking: the residual must fall
-                r_new = residual(x + step[None])
-                if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < np.linalg.norm(r):
-                    break
-                step = step / 2
-            else:  # no step lowers it: a root here, or none this way
-                break
-            x, r = x + step[None], r_new
-            if np.linalg.norm(step) <= 1e-12 * (1.0 + np.linalg.norm(x)):
-                return x[0]
-        if np.all(np.isfinite(r)) and np.linalg.norm(r) <= 1e-10 * (1.0 + np.linalg.norm(x)):
-            return x[0]
-        raise DataError(
-            f"No equilibrium found for the input {u.tolist()}: Newton's method did not "
-            f"converge from the origin. Give the operating point x0 yourself."
-        )
+        return rest_state(self, u0)
 
     def linearize(self, x0: Any = None, u0: Any = None) -> Linearization:
         """``(A, B, C, D)`` at an operating point, from the exact Jacobians of ``f`` and ``g``.
@@ -314,82 +322,102 @@ class TaylorSystem:
         )
 
     # -------------------------------------------------------------- simulation
+    @property
+    def min_init_window(self) -> int:
+        """Fewest samples an init window needs: the state dimension, or the longest lag."""
+        return int(self.structure.min_init_window())
+
+    def _window_held(self) -> bool:
+        return self.structure.run_start(1) > 0
+
+    def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
+        """The state at sample 0 (model coordinates) that best explains the first
+        ``init_window`` samples of ``u`` and ``y`` (user units), by the system's own
+        initial-state estimator (`WindowEstimator`)."""
+        m = self.n_inputs
+        U = as_2d(u, "u", allow_1d=True) if m else np.zeros((len(as_2d(y, "y", True)), 0))
+        Y = as_2d(y, "y", allow_1d=True)
+        if U.shape[1] != m or Y.shape[1] != self.n_outputs:
+            raise DataError(
+                f"Expected {m} input and {self.n_outputs} output column(s), got "
+                f"{U.shape[1]} and {Y.shape[1]}."
+            )
+        w = _check_init_window(init_window, self.min_init_window, len(Y), self.n_states)
+        return self.initial_state_estimator.estimate(
+            self.structure, self.theta, self.scale_u(U), self.scale_y(Y), w
+        )
+
     def simulate(
         self,
         u: Any = None,
-        x0: Any = None,
-        *,
+        *args: Any,
         t: Any = None,
+        x0: Any = None,
+        y: Any = None,
+        init_window: int | None = None,
         **options: Any,
     ) -> Simulation:
-        """Free run from ``x0`` driven by ``u`` (user units): one `Simulation` for every kind.
+        """Free run driven by ``u`` (user units): one `Simulation` for every kind of system.
 
-        Measured states (``kind == "measured"``) run guarded: they stop at 10 times
-        the training range with ``success=False``; continuous ones are integrated
-        over the times ``t`` by `taylorid.dynamics.simulate_model` (``options``:
-        ``hold``, ``method``, ``rtol``, ``atol``, ``bound``, ``max_nfev``,
-        ``substeps``). Latent states step on the sample grid from ``x0`` (default
-        the origin of the model's coordinates); ``t`` defaults to ``k dt``.
+        Parameters
+        ----------
+        u : array (K, m), optional
+            Inputs (None for an autonomous system, with ``t``).
+        t : array (K,), optional
+            Times; measured-state systems need them (their continuous ones are
+            integrated over them), latent ones default to ``k dt``.
+        x0 : array (n,), optional
+            Initial state (model coordinates). Default: estimated from the first
+            ``init_window`` samples of ``u`` and ``y`` where given (`initial_state`),
+            else the origin of the model's coordinates (see `rest_state`).
+        y : array (K, p), optional
+            Measured outputs, for the init window.
+        init_window : int, optional
+            Samples that start the run. A lagged form's run starts after them, their
+            outputs being the measured ones.
+        **options
+            Measured states only: ``hold``, ``method``, ``rtol``, ``atol``, ``bound``,
+            ``max_nfev``, ``substeps`` (`taylorid.simulation.simulate_model`); they run
+            guarded and stop at 10 times the training range with ``success=False``.
+
+        The positional form ``simulate(u, x0)`` still works, with a `DeprecationWarning`.
         """
-        n, m = self.n_states, self.n_inputs
+        if args:
+            warnings.warn(
+                "TaylorSystem.simulate(u, x0) is deprecated: pass x0=... by keyword.",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            if len(args) > 1 or x0 is not None:
+                raise TypeError("simulate takes one positional argument, u.")
+            x0 = args[0]
         if self.kind == "measured":
-            return self._simulate_measured(u, x0, t, options)
+            return simulate_measured(self, u, x0, t, options)
         if options:
             raise TypeError(f"Unknown simulation option(s) {sorted(options)} for latent states.")
+        m = self.n_inputs
         if u is None and m:
             raise DataError(f"This system has {m} input(s); pass u.")
-        U = np.asarray(u, dtype=np.float64).reshape(-1, m) if m else np.zeros((_steps(t), 0))
-        K = len(U)
-        state = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
-        if state.shape != (n,):
-            raise DataError(f"x0 must have {n} entries, got shape {state.shape}.")
-        ys, _, X = simulate_windows(
-            self.structure, self.theta, state[None], self.scale_u(U)[None], states=True
-        )
-        y = self.unscale_y(ys[0])
-        ok = bool(np.all(np.isfinite(y)))
-        big = float(np.abs(X[0]).max()) if X[0].size else 0.0
-        ok = ok and big < 1e12
-        msg = (
-            "The simulation reached the end of the time span."
-            if ok
-            else "The simulation diverged (states non-finite or beyond 1e12)."
-        )
+        U = as_2d(u, "u", allow_1d=True) if m else np.zeros((_steps(t), 0))
+        if U.shape[1] != m:
+            raise DataError(f"Expected {m} input column(s), got {U.shape[1]}.")
+        K, start, Y = len(U), 0, None
+        if x0 is None and init_window is not None:
+            if y is None:
+                raise DataError("init_window needs the measured outputs y of that window.")
+            Y = as_2d(y, "y", allow_1d=True)
+            if len(Y) != K:
+                raise DataError(f"u has {K} samples but y has {len(Y)}.")
+            x0 = self.initial_state(U, Y, int(init_window))
+            start = self.structure.run_start(int(init_window))
+        sim = free_run(self, U[start:], x0)
         times = np.arange(K) * (self.dt or 1.0) if t is None else np.asarray(t, float)
-        return Simulation(times, X[0], y, U, ok, msg)
-
-    def _simulate_measured(self, u: Any, x0: Any, t: Any, options: dict) -> Simulation:
-        if t is None:
-            raise DataError("A measured-state system needs the times t to simulate over.")
-        if x0 is None:
-            raise DataError("A measured-state system needs its initial state x0.")
-        if self.n_inputs and u is None:
-            raise DataError(f"This system has {self.n_inputs} input(s); pass u.")
-        structure, theta, n = self.structure, self.theta, self.n_states
-        F, _ = structure.split(theta)
-        lib = structure.lib_f
-        active = np.flatnonzero(structure.free_f.any(axis=0))
-        Fa = F[:, active]
-
-        def rhs(z: np.ndarray) -> np.ndarray:
-            return Fa @ lib.transform_points(z[None, :])[0][active]
-
-        def jac(z: np.ndarray) -> np.ndarray:
-            return Fa @ lib.jacobian(z[None, :])[0][active][:, :n]
-
-        res = simulate_model(
-            rhs,
-            jac,
-            x0,
-            t,
-            u,
-            discrete=self.time == "discrete",
-            state_scale=self.state_scale,
-            **options,
-        )
-        if self.output_equation and len(res.t):
-            res.y = self.g(0.0, res.x, res.u if self.n_inputs else None)
-        return res
+        if start:  # before the first simulated sample: the measured outputs, the lag windows
+            windows = self.structure.lag_states(self.scale_u(U[:start]), self.scale_y(Y[:start]))
+            sim.x = np.vstack([windows, sim.x])
+            sim.y = np.vstack([Y[:start], sim.y])
+        sim.t, sim.u = times, U
+        return sim
 
     # --------------------------------------------------------------- printing
     def equations(
@@ -410,15 +438,42 @@ class TaylorSystem:
         return system_to_dict(self)
 
     @classmethod
-    def from_dict(cls, d: Any, where: str = "system") -> TaylorSystem:
-        """A system from `to_dict`'s output; a `ModelFileError` names the first bad field."""
-        return cls(**system_from_dict(d, where))
+    def from_dict(cls, d: Any, where: str = "system", *, prefix: str = "system") -> TaylorSystem:
+        """A system from `to_dict`'s output; a `ModelFileError` names the first bad field
+        (``where`` is the file, ``prefix`` the system's place in it)."""
+        return cls(**system_from_dict(d, where, prefix))
 
     # ----------------------------------------------------------------- copies
     @property
     def is_lagged(self) -> bool:
-        """Whether the state is a window of lagged outputs and inputs (NARX form)."""
-        return isinstance(self.structure, LaggedStructure)
+        """Whether the init window holds the state outright (a window of lagged outputs and
+        inputs, the NARX form), so that a free run starts after it."""
+        return self._window_held()
+
+
+def _scaling(structure: Any, vectors: dict[str, Any]) -> Scaling:
+    """A `Scaling` from the four vectors given one by one (each defaulting to no scaling)."""
+    known = {"u_offset", "u_scale", "y_offset", "y_scale"}
+    if set(vectors) - known:
+        raise TypeError(f"Unknown argument(s) {sorted(set(vectors) - known)} for TaylorSystem.")
+    m, p = structure.m, structure.p
+    base = Scaling.identity(m, p)
+    return Scaling(**{k: base.__dict__[k] if vectors.get(k) is None else vectors[k] for k in known})
+
+
+def _check_init_window(w: Any, need: int, K: int, n: int) -> int:
+    """``w`` if an init window of ``w`` samples serves ``n`` states on a ``K``-sample record."""
+    if isinstance(w, bool) or not isinstance(w, int | np.integer):
+        raise DataError(f"init_window must be a whole number of samples, got {w!r}.")
+    w = int(w)
+    if w < need or w > K:
+        raise DataError(
+            f"init_window={w} is too short for this model's {n} states: it needs at least "
+            f"{need} samples (and at most the record's {K})."
+            if w < need
+            else f"init_window={w} is longer than the record ({K} samples)."
+        )
+    return w
 
 
 def _steps(t: Any) -> int:

@@ -37,6 +37,7 @@ __all__ = [
     "MAX_MODEL_BYTES",
     "Fields",
     "ModelFileMixin",
+    "document_text",
     "jsonable",
     "read_document",
     "terms_json",
@@ -45,8 +46,10 @@ __all__ = [
 
 FORMAT_NAME = "taylorid-model"
 #: Version 2 added ``"kind"``: ``"state"`` (a `TaylorModel`, as in version 1) or
-#: ``"io"`` (a `TaylorIOModel`); version-1 files are read as kind ``"state"``.
-FORMAT_VERSION = 2
+#: ``"io"`` (a `TaylorIOModel`); version-1 files are read as kind ``"state"``. Version 3
+#: writes an ``"io"`` model as its parameters and its fitted system (``{"params",
+#: "system"}``, `TaylorSystem.to_dict`); versions 1 and 2 still load.
+FORMAT_VERSION = 3
 MAX_MODEL_BYTES = 256 << 20  # a model file larger than this is refused unread
 MAX_BASIS_COLUMNS = 20_000  # columns of one basis a model file may declare
 MAX_DIMENSION = 256  # states, inputs, outputs, lags
@@ -92,6 +95,17 @@ def write_document(
 
     ``inputs`` are files the path must not be (the data the model came from).
     """
+    text = document_text(kind, section, diagnostics, provenance)
+    atomic_write_text(path, text, inputs=inputs)
+
+
+def document_text(
+    kind: str,
+    section: dict[str, Any],
+    diagnostics: dict[str, Any],
+    provenance: dict[str, Any] | None = None,
+) -> str:
+    """The JSON text of a version-`FORMAT_VERSION` file holding one model's ``section``."""
     from .._version import __version__
 
     doc = {
@@ -106,8 +120,7 @@ def write_document(
             **(provenance or {}),
         },
     }
-    text = json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n"
-    atomic_write_text(path, text, inputs=inputs)
+    return json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n"
 
 
 def terms_json(lib: MonomialLibrary) -> list[dict[str, Any]]:
@@ -219,12 +232,19 @@ class ModelFileMixin:
     ) -> None:
         """Write the fitted model to a versioned JSON file, atomically (`write_document`).
 
-        A failed write leaves an existing file untouched; ``inputs`` are files
-        the path must not be (the data the model came from).
+        The text is read back by this kind's reader before it is written: a model
+        that would not load is refused here (`ModelFileError` naming the field), and
+        nothing is written. A failed write leaves an existing file untouched;
+        ``inputs`` are files the path must not be (the data the model came from).
         """
         section = self.to_dict()  # type: ignore[attr-defined]
         diagnostics = self.diagnostics_  # type: ignore[attr-defined]
-        write_document(path, self.file_kind, section, diagnostics, provenance, inputs=inputs)
+        text = document_text(self.file_kind, section, diagnostics, provenance)
+        try:
+            type(self).from_dict(json.loads(text)["model"], Path(path).name)
+        except ModelFileError as exc:
+            raise ModelFileError(f"Not written, it would not read back: {exc}") from None
+        atomic_write_text(path, text, inputs=inputs)
 
     @classmethod
     def load(cls, path: str | Path) -> Any:

@@ -1,75 +1,95 @@
-"""The model-file section of a `TaylorIOModel` (format version 2, ``"kind": "io"``).
+"""The model-file section of a `TaylorIOModel` (``"kind": "io"``).
 
-`io_section` turns a fitted model into plain JSON values; `io_parts` checks
-every field (type, shape, finiteness, cross-lengths, printable names) with
-`Fields` and refuses with one line naming the field. The basis size implied
-by the declared dimensions and degrees is checked against the budget before
-any basis is built. Nothing is evaluated: `TaylorIOModel.from_dict` rebuilds
-the model from the numbers and names returned here.
+Format 3 writes the estimator's parameters and its fitted system, ``{"params": ...,
+"system": system_.to_dict()}``: the one serialiser, whose reader is the one that
+`TaylorSystem` runs on itself when it is built, so every model a fit returns reads
+back. `io_params` checks the parameters field by field and by the estimator's own
+rules. `io_parts` reads the sections of format 2 (the fit's attributes beside the
+structure), which still load.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
-from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._systemdict import (
+from ..basis._terms import Term
+from ..dynamics._system import TaylorSystem
+from ..dynamics._systemdict import read_linear
+from ..exceptions import ModelFileError
+from ..files._modelfile import MAX_DIMENSION, Fields, jsonable
+from ..structures import (
+    LaggedStructure,
+    StateSpaceStructure,
     read_branches,
-    read_linear,
-    read_structure_terms,
-    structure_terms_json,
+    read_hysteresis,
 )
-from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 from ._init import state_space_bases
 from ._lagged import lagged_basis
 
-__all__ = ["io_parts", "io_section"]
+__all__ = ["io_params", "io_parts", "io_section", "read_io_model"]
+
+
+def read_io_model(cls: Any, section: Any, where: str) -> Any:
+    """A fitted ``cls`` (`TaylorIOModel`) from a format-3 or a format-2 ``model`` section."""
+    if isinstance(section, dict) and "system" in section:
+        r = Fields(section, where)
+        params = io_params(r.sub("params"), list(cls._param_names()))
+        system = TaylorSystem.from_dict(r.get("system"), where, prefix="model.system")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FutureWarning)  # an old degrees spelling
+                return cls.from_system(system, **params)
+        except (ValueError, TypeError) as exc:
+            raise ModelFileError(f"{where}: field 'model.params' {exc}") from None
+    parts = io_parts(section, where)
+    expected = parts.pop("feature_names")
+    model = cls.from_parts(**parts)
+    if list(model.feature_names_) != expected:
+        raise ModelFileError(
+            f"{where}: field 'model.feature_names' do not match the basis the other "
+            f"fields describe."
+        )
+    model.provenance_ = {}
+    return model
 
 
 def io_section(model: Any) -> dict[str, Any]:
-    """The model's section of a version-2 file (plain lists, numbers and strings)."""
-    form = model.form_
-    d: dict[str, Any] = {
-        "structure": model.structure,
-        "time": model.time,
-        "dt": model.dt_,
-        "degrees": [int(v) for v in model.degrees_ if v != 1],  # the Taylor terms' degrees
-        "include_bias": bool(model.include_bias),
-        "feedthrough": bool(model.feedthrough),
-        "nonlinear_output": bool(model.nonlinear_output),
-        "substeps": int(model.substeps),
-        "n_states": int(model.n_states_),
-        "input_names": list(model.input_names_),
-        "output_names": list(model.output_names_),
-        "u_mean": model.u_mean_.tolist(),
-        "u_std": model.u_std_.tolist(),
-        "y_mean": model.y_mean_.tolist(),
-        "y_std": model.y_std_.tolist(),
-        "feature_names": list(model.feature_names_),
-    }
-    terms = terms_json(form.lib if isinstance(form, LaggedStructure) else form.lib_f)
-    if terms:
-        d["extra_terms"] = terms
-    if isinstance(form, LaggedStructure):
-        d["lags"] = [form.na, form.nb]
-        d["coef"] = form.unpack(model.theta_).tolist()
-        d["free"] = form.free.astype(int).tolist()
-        d.update(structure_terms_json(form, model.theta_))
-    else:
-        F, G = form.unpack(model.theta_)
-        lin = model.linear_
-        d.update(structure_terms_json(form, model.theta_))
-        d.update(
-            coef=F.tolist(),
-            free=form.free_f.astype(int).tolist(),
-            coef_output=G.tolist(),
-            free_output=form.free_g.astype(int).tolist(),
-            output_feature_names=list(model.output_feature_names_),
-            linear={k: getattr(lin, k).tolist() for k in ("A", "B", "C", "D", "Q", "R", "S")},
-        )
-    return d
+    """The model's section of a format-3 file: its parameters and its system."""
+    params = {}
+    for k, v in model.get_params(deep=False).items():
+        if k == "extra_terms" and v is not None:
+            v = [t.to_dict() if isinstance(t, Term) else t for t in v]
+        params[k] = jsonable(v)
+    return {"params": params, "system": model.system_.to_dict()}
+
+
+def io_params(r: Fields, names: list[str]) -> dict[str, Any]:
+    """The estimator's parameters of a format-3 section, by name: only known names, each a
+    JSON number, string, boolean, null or a list of those (``extra_terms``: terms)."""
+    out: dict[str, Any] = {}
+    for key, v in r.m.items():
+        if key not in names:
+            raise r.fail(
+                str(key)[:40], f"is not a parameter of TaylorIOModel ({', '.join(names)})."
+            )
+        if key == "extra_terms" and v is not None:
+            out[key] = r.terms(key, MAX_DIMENSION * MAX_DIMENSION) or None
+            continue
+        if isinstance(v, list):
+            if len(v) > MAX_DIMENSION or not all(
+                isinstance(x, int | float | str | bool) for x in v
+            ):
+                raise r.fail(key, "must be a short list of numbers or names.")
+            v = tuple(v)
+        elif not (v is None or isinstance(v, int | float | str | bool)):
+            raise r.fail(key, "must be a number, a name, true, false or null.")
+        if isinstance(v, str) and len(v) > 40:
+            raise r.fail(key, "is too long a name for a parameter value.")
+        out[key] = v
+    return out
 
 
 def io_parts(section: Any, where: str) -> dict[str, Any]:
@@ -129,7 +149,11 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
         form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed_eff)
         if form.n != n:
             raise r.fail("n_states", f"is {n}, but lags {[na, nb]} give {form.n}.")
-        form, theta = read_branches(r, form, form.pack(Theta))
+        if r.has("hysteresis"):
+            raise r.fail("hysteresis", "has no place in the lagged form (it is a latent state).")
+        theta = form.pack(Theta)
+        if r.has("branches"):
+            form, theta = read_branches(r, form, theta)
         params["lags"] = (na, nb)
     else:
         lib_f, lib_g = state_space_bases(n, m, tuple(degrees), bias, terms, feed, nlo)
@@ -143,9 +167,12 @@ def io_parts(section: Any, where: str) -> dict[str, Any]:
             dt=dt, substeps=substeps, feedthrough=feed,
         )  # fmt: skip
         theta = form.pack(F, G)
-        form, theta = read_structure_terms(r, form, theta)
-    if getattr(form, "kinds", ()):
-        params["branches"] = form.kinds
+        if r.has("branches"):
+            form, theta = read_branches(r, form, theta)
+        if r.has("hysteresis"):
+            form, theta = read_hysteresis(r, form, theta)
+    if form.branch_kinds:
+        params["branches"] = form.branch_kinds
     return {
         "params": params,
         "form": form,

@@ -17,17 +17,17 @@ from typing import Any
 import numpy as np
 
 from ..basis._library import MonomialLibrary
-from ..dynamics._linear import (
+from ..dynamics._initial import WindowEstimator
+from ..exceptions import DataError
+from ..simulation._linear import (
     LinearStateSpace,
     StabilityWarning,
     balance_states,
     d2c,
     kalman_smoother,
 )
-from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._windows import make_windows, simulate_windows, window_mse
-from ..exceptions import DataError
-from ..solvers._lm import levenberg_marquardt
+from ..simulation._windows import make_windows, simulate_windows, window_mse
+from ..structures import StateSpaceStructure
 from ..utils._memory import SHARE, available_memory
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import ROUND, passed_stress_test, refine, start_excerpt
@@ -37,7 +37,6 @@ __all__ = [
     "held_out_free_run",
     "init_state",
     "lstsq_scaled",
-    "run_start",
     "state_space_bases",
     "window_state",
 ]
@@ -294,7 +293,7 @@ def held_out_free_run(
         U, Y = scaled[r]
         w = max(protocol_window(len(Y)), form.n)
         x0 = window_state(form, theta, linear, U, Y, w)
-        k0 = run_start(form, w)
+        k0 = form.run_start(w)
         ys = simulate_windows(form, theta, x0[None], U[None, k0:], bound=bound)[0][0]
         ys = np.vstack([Y[:k0], ys])  # the init window itself, never a held-out block's
         errs += [np.mean((ys[sl] - Y[sl]) ** 2) for _, _, sl, rr in held if rr == r]
@@ -570,41 +569,15 @@ def lstsq_scaled(Phi: np.ndarray, T: np.ndarray) -> np.ndarray:
     return (coef / s[:, None]).T
 
 
-def run_start(form: Any, w: int) -> int:
-    """The first sample a free run simulates after an init window of ``w`` samples: 0 for
-    a state-space form (`window_state` gives its state at sample 0), ``w`` for the lagged
-    form (its state at sample ``w`` is the measured lag window; before it, measured)."""
-    return int(w) if isinstance(form, LaggedStructure) else 0
-
-
 def window_state(
-    form: StateSpaceStructure | LaggedStructure,
+    form: Any,
     theta: np.ndarray,
     linear: LinearStateSpace | None,
     U: np.ndarray,
     Y: np.ndarray,
     w: int,
 ) -> np.ndarray:
-    """The (scaled) state that best explains the first ``w`` samples of scaled ``U``, ``Y``.
-
-    State form: the linear model's Kalman smoother over the window gives a
-    start, then Gauss-Newton on the model's own simulated outputs over the
-    window (exact sensitivities with respect to ``x0``). Lagged form: the
-    window holds the lags themselves, so the state at sample ``w`` is read
-    from it.
-    """
-    if isinstance(form, LaggedStructure):
-        # the window at sample w holds y[w-1..w-na], u[w-1..]: all inside the init window
-        pad = lambda a: np.vstack([a[:w], np.zeros((1, a.shape[1]))])  # noqa: E731 (unread row)
-        return form.lag_states(pad(U), pad(Y))[w]
-    x0 = kalman_smoother(linear, U[:w], Y[:w])[0]
-    x0 = np.r_[x0, np.zeros(form.n - len(x0))]  # a hysteresis state starts at 0
-    bound = 10.0 * max(float(np.abs(x0).max()), 10.0)
-
-    def fun(x: np.ndarray, jac: bool):
-        ys, dx, _ = simulate_windows(form, theta, x[None], U[None, :w], wrt_x0=jac, bound=bound)
-        r = (ys[0] - Y[:w]).reshape(-1)
-        return r, (dx[0].reshape(len(r), -1) if jac else None)
-
-    x0, _ = levenberg_marquardt(fun, x0, max_iter=30, patience=30)
-    return x0
+    """The (scaled) state that best explains the first ``w`` samples of scaled ``U``, ``Y``:
+    the fitted system's own estimator (`WindowEstimator`), run on a candidate before it
+    is a system."""
+    return WindowEstimator(linear).estimate(form, theta, U, Y, w)

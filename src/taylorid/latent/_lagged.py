@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from ..basis._library import MonomialLibrary
-from ..dynamics._structures import LaggedStructure
-from ..dynamics._windows import make_windows
 from ..exceptions import DataError
+from ..simulation._windows import make_windows
 from ..solvers._frols import frols
+from ..structures import LaggedStructure
 from ._init import BOUND_FACTOR, LONG_FACTOR, held_out_free_run, lstsq_scaled
 from ._settings import FitPlan, Settings
 

@@ -32,17 +32,18 @@ from typing import Any
 import numpy as np
 
 from ..basis._library import n_features
-from ..dynamics._record import IOSimulation, Record, as_records, is_io_data
-from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._sums import dask_client, run_location
+from ..dynamics._scaling import Scaling
 from ..dynamics._system import TaylorSystem
-from ..exceptions import DataError, ModelFileError
+from ..exceptions import DataError
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
+from ..simulation._record import IOSimulation, Record, as_records, is_io_data
+from ..simulation._sums import dask_client, run_location
+from ..structures import LaggedStructure, StateSpaceStructure
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
-from ._file import io_parts, io_section
-from ._init import init_state, run_start, window_state
+from ._file import io_section, read_io_model
+from ._init import init_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
 from ._prune import prune_choice
@@ -273,12 +274,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
         choice = prune_choice(settings, refine_and_select(settings, candidates, plan, diag), diag)
-        degrees = {k: (1,) if k.startswith("linear") else settings.degrees for k in choice.refined}
-        self.degrees_ = degrees[choice.name]  # as the file says
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         self.candidates_ = {
-            name: sibling(self, name, form, theta, degrees[name])
-            for name, (form, theta) in choice.refined.items()
+            name: sibling(self, name, form, theta) for name, (form, theta) in choice.refined.items()
         }
         return self
 
@@ -291,15 +289,22 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def _set_scaling(self, records: list) -> None:
         U = np.vstack([r.u for r in records])
         Y = np.vstack([r.y for r in records])
-        self.u_mean_, self.u_std_ = _spread(U, self.input_names_, "Input")
-        self.y_mean_, self.y_std_ = _spread(Y, self.output_names_, "Output")
+        u_mean, u_std = _spread(U, self.input_names_, "Input")
+        y_mean, y_std = _spread(Y, self.output_names_, "Output")
         _check_distinct(U, Y, self.input_names_, self.output_names_)
+        self.scaling_ = Scaling(u_mean, u_std, y_mean, y_std)
+
+    # the scaling's vectors, under the names of the estimator's attributes
+    u_mean_ = property(lambda self: self.scaling_.u_offset)
+    u_std_ = property(lambda self: self.scaling_.u_scale)
+    y_mean_ = property(lambda self: self.scaling_.y_offset)
+    y_std_ = property(lambda self: self.scaling_.y_scale)
 
     def _scale_u(self, U: np.ndarray) -> np.ndarray:
-        return (U - self.u_mean_) / self.u_std_
+        return self.scaling_.scale_u(U)
 
     def _scale_y(self, Y: np.ndarray) -> np.ndarray:
-        return (Y - self.y_mean_) / self.y_std_
+        return self.scaling_.scale_y(Y)
 
     @classmethod
     def from_parts(
@@ -322,56 +327,66 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         model.dt_ = float(dt)
         model.input_names_, model.output_names_ = list(names[0]), list(names[1])
         model.n_inputs_, model.n_outputs_ = len(names[0]), len(names[1])
-        model.u_mean_, model.u_std_ = scales["u_mean"], scales["u_std"]
-        model.y_mean_, model.y_std_ = scales["y_mean"], scales["y_std"]
+        model.scaling_ = Scaling(
+            scales["u_mean"], scales["u_std"], scales["y_mean"], scales["y_std"]
+        )
         if linear is not None:
             model.linear_ = linear
         model._set_fitted(form, theta, {}, 0.0)
         return model
 
     @classmethod
-    def from_dict(cls, section: Any, where: str = "model") -> TaylorIOModel:
-        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse)."""
-        parts = io_parts(section, where)
-        expected = parts.pop("feature_names")
-        model = cls.from_parts(**parts)
-        if list(model.feature_names_) != expected:
-            raise ModelFileError(
-                f"{where}: field 'model.feature_names' do not match the basis the other "
-                f"fields describe."
-            )
+    def from_system(cls, system: TaylorSystem, **params: Any) -> TaylorIOModel:
+        """A fitted estimator around ``system``: what a format-3 file holds, or a system
+        built by hand (``params`` are the estimator's; the structure's own kind is kept)."""
+        model = cls(**params)
+        check_settings(model)
+        model.dt_ = float(system.dt or 1.0)
+        model.input_names_, model.output_names_ = (
+            list(system.input_names),
+            list(system.output_names),
+        )
+        model.n_inputs_, model.n_outputs_ = system.n_inputs, system.n_outputs
+        model.scaling_ = system.scaling
+        if system.linear is not None:
+            model.linear_ = system.linear
+        model._adopt(system, {})
         model.provenance_ = {}
         return model
 
+    @classmethod
+    def from_dict(cls, section: Any, where: str = "model") -> TaylorIOModel:
+        """A fitted model from a ``model`` section, checked field by field (`to_dict`'s inverse).
+
+        Format 3 (``params`` and ``system``) and format 2 (the fit's fields) sections.
+        """
+        return read_io_model(cls, section, where)
+
     def _set_fitted(self, form, theta, diag, seconds) -> None:
-        self.form_ = form
-        self.theta_ = theta
-        if isinstance(form, StateSpaceStructure):
-            self.coef_, self.coef_output_ = form.unpack(theta)
-            self.n_states_ = form.n
-            names = [f"x{i + 1}" for i in range(form.n)]
-            self.state_names_ = names
-            self.feature_names_ = form.lib_f.get_feature_names(names + self._u_sym())
-            zg = names + (self._u_sym() if self.feedthrough else [])
-            self.output_feature_names_ = form.lib_g.get_feature_names(zg)
-        else:
-            Theta = form.unpack(theta)
-            self.coef_ = self.coef_output_ = Theta
-            self.n_states_ = form.n
-            self.state_names_ = form.state_names(self._y_sym(), self._u_sym())
-            self.feature_names_ = form.lib.get_feature_names(
-                form.regressor_names(self._y_sym(), self._u_sym())
-            )
-            self.output_feature_names_ = self.feature_names_
         diag["fit_seconds"] = seconds
+        system = TaylorSystem(
+            form, theta, input_names=self.input_names_, output_names=self.output_names_,
+            state_names=form.state_names(self._y_sym(), self._u_sym()), time=self.time,
+            dt=self.dt_, scaling=self.scaling_, linear=getattr(self, "linear_", None),
+            substeps=int(self.substeps),
+        )  # fmt: skip
+        self._adopt(system, diag)
+
+    def _adopt(self, system: TaylorSystem, diag: dict) -> None:
+        """Every fitted attribute from ``system``: the structure, its coefficients, names."""
+        form, theta = system.structure, system.theta
+        self.form_, self.theta_ = form, theta
+        self.n_states_ = form.n
+        self.state_names_ = list(system.state_names)
+        basis = form.equation_rows(theta)[0][2]  # the state equation's: the fitted degrees
+        self.degrees_ = tuple(int(d) for d in basis.degrees_ if d != 0)
+        self.coef_, self.coef_output_ = form.coefficient_matrices(theta)
+        self.feature_names_, self.output_feature_names_ = form.feature_names(
+            self.state_names_, self._u_sym(), self._y_sym()
+        )
         diag["n_parameters"] = int(form.n_params)
         self.diagnostics_ = diag
-        self._system = TaylorSystem(
-            form, theta, input_names=self.input_names_, output_names=self.output_names_,
-            state_names=self.state_names_, time=self.time, dt=self.dt_, u_offset=self.u_mean_,
-            u_scale=self.u_std_, y_offset=self.y_mean_, y_scale=self.y_std_,
-            linear=getattr(self, "linear_", None), substeps=int(self.substeps),
-        )  # fmt: skip
+        self._system = system
 
     @property
     def system_(self) -> TaylorSystem:
@@ -389,14 +404,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
         """The state at sample 0 that best explains the first ``init_window`` samples.
 
-        In scaled coordinates: the linear model's smoother, then Gauss-Newton on the
-        model's own outputs; for the lagged form, the lags read from the window.
+        In scaled coordinates: the system's initial-state estimator
+        (`TaylorSystem.initial_state`): the linear model's smoother, then Gauss-Newton on
+        the model's own outputs; for the lagged form, the lags read from the window.
         """
-        check_is_fitted(self, "theta_")
-        U = self._scale_u(as_2d(u, "u", allow_1d=True))
-        Y = self._scale_y(as_2d(y, "y", allow_1d=True))
-        w = _check_init_window(int(init_window), self.min_init_window, len(Y), self.n_states_)
-        return window_state(self.form_, self.theta_, getattr(self, "linear_", None), U, Y, w)
+        return self.system_.initial_state(u, y, init_window)
 
     def rest_state(self, u: Any = None) -> np.ndarray:
         """The equilibrium for a constant input (default zero): where a record at rest starts.
@@ -409,15 +421,18 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     @property
     def min_init_window(self) -> int:
         """Fewest samples an init window needs: the state dimension, or the longest lag."""
-        check_is_fitted(self, "theta_")
-        if isinstance(self.form_, LaggedStructure):
-            return max(self.form_.na, self.form_.nb)
-        return self.n_states_
+        return self.system_.min_init_window
 
     def simulate(
-        self, u: Any, *, x0: Any = None, y: Any = None, init_window: int | None = None
+        self,
+        u: Any,
+        *,
+        t: Any = None,
+        x0: Any = None,
+        y: Any = None,
+        init_window: int | None = None,
     ) -> IOSimulation:
-        """Free-run simulation for inputs ``u`` (K, m).
+        """Free-run simulation for inputs ``u`` (K, m): `TaylorSystem.simulate`.
 
         The initial state is ``x0`` (scaled coordinates), or estimated from the
         first ``init_window`` samples of ``u`` and ``y`` (`initial_state`),
@@ -427,28 +442,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         """
         check_is_fitted(self, "theta_")
         u, y, init_window = _unpack(u, y, init_window)
-        U = as_2d(u, "u", allow_1d=True)
-        if U.shape[1] != self.n_inputs_:
-            raise DataError(f"Expected {self.n_inputs_} input column(s), got {U.shape[1]}.")
-        K = len(U)
-        start = 0
-        Y = None
-        if x0 is None and init_window is not None:
-            if y is None:
-                raise DataError("init_window needs the measured outputs y of that window.")
-            Y = as_2d(y, "y", allow_1d=True)
-            if len(Y) != K:
-                raise DataError(f"u has {K} samples but y has {len(Y)}.")
-            x0 = self.initial_state(U, Y, int(init_window))
-            start = run_start(self.form_, init_window)  # before it, the measured outputs
-        if start:
-            sim = self.system_.simulate(U[start:], x0)
-            sim.t, sim.u = np.arange(K) * self.dt_, U
-            windows = self.form_.lag_states(self._scale_u(U[:start]), self._scale_y(Y[:start]))
-            sim.x = np.vstack([windows, sim.x])  # the lag windows the init window holds
-            sim.y = np.vstack([Y[:start], sim.y])  # before the first simulated sample, measured
-            return sim
-        return self.system_.simulate(U, x0)
+        return self.system_.simulate(u, t=t, x0=x0, y=y, init_window=init_window)
 
     def predict(
         self,
@@ -508,18 +502,6 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 #: A column whose deviation is below this fraction of its largest magnitude is constant
 #: to working precision (rounding of a constant gives about 1e-16): nothing to identify.
 CONSTANT = 1e-12
-
-
-def _check_init_window(w: int, need: int, K: int, n: int) -> int:
-    """``w`` if an init window of ``w`` samples serves ``n`` states on a ``K``-sample record."""
-    if w < need or w > K:
-        raise DataError(
-            f"init_window={w} is too short for this model's {n} states: it needs at least "
-            f"{need} samples (and at most the record's {K})."
-            if w < need
-            else f"init_window={w} is longer than the record ({K} samples)."
-        )
-    return w
 
 
 def _check_distinct(U: np.ndarray, Y: np.ndarray, u_names: list, y_names: list) -> None:

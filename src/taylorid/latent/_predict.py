@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 
 from ..dynamics._observer import predict_ahead
-from ..dynamics._structures import StateSpaceStructure
 from ..exceptions import DataError
 from ..utils._validation import as_2d
 
@@ -52,7 +51,7 @@ def predict_k_step(model: Any, u: Any, y: Any, init_window: int | None, horizon:
     system = model.system_
     Us, Ys = system.scale_u(U), system.scale_y(Y)
     x0 = None
-    if isinstance(model.form_, StateSpaceStructure):
+    if not system.is_lagged:  # latent states: the init window's estimate starts the filter
         x0 = model.initial_state(U, Y, int(init_window or model.min_init_window))
     Q, R = noise_covariances(model)
     hs = tuple(int(h) for h in horizon) if many else int(horizon)

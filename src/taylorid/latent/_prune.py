@@ -36,11 +36,15 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from ..dynamics._branches import add_branches
-from ..dynamics._hysteresis import HystereticStructure, with_hysteresis
-from ..dynamics._structures import LaggedStructure, StateSpaceStructure
-from ..dynamics._sums import WindowSums
-from ..dynamics._windows import make_windows
+from ..simulation._sums import WindowSums
+from ..simulation._windows import make_windows
+from ..structures import (
+    HystereticStructure,
+    LaggedStructure,
+    StateSpaceStructure,
+    add_branches,
+    with_hysteresis,
+)
 from ._settings import Settings
 from ._stages import passed_stress_test, refine, ridge_weights
 

@@ -27,10 +27,16 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._branches import START_WEIGHT, add_branches
-from ..dynamics._hysteresis import START_SHAPE, add_hysteresis, hysteresis_trajectory, loop
-from ..dynamics._structures import LaggedStructure
-from ..dynamics._windows import Windows
+from ..simulation._windows import Windows
+from ..structures import (
+    START_SHAPE,
+    START_WEIGHT,
+    LaggedStructure,
+    add_branches,
+    add_hysteresis,
+    hysteresis_trajectory,
+    loop,
+)
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
 
@@ -312,7 +318,7 @@ def _reason(chosen: str, errors: dict[str, float], bounded: set[str]) -> str:
     )
 
 
-def sibling(model: Any, name: str, form: Any, theta: np.ndarray, degrees: tuple[int, ...]) -> Any:
+def sibling(model: Any, name: str, form: Any, theta: np.ndarray) -> Any:
     """Another refined candidate of ``model``'s fit as a fitted model (same data and scaling).
 
     The fitted model itself for its own candidate; otherwise a new estimator of the
@@ -324,10 +330,9 @@ def sibling(model: Any, name: str, form: Any, theta: np.ndarray, degrees: tuple[
     other = type(model)(**model.get_params())
     for key in ("dt_", "input_names_", "output_names_", "n_inputs_", "n_outputs_"):
         setattr(other, key, getattr(model, key))
-    for key in ("u_mean_", "u_std_", "y_mean_", "y_std_", "linear_"):
+    for key in ("scaling_", "linear_"):
         if hasattr(model, key):
             setattr(other, key, getattr(model, key))
-    other.degrees_ = degrees
     diag = {k: v for k, v in model.diagnostics_.items() if k not in ("candidates", "selection")}
     diag.update(model.diagnostics_["candidates"][name])
     other._set_fitted(form, theta, diag, model.diagnostics_["fit_seconds"])

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._branches import check_branch_kinds
-from ..dynamics._windows import Windows
 from ..exceptions import DataError
+from ..simulation._windows import Windows
+from ..structures import check_branch_kinds
 
 __all__ = ["OVERRULE", "FitPlan", "Settings", "check_settings"]
 

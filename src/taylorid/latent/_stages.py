@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._sums import WindowSums, windows_per_chunk
-from ..dynamics._windows import (
+from ..exceptions import DataError
+from ..simulation._sums import WindowSums, windows_per_chunk
+from ..simulation._windows import (
     Windows,
     count_windows,
     make_windows,
@@ -23,7 +24,6 @@ from ..dynamics._windows import (
     simulate_windows,
     window_mse,
 )
-from ..exceptions import DataError
 from ..solvers._lm import JacobianSchedule, levenberg_marquardt_sums
 from ..utils._memory import check_budget
 from ._settings import FitPlan, Settings

@@ -24,14 +24,14 @@ from typing import Any
 import numpy as np
 from scipy import fft as sp_fft
 
-from ..dynamics._kernels import lti_recursion
-from ..dynamics._linear import (
+from ..exceptions import DataError
+from ..simulation._kernels import lti_recursion
+from ..simulation._linear import (
     LinearStateSpace,
     StabilityWarning,
     kalman_smoother,
     reflect_unstable,
 )
-from ..exceptions import DataError
 
 __all__ = [
     "LinearStateSpace",

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._record import SimulationResult
 from ..files._safe import png_bytes
+from ..simulation._record import SimulationResult
 from ._validation import MeasuredStateModel, ResidualAnalysis, ValidationReport, residual_analysis
 
 __all__ = [

@@ -15,8 +15,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..dynamics.simulation import SimulationResult
 from ..exceptions import DataError, SamplingWarning
+from ..simulation._integrate import SimulationResult
 from ..utils._validation import as_2d, check_is_fitted, check_time
 from . import metrics
 
@@ -186,7 +186,7 @@ def validate_states(
     with warnings.catch_warnings():  # tt was checked (and warned about) once, above
         warnings.simplefilter("ignore", SamplingWarning)
         measured, predicted = model.one_step(X, U, tt, x_dot)
-        sim = model.simulate(X[0], tt, U, **simulate_kwargs)
+        sim = model.simulate(U, t=tt, x0=X[0], **simulate_kwargs)
     one = metrics.nrmse(measured, predicted)
     k = len(sim.t)
     rows = free_run_rows(model.state_names_, X[:k], sim.x, "state")

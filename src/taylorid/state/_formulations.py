@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._record import Record
 from ..exceptions import DataError
+from ..simulation._record import Record
 from ..utils._validation import as_2d, check_time
 
 __all__ = [

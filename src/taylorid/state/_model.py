@@ -11,6 +11,7 @@ sources on the same path. Printing is `taylorid.printing`'s, assessment
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -18,13 +19,13 @@ import numpy as np
 
 from ..basis._library import ActiveBasis, MonomialLibrary, term_support
 from ..differentiation._estimators import Differentiator, get_differentiator
-from ..dynamics._record import SimulationResult
 from ..dynamics._system import TaylorSystem
 from ..exceptions import DataError
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..reporting._printing import EquationsMixin
 from ..reporting._validation import ValidationReport, validate_states
+from ..simulation._record import SimulationResult
 from ..solvers._fitting import solve_equations
 from ..solvers._solvers import LeastSquares, Solver, get_solver
 from ..utils._optional import is_dask
@@ -455,42 +456,37 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
     # ------------------------------------------------------------- simulation
     def simulate(
         self,
-        x0: Any,
-        t: Any,
         u: Any = None,
-        *,
-        hold: str = "cubic",
-        method: str = "LSODA",
-        rtol: float = 1e-6,
-        atol: float | None = None,
-        bound: Any = None,
-        max_nfev: int | None = None,
-        substeps: int = 1,
+        *args: Any,
+        t: Any = None,
+        x0: Any = None,
+        y: Any = None,
+        init_window: int | None = None,
+        **options: Any,
     ) -> SimulationResult:
         """Free-run simulation from ``x0`` over the times ``t`` driven by ``u``.
 
+        The signature of `TaylorSystem.simulate` and `TaylorIOModel.simulate`; the
+        former ``simulate(x0, t, u)`` still works, with a `DeprecationWarning`.
+
         Parameters
         ----------
-        x0 : array (n,)
-            Initial state.
-        t : array (K,)
-            Sample times (for a discrete model, only their count matters).
         u : array (K, m), callable ``u(t)``, or None
             Input samples or function.
-        hold : {"cubic", "linear", "zoh"}
-            Input between samples: a cubic spline through the samples
-            (default; smooth, so stiff models integrate quickly), straight
-            lines, or held (zero-order hold).
-        method : str
-            ``solve_ivp`` method (default ``"LSODA"``, which handles stiff
-            models), or ``"rk4"`` (fixed step, ``substeps`` per sample).
-        rtol, atol : float
-            Tolerances; ``atol`` defaults to ``1e-9`` times the training state scale.
-        bound : float or array (n,), optional
-            Stop when ``|x_i|`` exceeds it; default 10 times the largest
-            ``|x_i|`` seen in training.
-        max_nfev : int, optional
-            Evaluation budget (default ``2000 * len(t)``).
+        t : array (K,)
+            Sample times (for a discrete model, only their count matters).
+        x0 : array (n,)
+            Initial state (measured states: the record's first row, say).
+        y, init_window : None
+            For latent states only: a measured-state model starts from ``x0``.
+        **options
+            ``hold`` ({"cubic", "linear", "zoh"}, default "cubic": the input between
+            samples, a cubic spline, straight lines or held), ``method`` (a
+            ``solve_ivp`` method, default "LSODA", which handles stiff models, or
+            "rk4" with ``substeps`` per sample), ``rtol`` (1e-6), ``atol`` (1e-9
+            times the training state scale), ``bound`` (stop when ``|x_i|`` exceeds
+            it; default 10 times the largest ``|x_i|`` in training), ``max_nfev``
+            (default ``2000 * len(t)``).
 
         Returns
         -------
@@ -498,11 +494,19 @@ class TaylorModel(ModelFileMixin, EquationsMixin, ParamsMixin):
             ``t``, ``x``, ``y`` (if an output equation was fitted), ``success``, ``message``.
         """
         check_is_fitted(self)
+        if args or (x0 is None and u is not None and not self.n_inputs_):
+            u, t, x0 = _former_arguments(u, args, t, x0)
+        if y is not None or init_window is not None:
+            raise DataError(
+                "A measured-state model starts from its measured state x0; y and init_window "
+                "are for latent-state models."
+            )
         if self.n_inputs_ and u is None:
             raise DataError(f"This model has {self.n_inputs_} input(s); pass u.")
-        options = {"hold": hold, "method": method, "rtol": rtol, "atol": atol, "bound": bound}
-        options.update(max_nfev=max_nfev, substeps=substeps)
-        return self.system_.simulate(u, x0, t=t, **options)
+        unknown = set(options) - {"hold", "method", "rtol", "atol", "bound", "max_nfev", "substeps"}
+        if unknown:
+            raise TypeError(f"Unknown simulation option(s) {sorted(unknown)}.")
+        return self.system_.simulate(u, t=t, x0=x0, **options)
 
     # ------------------------------------------------------------------ system
     @property
@@ -538,3 +542,16 @@ def _names(*specs: tuple[Sequence[str] | None, Any, Any, str]) -> tuple[list[str
         names = list(given) if given else (column_names(original) if original is not None else None)
         out.append(names or [f"{stem}{i + 1}" for i in range(k)])
     return tuple(out)
+
+
+def _former_arguments(u: Any, args: tuple, t: Any, x0: Any) -> tuple[Any, Any, Any]:
+    """``u``, ``t``, ``x0`` of a call in the former order ``simulate(x0, t, u)``, warned."""
+    warnings.warn(
+        "TaylorModel.simulate(x0, t, u) is deprecated: call simulate(u, t=t, x0=x0).",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    old = (u, *args)
+    if len(old) > 3 or x0 is not None:
+        raise TypeError("simulate(x0, t, u) takes at most three positional arguments.")
+    return (old[2] if len(old) > 2 else None), (old[1] if len(old) > 1 else t), old[0]

@@ -26,8 +26,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..basis._library import MonomialLibrary
-from ..dynamics._structures import StateSpaceStructure
-from ..dynamics.simulation import clip_states, rk4_sensitivity_step, substep_inputs
+from ..simulation._integrate import clip_states, rk4_sensitivity_step, substep_inputs
+from ..structures import StateSpaceStructure
 
 __all__ = ["RefineResult", "refine_simulation_error", "simulate_sensitivities"]
 

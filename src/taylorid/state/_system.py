@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from ..basis._library import MonomialLibrary
-from ..dynamics._structures import StateSpaceStructure
 from ..dynamics._system import TaylorSystem
+from ..structures import StateSpaceStructure
 
 __all__ = ["cached_system", "measured_system"]
 

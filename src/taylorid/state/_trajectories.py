@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics._record import Record
 from ..exceptions import DataError
+from ..simulation._record import Record
 from ..utils._validation import (
     as_2d,
     as_list,

@@ -463,7 +463,7 @@ def noise_study(
                     d, valid = est(xn[:, :4], fit.t)
                     deriv = metrics.nrmse(fit.x_dot[valid, :4], d[valid])
                 one = metrics.nrmse(val.x_dot[:, :4], model.predict(val.x[:, :4], val.x[:, 4:5]))
-                sim = model.simulate(val.x[0, :4], val.t, vn[:, 4:5])
+                sim = model.simulate(vn[:, 4:5], t=val.t, x0=val.x[0, :4])
             k = len(sim.t)
             free = float(metrics.nrmse(val.x[:k, 0], sim.x[:, 0])[0]) if k > 10 else float("inf")
             row: dict[str, Any] = {"estimator": name, "noise": noise}

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from ..basis._library import MonomialLibrary
 from ..design import signals
-from ..dynamics.simulation import input_function
+from ..simulation._integrate import input_function
 
 __all__ = [
     "Duffing",

@@ -23,10 +23,9 @@ MOVED = {
     "streaming": "solvers.streaming",
     "fitting": "solvers._fitting",
     "frols": "solvers._frols",
-    "forms": "dynamics._structures",
-    "simulation": "dynamics.simulation",
-    "simerror": "dynamics._windows",
-    "records": "dynamics._record",
+    "forms": "structures",
+    "simerror": "simulation._windows",
+    "records": "simulation._record",
     "model": "state._model",
     "trajectories": "state._trajectories",
     "formulations": "state._formulations",
@@ -50,8 +49,8 @@ MOVED = {
     "iotasks": "cli._io_jobs",
     "sampling": "design.sampling",
 }
-# ``taylorid.basis``, ``.differentiation``, ``.solvers`` and ``.files`` are packages now,
-# and hold every public name their modules had.
+# ``taylorid.basis``, ``.differentiation``, ``.solvers``, ``.files`` and ``.simulation`` are
+# packages now, and hold every public name their modules had.
 
 
 class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):

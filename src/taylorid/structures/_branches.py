@@ -28,12 +28,15 @@ that have a nonzero derivative (a ``sign`` branch could never learn its directio
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..basis._terms import get_term_kind
-from ._structures import LaggedStructure, StateSpaceStructure
+from ..files._modelfile import MAX_DIMENSION, Fields
+from ._base import builtin
+from ._lagged import LaggedStructure
+from ._state_space import StateSpaceStructure
 
 __all__ = [
     "BRANCH_KINDS",
@@ -42,6 +45,7 @@ __all__ = [
     "add_branches",
     "branch_shape",
     "check_branch_kinds",
+    "read_branches",
 ]
 
 #: Kinds a branch may be: registered, with a derivative that is not zero everywhere, and with
@@ -129,6 +133,21 @@ class _BranchTerms:
         dv[:, :, self._ob : self._ob + r] += Wd
         return v, dv
 
+    @property
+    def branch_kinds(self) -> tuple[str, ...]:
+        """The kinds of the branches, in order."""
+        return tuple(self.kinds)
+
+    def branches_json(self, theta: np.ndarray) -> dict[str, Any]:
+        """The branches as JSON values: kinds, ``W``, ``V``, ``b``."""
+        W, V, b = self.branches(theta)
+        return {"kinds": list(self.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
+
+    def _kernel_branch_tuple(self, Fb: Any) -> tuple[np.ndarray, tuple]:
+        """The coefficient matrix and the kernels' branch tuple ``(W, V, b, offsets)``."""
+        M, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in Fb[:4])
+        return M, (Wb, Vb, bb, int(self._oW), int(self._oV), int(self._ob))
+
     def _branch_slopes(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``W diag(h') `` at ``z`` (B, rows, r): times ``V'`` the branches' Jacobian."""
         W, V, b = self.branches(theta)
@@ -149,6 +168,7 @@ class _BranchTerms:
         return out
 
 
+@builtin
 @dataclass
 class BranchedStructure(_BranchTerms, StateSpaceStructure):
     """``x+ = F phi([x, u]) + W h(V'[x, u] + b)``; ``y = G psi([x, u])`` (see the module).
@@ -175,9 +195,25 @@ class BranchedStructure(_BranchTerms, StateSpaceStructure):
 
     kinds: tuple[str, ...] = ()
 
+    kind: ClassVar[str] = "branched"
+
     def __post_init__(self) -> None:
         super().__post_init__()
         self._init_branches(self.n, self.n + self.m)
+
+    def kernel_branches(self, F: Any) -> tuple[np.ndarray, tuple]:
+        return self._kernel_branch_tuple(F)
+
+    def stacked_rows(self, F: Any) -> np.ndarray:
+        """``[F W]``: the Taylor coefficients, then the branches' weights."""
+        return np.hstack([F[0], F[1]])
+
+    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
+        return {**super().to_dict(theta), "branches": self.branches_json(theta)}
+
+    @classmethod
+    def from_dict(cls, r: Fields, frame: dict[str, Any]) -> tuple[Any, np.ndarray]:
+        return read_branches(r, *StateSpaceStructure.read_base(r, frame))
 
     # ---------------------------------------------------------------- params
     def pack(self, F: np.ndarray, G: np.ndarray, branches: tuple | None = None) -> np.ndarray:
@@ -209,6 +245,7 @@ class BranchedStructure(_BranchTerms, StateSpaceStructure):
         return fx + Wd @ V[:n].T, fu + Wd @ V[n:].T, gx, gu
 
 
+@builtin
 @dataclass
 class BranchedLaggedStructure(_BranchTerms, LaggedStructure):
     """The lagged form with branches: ``y[k] = Theta phi(z) + W h(V' z + b)``, ``z`` its
@@ -235,9 +272,25 @@ class BranchedLaggedStructure(_BranchTerms, LaggedStructure):
 
     kinds: tuple[str, ...] = ()
 
+    kind: ClassVar[str] = "branched-lagged"
+
     def __post_init__(self) -> None:
         super().__post_init__()
         self._init_branches(self.p, self.lib.n_features_in_)
+
+    def kernel_branches(self, Theta: Any, over: int) -> tuple[np.ndarray, tuple]:
+        return self._kernel_branch_tuple(Theta)
+
+    def stacked_rows(self, Fb: Any) -> np.ndarray:
+        """``[Theta W]``: the Taylor coefficients, then the branches' weights."""
+        return np.hstack([Fb[0], Fb[1]])
+
+    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
+        return {**super().to_dict(theta), "branches": self.branches_json(theta)}
+
+    @classmethod
+    def from_dict(cls, r: Fields, frame: dict[str, Any]) -> tuple[Any, np.ndarray]:
+        return read_branches(r, *LaggedStructure.read_base(r, frame))
 
     def pack(self, Theta: np.ndarray, branches: tuple | None = None) -> np.ndarray:
         W, V, b = branches if branches is not None else self.zero_branches()
@@ -297,39 +350,57 @@ def add_branches(
     ``b`` to zero: the model it extends, to that relative size (where a fit starts). A
     model file gives all three.
     """
+    if form.kind not in _BRANCHED:
+        raise ValueError(
+            f"A {form.kind} structure takes no branches (only {', '.join(_BRANCHED)})."
+        )
     r = len(kinds)
     if W is None or np.ndim(W) == 0:
         W = np.full((branch_shape(form)[0], r), START_WEIGHT if W is None else float(W))
     b = np.zeros(r) if b is None else b
-    V = np.asarray(V, float)
-    if isinstance(form, LaggedStructure):
-        out = BranchedLaggedStructure(form.na, form.nb, form.m, form.p, form.lib, form.Theta0,
-                                      form.free, form.feedthrough, kinds=tuple(kinds))  # fmt: skip
-        return out, out.pack(form.unpack(theta), (W, V, b))
+    return _BRANCHED[form.kind](form, theta, tuple(kinds), (W, np.asarray(V, float), b))
+
+
+def _branched_state_space(form: Any, theta: np.ndarray, kinds: tuple, branches: tuple) -> tuple:
     out = BranchedStructure(
-        form.n,
-        form.m,
-        form.p,
-        form.lib_f,
-        form.lib_g,
-        form.F0,
-        form.G0,
-        form.free_f,
-        form.free_g,
-        continuous=form.continuous,
-        dt=form.dt,
-        substeps=form.substeps,
-        feedthrough=form.feedthrough,
-        kinds=tuple(kinds),
-    )
+        form.n, form.m, form.p, form.lib_f, form.lib_g, form.F0, form.G0, form.free_f,
+        form.free_g, continuous=form.continuous, dt=form.dt, substeps=form.substeps,
+        feedthrough=form.feedthrough, kinds=kinds,
+    )  # fmt: skip
     F, G = form.unpack(theta)
-    return out, out.pack(F, G, (W, V, b))
+    return out, out.pack(F, G, branches)
+
+
+def _branched_lagged(form: Any, theta: np.ndarray, kinds: tuple, branches: tuple) -> tuple:
+    out = BranchedLaggedStructure(form.na, form.nb, form.m, form.p, form.lib, form.Theta0,
+                                  form.free, form.feedthrough, kinds=kinds)  # fmt: skip
+    return out, out.pack(form.unpack(theta), branches)
+
+
+#: The plain structures that take branches, by kind, and how.
+_BRANCHED = {
+    StateSpaceStructure.kind: _branched_state_space,
+    LaggedStructure.kind: _branched_lagged,
+}
 
 
 def branch_shape(form: StateSpaceStructure | LaggedStructure) -> tuple[int, int]:
     """Branches on ``form``: how many equations they enter (rows of ``W``) and how many
     variables their directions weigh (rows of ``V``): the states and ``[x, u]``, or a
     lagged form's outputs and regressors."""
-    if isinstance(form, LaggedStructure):
-        return form.p, form.lib.n_features_in_
-    return form.n, form.n + form.m
+    return form.branch_shape()
+
+
+def read_branches(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
+    """``form`` and ``theta`` with the file's ``branches``, every field checked: kinds among
+    `BRANCH_KINDS`, ``W``, ``V``, ``b`` of their shapes."""
+    sub = r.sub("branches")
+    kinds = sub.get("kinds")
+    if not isinstance(kinds, list) or not 1 <= len(kinds) <= MAX_DIMENSION:
+        raise sub.fail("kinds", f"must be a list of 1 to {MAX_DIMENSION} branch kinds.")
+    for i, k in enumerate(kinds):
+        if not isinstance(k, str) or k not in BRANCH_KINDS:
+            raise sub.fail(f"kinds[{i}]", f"must be one of {', '.join(BRANCH_KINDS)}.")
+    (rows, over), k = branch_shape(form), len(kinds)
+    W, V, b = sub.array("W", (rows, k)), sub.array("V", (over, k)), sub.array("b", (k,))
+    return add_branches(form, theta, tuple(kinds), V, W, b)

@@ -7,11 +7,11 @@ Taylor bases and their Jacobians, the output and its sensitivity, the state
 update with its sensitivity, RK4 substeps in continuous time, the state clip)
 as one Numba-compiled loop, with the windows spread over the cores.
 
-It applies to `StateSpaceStructure` with monomial bases (no extra terms, whose
-kinds are Python callables), and to `BranchedStructure` with ``tanh`` branches;
-to `HystereticStructure` on those; and to `LaggedStructure` over monomials, with
-``tanh`` branches too (`BranchedLaggedStructure`). Every other structure takes the
-NumPy path. Numba
+A structure says which compiled program runs it (its ``kernel()``: ``"state"`` for a
+state space over monomial bases, with ``tanh`` branches and a hysteresis state if
+any; ``"lagged"`` for the lagged form over monomials) and gives that program's
+arguments (``kernel_arguments``); one whose ``kernel()`` is None, as a structure with
+extra terms or a user's own, takes the NumPy path. Numba
 is optional (the ``fast`` extra): without it, or with ``TAYLORID_KERNEL=numpy``
 in the environment, or under `use_kernel("numpy")`, the NumPy path runs. The
 two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
@@ -25,8 +25,6 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
-
-from ._structures import LaggedStructure
 
 __all__ = [
     "KERNELS",
@@ -117,15 +115,13 @@ def kernel_threads() -> int:
     return int(numba.get_num_threads())
 
 
+#: The compiled programs, by the name a structure's ``kernel()`` gives.
+PROGRAMS = {"state": 0, "lagged": 1}
+
+
 def kernel_applies(form: Any) -> bool:
-    """Whether the compiled kernel can run ``form``: a state space or a lagged form over
-    monomials only, with tanh branches if any."""
-    if isinstance(form, LaggedStructure):
-        libs: tuple = (form.lib,)
-    else:
-        libs = (getattr(form, "lib_f", None), getattr(form, "lib_g", None))
-    plain = all(lib is not None and not lib.terms_ for lib in libs)
-    return plain and all(k == "tanh" for k in getattr(form, "kinds", ()))
+    """Whether the compiled kernel can run ``form``: its ``kernel()`` names a program."""
+    return form.kernel() in PROGRAMS
 
 
 def run_windows(
@@ -161,54 +157,10 @@ def run_windows(
             np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1)))  # fmt: skip
     tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states),
             int(first), *out)  # fmt: skip
-    if isinstance(form, LaggedStructure):
-        body, extra = _lagged_arguments(form, F)
-        _compiled()[1](*head, *body, *tail, *extra)
-    else:
-        body, extra = _state_arguments(form, F, G)
-        _compiled()[0](*head, *body, *tail, *extra)
+    body, extra = form.kernel_arguments(F, G)
+    _compiled()[PROGRAMS[form.kernel()]](*head, *body, *tail, *extra)
     y, dy, X, xf = out
     return y, (dy if jac else None), (X if states else xf)
-
-
-def _branch_arguments(form: Any, Fb: Any, rows: int, over: int) -> tuple[np.ndarray, tuple]:
-    """The coefficient matrix and the kernels' branch tuple ``(W, V, b, offsets)`` (empty
-    branches for a structure without)."""
-    if not isinstance(Fb, tuple):
-        return Fb, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0)
-    M, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in Fb[:4])
-    return M, (Wb, Vb, bb, int(form._oW), int(form._oV), int(form._ob))
-
-
-def _state_arguments(form: Any, F: Any, G: np.ndarray) -> tuple[tuple, tuple]:
-    """`_run`'s arguments for a state-space structure (between the head and the tail)."""
-    n, m = form.n, form.m
-    hy = (False, np.zeros(n + m), 0.0, 0.0, 0, 0)
-    if hasattr(form, "hysteresis"):  # a `HystereticStructure`'s (c, beta, gamma) last
-        c, beta, gamma = F[4]
-        hy = (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
-              int(form._oc), int(form._obeta))  # fmt: skip
-    F, br = _branch_arguments(form, F, n, n + m)
-    ints = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    body = (np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(G, dtype=float),
-            ints(form.lib_f.powers_), ints(form.lib_g.powers_), ints(form._rf), ints(form._cf),
-            ints(form._rg), ints(form._cg), bool(form.feedthrough and m), bool(form.continuous),
-            float(form.dt / form.substeps), int(form.substeps))  # fmt: skip
-    return body, (br, hy)
-
-
-def _lagged_arguments(form: Any, Fb: Any) -> tuple[tuple, tuple]:
-    """`_run_lagged`'s arguments for a lagged form: its coefficients, basis, free entries,
-    and where each regressor comes from (``zmap``: a window entry, or ``-1 - i`` for
-    ``u_i[k]``)."""
-    n, m, ny = form.n, form.m, form.na * form.p
-    feed = bool(form.feedthrough and m and form.nb)
-    zmap = np.r_[np.arange(ny), -1 - np.arange(m if feed else 0), np.arange(ny, n)]
-    Theta, br = _branch_arguments(form, Fb, form.p, len(zmap))
-    ints = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    body = (np.ascontiguousarray(Theta, dtype=float), ints(form.lib.powers_), ints(form._r),
-            ints(form._c), ints(zmap), int(ny), int(form.nu_lags))  # fmt: skip
-    return body, (br,)
 
 
 def _outputs(B: int, W: int, n: int, p: int, P: int, jac: bool, states: bool, first: int) -> tuple:
@@ -244,7 +196,7 @@ def lti_recursion(M: np.ndarray, drive: np.ndarray, X0: np.ndarray) -> np.ndarra
 def hysteresis_loop(
     drive: np.ndarray, beta: float, gamma: float, continuous: bool, dt: float, small: float
 ) -> np.ndarray | None:
-    """The compiled recursion of `taylorid.dynamics._hysteresis.loop` (the same scalar
+    """The compiled recursion of `taylorid.structures._hysteresis.loop` (the same scalar
     steps), or None where the NumPy path runs: the caller then runs its own loop."""
     if active_kernel() != "numba":
         return None

@@ -29,16 +29,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..basis._library import MonomialLibrary
-from ._branches import BranchedStructure
-from ._kernels import hysteresis_loop
-from ._loop import loop_steps
-from ._structures import StateSpaceStructure
+from ..files._modelfile import Fields
+from ..simulation._kernels import hysteresis_loop
+from ..simulation._loop import loop_steps
+from ._base import builtin
+from ._branches import BranchedStructure, read_branches
+from ._state_space import StateSpaceStructure
 
-__all__ = ["HystereticStructure", "add_hysteresis", "hysteresis_trajectory", "with_hysteresis"]
+__all__ = [
+    "HystereticStructure",
+    "add_hysteresis",
+    "hysteresis_trajectory",
+    "read_hysteresis",
+    "with_hysteresis",
+]
 
 #: ``theta``'s shape entries (`shape_parameters`) are read clipped to this magnitude.
 CLIP = 300.0
@@ -50,6 +59,7 @@ SMALL_A = 1e-4
 START_SHAPE = (0.75, 0.25)
 
 
+@builtin
 @dataclass
 class HystereticStructure(BranchedStructure):
     """`BranchedStructure` whose last state is a Bouc-Wen hysteresis (see the module).
@@ -68,6 +78,8 @@ class HystereticStructure(BranchedStructure):
     >>> form.n, form.rate(np.array([[0.0, 0.4]]), np.array([[1.0]]), theta).round(4)
     (2, array([[0.3   , 0.5088]]))
     """
+
+    kind: ClassVar[str] = "hysteretic"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -170,6 +182,42 @@ class HystereticStructure(BranchedStructure):
         return [("eta", eta), ("a", f"{beta:.{precision}g} |v| {g} v sign({z})"),
                 ("v", body or "0")]  # fmt: skip
 
+    # ------------------------------------------------------------ the contract
+    def linear_states(self) -> int:
+        """The states beside the hysteresis: the linear model it extends."""
+        return self.n - 1
+
+    def kernel_hysteresis(self, F: Any) -> tuple:
+        """The kernel's hysteresis arguments: ``(c, beta, gamma)`` and where theta holds them."""
+        c, beta, gamma = F[4]
+        return (True, np.ascontiguousarray(c, dtype=float), float(beta), float(gamma),
+                int(self._oc), int(self._obeta))  # fmt: skip
+
+    def stacked_rows(self, F: Any) -> np.ndarray:
+        """``[F W e]``: the Taylor coefficients, the branches' weights, and ``eta``'s unit
+        column in ``z``'s row."""
+        return np.hstack([F[0], F[1], np.eye(len(F[0]))[:, -1:]])
+
+    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
+        """The Taylor state space, its branches (if any) and the hysteresis: ``c``, the
+        loop's shape as theta holds it (``shape``: every value the fit can reach reads
+        back, the limits where ``beta`` and ``gamma`` vanish or ``cosh q = sinh q`` in
+        floating point included) and ``beta``, ``gamma`` for the reader's eye."""
+        d = StateSpaceStructure.to_dict(self, theta)
+        if self.kinds:
+            d["branches"] = self.branches_json(theta)
+        c, beta, gamma = self.hysteresis(theta)
+        shape = theta[self._obeta : self._obeta + 2]
+        d["hysteresis"] = {"c": c.tolist(), "shape": shape.tolist(), "beta": beta, "gamma": gamma}
+        return d
+
+    @classmethod
+    def from_dict(cls, r: Fields, frame: dict[str, Any]) -> tuple[Any, np.ndarray]:
+        form, theta = StateSpaceStructure.read_base(r, frame)
+        if r.has("branches"):
+            form, theta = read_branches(r, form, theta)
+        return read_hysteresis(r, form, theta)
+
     def hysteresis_label(self, theta: np.ndarray, names: list[str], precision: int = 4) -> str:
         """``eta = v - a z, a = 0.5 |v| + 0.3 v sign(z), v = 0.2 x2 + 0.1 u~``, as text."""
         return ", ".join(f"{k} = {v}" for k, v in self.hysteresis_parts(theta, names, precision))
@@ -246,9 +294,9 @@ def add_hysteresis(
         continuous=form.continuous, dt=form.dt, substeps=form.substeps,
         feedthrough=form.feedthrough,
     )  # fmt: skip
-    kinds, branches = (), None
-    if isinstance(form, BranchedStructure):  # no weight on z's row, no direction along z
-        kinds, (W, V, b) = form.kinds, form.branches(theta)
+    kinds, branches = form.branch_kinds, None
+    if kinds:  # no weight on z's row, no direction along z
+        W, V, b = form.branches(theta)
         branches = (np.vstack([W, np.zeros((1, len(kinds)))]), np.insert(V, n, 0.0, axis=0), b)
     c = np.insert(np.asarray(direction, float), n, 0.0)
     return with_hysteresis(wide, wide.pack(F, G), c, beta, gamma, kinds=kinds, branches=branches)
@@ -262,16 +310,54 @@ def with_hysteresis(
     gamma: float,
     kinds: tuple[str, ...] = (),
     branches: tuple | None = None,
+    shape: np.ndarray | None = None,
 ) -> tuple[HystereticStructure, np.ndarray]:
     """``form`` read as a `HystereticStructure`: its last state is the hysteresis (as a
-    model file holds it), driven along ``c`` (n + m), with branches of ``kinds``."""
+    model file holds it), driven along ``c`` (n + m), with branches of ``kinds``.
+    ``shape`` (the loop's ``(p, q)`` as theta holds them), where given, is taken as it is
+    instead of ``beta`` and ``gamma``: the exact parameters, every value reachable."""
     out = HystereticStructure(
         form.n, form.m, form.p, form.lib_f, form.lib_g, form.F0, form.G0, form.free_f,
         form.free_g, continuous=form.continuous, dt=form.dt, substeps=form.substeps,
         feedthrough=form.feedthrough, kinds=tuple(kinds),
     )  # fmt: skip
     F, G = form.unpack(theta)
-    return out, out.pack(F, G, branches, (np.asarray(c, float), beta, gamma))
+    if shape is None:
+        return out, out.pack(F, G, branches, (np.asarray(c, float), beta, gamma))
+    theta = out.pack(F, G, branches)
+    theta[out._oc : out._obeta] = np.asarray(c, float)
+    theta[out._obeta : out._obeta + 2] = shape
+    return out, theta
+
+
+def read_hysteresis(r: Fields, form: Any, theta: np.ndarray) -> tuple[Any, np.ndarray]:
+    """``form`` (a state space, branched or not) with the file's ``hysteresis`` as its last
+    state, every field checked.
+
+    A file holds the loop's shape as theta does (``shape``, finite numbers): any value
+    reads back. Files written before it hold ``beta`` and ``gamma`` alone, which must make
+    a bounded loop (``beta > |gamma|``)."""
+    sub = r.sub("hysteresis")
+    n, m = form.n, form.m
+    if n < 2:
+        raise r.fail("hysteresis", "needs at least one state beside the hysteresis (the last).")
+    c = sub.array("c", (n + m,))
+    kinds = form.branch_kinds
+    branches = form.branches(theta) if kinds else None
+    if sub.has("shape"):
+        shape = sub.array("shape", (2,))
+        out, theta = with_hysteresis(form, theta, c, 0.0, 0.0, kinds, branches, shape=shape)
+        _, beta, gamma = out.hysteresis(theta)
+        for key, value in (("beta", beta), ("gamma", gamma)):  # the reader's copies agree
+            if key in sub.m and not math.isclose(sub.number(key), value, rel_tol=1e-12):
+                raise sub.fail(
+                    key, f"is {sub.number(key):g}, but the loop's shape gives {value:g}."
+                )
+        return out, theta
+    beta, gamma = sub.number("beta"), sub.number("gamma")
+    if not beta > abs(gamma):
+        raise sub.fail("beta", f"must exceed |gamma| = {abs(gamma):g} (a bounded loop).")
+    return with_hysteresis(form, theta, c, beta, gamma, kinds, branches)
 
 
 def hysteresis_trajectory(

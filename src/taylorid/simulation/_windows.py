@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from ._integrate import clip_states
 from ._kernels import active_kernel, kernel_applies, kernel_threads, run_windows
-from .simulation import clip_states
 
 __all__ = [
     "STOP_FIRST",
