@@ -49,7 +49,8 @@ print(fric.equations(precision=3, min_contribution=1e-3))
 
 # %%
 # Free run on the validation record: the friction term carries the stick-slip.
-sims = {name: mdl.simulate(uv, t=tv, x0=xv[0]) for name, mdl in (("cubic", poly), ("friction", fric))}
+models = (("cubic", poly), ("friction", fric))
+sims = {name: mdl.simulate(uv, t=tv, x0=xv[0]) for name, mdl in models}
 for name, sim in sims.items():
     k = len(sim.t)
     err = ti.metrics.nrmse(xv[:k, 1:], sim.x[:, 1:])[0]
