@@ -162,3 +162,28 @@ def test_at_most_17_entries_at_the_top_level():
     # 14 subpackages, one per concern, beside __init__, _version and exceptions
     entries = [p.name for p in ROOT.iterdir() if p.name != "__pycache__"]
     assert len(entries) <= 17, sorted(entries)
+
+
+def test_the_layout_guide_names_every_module_and_only_real_ones():
+    """docs/guide/layout.md's map is true to the code: each subpackage's row names each of
+    its modules (in backticks), every private module it names exists, and its layers are
+    `LAYERS`' order."""
+    import re
+
+    guide = (ROOT.parents[1] / "docs" / "guide" / "layout.md").read_text()
+    rows = re.findall(r"^\| (\d+) \| `(\w+)/` \| (.*) \|$", guide, flags=re.M)
+    assert rows, "no package rows in the layout guide"
+    layer = {pkg: i for i, layer_set in enumerate(LAYERS) for pkg in layer_set}
+    problems = []
+    for number, pkg, text in rows:
+        if layer.get(pkg) != int(number):
+            problems.append(f"{pkg}/ is layer {number} in the guide, {layer.get(pkg)} in LAYERS")
+        files = {p.stem for p in (ROOT / pkg).glob("*.py") if p.stem != "__init__"}
+        named = set(re.findall(r"`(\w+)`", text))
+        problems += [f"{pkg}/{f}.py is not in the guide's row" for f in sorted(files - named)]
+        ghosts = {n for n in named if n.startswith("_")} - files
+        problems += [f"the guide names {pkg}/{n}.py, which does not exist" for n in sorted(ghosts)]
+    on_disk = {p.name for p in ROOT.iterdir() if p.is_dir() and p.name != "__pycache__"}
+    missing = on_disk - {pkg for _, pkg, _ in rows}
+    assert not missing, f"subpackages without a row in the guide: {sorted(missing)}"
+    assert problems == []

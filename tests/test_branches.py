@@ -6,7 +6,7 @@ import pytest
 import taylorid as ti
 from taylorid import DataError, MonomialLibrary
 from taylorid.dynamics import simulate_windows
-from taylorid.latent._init import state_space_bases
+from taylorid.latent._taylor import state_space_bases
 from taylorid.simulation._kernels import kernel_applies, use_kernel
 from taylorid.structures import (
     BRANCH_KINDS,

@@ -8,7 +8,7 @@ import pytest
 import taylorid as ti
 from taylorid import DataError
 from taylorid.dynamics import simulate_windows
-from taylorid.latent._init import state_space_bases
+from taylorid.latent._taylor import state_space_bases
 from taylorid.simulation._kernels import use_kernel
 from taylorid.structures import (
     HystereticStructure,

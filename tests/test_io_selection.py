@@ -6,8 +6,8 @@ import numpy as np
 
 from taylorid import TaylorIOModel
 from taylorid.dynamics import StateSpaceStructure
-from taylorid.latent._init import state_space_bases
 from taylorid.latent._stages import MAX_GROWTH, local_growth, split_records
+from taylorid.latent._taylor import state_space_bases
 from taylorid.simulation._linear import LinearStateSpace, balance_states, kalman_smoother
 
 

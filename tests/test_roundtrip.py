@@ -99,7 +99,7 @@ def test_a_candidate_of_lower_degree_than_asked_reads_back(fits, tmp_path):
     """The case a user met on a short record: the estimator asked for degrees (1, 2, 3),
     the selection returned the model of degrees (1, 2). The file holds that model's own
     basis, and it reads back as the model of degrees (1, 2)."""
-    from taylorid.latent._init import state_space_bases
+    from taylorid.latent._taylor import state_space_bases
     from taylorid.structures import StateSpaceStructure
 
     model, u, y = fits["state form, given order"]

@@ -10,8 +10,8 @@ import pytest
 import taylorid as ti
 import taylorid.simulation._sums as sums_mod
 from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
-from taylorid.latent._init import state_space_bases
 from taylorid.latent._stages import optimiser_bytes
+from taylorid.latent._taylor import state_space_bases
 from taylorid.simulation._sums import WindowSums, chunk_windows, windows_per_chunk
 from taylorid.solvers._lm import levenberg_marquardt, levenberg_marquardt_sums
 

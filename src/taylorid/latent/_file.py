@@ -26,8 +26,8 @@ from ..structures import (
     read_branches,
     read_hysteresis,
 )
-from ._init import state_space_bases
 from ._lagged import lagged_basis
+from ._taylor import state_space_bases
 
 __all__ = ["io_params", "io_parts", "io_section", "read_io_model"]
 

@@ -17,8 +17,9 @@ from ..exceptions import DataError
 from ..simulation._windows import make_windows
 from ..solvers._frols import frols
 from ..structures import LaggedStructure
-from ._init import BOUND_FACTOR, LONG_FACTOR, held_out_free_run, lstsq_scaled
+from ._plan import BOUND_FACTOR, LONG_FACTOR, held_out_free_run
 from ._settings import FitPlan, Settings
+from ._taylor import lstsq_scaled
 
 __all__ = ["LAGGED_WINDOW", "init_lagged", "lagged_basis", "lagged_directions"]
 

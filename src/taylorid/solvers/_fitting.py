@@ -2,7 +2,7 @@
 and output equations over block sources and return the coefficients with their statistics.
 
 (The input-output estimator's first Taylor terms are a small in-memory least squares of
-their own, `taylorid.latent._init.lstsq_scaled`.)"""
+their own, `taylorid.latent._taylor.lstsq_scaled`.)"""
 
 from __future__ import annotations
 
