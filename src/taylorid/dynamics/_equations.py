@@ -72,25 +72,28 @@ def _variables(system: Any) -> tuple[list[str], list[str]]:
 
 
 def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
-    """``(left-hand side, coefficient row, library, equation index)`` of every equation."""
-    s = system.structure
-    F, G = s.split(system.theta)
-    if isinstance(F, tuple):  # a branched structure's (F, W, V, b): the branches' weights last
-        eta = [np.eye(len(F[0]))[:, -1:]] if hasattr(s, "hysteresis") else []  # then eta
-        F = np.hstack([F[0], F[1], *eta])
+    """``(left-hand side, coefficient row, library, equation index)`` of every equation,
+    from the structure's own rows (`Structure.equation_rows`: the branches' weights and a
+    hysteresis' update last in each state's row)."""
     xs, _ = _variables(system)
     discrete = system.time == "discrete"
+    tilde = "~" if _scaled(system) else ""
+    arg = "[k]" if discrete and _scaled(system) else ""
     out = []
-    if system.is_lagged:
-        return [(f"{nm}~[k]", F[j], s.lib, j) for j, nm in enumerate(system.output_names)]
-    for i, nm in enumerate(xs):
-        out.append((f"{nm}[k+1]" if discrete else f"{nm}'", F[i], s.lib_f, i))
-    if system.output_equation:
-        tilde = "~" if _scaled(system) else ""
-        arg = "[k]" if discrete and _scaled(system) else ""
-        for j, nm in enumerate(system.output_names):
-            out.append((f"{nm}{tilde}{arg}", G[j], s.lib_g, len(xs) + j))
+    for role, coef, lib, i in system.structure.equation_rows(system.theta):
+        if role == "lagged":
+            out.append((f"{system.output_names[i]}~[k]", coef, lib, i))
+        elif role == "state":
+            out.append((f"{xs[i]}[k+1]" if discrete else f"{xs[i]}'", coef, lib, i))
+        elif system.output_equation:
+            out.append((f"{system.output_names[i - len(xs)]}{tilde}{arg}", coef, lib, i))
     return out
+
+
+def _bases(system: Any) -> tuple[Any, Any]:
+    """The basis of the state equations (the one branches enter) and of the outputs'."""
+    rows = system.structure.equation_rows(system.theta)
+    return rows[0][2], rows[-1][2]
 
 
 def equation_rows(system: Any) -> list[tuple[str, str, float]]:
@@ -148,19 +151,19 @@ def _term_argument(term: Any, number: Any) -> str:
 def _branch_names(system: Any, lib: Any, kind: str) -> list[str]:
     """The branches' names as ``f``'s last features (none for other structures or ``g``)."""
     s = system.structure
-    if lib is not getattr(s, "lib_f", getattr(s, "lib", None)):  # the rows branches enter
+    if lib is not _bases(system)[0]:  # the rows branches enter
         return []
     form = {"text": "h{}", "latex": "h_{{{}}}", "python": "h[{}]", "c": "h[{}]"}[kind]
-    kinds = getattr(s, "kinds", ())
+    kinds = s.branch_kinds
     out = [form.format(k + 1 if kind in ("text", "latex") else k) for k in range(len(kinds))]
-    return out + ([r"\eta" if kind == "latex" else "eta"] if hasattr(s, "hysteresis") else [])
+    return out + ([r"\eta" if kind == "latex" else "eta"] if s.has_hysteresis else [])
 
 
 def _branch_code(system: Any, kind: str) -> list[str]:
     """Lines computing the branches ``h`` from ``z`` in Python or C (none without branches)."""
     s = system.structure
-    eta = _eta_code(system, kind) if hasattr(s, "hysteresis") else []
-    if not getattr(s, "kinds", ()):
+    eta = _eta_code(system, kind) if s.has_hysteresis else []
+    if not s.branch_kinds:
         return eta
     _, V, b = s.branches(system.theta)
     num = _py_float if kind == "python" else _c_double
@@ -199,12 +202,12 @@ def _eta_code(system: Any, kind: str) -> list[str]:
 def _branch_lines(system: Any, names: list[str], precision: int, latex: bool) -> list[str]:
     """Each branch's definition, ``h1 = tanh(0.5 x1[k] - 0.2 u~[k] + 0.1)``, as text or LaTeX."""
     s = system.structure
-    eta = [s.hysteresis_label(system.theta, names, precision)] if hasattr(s, "hysteresis") else []
+    eta = [s.hysteresis_label(system.theta, names, precision)] if s.has_hysteresis else []
     if latex and eta:  # eta, a and v: an aligned line each
         parts = s.hysteresis_parts(system.theta, names, precision)
         symbol = {"eta": "\\eta"}
         eta = [f"{symbol.get(k, k)} &= {latex_text(v)} \\\\" for k, v in parts]
-    if not getattr(s, "kinds", ()):
+    if not s.branch_kinds:
         return eta
     if not latex:
         return s.branch_labels(system.theta, names, precision) + eta
@@ -327,10 +330,10 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
 
 
 def _python(system: Any, shown: Any) -> str:
-    s = system.structure
+    lib_f, lib_g = _bases(system)
     xs, us = _variables(system)
-    feats_f = _features(s.lib_f, xs + us, "python") + _branch_names(system, s.lib_f, "python")
-    feats_g = _features(s.lib_g, (xs + us)[: s.lib_g.n_features_in_], "python")
+    feats_f = _features(lib_f, xs + us, "python") + _branch_names(system, lib_f, "python")
+    feats_g = _features(lib_g, (xs + us)[: lib_g.n_features_in_], "python")
     scaled = _scaled(system)
     n = system.n_states
 
@@ -364,7 +367,7 @@ def _python(system: Any, shown: Any) -> str:
         lines.append(f"        {expr(coef, row, feats_f)},  # {lhs!r}")
     lines.append("    ])")
     if system.output_equation:
-        zg = f"np.atleast_1d(x), {u_expr}" if s.lib_g.n_features_in_ > n else "np.atleast_1d(x)"
+        zg = f"np.atleast_1d(x), {u_expr}" if lib_g.n_features_in_ > n else "np.atleast_1d(x)"
         lines += ["", "", "def g(t, x, u):", f"    z = np.concatenate([{zg}]).astype(float)"]
         lines.append("    return " + ("Y_MEAN + Y_STD * " if scaled else "") + "np.array([")
         for lhs, coef, _, row in rows[n:]:
@@ -411,7 +414,6 @@ def _c_extra(term: Any) -> str:
 
 
 def _c(system: Any, shown: Any) -> str:
-    s = system.structure
     n, m, p = system.n_states, system.n_inputs, system.n_outputs
     scaled = _scaled(system)
 
@@ -466,7 +468,8 @@ def _c(system: Any, shown: Any) -> str:
         f"    double z[{n + m}];",
         "    taylorid_z(x, u, z);",
     ]
-    feats_f = features(s.lib_f) + _branch_names(system, s.lib_f, "c")
+    lib_f, lib_g = _bases(system)
+    feats_f = features(lib_f) + _branch_names(system, lib_f, "c")
     lines += _branch_code(system, "c")
     lines += [
         f"    out[{i}] = {body(coef, row, feats_f)};"
@@ -480,7 +483,7 @@ def _c(system: Any, shown: Any) -> str:
         "    taylorid_z(x, u, z);",
     ]
     if system.output_equation:
-        feats_g = features(s.lib_g)
+        feats_g = features(lib_g)
         for j, (_, coef, _, row) in enumerate(rows[n:]):
             value = body(coef, row, feats_g)
             lines.append(

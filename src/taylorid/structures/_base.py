@@ -43,10 +43,13 @@ class Structure(Protocol):
     ``n``, ``m``, ``p`` are the numbers of states, inputs and outputs; ``n_params``
     the length of ``theta``. ``continuous`` says whether `rate` is a derivative
     (stepped by `evaluate` on the sample grid) or the next state. ``kind`` is the
-    name it is registered and saved under.
+    name it is registered and saved under; ``branch_kinds`` the kinds of its branches
+    (``()`` for none) and ``has_hysteresis`` whether its last state is a hysteresis, which
+    the equations' renderer writes out.
     """
 
     kind: ClassVar[str]
+    has_hysteresis: ClassVar[bool]
     n: int
     m: int
     p: int
@@ -149,6 +152,9 @@ CONTRACT = (
     "coefficient_matrices",
 )
 
+#: The attributes a registered structure class must declare (`register_structure` checks them).
+ATTRIBUTES = ("kind", "branch_kinds", "has_hysteresis")
+
 _KINDS: dict[str, type] = {}
 _BUILTIN: set[str] = set()
 
@@ -187,10 +193,11 @@ def register_structure(kind: str, cls: type | None = None, *, replace: bool = Fa
             f"{cls.__name__} declares kind {getattr(cls, 'kind', None)!r}, not {kind!r}."
         )
     missing = [name for name in CONTRACT if not callable(getattr(cls, name, None))]
+    missing += [name for name in ATTRIBUTES if not hasattr(cls, name)]
     if missing:
         raise TypeError(
             f"{cls.__name__} cannot be a structure: it lacks {', '.join(missing)} "
-            f"(the Structure contract: {', '.join(CONTRACT)})."
+            f"(the Structure contract: {', '.join(CONTRACT + ATTRIBUTES)})."
         )
     _KINDS[kind] = cls
     return cls

@@ -80,6 +80,7 @@ class HystereticStructure(BranchedStructure):
     """
 
     kind: ClassVar[str] = "hysteretic"
+    has_hysteresis: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -40,6 +40,7 @@ class LaggedStructure:
     feedthrough: bool = True
 
     kind: ClassVar[str] = "lagged"
+    has_hysteresis: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         self._r, self._c = np.nonzero(self.free)

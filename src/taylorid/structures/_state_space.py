@@ -46,6 +46,7 @@ class StateSpaceStructure:
     feedthrough: bool = True
 
     kind: ClassVar[str] = "state-space"
+    has_hysteresis: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         self._rf, self._cf = np.nonzero(self.free_f)
@@ -225,7 +226,7 @@ class StateSpaceStructure:
         return F
 
     def state_names(self, ys: list[str], us: list[str]) -> list[str]:
-        """``x1 .. xn``: latent states have no names of their own."""
+        """``x1``, ``x2``, ...: latent states have no names of their own."""
         return [f"x{i + 1}" for i in range(self.n)]
 
     def feature_names(
