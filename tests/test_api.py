@@ -45,7 +45,8 @@ def test_the_aliases_deprecated_last_version_are_gone(gone):
 
 
 def test_the_documented_subpackages_export_their_names():
-    for pkg in ("basis", "differentiation", "design", "solvers", "dynamics", "state", "latent"):
+    for pkg in ("basis", "differentiation", "design", "solvers", "simulation", "structures",
+                "dynamics", "state", "latent"):  # fmt: skip
         mod = importlib.import_module(f"taylorid.{pkg}")
         for name in mod.__all__:
             assert hasattr(mod, name), (pkg, name)

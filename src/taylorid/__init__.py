@@ -49,18 +49,14 @@ from .differentiation import (
     list_differentiators,
 )
 from .dynamics import (
-    BranchedLaggedStructure,
-    BranchedStructure,
-    HystereticStructure,
     IOSimulation,
-    LaggedStructure,
     Linearization,
     Record,
+    Scaling,
     Simulation,
     SimulationResult,
-    StateSpaceStructure,
-    Structure,
     TaylorSystem,
+    WindowEstimator,
 )
 from .exceptions import (
     DataError,
@@ -92,6 +88,17 @@ from .state import (
     refine_simulation_error,
     select_model,
 )
+from .structures import (
+    BranchedLaggedStructure,
+    BranchedStructure,
+    HystereticStructure,
+    LaggedStructure,
+    StateSpaceStructure,
+    Structure,
+    register_structure,
+    structure_kinds,
+    unregister_structure,
+)
 from .utils import _compat
 
 __all__ = [
@@ -118,6 +125,7 @@ __all__ = [
     "Ridge",
     "SamplingWarning",
     "SavitzkyGolay",
+    "Scaling",
     "SelectionResult",
     "Simulation",
     "SimulationResult",
@@ -133,6 +141,7 @@ __all__ = [
     "Term",
     "ValidationReport",
     "Whittaker",
+    "WindowEstimator",
     "__version__",
     "differentiation",
     "get_differentiator",
@@ -149,12 +158,15 @@ __all__ = [
     "refine_simulation_error",
     "register_reader",
     "register_solver",
+    "register_structure",
     "register_term_kind",
     "sampling",
     "save_model",
     "select_model",
     "signals",
+    "structure_kinds",
     "term_support",
+    "unregister_structure",
     "validate",
 ]
 

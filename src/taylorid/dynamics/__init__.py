@@ -1,12 +1,11 @@
-"""Dynamics: the fitted system, its structures, records, simulation and simulation windows.
+"""Dynamics: the fitted system, what it holds and how it is written, run and printed.
 
 `TaylorSystem` is what both estimators produce (``system_``) and what simulation,
-linearisation, validation, reports, export and files take. Its equations are a
-`Structure`: `StateSpaceStructure` (states, latent or measured), `BranchedStructure`
-(with branches on learned directions beside the Taylor terms), `HystereticStructure`
-(with a Bouc-Wen hysteresis state too), `LaggedStructure` (the lagged-output form) or
-`BranchedLaggedStructure` (that form with branches).
-`Record` is one experiment's data, `Simulation` every simulation's result.
+linearisation, validation, reports, export and files take. It holds its `Scaling` and
+its initial-state estimator (`WindowEstimator`), so it starts itself from measured
+samples, and it is read back from its own `to_dict` when it is built. Its equations are
+a `Structure` (`taylorid.structures`); it runs on the engine of `taylorid.simulation`.
+The names of those two packages are importable from here too, where they were before.
 """
 
 from ..simulation._integrate import simulate_model, simulate_ode
@@ -37,6 +36,8 @@ from ..structures import (
     add_branches,
     add_hysteresis,
 )
+from ._initial import WindowEstimator
+from ._scaling import Scaling
 from ._system import Linearization, TaylorSystem
 
 __all__ = [
@@ -48,12 +49,14 @@ __all__ = [
     "LinearStateSpace",
     "Linearization",
     "Record",
+    "Scaling",
     "Simulation",
     "SimulationResult",
     "StabilityWarning",
     "StateSpaceStructure",
     "Structure",
     "TaylorSystem",
+    "WindowEstimator",
     "Windows",
     "add_branches",
     "add_hysteresis",

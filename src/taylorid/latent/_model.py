@@ -25,6 +25,7 @@ term selection and the same simulation-error refinement.
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from collections.abc import Sequence
 from typing import Any
@@ -43,6 +44,7 @@ from ..structures import LaggedStructure, StateSpaceStructure
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_section, read_io_model
+from ._given import check_given, init_given
 from ._init import init_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
@@ -226,6 +228,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         dt: float | None = None,
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
+        init_system: TaylorSystem | None = None,
     ) -> TaylorIOModel:
         """Identify the model from input-output records.
 
@@ -239,6 +242,12 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             Sample time (required for ``time="continuous"``; default 1).
         input_names, output_names : sequence of str, optional
             Names for ``equations()`` and the model file.
+        init_system : TaylorSystem, optional
+            A system to refine instead of starting from subspace identification (as
+            MATLAB's ``pem(data, init_sys)``): its structure, any registered kind (a
+            user's own, `register_structure`), its parameters as the start, its scaling
+            and names. Only the refinement by simulation error runs; ``degrees``,
+            ``branches``, ``hysteresis`` and ``prune`` do not apply.
 
         Notes
         -----
@@ -263,12 +272,21 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self.dt_ = float(dt) if dt is not None else 1.0
         self._set_names(records, input_names, output_names)
         self._set_scaling(records)
+        if init_system is not None:
+            given = check_given(init_system, self.n_inputs_, self.n_outputs_)
+            self.scaling_, self.dt_ = given.scaling, float(given.dt or self.dt_)
+            self.input_names_, self.output_names_ = given.input_names, given.output_names
+            settings = dataclasses.replace(settings, branches=(), hysteresis=False, prune=False)
         scaled = [(self._scale_u(r.u), self._scale_y(r.y)) for r in records]
         est, held = split_records(scaled, settings.validation_fraction)
         settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_, client)
         _early_budget(settings, sum(len(e[1]) for e in est))
         diag: dict[str, Any] = {"window_sums": run_location(client)}
-        if settings.structure == "lagged":
+        if init_system is not None:
+            candidates, plan = init_given(settings, given, scaled, est, held, diag)
+            if given.linear is not None:
+                self.linear_ = given.linear
+        elif settings.structure == "lagged":
             candidates, plan = init_lagged(settings, scaled, est, held, diag)
         else:
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)

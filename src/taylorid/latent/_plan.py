@@ -98,9 +98,16 @@ def protocol_window(n_block: int) -> int:
 
 
 def windows(
-    s: Settings, lin: LinearStateSpace, est: list, held: list, states: list, scaled: list
+    s: Settings,
+    lin: LinearStateSpace | None,
+    est: list,
+    held: list,
+    states: list,
+    scaled: list,
+    radius: float | None = None,
 ) -> FitPlan:
-    """The stages' windows, from the linear model's settling time.
+    """The stages' windows, from the linear model's settling time (or from the spectral
+    ``radius`` given, where there is no linear model: a given system's linearisation).
 
     The burn-in is the number of samples the slowest mode takes to decay to 1 %
     (10 to 500, and at most a quarter of the shortest estimation piece); short
@@ -108,7 +115,8 @@ def windows(
     times the short; both plus the burn-in, at most the shortest record. States
     are clipped at 10 times the smoothed states' range.
     """
-    rho = float(np.clip(np.abs(np.linalg.eigvals(lin.A)).max(), 0.5, 0.999))
+    top = radius if radius is not None else np.abs(np.linalg.eigvals(lin.A)).max()
+    rho = float(np.clip(top, 0.5, 0.999))
     settle = int(np.ceil(np.log(SETTLED) / np.log(rho)))
     span = min(len(e[1]) for e in est)
     # each window's start state is re-estimated from its burn-in, so on a short record the

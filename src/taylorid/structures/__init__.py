@@ -14,7 +14,15 @@ it, and the rows of its equations. The kinds are registered by name
 - `BranchedLaggedStructure` (``"branched-lagged"``): that form with branches.
 """
 
-from ._base import CONTRACT, Structure, get_structure, register_structure, structure_kinds
+from ._base import (
+    ATTRIBUTES,
+    CONTRACT,
+    Structure,
+    get_structure,
+    register_structure,
+    structure_kinds,
+    unregister_structure,
+)
 from ._branches import (
     BRANCH_KINDS,
     START_WEIGHT,
@@ -39,6 +47,7 @@ from ._lagged import LaggedStructure
 from ._state_space import StateSpaceStructure
 
 __all__ = [
+    "ATTRIBUTES",
     "BRANCH_KINDS",
     "CONTRACT",
     "START_SHAPE",
@@ -61,5 +70,6 @@ __all__ = [
     "register_structure",
     "shape_parameters",
     "structure_kinds",
+    "unregister_structure",
     "with_hysteresis",
 ]

@@ -25,6 +25,7 @@ from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
 
 __all__ = [
+    "ATTRIBUTES",
     "CONTRACT",
     "Structure",
     "get_structure",
@@ -32,6 +33,7 @@ __all__ = [
     "read_mask",
     "register_structure",
     "structure_kinds",
+    "unregister_structure",
     "write_basis",
 ]
 
@@ -208,6 +210,15 @@ def builtin(cls: type) -> type:
     register_structure(cls.kind, cls)  # type: ignore[attr-defined]
     _BUILTIN.add(cls.kind)  # type: ignore[attr-defined]
     return cls
+
+
+def unregister_structure(kind: str) -> None:
+    """Remove a kind registered with `register_structure` (a built-in kind stays)."""
+    if kind in _BUILTIN:
+        raise ValueError(f"Structure kind {kind!r} is built in; it cannot be removed.")
+    if kind not in _KINDS:
+        raise ValueError(f"No structure kind {kind!r} is registered.")
+    del _KINDS[kind]
 
 
 def structure_kinds() -> dict[str, type]:
