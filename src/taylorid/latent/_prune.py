@@ -38,13 +38,6 @@ import scipy.linalg
 
 from ..simulation._sums import WindowSums
 from ..simulation._windows import make_windows
-from ..structures import (
-    HystereticStructure,
-    LaggedStructure,
-    StateSpaceStructure,
-    add_branches,
-    with_hysteresis,
-)
 from ._settings import Settings
 from ._stages import passed_stress_test, refine, ridge_weights
 
@@ -74,9 +67,7 @@ DAMPING = 1e-6
 def _n_base(form: Any) -> int:
     """How many entries of ``theta`` are the Taylor coefficients (free entries of the
     coefficient matrices), before any branch or hysteresis parameter."""
-    if isinstance(form, LaggedStructure):
-        return len(form._r)
-    return len(form._rf) + len(form._rg)
+    return sum(len(rows) for _, rows, _ in form.taylor_blocks())
 
 
 def _degrees(lib: Any) -> np.ndarray:
@@ -89,23 +80,14 @@ def _degrees(lib: Any) -> np.ndarray:
 def prunable_groups(form: Any) -> list[np.ndarray]:
     """Index groups of ``theta`` that pruning may remove: each free Taylor coefficient of
     degree 2 or more alone (a monomial's; not an extra term's), then each branch's
-    weights ``W[:, k]`` together.
+    weights ``W[:, k]`` together (`Structure.branch_groups`).
 
     A branch is removed by zeroing its weights, which the model is linear in: its
     direction and offset then do nothing, and go too (`drop_parameters`). Zeroing the
     direction instead would be no second-order step: a saturated branch (a near-sign)
     is flat in its direction, so the quadratic model calls any move along it free."""
-    if isinstance(form, LaggedStructure):
-        deg = _degrees(form.lib)[form._c]
-    else:
-        deg = np.r_[_degrees(form.lib_f)[form._cf], _degrees(form.lib_g)[form._cg]]
-    groups = [np.array([i]) for i in np.flatnonzero(deg >= 2)]
-    r = getattr(form, "r", 0)
-    if r:
-        rows = form._branch_shape[0]
-        for k in range(r):
-            groups.append(form._oW + np.arange(rows) * r + k)
-    return groups
+    deg = np.concatenate([_degrees(lib)[cols] for lib, _, cols in form.taylor_blocks()])
+    return [np.array([i]) for i in np.flatnonzero(deg >= 2)] + form.branch_groups()
 
 
 def surgeon(
@@ -165,60 +147,22 @@ def drop_parameters(
     coef = drop[drop < base]
     keep = np.ones(len(theta), dtype=bool)
     keep[coef] = False
-    if isinstance(form, LaggedStructure):
-        Theta, free = form.unpack(theta), form.free.copy()
-        Theta[form._r[coef], form._c[coef]] = 0.0
-        free[form._r[coef], form._c[coef]] = False
-        new = dict(Theta0=Theta, free=free)
-    else:
-        F, G = form.unpack(theta)
-        free_f, free_g = form.free_f.copy(), form.free_g.copy()
-        nf = len(form._rf)
-        f, g = coef[coef < nf], coef[coef >= nf] - nf
-        F[form._rf[f], form._cf[f]], free_f[form._rf[f], form._cf[f]] = 0.0, False
-        G[form._rg[g], form._cg[g]], free_g[form._rg[g], form._cg[g]] = 0.0, False
-        new = dict(F0=F, G0=G, free_f=free_f, free_g=free_g)
-    r = getattr(form, "r", 0)
-    gone = set(drop[drop >= base].tolist())
-    dropped = [k for k in range(r) if form._oW + k in gone]  # W[0, k]
+    gone = {int(k) for k in drop[drop >= base]}
+    groups = form.branch_groups()
+    dropped = [k for k, g in enumerate(groups) if int(g[0]) in gone]  # W[0, k]
+    zeroed = form.with_taylor_zeroed(theta, coef)
     if not dropped:
-        return dataclasses.replace(form, **new), theta[keep], keep
-    rows, over = form._branch_shape
-    for k in dropped:
-        keep[form._oW + np.arange(rows) * r + k] = False
-        keep[form._oV + np.arange(over) * r + k] = False
-        keep[form._ob + k] = False
-    pruned, rest = _without_branches(form, theta, keep[:base], new, dropped)
-    return pruned, rest, keep
-
-
-def _without_branches(
-    form: Any, theta: np.ndarray, keep: np.ndarray, new: dict, dropped: list[int]
-) -> tuple[Any, np.ndarray]:
-    """``form`` with the branches ``dropped`` removed (and the Taylor changes ``new``)."""
-    kept = [k for k in range(form.r) if k not in dropped]
-    W, V, b = form.branches(theta)
-    W, V, b = W[:, kept], V[:, kept], b[kept]  # copies: indexed by a list
-    kinds = tuple(form.kinds[k] for k in kept)
-    coef = theta[: len(keep)][keep]
-    if isinstance(form, LaggedStructure):
-        plain = LaggedStructure(
-            form.na, form.nb, form.m, form.p, form.lib, new["Theta0"], new["free"], form.feedthrough
-        )
-    else:
-        plain = StateSpaceStructure(
-            form.n, form.m, form.p, form.lib_f, form.lib_g, new["F0"], new["G0"], new["free_f"],
-            new["free_g"], continuous=form.continuous, dt=form.dt, substeps=form.substeps,
-            feedthrough=form.feedthrough,
-        )  # fmt: skip
-    if isinstance(form, HystereticStructure):
-        c, beta, gamma = form.hysteresis(theta)
-        return with_hysteresis(
-            plain, coef, c, beta, gamma, kinds=kinds, branches=(W, V, b) if kept else None
-        )
-    if not kept:
-        return plain, coef
-    return add_branches(plain, coef, kinds, V, W=W, b=b)
+        return zeroed, theta[keep], keep
+    rest = theta[keep]
+    W, V, _ = form.branches(theta)
+    r = len(groups)
+    rows, over = W.shape[0], V.shape[0]
+    for k in dropped:  # where the branch's weights, direction and offset were in theta
+        keep[groups[k]] = False
+        keep[base + rows * r + np.arange(over) * r + k] = False
+        keep[base + (rows + over) * r + k] = False
+    pruned, out = zeroed.without_branches(rest, dropped)
+    return pruned, out, keep
 
 
 def gauss_newton(

@@ -31,7 +31,6 @@ from ..simulation._windows import Windows
 from ..structures import (
     START_SHAPE,
     START_WEIGHT,
-    LaggedStructure,
     add_branches,
     add_hysteresis,
     hysteresis_trajectory,
@@ -171,7 +170,7 @@ def _branch_start(
     than the cubic it extends, and its refinement never recovered (51 mm against 4.97).
     """
     W = None
-    if isinstance(form, LaggedStructure):  # measured lags: the paper's step gives W and V
+    if form.run_start(1):  # its states are the measured lags: the paper's step gives W and V
         V, W = _one_step_branches(form, theta, kinds, V, plan)
     for w in START_WEIGHTS if W is None else [W * 10.0**-k for k in range(4)]:
         bform, btheta = add_branches(form, theta, kinds, V, W=w)

@@ -452,7 +452,7 @@ def local_growth(form: Any, theta: np.ndarray, x: np.ndarray, n_samples: int) ->
     stress test judge it.
     """
     fx = form.jacobians(x[None], np.zeros((1, form.m)), theta)[0][0]
-    if hasattr(form, "hysteresis"):  # a hysteresis holds its value at rest (its memory):
+    if form.has_hysteresis:  # a hysteresis holds its value at rest (its memory):
         fx = fx[:-1, :-1]  # neutral there by design, dissipative only when driven
     eig = np.linalg.eigvals(fx)
     if not np.all(np.isfinite(eig)):

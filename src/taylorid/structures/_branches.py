@@ -27,6 +27,7 @@ that have a nonzero derivative (a ``sign`` branch could never learn its directio
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -143,6 +144,26 @@ class _BranchTerms:
         W, V, b = self.branches(theta)
         return {"kinds": list(self.kinds), "W": W.tolist(), "V": V.tolist(), "b": b.tolist()}
 
+    def branch_groups(self) -> list[np.ndarray]:
+        """Indices of ``theta`` that remove one branch each when zeroed: its weights ``W[:, k]``."""
+        rows, r = self._branch_shape[0], self.r
+        return [self._oW + np.arange(rows) * r + k for k in range(r)]
+
+    def without_branches(self, theta: np.ndarray, dropped: list[int]) -> tuple[Any, np.ndarray]:
+        """This structure without the branches ``dropped``, and its ``theta``: the other
+        branches' weights, directions and offsets as they were, and what follows them (a
+        hysteresis' parameters) copied bit for bit. With no branch left, the structure
+        these branches extend (`plain`), unless something follows them."""
+        kept = [k for k in range(self.r) if k not in dropped]
+        W, V, b = self.branches(theta)
+        tail = theta[self._ob + self.r :]
+        head = theta[: self._oW]
+        if not kept and not tail.size:
+            return self.plain(), head
+        out = dataclasses.replace(self, kinds=tuple(self.kinds[k] for k in kept))
+        rest = [np.ravel(W[:, kept]), np.ravel(V[:, kept]), b[kept], tail]
+        return out, np.concatenate([head, *rest])
+
     def _kernel_branch_tuple(self, Fb: Any) -> tuple[np.ndarray, tuple]:
         """The coefficient matrix and the kernels' branch tuple ``(W, V, b, offsets)``."""
         M, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in Fb[:4])
@@ -203,6 +224,14 @@ class BranchedStructure(_BranchTerms, StateSpaceStructure):
 
     def kernel_branches(self, F: Any) -> tuple[np.ndarray, tuple]:
         return self._kernel_branch_tuple(F)
+
+    def plain(self) -> StateSpaceStructure:
+        """The Taylor state space these branches extend."""
+        return StateSpaceStructure(
+            self.n, self.m, self.p, self.lib_f, self.lib_g, self.F0, self.G0, self.free_f,
+            self.free_g, continuous=self.continuous, dt=self.dt, substeps=self.substeps,
+            feedthrough=self.feedthrough,
+        )  # fmt: skip
 
     def stacked_rows(self, F: Any) -> np.ndarray:
         """``[F W]``: the Taylor coefficients, then the branches' weights."""
@@ -280,6 +309,11 @@ class BranchedLaggedStructure(_BranchTerms, LaggedStructure):
 
     def kernel_branches(self, Theta: Any, over: int) -> tuple[np.ndarray, tuple]:
         return self._kernel_branch_tuple(Theta)
+
+    def plain(self) -> LaggedStructure:
+        """The lagged form these branches extend."""
+        return LaggedStructure(self.na, self.nb, self.m, self.p, self.lib, self.Theta0, self.free,
+                               self.feedthrough)  # fmt: skip
 
     def stacked_rows(self, Fb: Any) -> np.ndarray:
         """``[Theta W]``: the Taylor coefficients, then the branches' weights."""

@@ -7,6 +7,7 @@ starts after that window.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -222,6 +223,23 @@ class LaggedStructure:
         """``Theta`` (p, L), twice: the one equation is the state's and the output's."""
         Theta = self.unpack(theta)
         return Theta, Theta
+
+    # -------------------------------------------------- what pruning may change
+    def taylor_blocks(self) -> list[tuple[MonomialLibrary, np.ndarray, np.ndarray]]:
+        """The Taylor coefficients ``theta`` starts with: ``(basis, rows, columns)`` of the
+        free entries of ``Theta``."""
+        return [(self.lib, self._r, self._c)]
+
+    def branch_groups(self) -> list[np.ndarray]:
+        """Indices of ``theta`` that remove one branch each when zeroed (none here)."""
+        return []
+
+    def with_taylor_zeroed(self, theta: np.ndarray, idx: np.ndarray) -> Any:
+        """This structure with the Taylor coefficients ``idx`` fixed at zero."""
+        Theta, free = self.unpack(theta), self.free.copy()
+        Theta[self._r[idx], self._c[idx]] = 0.0
+        free[self._r[idx], self._c[idx]] = False
+        return dataclasses.replace(self, Theta0=Theta, free=free)
 
     def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
         """The lags, the basis, the coefficients and their free entries, as JSON values."""

@@ -9,6 +9,7 @@ forward sensitivities, so the simulation error's gradient is exact.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -242,6 +243,27 @@ class StateSpaceStructure:
     def coefficient_matrices(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``F`` (n, Lf) and ``G`` (p, Lg): the Taylor coefficients of ``f`` and ``g``."""
         return self.unpack(theta)
+
+    # -------------------------------------------------- what pruning may change
+    def taylor_blocks(self) -> list[tuple[MonomialLibrary, np.ndarray, np.ndarray]]:
+        """The Taylor coefficients ``theta`` starts with: ``(basis, rows, columns)`` of the
+        free entries of ``F``, then of ``G``."""
+        return [(self.lib_f, self._rf, self._cf), (self.lib_g, self._rg, self._cg)]
+
+    def branch_groups(self) -> list[np.ndarray]:
+        """Indices of ``theta`` that remove one branch each when zeroed (none here)."""
+        return []
+
+    def with_taylor_zeroed(self, theta: np.ndarray, idx: np.ndarray) -> Any:
+        """This structure with the Taylor coefficients ``idx`` (indices of ``theta``) fixed
+        at zero: no longer parameters."""
+        F, G = self.unpack(theta)
+        free_f, free_g = self.free_f.copy(), self.free_g.copy()
+        nf = len(self._rf)
+        f, g = idx[idx < nf], idx[idx >= nf] - nf
+        F[self._rf[f], self._cf[f]], free_f[self._rf[f], self._cf[f]] = 0.0, False
+        G[self._rg[g], self._cg[g]], free_g[self._rg[g], self._cg[g]] = 0.0, False
+        return dataclasses.replace(self, F0=F, G0=G, free_f=free_f, free_g=free_g)
 
     def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
         """The bases, the coefficient matrices and their free entries, as JSON values."""
