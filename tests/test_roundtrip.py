@@ -242,3 +242,26 @@ def test_what_the_cli_fit_writes_the_cli_simulate_reads(extra, tmp_path):
     want = model.simulate(rows[400:, 1:2], y=rows[400:, 2:3], init_window=w).y
     got = np.loadtxt(out, delimiter=",", skiprows=1, ndmin=2)
     np.testing.assert_array_equal(got[:, -1], want[:, 0])
+
+
+# ------------------------------------------------------------------- older files
+FORMAT2 = __import__("pathlib").Path(__file__).parent / "data" / "format2"
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in FORMAT2.glob("*-*.json")))
+def test_format_2_files_of_the_last_version_load_and_predict_as_they_did(name):
+    """Files written by the version before format 3 (`tests/data/format2`, one per structure
+    its fits returned, with the predictions that version made on later data, from the
+    fitted model and from the file read back): they load, and predict what that version's
+    reader predicted, to the bit. A hysteresis' loop was stored as ``beta``, ``gamma`` in
+    format 2, which read back to rounding (format 3 stores its shape as the fit holds it)."""
+    import json
+
+    data = json.loads((FORMAT2 / "expected.json").read_text())
+    doc = json.loads((FORMAT2 / f"{name}.json").read_text())
+    assert doc["version"] == 2 and doc["kind"] == "io"
+    model = load_model(FORMAT2 / f"{name}.json")
+    u, y = np.array(data["u"])[:, None], np.array(data["y"])[:, None]
+    got = model.predict(u, y, init_window=10)[:, 0]
+    np.testing.assert_array_equal(got, data["expected"][name]["loaded"])
+    np.testing.assert_allclose(got, data["expected"][name]["prediction"], rtol=1e-7, atol=1e-9)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..basis._terms import Term
+from ..dynamics._scaling import Scaling
 from ..dynamics._system import TaylorSystem
 from ..dynamics._systemdict import read_linear
 from ..exceptions import ModelFileError
@@ -46,7 +47,17 @@ def read_io_model(cls: Any, section: Any, where: str) -> Any:
             raise ModelFileError(f"{where}: field 'model.params' {exc}") from None
     parts = io_parts(section, where)
     expected = parts.pop("feature_names")
-    model = cls.from_parts(**parts)
+    (ins, outs), sc, form, params = parts["names"], parts["scales"], parts["form"], parts["params"]
+    system = TaylorSystem(
+        form, parts["theta"], input_names=ins, output_names=outs,
+        state_names=form.state_names([f"{nm}~" for nm in outs], [f"{nm}~" for nm in ins]),
+        time=params["time"], dt=parts["dt"], linear=parts["linear"],
+        scaling=Scaling(sc["u_mean"], sc["u_std"], sc["y_mean"], sc["y_std"]),
+        substeps=params["substeps"],
+    )  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # an old degrees spelling
+        model = cls.from_system(system, **params)
     if list(model.feature_names_) != expected:
         raise ModelFileError(
             f"{where}: field 'model.feature_names' do not match the basis the other "
@@ -93,7 +104,8 @@ def io_params(r: Fields, names: list[str]) -> dict[str, Any]:
 
 
 def io_parts(section: Any, where: str) -> dict[str, Any]:
-    """The checked parts of a file's ``model`` section: `TaylorIOModel.from_parts`' arguments.
+    """The checked parts of a format-2 ``model`` section: the structure, its parameters, the
+    names, scales and linear model of the system it describes, the estimator's parameters.
 
     Also ``feature_names``, the names the rebuilt model must give its terms.
     """

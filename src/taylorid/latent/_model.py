@@ -40,7 +40,6 @@ from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..simulation._record import IOSimulation, Record, as_records, is_io_data
 from ..simulation._sums import dask_client, run_location
-from ..structures import LaggedStructure, StateSpaceStructure
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_section, read_io_model
@@ -52,7 +51,6 @@ from ._prune import prune_choice
 from ._select import refine_and_select, sibling
 from ._settings import check_settings
 from ._stages import check_optimiser_budget, split_records
-from .subspace import LinearStateSpace
 
 __all__ = ["TaylorIOModel"]
 
@@ -323,35 +321,6 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 
     def _scale_y(self, Y: np.ndarray) -> np.ndarray:
         return self.scaling_.scale_y(Y)
-
-    @classmethod
-    def from_parts(
-        cls,
-        params: dict[str, Any],
-        form: StateSpaceStructure | LaggedStructure,
-        theta: np.ndarray,
-        *,
-        dt: float,
-        names: tuple[list[str], list[str]],
-        scales: dict[str, np.ndarray],
-        linear: LinearStateSpace | None = None,
-    ) -> TaylorIOModel:
-        """A fitted model rebuilt from its parts: what the model-file reader uses.
-
-        ``scales``: ``u_mean``, ``u_std``, ``y_mean``, ``y_std``; ``names``: inputs', outputs'.
-        """
-        model = cls(**params)
-        model.degrees_ = check_settings(model).degrees
-        model.dt_ = float(dt)
-        model.input_names_, model.output_names_ = list(names[0]), list(names[1])
-        model.n_inputs_, model.n_outputs_ = len(names[0]), len(names[1])
-        model.scaling_ = Scaling(
-            scales["u_mean"], scales["u_std"], scales["y_mean"], scales["y_std"]
-        )
-        if linear is not None:
-            model.linear_ = linear
-        model._set_fitted(form, theta, {}, 0.0)
-        return model
 
     @classmethod
     def from_system(cls, system: TaylorSystem, **params: Any) -> TaylorIOModel:
