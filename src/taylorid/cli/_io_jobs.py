@@ -79,8 +79,9 @@ def fit_io_file(
     dt: float | None = None,
     client: Any = None,
     **params: Any,
-) -> tuple[TaylorIOModel, list[str]]:
-    """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised.
+) -> tuple[TaylorIOModel, list[str], str]:
+    """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised and
+    the file's SHA-256 (taken on the bytes the columns were read from: the file is read once).
 
     ``params`` are the estimator's parameters; with a ``dask.distributed`` ``client``
     (`connect_scheduler`), the columns go in as Dask arrays, so that the fit's windows
@@ -90,7 +91,8 @@ def fit_io_file(
         raise DataError("an input-output fit needs --output columns (and --input columns).")
     if time_column is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
-    u, y, u_names, y_names, dt_t = io_columns(read_table(data), inputs, outputs, time_column)
+    tab = read_table(data)
+    u, y, u_names, y_names, dt_t = io_columns(tab, inputs, outputs, time_column)
     if client is not None:
         import dask.array as da
 
@@ -101,7 +103,7 @@ def fit_io_file(
         model.fit(
             u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
         )
-    return model, _unique(str(w.message) for w in caught)
+    return model, _unique(str(w.message) for w in caught), tab.digest()
 
 
 def connect_scheduler(address: str) -> Any:

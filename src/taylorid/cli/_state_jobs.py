@@ -31,6 +31,7 @@ class StateFit:
     columns: dict[str, Any]
     streamed: bool
     warnings: list[str] = field(default_factory=list)
+    sha256: str | None = None  # the data file's, from the bytes it was read from
 
 
 def solver_from_options(
@@ -100,4 +101,5 @@ def fit_state_file(
             x, u, x_dot=xd, t=t, y=y, state_names=s_names, input_names=i_names, output_names=o_names
         )
     columns.update(states=s_names, inputs=i_names, outputs=o_names)
-    return StateFit(model, columns, streamed=False, warnings=[str(w.message) for w in caught])
+    caught_messages = [str(w.message) for w in caught]
+    return StateFit(model, columns, streamed=False, warnings=caught_messages, sha256=tab.digest())

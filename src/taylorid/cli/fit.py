@@ -253,7 +253,7 @@ def fit(
     }
     d = model.diagnostics_
     label = f"lstsq ({d['path']}, streamed)" if done.streamed else d["method"]
-    save_and_report(model, out, data, done.columns, options, as_json, label)
+    save_and_report(model, out, data, done.columns, options, as_json, label, done.sha256)
 
 
 #: Options of one model kind only: given for the other kind, they are refused by name.
@@ -360,7 +360,7 @@ def _fit_io(
     client = connect_scheduler(given["scheduler"]) if "scheduler" in given else None
     try:
         with status(f"fitting {data.name}"):
-            model, warned = fit_io_file(
+            model, warned, sha256 = fit_io_file(
                 data, inputs, outputs, time_column=time, dt=dt, client=client, **params
             )
     finally:
@@ -371,7 +371,7 @@ def _fit_io(
     columns = {"inputs": model.input_names_, "outputs": model.output_names_, "time": time}
     chosen = TaylorIOModel().get_params() | params
     options = {**chosen, "dt": model.dt_, "degrees": list(model.degrees_)}
-    model.save(out, provenance=provenance(data, columns, options), inputs=[data])
+    model.save(out, provenance=provenance(data, columns, options, sha256), inputs=[data])
     d = model.diagnostics_
     form = "lagged" if lags is not None else f"{model.n_states_} latent states"
     text = (
@@ -385,13 +385,19 @@ def _fit_io(
     emit(payload, as_json, text)
 
 
-def provenance(data: Path, columns: dict[str, Any], options: dict[str, Any]) -> dict[str, Any]:
-    """What a model file records of where it came from (the data file, columns, options)."""
+def provenance(
+    data: Path, columns: dict[str, Any], options: dict[str, Any], sha256: str | None = None
+) -> dict[str, Any]:
+    """What a model file records of where it came from (the data file, columns, options).
+
+    ``sha256`` is the file's digest where the fit took it on the bytes it read; else (a
+    streamed fit, which re-reads the file per pass anyway) it is read once more for it.
+    """
     from ..files._safe import file_sha256
 
     return {
         "data_file": data.name,
-        "data_sha256": file_sha256(data),
+        "data_sha256": sha256 or file_sha256(data),
         "columns": columns,
         "options": options,
         "taylorid_version": __version__,
@@ -406,9 +412,10 @@ def save_and_report(
     options: dict[str, Any],
     as_json: bool,
     label: str,
+    sha256: str | None = None,
 ) -> None:
     """Save a fitted model with its provenance; print its equations and diagnostics."""
-    model.save(out, provenance=provenance(data, columns, options), inputs=[data])
+    model.save(out, provenance=provenance(data, columns, options, sha256), inputs=[data])
     d = model.diagnostics_
     text = (
         model.equations(precision=4, min_contribution=1e-3)

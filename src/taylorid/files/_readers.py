@@ -12,6 +12,8 @@ from __future__ import annotations
 import codecs
 import csv
 import datetime as _dt
+import hashlib
+import io
 import math
 import re
 import warnings
@@ -42,6 +44,13 @@ class Table:
     names: list[str]
     data: np.ndarray
     path: Path
+    #: SHA-256 of the bytes the table was parsed from (a built-in reader's one read of the
+    #: file); None from a reader registered by path, whose digest is one more read.
+    sha256: str | None = None
+
+    def digest(self) -> str:
+        """SHA-256 of the file: the bytes it was read from, or the file read once more."""
+        return self.sha256 if self.sha256 is not None else file_sha256(self.path)
 
     def column_index(self, spec: str | int) -> int:
         """Index of a column given by name or by 0-based index (``"3"`` or ``3``).
@@ -107,10 +116,41 @@ def read_table(path: str | Path, *, max_bytes: int = MAX_READ_BYTES) -> Table:
             f"{path.name}: unknown data format {suffix or '(no suffix)'!r}; "
             f"use {', '.join(list_readers()[:-1])} or {list_readers()[-1]}."
         )
-    return reader(path)
+    if suffix not in _ONE_READ:
+        return reader(path)
+    with open(path, "rb") as fh:  # one read: parsed and digested from the same bytes
+        source = _Digest(fh)
+        table = _ONE_READ[suffix](path, source)
+        table.sha256 = source.finish()
+    return table
+
+
+class _Digest(io.RawIOBase):
+    """A binary file whose bytes are hashed as a parser reads them, in order."""
+
+    def __init__(self, fh: Any) -> None:
+        self._fh, self._hash = fh, hashlib.sha256()
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        n = self._fh.readinto(buffer)
+        if n:
+            self._hash.update(memoryview(buffer)[:n])
+        return n
+
+    def finish(self) -> str:
+        """The digest of the whole file: what the parser left unread is read and hashed."""
+        for block in iter(lambda: self._fh.read(1 << 20), b""):
+            self._hash.update(block)
+        return self._hash.hexdigest()
 
 
 _READERS: dict[str, Callable[[Path], Table]] = {}
+#: The built-in readers' one-read forms, ``(path, source) -> Table``: they parse the bytes
+#: of ``source`` (read once, in order) where `read_table` takes the file's digest too.
+_ONE_READ: dict[str, Callable[[Path, Any], Table]] = {}
 
 
 def register_reader(suffix: str, reader: Callable[[Path], Table]) -> None:
@@ -124,6 +164,7 @@ def register_reader(suffix: str, reader: Callable[[Path], Table]) -> None:
     if not callable(reader):
         raise TypeError(f"register_reader({suffix!r}, ...) takes a callable.")
     _READERS[suffix] = reader
+    _ONE_READ.pop(suffix, None)  # a reader of one's own reads by path
 
 
 def list_readers() -> list[str]:
@@ -161,27 +202,31 @@ def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
     return delim, header, names, cells
 
 
-def _read_text(path: Path) -> Table:
+def _read_text(path: Path, source: Any = None) -> Table:
     """Fast path with ``np.loadtxt``; on any doubt, a careful pass that names the bad cell.
 
-    Unnamed trailing columns that hold no values (a comma at the end of every
+    ``source``: the file's bytes, read once (`read_table`); without it the path is
+    opened. Unnamed trailing columns that hold no values (a comma at the end of every
     line) are dropped.
     """
     delim, header, names, _ = _sniff(path)
+    text = None
+    if source is not None:
+        text = io.TextIOWrapper(io.BufferedReader(source), encoding="utf-8-sig", newline="")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "no data": said below, with the file
             data = np.loadtxt(
-                path,
+                path if text is None else text,
                 delimiter=delim,
                 skiprows=1 if header else 0,
                 dtype=np.float64,
                 ndmin=2,
-                encoding="utf-8-sig",
+                encoding="utf-8-sig" if text is None else None,
             )
         if data.shape[1] != len(names) or (header and data.shape[0] == 0):
             raise ValueError("field count")
-    except ValueError:
+    except (ValueError, UnicodeDecodeError):
         data = _read_text_careful(path, delim, header, names)
     keep = len(names)
     while keep and (not header or not names[keep - 1]) and np.isnan(data[:, keep - 1]).all():
@@ -282,12 +327,12 @@ def _seconds(
         ) from None
 
 
-def _read_parquet(path: Path) -> Table:
+def _read_parquet(path: Path, source: Any = None) -> Table:
     from ..utils._optional import require
 
     pq = require("pyarrow.parquet")
     try:
-        tab = pq.read_table(path)
+        tab = pq.read_table(path if source is None else io.BytesIO(source.read()))
     except Exception as exc:  # pyarrow's parser on untrusted bytes raises its own classes
         raise DataError(f"{path.name} is not a readable Parquet file: {exc}") from None
     names = [str(n) for n in tab.column_names]
@@ -348,17 +393,18 @@ def _vector_columns(path: Path, items: list[tuple[str, Any]]) -> Table:
     return Table(names, np.column_stack(cols), path)
 
 
-def _read_mat(path: Path) -> Table:
+def _read_mat(path: Path, source: Any = None) -> Table:
     import scipy.io
 
+    raw = None if source is None else io.BytesIO(source.read())  # compact: held once
     try:
-        mat = scipy.io.loadmat(path)
+        mat = scipy.io.loadmat(path if raw is None else raw)
     except NotImplementedError:  # MATLAB v7.3 is HDF5
         from ..utils._optional import require
 
         h5py = require("h5py")
         try:
-            with h5py.File(path, "r") as fh:
+            with h5py.File(path if raw is None else raw, "r") as fh:
                 items = [(k, np.asarray(fh[k]).T) for k in fh if isinstance(fh[k], h5py.Dataset)]
         except Exception as exc:  # h5py on untrusted bytes raises its own classes
             raise DataError(f"{path.name} is not a readable MATLAB v7.3 file: {exc}") from None
@@ -370,9 +416,10 @@ def _read_mat(path: Path) -> Table:
     return _vector_columns(path, items)
 
 
-def _read_npz(path: Path) -> Table:
+def _read_npz(path: Path, source: Any = None) -> Table:
     try:
-        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
+        fh = open(path, "rb") if source is None else io.BytesIO(source.read())
+        with fh, np.load(fh, allow_pickle=False) as npz:
             items = [(k, npz[k]) for k in npz.files]
     except Exception as exc:  # zip and .npy headers from untrusted bytes
         why = str(exc).strip() or type(exc).__name__
@@ -427,8 +474,11 @@ def parquet_chunks(
     return chunks
 
 
-for _suffix in (".csv", ".tsv", ".txt", ".dat"):
-    register_reader(_suffix, _read_text)
-register_reader(".parquet", _read_parquet)
-register_reader(".mat", _read_mat)
-register_reader(".npz", _read_npz)
+for _suffix, _reader in (
+    *((sfx, _read_text) for sfx in (".csv", ".tsv", ".txt", ".dat")),
+    (".parquet", _read_parquet),
+    (".mat", _read_mat),
+    (".npz", _read_npz),
+):
+    register_reader(_suffix, _reader)
+    _ONE_READ[_suffix] = _reader
