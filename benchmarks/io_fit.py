@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taylorid import MonomialLibrary, TaylorIOModel
+from taylorid import MonomialLibrary, Record, TaylorIOModel
 from taylorid.dynamics import make_windows, simulate_windows
 from taylorid.simulation._kernels import active_kernel, use_kernel
 from taylorid.solvers._lm import residual_sums
@@ -97,7 +97,7 @@ def main() -> None:
     # the cost of one Jacobian against one simulation, on the long stage's windows
     Us, Ys = model._scale_u(u[:, None]), model._scale_y(y[:, None])
     X = np.zeros((len(y), model.n_states_))
-    win = make_windows([(Us, Ys, X)], model.diagnostics_["stages"][-1]["window"], 0)
+    win = make_windows([Record(u=Us, y=Ys, x=X)], model.diagnostics_["stages"][-1]["window"], 0)
     reps = []
     for jac in (False, True):
         t0 = time.perf_counter()

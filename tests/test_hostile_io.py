@@ -240,10 +240,13 @@ def test_the_optimiser_budget_is_checked_before_it_allocates(duffing_map, monkey
 
 
 def test_window_counting_matches_the_windows_cut():
+    from taylorid import Record
     from taylorid.dynamics import make_windows
     from taylorid.simulation._windows import count_windows
 
-    recs = [(np.zeros((K, 1)), np.zeros((K, 1)), np.zeros((K, 2))) for K in (500, 777, 130)]
+    recs = [
+        Record(u=np.zeros((K, 1)), y=np.zeros((K, 1)), x=np.zeros((K, 2))) for K in (500, 777, 130)
+    ]
     for length, burn in ((128, 20), (256, 0), (129, 128)):
         win = make_windows(recs, length, burn)
         assert count_windows([500, 777, 130], length, burn) == len(win.x0)

@@ -12,13 +12,16 @@ from taylorid.simulation._linear import LinearStateSpace, balance_states, kalman
 
 
 def test_held_out_is_the_tail_and_an_interior_block():
+    from taylorid import Record
+
     U, Y = np.zeros((1000, 1)), np.arange(1000.0)[:, None]
-    est, held = split_records([(U, Y)], 0.2)
-    assert [e[2] for e in est] == [slice(0, 400), slice(500, 900)]
-    assert [h[2] for h in held] == [slice(400, 500), slice(900, 1000)]
-    assert sum(len(h[1]) for h in held) == 200
-    est, held = split_records([(U[:500], Y[:500])], 0.2)  # blocks of 50: the tail alone
-    assert [e[2] for e in est] == [slice(0, 400)] and [h[2] for h in held] == [slice(400, 500)]
+    est, held = split_records([Record(u=U, y=Y)], 0.2)
+    assert [e.span for e in est] == [slice(0, 400), slice(500, 900)]
+    assert [h.span for h in held] == [slice(400, 500), slice(900, 1000)]
+    assert sum(h.n_samples for h in held) == 200
+    assert all(np.array_equal(p.y, Y[p.span]) and p.source == 0 for p in est + held)
+    est, held = split_records([Record(u=U[:500], y=Y[:500])], 0.2)  # blocks of 50: the tail
+    assert [e.span for e in est] == [slice(0, 400)] and [h.span for h in held] == [slice(400, 500)]
 
 
 def test_balanced_states_are_white_and_the_model_unchanged(rng):

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from taylorid import Record
 from taylorid.basis import MonomialLibrary
 from taylorid.dynamics import LaggedStructure, StateSpaceStructure, make_windows, simulate_windows
 from taylorid.solvers import levenberg_marquardt
@@ -106,7 +107,7 @@ def test_a_diverging_model_is_clipped_not_crashed(rng):
 def test_windows_score_every_sample_after_the_burn_in_once():
     K, length, burn = 1000, 120, 20
     u = np.arange(K, dtype=float)[:, None]
-    win = make_windows([(u, u.copy(), np.zeros((K, 1)))], length, burn)
+    win = make_windows([Record(u=u, y=u.copy(), x=np.zeros((K, 1)))], length, burn)
     scored = np.concatenate([w[burn:, 0] for w in win.y])
     assert set(scored.astype(int)) == set(range(burn, K))
     assert len(scored) - len(set(scored)) < length  # only the last, moved-back window overlaps

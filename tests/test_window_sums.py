@@ -9,6 +9,7 @@ import pytest
 
 import taylorid as ti
 import taylorid.simulation._sums as sums_mod
+from taylorid import Record
 from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
 from taylorid.latent._stages import optimiser_bytes
 from taylorid.latent._taylor import state_space_bases
@@ -35,7 +36,7 @@ def problem():
     u = rng.normal(size=(K, 1))
     y = np.cumsum(rng.normal(size=(K, 1)), axis=0) * 0.01
     xs = 0.1 * rng.normal(size=(K, 2))
-    win = make_windows([(u, y, xs)], 120, 20)
+    win = make_windows([Record(u=u, y=y, x=xs)], 120, 20)
     return form, theta, win
 
 
@@ -80,7 +81,9 @@ def test_chunks_are_bounded_and_the_budget_no_longer_grows_with_the_jacobian():
     need = optimiser_bytes(B, 200, 2, 1, 1, 50)
     assert need < 0.7 * 2**30
     assert need > 8 * B * 200 * 2  # the windows' inputs and outputs are counted
-    win = make_windows([(np.zeros((1000, 1)), np.zeros((1000, 1)), np.zeros((1000, 2)))], 50, 10)
+    win = make_windows(
+        [Record(u=np.zeros((1000, 1)), y=np.zeros((1000, 1)), x=np.zeros((1000, 2)))], 50, 10
+    )
     assert sum(len(c.x0) for c in chunk_windows(win, 4)) == len(win.x0)
 
 
@@ -168,7 +171,9 @@ def _small_problem():
     form = _structure((2,))
     K = 2000
     win = make_windows(
-        [(rng.normal(size=(K, 1)), rng.normal(size=(K, 1)), rng.normal(size=(K, 2)))], 100, 10
+        [Record(u=rng.normal(size=(K, 1)), y=rng.normal(size=(K, 1)), x=rng.normal(size=(K, 2)))],
+        100,
+        10,
     )
     return form, win, 1e3
 
@@ -177,14 +182,15 @@ def test_a_long_records_start_reads_its_first_samples_and_keeps_short_pieces_who
     from taylorid.latent._stages import START_SAMPLES, start_excerpt
 
     def piece(K, r):
-        return (np.arange(K)[:, None], np.arange(K)[:, None], slice(100, 100 + K), r)
+        return Record(u=np.arange(K)[:, None], y=np.arange(K)[:, None], span=slice(100, 100 + K),
+                      source=r)  # fmt: skip
 
     est = [piece(500, 0), piece(10**7, 1), piece(3 * 10**6, 2)]
     head = start_excerpt(est)
-    assert [len(e[1]) for e in head] == [500, 99_750, 99_750]
-    assert sum(len(e[1]) for e in head) == START_SAMPLES
-    assert head[1][2] == slice(100, 100 + 99_750) and head[1][1][-1, 0] == 99_749
-    assert start_excerpt(est[:1]) is not None and len(start_excerpt(est[:1])[0][1]) == 500
+    assert [e.n_samples for e in head] == [500, 99_750, 99_750]
+    assert sum(e.n_samples for e in head) == START_SAMPLES
+    assert head[1].span == slice(100, 100 + 99_750) and head[1].y[-1, 0] == 99_749
+    assert start_excerpt(est[:1]) is not None and start_excerpt(est[:1])[0].n_samples == 500
 
 
 @pytest.mark.parametrize("kernel", ["numpy", "numba"])

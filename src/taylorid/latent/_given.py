@@ -50,7 +50,8 @@ def init_given(
     form, theta, lin = system.structure, system.theta, system.linear
     smooth = lin is not None and lin.n_states == form.linear_states()
     states = []
-    for U, Y in scaled:
+    for rec in scaled:
+        U, Y = rec.u, rec.y
         if smooth:
             X = kalman_smoother(lin, U, Y)
             X = np.hstack([X, np.zeros((len(X), form.n - X.shape[1]))])

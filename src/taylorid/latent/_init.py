@@ -65,7 +65,7 @@ def init_state(
     degs = s.taylor_degrees
     m, p = s.n_inputs, s.n_outputs
     head = start_excerpt(est)  # a long record's start reads its first START_SAMPLES
-    us, ys = [e[0] for e in head], [e[1] for e in head]
+    us, ys = [e.u for e in head], [e.y for e in head]
     diag["start_samples"] = sum(len(y) for y in ys)
     auto = s.n_states == "auto"
     top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states

@@ -8,12 +8,14 @@ regressors, and the simulation-error stages refine it like the state form's.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..exceptions import DataError
+from ..simulation._record import Record
 from ..simulation._windows import make_windows
 from ..solvers._frols import frols
 from ..structures import LaggedStructure
@@ -54,7 +56,8 @@ def init_lagged(
                             np.ones((p, nz), bool), feedthrough=feed)  # fmt: skip
     k0 = max(na, nb - (0 if feed else 1), 1)
     Z, T, lag_states = [], [], []
-    for U, Y, _, r in est:
+    for e in est:
+        U, Y, r = e.u, e.y, e.source
         if len(Y) <= k0 + 10:
             raise DataError(f"Record {r} is too short for lags {s.lags}: {len(Y)} samples to fit.")
         X = probe.lag_states(U, Y)  # depends on the lags only, not on the coefficients
@@ -82,15 +85,18 @@ def init_lagged(
             Theta[j, cols] = lstsq_scaled(Phi[:, cols], T[:, j : j + 1])[0]
         form = LaggedStructure(na, nb, m, p, lib, Theta, free, feedthrough=feed)
         candidates[name] = (form, form.pack(Theta))
-    recs = [(U, Y, X) for (U, Y, _, _), X in zip(est, lag_states, strict=True)]
-    hrecs = [(U, Y, probe.lag_states(U, Y)) for U, Y, _, _ in held]
-    span = min(len(r[1]) for r in recs) - k0
-    hspan = min(len(r[1]) for r in hrecs) - k0
-    recs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in recs]
-    hrecs = [(U[k0:], Y[k0:], X[k0:]) for U, Y, X in hrecs]
+    span = min(e.n_samples for e in est) - k0
+    hspan = min(h.n_samples for h in held) - k0
+
+    def after_k0(piece: Record, X: np.ndarray) -> Record:  # the lags are all inside from k0
+        sl = slice(piece.span.start + k0, piece.span.stop)
+        return dataclasses.replace(piece, u=piece.u[k0:], y=piece.y[k0:], x=X[k0:], span=sl)
+
+    recs = [after_k0(e, X) for e, X in zip(est, lag_states, strict=True)]
+    hrecs = [after_k0(h, probe.lag_states(h.u, h.y)) for h in held]
     short = int(min(s.window or LAGGED_WINDOW, span))
     long_ = int(min(LONG_FACTOR * short, span))
-    bound = BOUND_FACTOR * max(float(np.abs(r[1]).max()) for r in recs)
+    bound = BOUND_FACTOR * max(float(np.abs(r.y).max()) for r in recs)
     prep = FitPlan([(short, 0), (long_, 0)], recs, make_windows(hrecs, min(long_, hspan), 0), bound)
     prep.branch_directions = lagged_directions(na, nb, m, p, Z)
     # judged as the state form is, and as a user runs it: the lags of each record's first

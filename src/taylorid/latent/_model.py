@@ -275,10 +275,13 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             self.scaling_, self.dt_ = given.scaling, float(given.dt or self.dt_)
             self.input_names_, self.output_names_ = given.input_names, given.output_names
             settings = dataclasses.replace(settings, branches=(), hysteresis=False, prune=False)
-        scaled = [(self._scale_u(r.u), self._scale_y(r.y)) for r in records]
+        scaled = [  # the one shape of a record inside the fit, from here to the windows
+            Record(u=self._scale_u(r.u), y=self._scale_y(r.y), span=slice(0, r.n_samples), source=i)
+            for i, r in enumerate(records)
+        ]
         est, held = split_records(scaled, settings.validation_fraction)
         settings = settings.bound_to(self.n_inputs_, self.n_outputs_, self.dt_, client)
-        _early_budget(settings, sum(len(e[1]) for e in est))
+        _early_budget(settings, sum(e.n_samples for e in est))
         diag: dict[str, Any] = {"window_sums": run_location(client)}
         if init_system is not None:
             candidates, plan = init_given(settings, given, scaled, est, held, diag)

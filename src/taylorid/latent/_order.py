@@ -118,7 +118,7 @@ def order_plan(
     s: Settings, lin: LinearStateSpace, scaled: list, est: list, held: list
 ) -> tuple[LinearStateSpace, list, FitPlan]:
     """An order's balanced linear model, smoothed states (every whole record) and windows."""
-    states = [kalman_smoother(lin, U, Y) for U, Y in scaled]
+    states = [kalman_smoother(lin, rec.u, rec.y) for rec in scaled]
     lin, states, _ = balance_states(lin, states)  # white states: every direction scaled alike
     return lin, states, windows(s, lin, est, held, states, scaled)
 
@@ -136,7 +136,7 @@ class OrderSearch:
             warnings.simplefilter("ignore", StabilityWarning)  # said for the chosen order
             self.proj = {h: projection(us, ys, h) for h in horizons}
         self.errors: dict[int, dict[int, float]] = {h: {} for h in horizons}
-        scored = sum((len(Y) - protocol_window(len(Y))) * Y.shape[1] for _, Y, _, _ in held)
+        scored = sum((h.n_samples - protocol_window(h.n_samples)) * h.y.shape[1] for h in held)
         # the one-standard-error rule: a held-out MSE over N samples is uncertain by about
         # sqrt(2 / N) of itself (Gaussian errors), twice that for their correlation in time
         self.tolerance = max(ORDER_TOLERANCE, 1.0 + 2.0 * np.sqrt(2.0 / max(scored, 1)))
@@ -222,14 +222,15 @@ def linear_held_out(lin: LinearStateSpace, scaled: list, held: list) -> float:
     first samples give (`protocol_window`), scored after them; a block too short for
     that starts from the whole record's smoothed state."""
     errs, smoothed = [], {}
-    for U, Y, sl, r in held:
+    for h in held:
+        U, Y, sl, r = h.u, h.y, h.span, h.source
         w = protocol_window(len(Y))
         if w >= lin.n_states:  # as a user's record starts: from its first w samples
             x0 = kalman_smoother(lin, U[:w], Y[:w])[0]
         else:  # too short a block for that: from the whole record's smoothed state
             w = 0
             if r not in smoothed:  # one smoothing pass per record serves all its blocks
-                smoothed[r] = kalman_smoother(lin, *scaled[r])
+                smoothed[r] = kalman_smoother(lin, scaled[r].u, scaled[r].y)
             x0 = smoothed[r][sl.start]
         _, ysim = lin.simulate(U, x0)
         errs.append(np.mean((ysim[w:] - Y[w:]) ** 2))

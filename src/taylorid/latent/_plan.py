@@ -8,6 +8,7 @@ held-out blocks); `window_state` is the fitted system's own initial-state estima
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -80,14 +81,14 @@ def held_out_free_run(
     and runs on from there.
     """
     errs = []
-    for r in sorted({b[3] for b in held}):
-        U, Y = scaled[r]
+    for r in sorted({b.source for b in held}):
+        U, Y = scaled[r].u, scaled[r].y
         w = max(protocol_window(len(Y)), form.n)
         x0 = window_state(form, theta, linear, U, Y, w)
         k0 = form.run_start(w)
         ys = simulate_windows(form, theta, x0[None], U[None, k0:], bound=bound)[0][0]
         ys = np.vstack([Y[:k0], ys])  # the init window itself, never a held-out block's
-        errs += [np.mean((ys[sl] - Y[sl]) ** 2) for _, _, sl, rr in held if rr == r]
+        errs += [np.mean((ys[b.span] - Y[b.span]) ** 2) for b in held if b.source == r]
     e = float(np.mean(errs))
     return e if np.isfinite(e) else np.inf
 
@@ -118,7 +119,7 @@ def windows(
     top = radius if radius is not None else np.abs(np.linalg.eigvals(lin.A)).max()
     rho = float(np.clip(top, 0.5, 0.999))
     settle = int(np.ceil(np.log(SETTLED) / np.log(rho)))
-    span = min(len(e[1]) for e in est)
+    span = min(e.n_samples for e in est)
     # each window's start state is re-estimated from its burn-in, so on a short record the
     # burn-in need not wait for the slowest mode: most of every window is scored
     burn = int(min(np.clip(settle, *BURN_RANGE), max(span // BURN_SHARE, BURN_RANGE[0])))
@@ -126,9 +127,9 @@ def windows(
     long_ = LONG_FACTOR * short
     short, long_ = min(short + burn, span), min(long_ + burn, span)
     bound = BOUND_FACTOR * max(float(np.abs(xs).max()) for xs in states)
-    recs = [(U, Y, states[r][sl]) for U, Y, sl, r in est]
-    hrecs = [(U, Y, states[r][sl]) for U, Y, sl, r in held]
-    hspan = min(len(h[1]) for h in held)
+    recs = [dataclasses.replace(e, x=states[e.source][e.span]) for e in est]
+    hrecs = [dataclasses.replace(h, x=states[h.source][h.span]) for h in held]
+    hspan = min(h.n_samples for h in held)
     hwin = min(long_, hspan)
     held_windows = make_windows(hrecs, hwin, min(burn, hwin // 2))  # half of it scored
 

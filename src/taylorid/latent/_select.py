@@ -191,8 +191,8 @@ def _one_step_branches(
     weights the refinement has to grow both at once (the fit is bilinear), and on the
     friction mass it did not.
     """
-    Z = np.vstack([form.regressors(X, U) for U, _, X in plan.records])
-    R = np.vstack([Y - form.output(X, U, theta) for U, Y, X in plan.records])
+    Z = np.vstack([form.regressors(rec.x, rec.u) for rec in plan.records])
+    R = np.vstack([rec.y - form.output(rec.x, rec.u, theta) for rec in plan.records])
     probe = add_branches(form, theta, kinds, V)[0]
     scaled = V.copy()
     for k in range(V.shape[1]):
@@ -226,13 +226,14 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
     The windows' ``z`` starts are that loop along each estimation piece from 0, the
     held-out ones' 0 (each round re-estimates both).
     """
-    p = plan.records[0][1].shape[1]
+    p = plan.records[0].y.shape[1]
     d = plan.branch_directions[: form.n + form.m, p]
-    drives = [np.hstack([X, U]) @ d for U, _, X in plan.records]
+    drives = [np.hstack([rec.x, rec.u]) @ d for rec in plan.records]
     swing = np.mean(np.concatenate([_run_sums(v) for v in drives]))
     d = d * (2.0 / swing if swing > 0 else 1.0)
     left = []  # what the model it extends leaves of each piece's state equation
-    for U, _, X in plan.records:
+    for rec in plan.records:
+        U, X = rec.u, rec.x
         nxt = np.diff(X, axis=0) / form.dt if form.continuous else X[1:]
         left.append(nxt - form.rate(X[:-1], U[:-1], theta))
     best = (-np.inf, 1.0, *START_SHAPE, np.zeros(form.n))
@@ -252,8 +253,12 @@ def _hysteresis_start(form: Any, theta: np.ndarray, plan: FitPlan, base: float) 
                 best = (gain, scale, beta, gamma, w)
     _, scale, beta, gamma, w = best
     hform, htheta = add_hysteresis(form, theta, scale * d, 0.0, beta, gamma)
-    records = [(U, Y, np.hstack([X, hysteresis_trajectory(hform, htheta, X, U)[:, None]]))
-               for U, Y, X in plan.records]  # fmt: skip
+    records = [
+        dataclasses.replace(
+            rec, x=np.hstack([rec.x, hysteresis_trajectory(hform, htheta, rec.x, rec.u)[:, None]])
+        )
+        for rec in plan.records
+    ]
     held = plan.held
     held = Windows(np.hstack([held.x0, np.zeros((len(held.x0), 1))]), held.u, held.y, held.burn)
     hplan = dataclasses.replace(plan, records=records, held=held, refined={}, fallbacks={})

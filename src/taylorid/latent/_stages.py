@@ -8,6 +8,7 @@ set); the schedule of windows, rounds and fallbacks is here.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..simulation._record import Record
 from ..simulation._sums import WindowSums, windows_per_chunk
 from ..simulation._windows import (
     Windows,
@@ -116,12 +118,13 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
     block in the middle of what is left, so that the held-out error
     is judged on two stretches of the record (a drift, a change of operating
     point or a quiet stretch at the end does not decide alone). The estimation
-    data are the two pieces around the interior block. Each entry is
-    ``(u, y, slice of the record, record index)``.
+    data are the two pieces around the interior block. Each entry is a `Record` of the
+    piece, with its ``span`` in the record and its ``source``, the record's index.
     """
     est, held = [], []
     f = float(fraction)
-    for r, (U, Y) in enumerate(scaled):
+    for r, rec in enumerate(scaled):
+        U, Y = rec.u, rec.y
         K = len(Y)
         if K < MIN_RECORD:
             raise DataError(
@@ -131,15 +134,17 @@ def split_records(scaled: list, fraction: float) -> tuple[list, list]:
         h = round(K * f / 2)
         if h < MIN_HELD_BLOCK:  # too short for two blocks worth judging by: the tail alone
             cut = K - max(round(K * f), MIN_BLOCK)
-            est.append((U[:cut], Y[:cut], slice(0, cut), r))
-            held.append((U[cut:], Y[cut:], slice(cut, K), r))
+            est.append(_piece(U, Y, slice(0, cut), r))
+            held.append(_piece(U, Y, slice(cut, K), r))
             continue
         a = (K - 2 * h) // 2  # the interior block starts here: two equal estimation pieces
-        for sl in (slice(0, a), slice(a + h, K - h)):
-            est.append((U[sl], Y[sl], sl, r))
-        for sl in (slice(a, a + h), slice(K - h, K)):
-            held.append((U[sl], Y[sl], sl, r))
+        est += [_piece(U, Y, sl, r) for sl in (slice(0, a), slice(a + h, K - h))]
+        held += [_piece(U, Y, sl, r) for sl in (slice(a, a + h), slice(K - h, K))]
     return est, held
+
+
+def _piece(U: np.ndarray, Y: np.ndarray, sl: slice, r: int) -> Record:
+    return Record(u=U[sl], y=Y[sl], span=sl, source=r)
 
 
 def start_excerpt(est: list, most: int | None = None) -> list:
@@ -148,7 +153,7 @@ def start_excerpt(est: list, most: int | None = None) -> list:
     that keeps the total within ``most`` (short pieces stay whole, so none becomes too
     short for the horizons). See `START_SAMPLES`."""
     most = START_SAMPLES if most is None else int(most)
-    lengths = sorted(len(e[1]) for e in est)
+    lengths = sorted(e.n_samples for e in est)
     if sum(lengths) <= most:
         return est
     cap, left = 0, most
@@ -159,7 +164,10 @@ def start_excerpt(est: list, most: int | None = None) -> list:
             break
         left -= k
     return [
-        (U[:cap], Y[:cap], slice(sl.start, sl.start + min(cap, len(Y))), r) for U, Y, sl, r in est
+        dataclasses.replace(
+            e, u=e.u[:cap], y=e.y[:cap], span=slice(e.span.start, e.span.start + min(cap, len(e.y)))
+        )
+        for e in est
     ]
 
 
@@ -214,7 +222,7 @@ def minimise(
     parameters.
     """
     bound = prep.bound
-    lengths = [len(y) for _, y, _ in prep.records]
+    lengths = [rec.n_samples for rec in prep.records]
     for length, burn in prep.stages if s.max_iter > 0 else []:
         B = count_windows(lengths, length, burn) + len(prep.held.x0)
         check_optimiser_budget(B, length, form.n, form.m, form.p, form.n_params)
@@ -354,10 +362,10 @@ class StressTest:
 
     def __init__(self, s: Settings, form: Any, prep: FitPlan) -> None:
         self.form, self.prep, self.factor = form, prep, float(s.stress_factor)
-        self.horizon = max(len(Y) for _, Y, _ in prep.records)
-        self.limit = ESCAPE_FACTOR * max(float(np.abs(X).max()) for _, _, X in prep.records)
-        self.n_samples = sum(len(Y) for _, Y, _ in prep.records)
-        self.centre = np.mean(np.vstack([X for _, _, X in prep.records]), axis=0)
+        self.horizon = max(rec.n_samples for rec in prep.records)
+        self.limit = ESCAPE_FACTOR * max(float(np.abs(rec.x).max()) for rec in prep.records)
+        self.n_samples = sum(rec.n_samples for rec in prep.records)
+        self.centre = np.mean(np.vstack([rec.x for rec in prep.records]), axis=0)
         self._seen: dict[bytes, bool] = {}
 
     def __call__(self, th: np.ndarray) -> bool:
@@ -369,7 +377,8 @@ class StressTest:
 
     def _bounded(self, th: np.ndarray) -> bool:
         form, prep, c = self.form, self.prep, self.factor
-        for U, Y, X in prep.records:  # each whole piece, from its smoothed first state
+        for rec in prep.records:  # each whole piece, from its smoothed first state
+            U, Y, X = rec.u, rec.y, rec.x
             starts = [(X[0], c * U)]
             if prep.initial_state is not None:  # and, unstressed, as a user's record starts
                 w = min(max(prep.stages[0][1], form.n), len(Y) // 2)

@@ -67,7 +67,7 @@ def taylor_start(
 
 def data_poor(form: StateSpaceStructure, plan: FitPlan) -> bool:
     """Fewer than `SAMPLES_PER_PARAMETER` scored samples (times outputs) per parameter."""
-    scored = sum(len(y) for _, y, _ in plan.records) * form.p
+    scored = sum(rec.n_samples for rec in plan.records) * form.p
     return form.n_params * SAMPLES_PER_PARAMETER > scored
 
 
@@ -78,7 +78,7 @@ def branch_directions(lin: LinearStateSpace, records: list) -> np.ndarray:
     n, m = lin.n_states, lin.B.shape[1]
     rate = np.hstack([lin.C @ (lin.A - np.eye(n)), lin.C @ lin.B])
     V = np.vstack([np.hstack([lin.C, lin.D]), rate, np.eye(m, n + m, n)]).T
-    Z = np.vstack([np.hstack([X, U]) for U, _, X in records])
+    Z = np.vstack([np.hstack([rec.x, rec.u]) for rec in records])
     sd = np.std(Z @ V, axis=0)
     return V / np.where(sd > 1e-12, sd, 1.0)
 
@@ -86,8 +86,8 @@ def branch_directions(lin: LinearStateSpace, records: list) -> np.ndarray:
 def term_scales(form: StateSpaceStructure, records: list) -> np.ndarray:
     """Each parameter's term scale (its basis column's RMS on the estimation data); 0 for
     the linear part and the constant, which the regularisation leaves free."""
-    Zf = np.vstack([np.hstack([X, U]) for U, _, X in records])
-    Zg = np.vstack([np.hstack([X, U]) if form.feedthrough else X for U, _, X in records])
+    Zf = np.vstack([np.hstack([rec.x, rec.u]) for rec in records])
+    Zg = np.vstack([np.hstack([rec.x, rec.u]) if form.feedthrough else rec.x for rec in records])
     scales = []
     for lib, Z, cols in ((form.lib_f, Zf, form._cf), (form.lib_g, Zg, form._cg)):
         rms = np.sqrt(np.mean(lib.transform(Z) ** 2, axis=0))
@@ -167,8 +167,8 @@ def states_least_squares(
 ) -> np.ndarray:
     """The paper's step on estimated states: regress x[k+1] and y[k] on the bases."""
     Zf, Xn, Zg, Yk = [], [], [], []
-    for U, Y, sl, r in est:
-        X = states[r][sl]
+    for e in est:
+        U, Y, X = e.u, e.y, states[e.source][e.span]
         Zf.append(np.hstack([X[:-1], U[:-1]]))
         Xn.append(X[1:])
         Zg.append(np.hstack([X, U]) if s.feedthrough else X)

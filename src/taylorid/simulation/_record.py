@@ -93,6 +93,11 @@ class Record:
         Samples at the start that a protocol reserves for estimating the initial state.
     name : str
         For messages.
+    span : slice or None
+        Inside a fit, a piece of a record: where it lies in that record (``x`` then holds
+        the states the piece's windows start from: smoothed states or lag windows).
+    source : int
+        Which of the fit's records the piece comes from.
 
     Examples
     --------
@@ -109,6 +114,8 @@ class Record:
     dt: float | None = None
     init_window: int | None = None
     name: str = ""
+    span: slice | None = None
+    source: int = 0
 
     @property
     def n_samples(self) -> int:

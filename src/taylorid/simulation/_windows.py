@@ -66,10 +66,9 @@ class Windows:
         return B * (W - self.burn) * p
 
 
-def make_windows(
-    records: list[tuple[np.ndarray, np.ndarray, np.ndarray]], length: int, burn: int
-) -> Windows:
-    """Cut records ``(u, y, x0_sequence)`` into windows of ``length`` samples.
+def make_windows(records: list[Any], length: int, burn: int) -> Windows:
+    """Cut records (`Record`: ``u``, ``y`` and the states ``x`` each window may start from)
+    into windows of ``length`` samples.
 
     Windows overlap by ``burn`` samples, so every sample after a record's
     first ``burn`` is scored; when the record does not end on a window, one
@@ -80,7 +79,8 @@ def make_windows(
     burn = int(min(burn, length - 1))
     step = length - burn
     x0s, us, ys = [], [], []
-    for u, y, xs in records:
+    for rec in records:
+        u, y, xs = rec.u, rec.y, rec.x
         K = len(y)
         if K < length:
             continue
