@@ -139,6 +139,14 @@ class _BranchTerms:
         """The kinds of the branches, in order."""
         return tuple(self.kinds)
 
+    def stacked_rows(self, Fb: Any) -> np.ndarray:
+        """``[F W]``: the Taylor coefficients, then the branches' weights."""
+        return np.hstack([Fb[0], Fb[1]])
+
+    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
+        """The structure these branches extend, as it writes itself, and the branches."""
+        return {**super().to_dict(theta), "branches": self.branches_json(theta)}  # type: ignore[misc]
+
     def branches_json(self, theta: np.ndarray) -> dict[str, Any]:
         """The branches as JSON values: kinds, ``W``, ``V``, ``b``."""
         W, V, b = self.branches(theta)
@@ -233,13 +241,6 @@ class BranchedStructure(_BranchTerms, StateSpaceStructure):
             feedthrough=self.feedthrough,
         )  # fmt: skip
 
-    def stacked_rows(self, F: Any) -> np.ndarray:
-        """``[F W]``: the Taylor coefficients, then the branches' weights."""
-        return np.hstack([F[0], F[1]])
-
-    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
-        return {**super().to_dict(theta), "branches": self.branches_json(theta)}
-
     @classmethod
     def from_dict(cls, r: Fields, frame: dict[str, Any]) -> tuple[Any, np.ndarray]:
         return read_branches(r, *StateSpaceStructure.read_base(r, frame))
@@ -314,13 +315,6 @@ class BranchedLaggedStructure(_BranchTerms, LaggedStructure):
         """The lagged form these branches extend."""
         return LaggedStructure(self.na, self.nb, self.m, self.p, self.lib, self.Theta0, self.free,
                                self.feedthrough)  # fmt: skip
-
-    def stacked_rows(self, Fb: Any) -> np.ndarray:
-        """``[Theta W]``: the Taylor coefficients, then the branches' weights."""
-        return np.hstack([Fb[0], Fb[1]])
-
-    def to_dict(self, theta: np.ndarray) -> dict[str, Any]:
-        return {**super().to_dict(theta), "branches": self.branches_json(theta)}
 
     @classmethod
     def from_dict(cls, r: Fields, frame: dict[str, Any]) -> tuple[Any, np.ndarray]:
