@@ -206,3 +206,15 @@ def test_one_record_class_reads_arrays_frames_and_benchmark_objects(duffing_map)
         model.score(u[1000:])
     with pytest.raises(DataError, match="whole number of samples"):
         model.simulate(u[1000:], y=y[1000:], init_window=4.7)
+
+
+def test_a_latent_run_checks_its_input_width_and_times_against_the_system(latent):
+    """An input of the wrong width is refused, not reshaped into a longer record; the
+    times, where given, must be one per input row."""
+    system = latent[0].system_
+    u = np.zeros((800, 2))
+    with pytest.raises(ti.DataError, match="Expected 1 input column"):
+        system.simulate(u)
+    with pytest.raises(ti.DataError, match="t has 799 samples but u has 800"):
+        system.simulate(np.zeros((800, 1)), t=np.arange(799.0))
+    assert system.simulate(np.zeros((800, 1)), t=np.arange(800.0)).t[-1] == 799.0

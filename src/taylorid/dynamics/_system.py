@@ -410,6 +410,8 @@ class TaylorSystem:
                 raise DataError(f"u has {K} samples but y has {len(Y)}.")
             x0 = self.initial_state(U, Y, int(init_window))
             start = self.structure.run_start(int(init_window))
+        if t is not None and np.ndim(t) and len(t) != K:
+            raise DataError(f"t has {len(t)} samples but u has {K}: give one time per input row.")
         sim = free_run(self, U[start:], x0)
         times = np.arange(K) * (self.dt or 1.0) if t is None else np.asarray(t, float)
         if start:  # before the first simulated sample: the measured outputs, the lag windows
