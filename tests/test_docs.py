@@ -28,3 +28,20 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
     assert "log10|det A|" in gallery  # the example ran and its output is on the page
     for page in ("paper", "noisy-logs", "input-output", "scale", "cli", "model-files"):
         assert (out / "guide" / f"{page}.html").exists(), page
+
+
+def test_the_input_output_guides_refinement_example_runs():
+    """The guide's code block on refining a given system runs as written and says what it
+    refined."""
+    import contextlib
+    import io
+    import re
+    from pathlib import Path
+
+    guide = (Path(__file__).parents[1] / "docs" / "guide" / "input-output.md").read_text()
+    section = guide.split("## Refining a system you give", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "input-output.md", "exec"), {})
+    assert out.getvalue().strip() == "the given state-space system"
