@@ -4,7 +4,7 @@ import warnings
 
 import numpy as np
 
-from taylorid import TaylorIOModel
+from taylorid import Record, TaylorIOModel
 from taylorid.dynamics import StateSpaceStructure
 from taylorid.latent._stages import MAX_GROWTH, local_growth, split_records
 from taylorid.latent._taylor import state_space_bases
@@ -91,7 +91,7 @@ def test_the_stress_test_judges_each_parameter_vector_once(monkeypatch, rng):
     x = np.zeros((500, 1))
     for k in range(499):
         x[k + 1] = 0.5 * x[k] - 0.1 * x[k] ** 3 + u[k]
-    prep = SimpleNamespace(records=[(u, x, x)], initial_state=None, stages=[(100, 10)])
+    prep = SimpleNamespace(records=[Record(u=u, y=x, x=x)], initial_state=None, stages=[(100, 10)])
     s = SimpleNamespace(stress_factor=1.25)
     calls = []
     real = _stages.simulate_windows

@@ -123,13 +123,13 @@ class WindowSums:
     Examples
     --------
     >>> from taylorid import MonomialLibrary
-    >>> from taylorid.dynamics import StateSpaceStructure, make_windows, window_residuals
+    >>> from taylorid.dynamics import Record, StateSpaceStructure, make_windows, window_residuals
     >>> lib = MonomialLibrary((1, 2)).build(3)  # over [x1, x2, u]
     >>> F, G = np.zeros((2, lib.n_output_features_)), np.zeros((1, lib.n_output_features_))
     >>> form = StateSpaceStructure(2, 1, 1, lib, lib, F, G, F == 0, G == 0)
     >>> rng = np.random.default_rng(0)
     >>> u, y, x = rng.normal(size=(500, 1)), rng.normal(size=(500, 1)), rng.normal(size=(500, 2))
-    >>> win = make_windows([(u, y, x)], 40, 5)
+    >>> win = make_windows([Record(u=u, y=y, x=x)], 40, 5)
     >>> theta = 0.01 * rng.normal(size=form.n_params)
     >>> sums = WindowSums(form, win, np.inf)
     >>> rr, H, g = sums(theta, True)
