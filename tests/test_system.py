@@ -218,3 +218,6 @@ def test_a_latent_run_checks_its_input_width_and_times_against_the_system(latent
     with pytest.raises(ti.DataError, match="t has 799 samples but u has 800"):
         system.simulate(np.zeros((800, 1)), t=np.arange(799.0))
     assert system.simulate(np.zeros((800, 1)), t=np.arange(800.0)).t[-1] == 799.0
+    u1, y1 = np.zeros((800, 1)), np.zeros((800, 1))
+    with pytest.raises(ti.DataError, match="whole number of samples, got 4.7"):
+        system.simulate(u1, y=y1, init_window=4.7)  # never truncated to 4

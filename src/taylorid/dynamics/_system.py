@@ -408,8 +408,9 @@ class TaylorSystem:
             Y = as_2d(y, "y", allow_1d=True)
             if len(Y) != K:
                 raise DataError(f"u has {K} samples but y has {len(Y)}.")
-            x0 = self.initial_state(U, Y, int(init_window))
-            start = self.structure.run_start(int(init_window))
+            w = _check_init_window(init_window, self.min_init_window, K, self.n_states)
+            x0 = self.initial_state(U, Y, w)
+            start = self.structure.run_start(w)
         if t is not None and np.ndim(t) and len(t) != K:
             raise DataError(f"t has {len(t)} samples but u has {K}: give one time per input row.")
         sim = free_run(self, U[start:], x0)
