@@ -221,3 +221,30 @@ def test_a_latent_run_checks_its_input_width_and_times_against_the_system(latent
     u1, y1 = np.zeros((800, 1)), np.zeros((800, 1))
     with pytest.raises(ti.DataError, match="whole number of samples, got 4.7"):
         system.simulate(u1, y=y1, init_window=4.7)  # never truncated to 4
+
+
+@pytest.mark.parametrize(
+    ("x0", "message"),
+    [
+        ([np.nan, 0.0], r"x0: state 'x1' is nan; an operating point is finite"),
+        ([0.0, np.inf], r"x0: state 'x2' is inf"),
+        ([1j, 0.0], r"x0 must be real numbers"),
+        (["a", 0.0], r"x0 must be 2 state value\(s\)"),
+        ([1e300, 0.0], r"not finite \(A overflows\): the operating point is far beyond"),
+        ([0.1, 0.2, 0.3], r"Expected 2 state value\(s\) in x0, got 3"),
+    ],
+)
+def test_an_operating_point_is_checked_at_the_systems_door(measured, x0, message):
+    """A NaN, infinite, complex or 1e300 operating point: one line naming it, never NaN
+    matrices (the CLI's --at was checked; the API was not)."""
+    system = measured[0].system_
+    with pytest.raises(ti.DataError, match=message):
+        system.linearize(x0=x0)
+
+
+def test_an_input_operating_point_is_checked_by_name(latent):
+    system = latent[0].system_
+    with pytest.raises(ti.DataError, match=r"u0: input 'u' is nan"):
+        system.linearize(u0=[np.nan])
+    with pytest.raises(ti.DataError, match=r"u0: input 'u' is nan"):
+        system.rest_state([np.nan])

@@ -6,6 +6,7 @@ Free functions over the system, as python-control's ``input_output_response`` an
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -15,20 +16,49 @@ from ..simulation._integrate import simulate_model
 from ..simulation._record import Simulation
 from ..simulation._windows import simulate_windows
 
-__all__ = ["EQUILIBRIUM_ITERATIONS", "free_run", "rest_state", "simulate_measured"]
+__all__ = [
+    "EQUILIBRIUM_ITERATIONS",
+    "free_run",
+    "operating_point",
+    "rest_state",
+    "simulate_measured",
+]
 
 #: Newton iterations for an equilibrium; the map is a polynomial, so a root nearby
 #: converges quadratically in a handful, and 50 leaves room for a far start.
 EQUILIBRIUM_ITERATIONS = 50
 
 
+def operating_point(value: Any, names: Sequence[str], what: str) -> np.ndarray:
+    """``value`` as one real, finite number per name: an operating point, checked at the
+    system's door (`TaylorSystem.linearize`, `rest_state`), the names in the messages."""
+    count, noun = len(names), ("input" if what == "u0" else "state")
+    if _has_complex(value):
+        raise DataError(f"{what} must be real numbers; got {value!r:.80}.")
+    try:
+        a = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be {count} {noun} value(s); got {value!r:.80}.") from None
+    if a.shape != (count,):
+        where = "for the operating point" if what == "u0" else "in x0"
+        raise DataError(f"Expected {count} {noun} value(s) {where}, got {a.size}.")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{what}: {noun} {names[i]!r} is {a[i]}; an operating point is finite.")
+    return a
+
+
+def _has_complex(value: Any) -> bool:
+    items = value if isinstance(value, list | tuple) else [value]
+    return any(isinstance(v, complex) for v in items) or np.iscomplexobj(np.asarray(value))
+
+
 def rest_state(system: Any, u0: Any = None) -> np.ndarray:
     """`TaylorSystem.rest_state`: Newton on ``f(x, u0) = x`` (or ``= 0``), backtracking."""
 
     m = system.n_inputs
-    u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
-    if u.shape != (m,):
-        raise DataError(f"Expected {m} input value(s) for the operating point, got {u.size}.")
+    u = np.zeros(m) if u0 is None else operating_point(u0, system.input_names, "u0")
     us = system.scale_u(u)[None]
     n = system.n_states
     x = np.zeros((1, n))

@@ -33,7 +33,7 @@ from ..utils._optional import require
 from ..utils._validation import as_2d
 from ._equations import render_equations
 from ._initial import WindowEstimator
-from ._run import free_run, rest_state, simulate_measured
+from ._run import free_run, operating_point, rest_state, simulate_measured
 from ._scaling import Scaling
 from ._systemdict import system_from_dict, system_to_dict
 
@@ -286,20 +286,23 @@ class TaylorSystem:
         those of ``x[k+1] = f``.
         """
         m = self.n_inputs
-        u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
-        if u.shape != (m,):
-            raise DataError(f"Expected {m} input value(s) for the operating point, got {u.size}.")
-        x = self.rest_state(u) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
-        if x.shape != (self.n_states,):
-            raise DataError(f"Expected {self.n_states} state value(s) in x0, got {x.size}.")
+        u = np.zeros(m) if u0 is None else operating_point(u0, self.input_names, "u0")
+        x = self.rest_state(u) if x0 is None else operating_point(x0, self.state_names, "x0")
         us = self.scale_u(u)[None]
-        fx, fu, gx, gu = (a[0] for a in self.structure.jacobians(x[None], us, self.theta))
+        with np.errstate(over="ignore", invalid="ignore"):
+            fx, fu, gx, gu = (a[0] for a in self.structure.jacobians(x[None], us, self.theta))
         ys = self.y_scale[:, None]
+        mats = dict(
+            A=fx, B=fu / self.u_scale[None, :], C=ys * gx, D=ys * gu / self.u_scale[None, :]
+        )
+        for key, value in mats.items():
+            if not np.all(np.isfinite(value)):
+                raise DataError(
+                    f"The linearisation at x0 = {x.tolist()}, u0 = {u.tolist()} is not finite "
+                    f"({key} overflows): the operating point is far beyond the model's range."
+                )
         return Linearization(
-            A=fx,
-            B=fu / self.u_scale[None, :],
-            C=ys * gx,
-            D=ys * gu / self.u_scale[None, :],
+            **mats,
             x0=x,
             u0=u,
             dt=None if self.time == "continuous" else self.dt,
