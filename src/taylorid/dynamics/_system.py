@@ -330,9 +330,6 @@ class TaylorSystem:
         """Fewest samples an init window needs: the state dimension, or the longest lag."""
         return int(self.structure.min_init_window())
 
-    def _window_held(self) -> bool:
-        return self.structure.run_start(1) > 0
-
     def initial_state(self, u: Any, y: Any, init_window: int) -> np.ndarray:
         """The state at sample 0 (model coordinates) that best explains the first
         ``init_window`` samples of ``u`` and ``y`` (user units), by the system's own
@@ -454,7 +451,7 @@ class TaylorSystem:
     def is_lagged(self) -> bool:
         """Whether the init window holds the state outright (a window of lagged outputs and
         inputs, the NARX form), so that a free run starts after it."""
-        return self._window_held()
+        return self.structure.run_start(1) > 0
 
 
 def _scaling(structure: Any, vectors: dict[str, Any]) -> Scaling:
