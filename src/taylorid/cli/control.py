@@ -8,20 +8,13 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from ..exceptions import DataError
+from ..utils._validation import parse_numbers
 from ._app import app, emit
 
 
 def _numbers(text: str | None, what: str, count: int) -> np.ndarray | None:
-    if text is None:
-        return None
-    try:
-        values = np.array([float(v) for v in text.split(",") if v.strip()])
-    except ValueError:
-        raise DataError(f"{what} takes numbers separated by commas, got {text!r}.") from None
-    if values.shape != (count,) or not np.all(np.isfinite(values)):
-        raise DataError(f"{what} takes {count} finite number(s), got {text!r}.")
-    return values
+    """The numbers of ``--at`` or ``--u0``, by the data readers' number rule."""
+    return None if text is None else parse_numbers(text, what, count)
 
 
 def _matrix(name: str, a: np.ndarray) -> str:
@@ -40,6 +33,15 @@ def continuous_poles(poles: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarr
         wn = np.abs(s)
         zeta = np.where(wn > 0, -s.real / wn, np.nan)
     return s, wn, zeta
+
+
+def _continuous_line(z: complex, s: complex, wn: float, zeta: float) -> str:
+    """One pole's continuous equivalent, or why it has none (at 0, or on the negative axis)."""
+    if abs(z) == 0:
+        return "  pole at z = 0 (a pure delay): no continuous equivalent"
+    if z.imag == 0 and z.real < 0:
+        return f"  pole at z = {z.real:.6g} on the negative real axis: no continuous equivalent"
+    return f"  {s:.6g}  wn {wn:.6g}  zeta {zeta:.4g}"
 
 
 @app.command()
@@ -95,7 +97,7 @@ def linearize(
         payload["natural_frequency"], payload["damping"] = wn, zeta
         lines.append("continuous equivalents (log(z)/dt), natural frequency [rad/s], damping:")
         lines += [
-            f"  {p:.6g}  wn {w:.6g}  zeta {d:.4g}" for p, w, d in zip(s, wn, zeta, strict=True)
+            _continuous_line(z, p, w, d) for z, p, w, d in zip(poles, s, wn, zeta, strict=True)
         ]
     else:
         wn = np.abs(poles)

@@ -302,6 +302,8 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def _set_names(self, records: list, input_names: Any, output_names: Any) -> None:
         m, p = records[0].u.shape[1], records[0].y.shape[1]
         self.n_inputs_, self.n_outputs_ = m, p
+        input_names = records[0].input_names if input_names is None else input_names
+        output_names = records[0].output_names if output_names is None else output_names
         self.input_names_ = _names(input_names, m, "u", "input_names")
         self.output_names_ = _names(output_names, p, "y", "output_names")
 

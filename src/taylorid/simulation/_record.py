@@ -98,6 +98,9 @@ class Record:
         the states the piece's windows start from: smoothed states or lag windows).
     source : int
         Which of the fit's records the piece comes from.
+    input_names, output_names : tuple of str or None
+        The columns' names where the record came from a frame: every later message
+        (and the fitted model, unless names are given) uses them.
 
     Examples
     --------
@@ -116,6 +119,8 @@ class Record:
     name: str = ""
     span: slice | None = None
     source: int = 0
+    input_names: tuple[str, ...] | None = None
+    output_names: tuple[str, ...] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -148,7 +153,18 @@ class Record:
         A pandas DataFrame ``u`` with ``inputs`` and ``outputs`` (column names)
         gives both from its columns; an ``Input_output_data`` object (from
         `nonlinear_benchmarks`) gives ``u``, ``y``, its sampling time and its
-        state-initialisation window.
+        state-initialisation window. A frame is told by its type before anything
+        else, so a frame with columns named ``u`` and ``y`` is a frame. Columns are
+        picked by name; a missing or repeated one, and a date-time, time-delta or
+        text column, is refused with its name.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> frame = pd.DataFrame({"u": [0.0, 1.0, 0.5], "y": [1.0, 2.0, 0.0]})
+        >>> r = Record.from_data(frame, inputs=["u"], outputs=["y"])
+        >>> r.u.ravel().tolist(), r.input_names, r.output_names
+        ([0.0, 1.0, 0.5], ('u',), ('y',))
         """
         init = None
         if isinstance(u, Record):
@@ -156,7 +172,15 @@ class Record:
                 raise DataError("Give y inside the Record, not as well as it.")
             dt = check_dt(dt)
             return u if dt is None or u.dt is not None else dataclasses.replace(u, dt=dt)
-        if is_io_data(u):
+        if is_frame(u):  # by type first: a frame with columns 'u' and 'y' is still a frame
+            if inputs is not None or outputs is not None:
+                if y is not None:
+                    raise DataError("With inputs=/outputs= the frame u holds y too; give no y.")
+                y = None if not outputs else select_columns(u, outputs, "output")
+                u = select_columns(u, inputs or (), "input")
+        elif inputs is not None or outputs is not None:
+            raise DataError("inputs=/outputs= name columns of a DataFrame; u is not one.")
+        elif is_io_data(u):
             if y is not None:
                 raise DataError("Give y inside the Input_output_data object, not as well as it.")
             obj = u
@@ -166,29 +190,63 @@ class Record:
                 dt = ts
             init = getattr(obj, "state_initialization_window_length", None)
             name = name or str(getattr(obj, "name", "") or "")
-        elif inputs is not None or outputs is not None:
-            cols = column_names(u)
-            if cols is None:
-                raise DataError("inputs=/outputs= name columns of a DataFrame; u is not one.")
-            frame = u
-            for what, want in (("input", inputs), ("output", outputs)):
-                missing = [c for c in (want or ()) if c not in cols]
-                if missing:
-                    raise DataError(
-                        f"The frame has no {what} column {missing[0]!r}; its columns are "
-                        f"{cols[:12]}{' ...' if len(cols) > 12 else ''}."
-                    )
-            u = frame[list(inputs)] if inputs else np.zeros((len(frame), 0))
-            y = frame[list(outputs)] if outputs else None
         where = f" ({name})" if name else ""
-        U = as_2d(u, "u" + where, allow_1d=True, names=_fit(names[0], u))
-        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True, names=_fit(names[1], y))
+        u_names = column_names(u) or _fit(names[0], u)
+        y_names = None if y is None else column_names(y) or _fit(names[1], y)
+        U = as_2d(u, "u" + where, allow_1d=True, names=u_names)
+        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True, names=y_names)
         if Y is not None and len(U) != len(Y):
             raise DataError(
                 f"Inputs and outputs have different lengths{where}: u has {len(U)} samples, "
                 f"y has {len(Y)}."
             )
-        return cls(u=U, y=Y, dt=check_dt(dt), init_window=init, name=name)
+        return cls(
+            u=U,
+            y=Y,
+            dt=check_dt(dt),
+            init_window=init,
+            name=name,
+            input_names=_names_of(u, U),
+            output_names=None if Y is None else _names_of(y, Y),
+        )
+
+
+def select_columns(frame: Any, want: Sequence[Any], what: str) -> Any:
+    """The columns ``want`` of ``frame``, by name: a missing or repeated one is refused.
+
+    A name given twice, or one that names two columns of the frame, is one line, not
+    several columns.
+    """
+    if isinstance(want, str):
+        want = [want]
+    labels = list(frame.columns)
+    text = [str(c) for c in labels]
+    seen: set[str] = set()
+    positions = []
+    for w in want:
+        key = str(w)
+        if key in seen:
+            raise DataError(f"The {what} column {key!r} is named twice.")
+        seen.add(key)
+        hits = [i for i, c in enumerate(labels) if c == w or text[i] == key]
+        if not hits:
+            shown = f"{text[:12]}{' ...' if len(text) > 12 else ''}"
+            raise DataError(f"The frame has no {what} column {key!r}; its columns are {shown}.")
+        if len(hits) > 1:
+            raise DataError(
+                f"The frame has {len(hits)} columns named {key!r} (positions "
+                f"{', '.join(map(str, hits))}); rename them so that each {what} is one column."
+            )
+        positions.append(hits[0])
+    if not positions:
+        return np.zeros((len(frame), 0))
+    return frame.iloc[:, positions]
+
+
+def _names_of(a: Any, arr: np.ndarray) -> tuple[str, ...] | None:
+    """A frame's (or Series') column names, kept on the record for later messages."""
+    cols = column_names(a)
+    return tuple(cols) if cols is not None and len(cols) == arr.shape[1] else None
 
 
 def _fit(names: Sequence[str] | None, a: Any) -> list[str] | None:
@@ -221,9 +279,21 @@ def check_dt(dt: Any, what: str = "dt") -> float | None:
     return v
 
 
+def is_frame(a: Any) -> bool:
+    """A pandas (or pandas-like) DataFrame: told by its type, never by its column names."""
+    return not isinstance(a, np.ndarray) and hasattr(type(a), "columns") and hasattr(a, "iloc")
+
+
 def is_io_data(a: Any) -> bool:
-    """A `nonlinear_benchmarks.Input_output_data` or anything shaped like one."""
-    return hasattr(a, "u") and hasattr(a, "y") and not isinstance(a, np.ndarray)
+    """A `nonlinear_benchmarks.Input_output_data` or anything shaped like one (not a frame,
+    whose columns ``u`` and ``y`` pandas shows as attributes)."""
+    return (
+        hasattr(a, "u")
+        and hasattr(a, "y")
+        and not isinstance(a, np.ndarray)
+        and not is_frame(a)
+        and getattr(a, "ndim", None) is None
+    )
 
 
 def as_records(

@@ -5,6 +5,7 @@ Messages say what is wrong and where (argument, column, row) and how to fix it.
 
 from __future__ import annotations
 
+import re
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -12,6 +13,35 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError, NotFittedError, SamplingWarning
+
+#: A plain decimal number: what ``float`` takes, less ``_`` digit separators and hex. The one
+#: rule for numbers read from text (data files, frames of text, the CLI's ``--at`` and ``--u0``).
+NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.I)
+
+
+def parse_numbers(text: str, what: str, count: int | None = None) -> np.ndarray:
+    """Comma-separated finite numbers from ``text`` by the `NUMBER` rule; one line if not.
+
+    Examples
+    --------
+    >>> parse_numbers("1, -2.5e-1", "--at").tolist()
+    [1.0, -0.25]
+    >>> parse_numbers("1_0", "--at")
+    Traceback (most recent call last):
+    ...
+    taylorid.exceptions.DataError: --at: '1_0' is not a number (plain decimals: 1.5, -2e-3).
+    """
+    cells = [c.strip() for c in str(text).split(",") if c.strip()]
+    for c in cells:
+        if not NUMBER.fullmatch(c):
+            raise DataError(f"{what}: {c!r} is not a number (plain decimals: 1.5, -2e-3).")
+    values = np.array([float(c) for c in cells], dtype=np.float64)
+    if not np.all(np.isfinite(values)):
+        raise DataError(f"{what} takes finite numbers, got {text!r}.")
+    if count is not None and values.shape != (count,):
+        raise DataError(f"{what} takes {count} number(s) separated by commas, got {len(values)}.")
+    return values
+
 
 #: Longest name (of a state, input or output) a model takes.
 MAX_NAME = 200
@@ -91,12 +121,14 @@ def as_2d(
     names : sequence of str, optional
         Column names for messages; defaults to ``name1, name2, ...``.
     """
-    if hasattr(a, "to_numpy"):
-        a = a.to_numpy(dtype=float)
+    if hasattr(a, "to_numpy") and not isinstance(a, np.ndarray):
+        a = _frame_values(a, name)
     try:
         arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{name} must be numeric; could not convert it to float: {exc}") from None
+    except (TypeError, ValueError):
+        raise DataError(f"{name} must be numeric: {_first_bad_cell(a)}.") from None
+    except OverflowError:
+        raise DataError(f"{name} holds a number too large for a float.") from None
     if arr.ndim == 1:
         if not allow_1d:
             raise DataError(
@@ -110,6 +142,66 @@ def as_2d(
         raise DataError(f"{name} has no samples (0 rows).")
     check_finite(arr, name, names)
     return arr
+
+
+def _frame_values(a: Any, name: str) -> np.ndarray:
+    """A frame's or Series' values as floats, each column checked by name first.
+
+    A repeated column name, a date-time or time-delta column (pandas would give its
+    integer nanoseconds) and a column of text are refused with the column's name.
+    """
+    cols = [str(c) for c in getattr(a, "columns", [getattr(a, "name", None) or name])]
+    if len(set(cols)) != len(cols):
+        twice = next(c for c in cols if cols.count(c) > 1)
+        raise DataError(f"{name}: the column name {twice!r} repeats; each column needs its own.")
+    dtypes = list(a.dtypes) if hasattr(a, "dtypes") and hasattr(a, "columns") else [a.dtype]
+    for col, dtype in zip(cols, dtypes, strict=True):
+        kind = getattr(dtype, "kind", "O")
+        if kind in "mM":
+            what = "date-times" if kind == "M" else "time differences"
+            raise DataError(
+                f"{name}: column {col!r} holds {what}, not a signal; give the sample times as t "
+                f"(or dt), and signals as numbers."
+            )
+    try:
+        if any(getattr(d, "kind", "O") in "OSU" for d in dtypes):
+            raise ValueError("text cells are read by the number rule")
+        return np.asarray(a.to_numpy(dtype=float), dtype=np.float64)
+    except (TypeError, ValueError):
+        values = a.to_numpy()
+        values = values.reshape(len(values), -1)
+        for j, col in enumerate(cols):
+            for i, v in enumerate(values[:, j]):
+                try:
+                    float(v)
+                    if isinstance(v, str) and not NUMBER.fullmatch(v.strip()):
+                        raise ValueError(v)
+                except (TypeError, ValueError):
+                    raise DataError(
+                        f"{name}: column {col!r} is not numeric: row {i} holds {_shown(v)}."
+                    ) from None
+        return np.asarray(values, dtype=np.float64)
+
+
+def _shown(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _first_bad_cell(a: Any) -> str:
+    """Where the first value that is not a number is (for lists of mixed values)."""
+    try:
+        rows = list(a)
+    except TypeError:
+        return f"got {_shown(a)}"
+    for i, row in enumerate(rows):
+        cells = row if isinstance(row, list | tuple | np.ndarray) else [row]
+        for j, v in enumerate(cells):
+            try:
+                float(v)
+            except (TypeError, ValueError):
+                return f"row {i}, column {j} holds {_shown(v)}"
+    return "its rows are not of one length"
 
 
 def check_finite(arr: np.ndarray, name: str, names: Sequence[str] | None = None) -> None:
