@@ -62,13 +62,13 @@ def test_a_reader_registered_by_path_gets_its_digest_from_one_more_read(tmp_path
     path.write_text("u,y\n1,2\n3,4\n")
     from taylorid.files import _readers
 
-    builtin = _readers._READERS[".csv"], _readers._ONE_READ[".csv"]
     try:
-        register_reader(".csv", lambda p: _readers._read_text(p))
+        register_reader(".csv", lambda p: _readers._read_text(p), replace=True)
         tab = read_table(path)
         assert tab.sha256 is None and tab.digest() == _sha(path)
     finally:
-        _readers._READERS[".csv"], _readers._ONE_READ[".csv"] = builtin
+        _readers.unregister_reader(".csv")
+    assert _readers._READERS.is_builtin(".csv")
 
 
 @pytest.mark.parametrize("kind", ["state", "io"])

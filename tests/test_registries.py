@@ -38,7 +38,7 @@ def test_every_term_kind_fits_saves_and_loads(kind, tmp_path):
 def test_a_new_term_kind_is_one_registration(tmp_path, duffing_map, monkeypatch):
     import taylorid.basis._terms as terms
 
-    monkeypatch.setattr(terms, "_KINDS", dict(terms._KINDS))  # registered for this test only
+    monkeypatch.setattr(terms, "_KINDS", terms._KINDS.copy())  # registered for this test only
     register_term_kind(
         "cube_root", lambda v, s: np.cbrt(v / s), lambda v, s: 1 / (3 * s * np.cbrt(v / s) ** 2)
     )
@@ -72,7 +72,7 @@ def test_every_solver_recovers_a_linear_system(name):
 def test_a_solver_registers_by_name(monkeypatch):
     import taylorid.solvers._solvers as solvers
 
-    monkeypatch.setattr(solvers, "_SOLVERS", dict(solvers._SOLVERS))
+    monkeypatch.setattr(solvers, "_SOLVERS", solvers._SOLVERS.copy())
 
     class Halved(ti.LeastSquares):
         pass
@@ -119,7 +119,7 @@ def test_every_reader_reads_named_columns(suffix, tmp_path):
 def test_a_reader_registers_by_suffix(tmp_path, monkeypatch):
     import taylorid.files._readers as readers
 
-    monkeypatch.setattr(readers, "_READERS", dict(readers._READERS))
+    monkeypatch.setattr(readers, "_READERS", readers._READERS.copy())
 
     def read_pairs(path):
         rows = [tuple(map(float, line.split(":"))) for line in path.read_text().split()]

@@ -7,7 +7,13 @@ and the basis, both estimators and the model files take it.
 """
 
 from ._library import ActiveBasis, MonomialLibrary, n_features, term_support
-from ._terms import Term, get_term_kind, list_term_kinds, register_term_kind
+from ._terms import (
+    Term,
+    get_term_kind,
+    list_term_kinds,
+    register_term_kind,
+    unregister_term_kind,
+)
 
 __all__ = [
     "ActiveBasis",
@@ -18,4 +24,5 @@ __all__ = [
     "n_features",
     "register_term_kind",
     "term_support",
+    "unregister_term_kind",
 ]

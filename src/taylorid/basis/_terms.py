@@ -21,8 +21,17 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..utils._registry import Registry, origin
 
-__all__ = ["Term", "TermKind", "get_term_kind", "list_term_kinds", "register_term_kind"]
+__all__ = [
+    "Term",
+    "TermKind",
+    "builtin_term_kind",
+    "get_term_kind",
+    "list_term_kinds",
+    "register_term_kind",
+    "unregister_term_kind",
+]
 
 Fn = Callable[[np.ndarray, float], np.ndarray]
 
@@ -47,15 +56,55 @@ class TermKind:
         return f"{self.name}({v})"
 
 
-_KINDS: dict[str, TermKind] = {}
+_PROBE = np.linspace(-2.0, 2.0, 9)
 
 
-def register_term_kind(name: str, value: Fn, derivative: Fn, *, scaled: bool = True) -> TermKind:
+def _term_name(name: Any) -> str | None:
+    if not (isinstance(name, str) and name.isidentifier() and name.islower()):
+        return "must be a lower-case identifier"
+    return None
+
+
+def _check_kind(name: str, kind: TermKind) -> None:
+    """The term-kind protocol, on a probe: both functions give real arrays of ``v``'s shape."""
+    for role, fn in (("value", kind.value), ("derivative", kind.derivative)):
+        if not callable(fn):
+            raise TypeError(f"Term kind {name!r}: value and derivative must be callables.")
+        try:
+            with np.errstate(all="ignore"):  # the probe crosses 0, where kinds may have poles
+                out = np.asarray(fn(_PROBE.copy(), 0.7))
+        except Exception as exc:  # any failure on the probe refuses the kind
+            raise TypeError(
+                f"Term kind {name!r}: {role}(v, s) fails on a probe array "
+                f"({type(exc).__name__}: {str(exc)[:80]})."
+            ) from None
+        if out.shape != _PROBE.shape or out.dtype.kind not in "fiub":
+            raise TypeError(
+                f"Term kind {name!r}: {role}(v, s) must return a real array of v's shape "
+                f"{_PROBE.shape}; on a probe it returned {out.dtype} of shape {out.shape}."
+            )
+
+
+_KINDS: Registry[TermKind] = Registry(
+    "term kind",
+    check=_check_kind,
+    name_rule=_term_name,
+    in_files=True,
+    describe=lambda kind: f"{origin(kind.value)} and {origin(kind.derivative)}",
+)
+
+
+def register_term_kind(
+    name: str, value: Fn, derivative: Fn, *, scaled: bool = True, replace: bool = False
+) -> TermKind:
     """Register a term kind under ``name`` (a lower-case identifier); returns it.
 
     ``value(v, s)`` and ``derivative(v, s)`` take an array ``v`` and the scale ``s``
-    and return arrays of ``v``'s shape; the derivative must be exact (the contract
-    test checks it against central differences away from kinks).
+    and return arrays of ``v``'s shape (checked on a probe here); the derivative must
+    be exact (the contract test checks it against central differences away from
+    kinks). A built-in kind (``tanh``...) is replaced only with ``replace=True``; a
+    model file saved then records the replacement, and one saved with the built-in
+    kind is refused while it is replaced (it would compute something else).
 
     Examples
     --------
@@ -63,14 +112,22 @@ def register_term_kind(name: str, value: Fn, derivative: Fn, *, scaled: bool = T
     ...                           lambda v, s: s / (s + np.abs(v)) ** 2)
     >>> Term("softsign", 0, 2.0).label(["x1"])
     'softsign(x1/2)'
+    >>> register_term_kind("tanh", np.sin, np.cos)
+    Traceback (most recent call last):
+    ...
+    ValueError: term kind 'tanh' is built in; pass replace=True to replace it.
     """
-    if not (isinstance(name, str) and name.isidentifier() and name.islower()):
-        raise ValueError(f"A term kind's name must be a lower-case identifier, got {name!r}.")
-    if not (callable(value) and callable(derivative)):
-        raise TypeError(f"Term kind {name!r}: value and derivative must be callables.")
-    kind = TermKind(name, value, derivative, scaled)
-    _KINDS[name] = kind
-    return kind
+    return _KINDS.add(name, TermKind(name, value, derivative, scaled), replace=replace)
+
+
+def unregister_term_kind(name: str) -> None:
+    """Remove a registered kind; a replaced built-in kind gets its own functions back."""
+    _KINDS.remove(name)
+
+
+def builtin_term_kind(name: str) -> TermKind:
+    """The package's own kind ``name`` (what branches compute), whatever replaced it."""
+    return _KINDS.builtin(name)
 
 
 def get_term_kind(name: str) -> TermKind:
@@ -86,16 +143,16 @@ def list_term_kinds() -> list[str]:
     return sorted(_KINDS)
 
 
-register_term_kind("sign", lambda v, s: np.sign(v), lambda v, s: np.zeros_like(v), scaled=False)
-register_term_kind(
-    "tanh", lambda v, s: np.tanh(v / s), lambda v, s: (1.0 - np.tanh(v / s) ** 2) / s
-)
-register_term_kind("abs", lambda v, s: np.abs(v), lambda v, s: np.sign(v), scaled=False)
-register_term_kind("sin", lambda v, s: np.sin(v / s), lambda v, s: np.cos(v / s) / s)
-register_term_kind("cos", lambda v, s: np.cos(v / s), lambda v, s: -np.sin(v / s) / s)
-register_term_kind(
-    "abs_times", lambda v, s: v * np.abs(v), lambda v, s: 2.0 * np.abs(v), scaled=False
-)
+def _builtin(name: str, value: Fn, derivative: Fn, *, scaled: bool = True) -> None:
+    _KINDS.add(name, TermKind(name, value, derivative, scaled), builtin=True)
+
+
+_builtin("sign", lambda v, s: np.sign(v), lambda v, s: np.zeros_like(v), scaled=False)
+_builtin("tanh", lambda v, s: np.tanh(v / s), lambda v, s: (1.0 - np.tanh(v / s) ** 2) / s)
+_builtin("abs", lambda v, s: np.abs(v), lambda v, s: np.sign(v), scaled=False)
+_builtin("sin", lambda v, s: np.sin(v / s), lambda v, s: np.cos(v / s) / s)
+_builtin("cos", lambda v, s: np.cos(v / s), lambda v, s: -np.sin(v / s) / s)
+_builtin("abs_times", lambda v, s: v * np.abs(v), lambda v, s: 2.0 * np.abs(v), scaled=False)
 
 
 @dataclass(frozen=True)

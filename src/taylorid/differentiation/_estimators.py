@@ -20,6 +20,7 @@ import numpy as np
 
 from ..exceptions import DataError
 from ..utils._params import ParamsMixin
+from ..utils._registry import Registry
 
 __all__ = [
     "AutoDifferentiator",
@@ -34,14 +35,27 @@ __all__ = [
     "register",
 ]
 
-_REGISTRY: dict[str, Callable[[], Differentiator]] = {}
+
+def _check_differentiator(name: str, cls: Any) -> None:
+    if not (isinstance(cls, type) and issubclass(cls, Differentiator)):
+        raise TypeError(f"register({name!r}) decorates a Differentiator subclass, got {cls!r}.")
+    if not callable(getattr(cls, "_differentiate", None)):
+        raise TypeError(f"{cls.__name__} lacks _differentiate(x, t) -> (dx, valid).")
 
 
-def register(name: str) -> Callable[[type], type]:
-    """Class decorator: make a differentiator available under ``name``."""
+_REGISTRY: Registry[type[Differentiator]] = Registry(
+    "derivative estimator", check=_check_differentiator
+)
+
+
+def register(name: str, *, replace: bool = False) -> Callable[[type], type]:
+    """Class decorator: make a differentiator available under ``name``.
+
+    A built-in name (``fd``, ``spline``...) is replaced only with ``replace=True``.
+    """
 
     def deco(cls: type) -> type:
-        _REGISTRY[name] = cls
+        _REGISTRY.add(name, cls, replace=replace)
         cls.registry_name = name
         return cls
 
@@ -512,3 +526,6 @@ class AutoDifferentiator(Differentiator):
         out = self.chosen_(x, t)
         self.x_smooth_ = self.chosen_.x_smooth_
         return out
+
+
+_REGISTRY.seal()  # the estimators above are the package's own

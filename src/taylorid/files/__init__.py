@@ -14,7 +14,14 @@ from ._modelfile import (
     write_document,
 )
 from ._persistence import load_model, model_kinds, register_model_kind, save_model
-from ._readers import Table, list_readers, parquet_chunks, read_table, register_reader
+from ._readers import (
+    Table,
+    list_readers,
+    parquet_chunks,
+    read_table,
+    register_reader,
+    unregister_reader,
+)
 from ._safe import OutputError, atomic_write_bytes, atomic_write_text, check_readable
 
 __all__ = [
@@ -36,5 +43,6 @@ __all__ = [
     "register_model_kind",
     "register_reader",
     "save_model",
+    "unregister_reader",
     "write_document",
 ]

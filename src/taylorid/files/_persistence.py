@@ -8,30 +8,58 @@ knows no estimator by name.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ..exceptions import ModelFileError
+from ..utils._registry import Registry
 from ..utils._validation import check_is_fitted
 from ._modelfile import read_document
 
 __all__ = ["load_model", "model_kinds", "register_model_kind", "save_model"]
 
-_KINDS: dict[str, type] = {}
 
-
-def register_model_kind(kind: str, cls: type) -> type:
-    """Register the estimator class that writes and reads model files of ``kind``.
-
-    The class has ``file_kind == kind``, ``save`` and ``from_dict`` (as
-    `taylorid.files.ModelFileMixin` gives). Used as ``register_model_kind("io", TaylorIOModel)``.
-    """
+def _check_model_kind(kind: str, cls: Any) -> None:
+    """The model-kind protocol: a class declaring ``file_kind``, with ``to_dict``, ``save``
+    and a ``from_dict(section, where)`` classmethod (as `ModelFileMixin` gives)."""
+    if not isinstance(cls, type):
+        raise TypeError(f"register_model_kind({kind!r}, ...) takes a class, got {cls!r}.")
     if getattr(cls, "file_kind", None) != kind:
         declared = getattr(cls, "file_kind", None)
         raise ValueError(f"{cls!r} declares file_kind {declared!r}, not {kind!r}.")
-    _KINDS[kind] = cls
-    return cls
+    missing = [m for m in ("from_dict", "to_dict", "save") if not callable(getattr(cls, m, None))]
+    if missing:
+        raise TypeError(
+            f"{cls.__name__} cannot read and write model files: it lacks {', '.join(missing)} "
+            f"(taylorid.files.ModelFileMixin gives them)."
+        )
+    try:
+        inspect.signature(cls.from_dict).bind({}, "model")
+    except TypeError:
+        raise TypeError(
+            f"{cls.__name__}.from_dict must take (section, where) as a classmethod."
+        ) from None
+
+
+_KINDS: Registry[type] = Registry("model kind", check=_check_model_kind)
+
+
+def register_model_kind(kind: str, cls: type, *, replace: bool = False) -> type:
+    """Register the estimator class that writes and reads model files of ``kind``.
+
+    The class has ``file_kind == kind``, ``save``, ``to_dict`` and ``from_dict`` (as
+    `taylorid.files.ModelFileMixin` gives), checked here. The built-in kinds
+    (``"state"``, ``"io"``) are replaced only with ``replace=True``.
+    """
+    return _KINDS.add(kind, cls, replace=replace)
+
+
+def builtin_model_kind(kind: str, cls: type) -> type:
+    """Register one of the package's own estimators (`register_model_kind` refuses to
+    replace it by accident)."""
+    return _KINDS.add(kind, cls, builtin=True)
 
 
 def model_kinds() -> dict[str, type]:

@@ -13,6 +13,7 @@ import codecs
 import csv
 import datetime as _dt
 import hashlib
+import inspect
 import io
 import math
 import re
@@ -25,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
+from ..utils._registry import Registry
+from ..utils._validation import NUMBER
 from ._safe import MAX_READ_BYTES, atomic_write_text, check_readable, file_sha256
 
 __all__ = [
@@ -116,8 +119,14 @@ def read_table(path: str | Path, *, max_bytes: int = MAX_READ_BYTES) -> Table:
             f"{path.name}: unknown data format {suffix or '(no suffix)'!r}; "
             f"use {', '.join(list_readers()[:-1])} or {list_readers()[-1]}."
         )
-    if suffix not in _ONE_READ:
-        return reader(path)
+    if not _READERS.is_builtin(suffix):
+        table = reader(path)
+        if not isinstance(table, Table):
+            raise DataError(
+                f"{path.name}: the reader registered for {suffix!r} returned "
+                f"{type(table).__name__}, not a Table."
+            )
+        return table
     with open(path, "rb") as fh:  # one read: parsed and digested from the same bytes
         source = _Digest(fh)
         table = _ONE_READ[suffix](path, source)
@@ -147,24 +156,57 @@ class _Digest(io.RawIOBase):
         return self._hash.hexdigest()
 
 
-_READERS: dict[str, Callable[[Path], Table]] = {}
+def _suffix_rule(suffix: Any) -> str | None:
+    if not (isinstance(suffix, str) and suffix.startswith(".") and suffix == suffix.lower()):
+        return "is lower case and starts with '.'"
+    if not suffix[1:].isalnum():
+        return "is '.' and letters or digits"
+    return None
+
+
+def _check_reader(suffix: str, reader: Any) -> None:
+    """The reader protocol: a callable taking the path (checked by its signature here, its
+    result by `read_table`)."""
+    if not callable(reader):
+        raise TypeError(f"register_reader({suffix!r}, ...) takes a callable.")
+    try:
+        inspect.signature(reader).bind(Path("probe" + suffix))
+    except TypeError:
+        raise TypeError(
+            f"register_reader({suffix!r}, ...): the reader must take one argument, the path."
+        ) from None
+    except ValueError:  # a builtin without a signature: checked by what it returns
+        pass
+
+
+_READERS: Registry[Callable[[Path], Table]] = Registry(
+    "reader", check=_check_reader, name_rule=_suffix_rule
+)
 #: The built-in readers' one-read forms, ``(path, source) -> Table``: they parse the bytes
 #: of ``source`` (read once, in order) where `read_table` takes the file's digest too.
 _ONE_READ: dict[str, Callable[[Path, Any], Table]] = {}
 
 
-def register_reader(suffix: str, reader: Callable[[Path], Table]) -> None:
+def register_reader(suffix: str, reader: Callable[[Path], Table], *, replace: bool = False) -> None:
     """Register ``reader(path) -> Table`` for files ending in ``suffix`` (``".csv"``).
 
     `read_table` checks the path (a regular file within the size budget) before any
-    reader sees it, so a reader only parses.
+    reader sees it, so a reader only parses; what it returns is checked to be a
+    `Table`. A built-in suffix is replaced only with ``replace=True``.
+
+    Examples
+    --------
+    >>> register_reader(".csv", print)
+    Traceback (most recent call last):
+    ...
+    ValueError: reader '.csv' is built in; pass replace=True to replace it.
     """
-    if not (isinstance(suffix, str) and suffix.startswith(".") and suffix == suffix.lower()):
-        raise ValueError(f"A reader's suffix is lower case and starts with '.', got {suffix!r}.")
-    if not callable(reader):
-        raise TypeError(f"register_reader({suffix!r}, ...) takes a callable.")
-    _READERS[suffix] = reader
-    _ONE_READ.pop(suffix, None)  # a reader of one's own reads by path
+    _READERS.add(suffix, reader, replace=replace)
+
+
+def unregister_reader(suffix: str) -> None:
+    """Remove a registered reader; a replaced built-in suffix gets its own reader back."""
+    _READERS.remove(suffix)
 
 
 def list_readers() -> list[str]:
@@ -172,8 +214,7 @@ def list_readers() -> list[str]:
     return list(_READERS)
 
 
-#: A plain decimal number (what ``float`` takes, less ``_`` separators and hex).
-_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.I)
+_NUMBER = NUMBER  # the one rule for numbers read from text
 
 
 def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
@@ -480,5 +521,5 @@ for _suffix, _reader in (
     (".mat", _read_mat),
     (".npz", _read_npz),
 ):
-    register_reader(_suffix, _reader)
+    _READERS.add(_suffix, _reader, builtin=True)
     _ONE_READ[_suffix] = _reader

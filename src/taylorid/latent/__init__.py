@@ -4,10 +4,10 @@ Subspace identification (`subspace`) gives the linear start; `_init` the first T
 terms; `_stages` the simulation-error minimisation and its stress test.
 """
 
-from ..files._persistence import register_model_kind
+from ..files._persistence import builtin_model_kind
 from . import subspace
 from ._model import TaylorIOModel
 
 __all__ = ["TaylorIOModel", "subspace"]
 
-register_model_kind("io", TaylorIOModel)
+builtin_model_kind("io", TaylorIOModel)

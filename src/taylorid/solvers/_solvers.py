@@ -31,6 +31,7 @@ from ..utils._linalg import (
     warn_rank,
 )
 from ..utils._params import ParamsMixin
+from ..utils._registry import Registry
 from ..utils._validation import positive_int
 from .streaming import BlockSource, array_source, solve_blocks
 
@@ -418,11 +419,25 @@ def _ridge_lstsq(A: np.ndarray, b: np.ndarray, alpha: float) -> np.ndarray:
     return sla.lstsq(aug, np.concatenate([b, np.zeros(A.shape[1])]), check_finite=False)[0]
 
 
-_SOLVERS: dict[str, type[Solver]] = {}
+def _check_solver(name: str, cls: Any) -> None:
+    if not (isinstance(cls, type) and issubclass(cls, Solver)):
+        raise TypeError(f"register_solver({name!r}, ...) takes a Solver subclass, got {cls!r}.")
+    try:
+        cls()
+    except Exception as exc:  # a solver is built from its defaults by name
+        raise TypeError(
+            f"register_solver({name!r}, ...): {cls.__name__}() must build from its defaults "
+            f"({type(exc).__name__}: {str(exc)[:80]})."
+        ) from None
 
 
-def register_solver(name: str, cls: type[Solver]) -> type[Solver]:
+_SOLVERS: Registry[type[Solver]] = Registry("solver", check=_check_solver)
+
+
+def register_solver(name: str, cls: type[Solver], *, replace: bool = False) -> type[Solver]:
     """Register a `Solver` subclass under ``name`` for `get_solver` and ``--solver``.
+
+    A built-in name (``lstsq``, ``ridge``...) is replaced only with ``replace=True``.
 
     Examples
     --------
@@ -430,12 +445,7 @@ def register_solver(name: str, cls: type[Solver]) -> type[Solver]:
     >>> register_solver("nnls-demo", Nnls) is Nnls
     True
     """
-    if not (isinstance(cls, type) and issubclass(cls, Solver)):
-        raise TypeError(f"register_solver({name!r}, ...) takes a Solver subclass, got {cls!r}.")
-    if not (isinstance(name, str) and name and name.isprintable() and " " not in name):
-        raise ValueError(f"A solver's name must be one printable word, got {name!r}.")
-    _SOLVERS[name] = cls
-    return cls
+    return _SOLVERS.add(name, cls, replace=replace)
 
 
 def list_solvers() -> list[str]:
@@ -443,9 +453,13 @@ def list_solvers() -> list[str]:
     return sorted(_SOLVERS)
 
 
-for _name, _cls in (("lstsq", LeastSquares), ("exact", ExactSolver), ("ridge", Ridge)):
-    register_solver(_name, _cls)
-register_solver("stlsq", STLSQ)
+for _name, _cls in (
+    ("lstsq", LeastSquares),
+    ("exact", ExactSolver),
+    ("ridge", Ridge),
+    ("stlsq", STLSQ),
+):
+    _SOLVERS.add(_name, _cls, builtin=True)
 
 
 def get_solver(name: str | Solver, **params: Any) -> Solver:

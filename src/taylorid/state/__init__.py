@@ -4,7 +4,7 @@ Experiments (`collect`), formulations (derivative, integral, discrete), block so
 of basis rows, model selection and simulation-error refinement.
 """
 
-from ..files._persistence import register_model_kind
+from ..files._persistence import builtin_model_kind
 from ._model import TaylorModel
 from ._refine import RefineResult, refine_simulation_error
 from ._selection import SelectionResult, information_criterion, select_model
@@ -18,4 +18,4 @@ __all__ = [
     "select_model",
 ]
 
-register_model_kind("state", TaylorModel)
+builtin_model_kind("state", TaylorModel)

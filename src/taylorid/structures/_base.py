@@ -23,6 +23,7 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields, terms_json
+from ..utils._registry import Registry
 
 __all__ = [
     "ATTRIBUTES",
@@ -157,37 +158,16 @@ CONTRACT = (
 #: The attributes a registered structure class must declare (`register_structure` checks them).
 ATTRIBUTES = ("kind", "branch_kinds", "has_hysteresis")
 
-_KINDS: dict[str, type] = {}
-_BUILTIN: set[str] = set()
 
-
-def register_structure(kind: str, cls: type | None = None, *, replace: bool = False) -> Any:
-    """Register a structure class under ``kind`` (the name files store); usable as a decorator.
-
-    The class must declare ``kind`` and have every method of the contract (`CONTRACT`,
-    the `Structure` protocol), each callable: it is checked here, not when a file is
-    read. A kind already registered is refused unless ``replace=True``.
-
-    Examples
-    --------
-    >>> from taylorid.structures import structure_kinds
-    >>> sorted(structure_kinds())
-    ['branched', 'branched-lagged', 'hysteretic', 'lagged', 'state-space']
-    >>> register_structure("lagged", object)
-    Traceback (most recent call last):
-    ...
-    ValueError: Structure kind 'lagged' is already registered (built in); pass replace=True ...
-    """
-    if cls is None:
-        return lambda c: register_structure(kind, c, replace=replace)
+def _kind_rule(kind: Any) -> str | None:
     if not isinstance(kind, str) or not kind or not kind.replace("-", "").isalnum():
-        raise ValueError(f"A structure kind is a name of letters, digits and '-'; got {kind!r}.")
-    if kind in _KINDS and not replace:
-        built_in = " (built in)" if kind in _BUILTIN else ""
-        raise ValueError(
-            f"Structure kind {kind!r} is already registered{built_in}; pass replace=True to "
-            f"replace it."
-        )
+        return "is a name of letters, digits and '-'"
+    return None
+
+
+def _check_structure(kind: str, cls: Any) -> None:
+    """The structure contract: a class declaring ``kind``, every `CONTRACT` method and
+    `ATTRIBUTES`."""
     if not isinstance(cls, type):
         raise TypeError(f"register_structure takes a class, got {type(cls).__name__}.")
     if getattr(cls, "kind", None) != kind:
@@ -201,24 +181,45 @@ def register_structure(kind: str, cls: type | None = None, *, replace: bool = Fa
             f"{cls.__name__} cannot be a structure: it lacks {', '.join(missing)} "
             f"(the Structure contract: {', '.join(CONTRACT + ATTRIBUTES)})."
         )
-    _KINDS[kind] = cls
-    return cls
+
+
+_KINDS: Registry[type] = Registry(
+    "structure kind", check=_check_structure, name_rule=_kind_rule, in_files=True
+)
+
+
+def register_structure(kind: str, cls: type | None = None, *, replace: bool = False) -> Any:
+    """Register a structure class under ``kind`` (the name files store); usable as a decorator.
+
+    The class must declare ``kind`` and have every method of the contract (`CONTRACT`,
+    the `Structure` protocol), each callable: it is checked here, not when a file is
+    read. A built-in kind is refused unless ``replace=True`` (a model file saved then
+    records the replacement).
+
+    Examples
+    --------
+    >>> from taylorid.structures import structure_kinds
+    >>> sorted(structure_kinds())
+    ['branched', 'branched-lagged', 'hysteretic', 'lagged', 'state-space']
+    >>> register_structure("lagged", object)
+    Traceback (most recent call last):
+    ...
+    ValueError: structure kind 'lagged' is built in; pass replace=True to replace it.
+    """
+    if cls is None:
+        return lambda c: register_structure(kind, c, replace=replace)
+    return _KINDS.add(kind, cls, replace=replace)
 
 
 def builtin(cls: type) -> type:
     """Register one of the package's own structures (a kind nobody replaces by accident)."""
-    register_structure(cls.kind, cls)  # type: ignore[attr-defined]
-    _BUILTIN.add(cls.kind)  # type: ignore[attr-defined]
-    return cls
+    return _KINDS.add(cls.kind, cls, builtin=True)  # type: ignore[attr-defined]
 
 
 def unregister_structure(kind: str) -> None:
-    """Remove a kind registered with `register_structure` (a built-in kind stays)."""
-    if kind in _BUILTIN:
-        raise ValueError(f"Structure kind {kind!r} is built in; it cannot be removed.")
-    if kind not in _KINDS:
-        raise ValueError(f"No structure kind {kind!r} is registered.")
-    del _KINDS[kind]
+    """Remove a kind registered with `register_structure` (a built-in kind stays, or gets
+    its own class back if it was replaced)."""
+    _KINDS.remove(kind)
 
 
 def structure_kinds() -> dict[str, type]:

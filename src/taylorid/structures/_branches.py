@@ -33,7 +33,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..basis._terms import get_term_kind
+from ..basis._terms import builtin_term_kind
 from ..files._modelfile import MAX_DIMENSION, Fields
 from ._base import builtin
 from ._lagged import LaggedStructure
@@ -90,7 +90,7 @@ class _BranchTerms:
         self._oV = self._oW + rows * r
         self._ob = self._oV + over * r
         self.n_params = self._ob + r
-        self._fns = [get_term_kind(k) for k in self.kinds]
+        self._fns = [builtin_term_kind(k) for k in self.kinds]  # as the kernels compute them
 
     def zero_branches(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         (rows, over), r = self._branch_shape, self.r
