@@ -27,6 +27,7 @@ from ..basis._terms import Term, list_term_kinds
 from ..exceptions import ModelFileError
 from ..utils._validation import MAX_NAME as NAME_LIMIT
 from ..utils._validation import check_is_fitted, name_problem
+from ._envelope import check_envelope, replaced_in
 from ._safe import atomic_write_text, check_readable
 
 __all__ = [
@@ -120,6 +121,9 @@ def document_text(
             **(provenance or {}),
         },
     }
+    replaced = replaced_in(section)
+    if replaced:  # a built-in kind this model uses computes the user's function
+        doc["replaced"] = replaced
     return json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n"
 
 
@@ -148,8 +152,8 @@ def read_document(
     """The kind, the ``model`` section and the whole document of a model file.
 
     Checks the envelope (regular file, size, UTF-8 JSON, format, version,
-    kind); `Fields` checks the section. ``diagnostics`` and ``provenance`` are
-    replaced by ``{}`` when they are not objects.
+    kind); `Fields` checks the section; `check_envelope` checks ``diagnostics``,
+    ``provenance`` and the record of replaced kinds.
     """
     path = check_readable(path, "model file", MAX_MODEL_BYTES)
     try:
@@ -184,9 +188,7 @@ def read_document(
         raise _fail(path, f"the 'kind' field must be {known}, got {_short(kind)}.")
     if not isinstance(doc.get("model"), dict):
         raise _fail(path, "the 'model' section is missing or not an object.")
-    for key in ("diagnostics", "provenance"):
-        if not isinstance(doc.get(key), dict):
-            doc[key] = {}
+    check_envelope(doc, path.name)
     return kind, doc["model"], doc
 
 
