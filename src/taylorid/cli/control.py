@@ -82,12 +82,18 @@ def linearize(
         "x0": lin.x0,
         "u0": lin.u0,
         "dt": lin.dt,
+        "time": lin.time,
         "states": system.state_names,
         "inputs": system.input_names,
         "outputs": system.output_names,
         "poles": {"real": poles.real, "imag": poles.imag},
     }
-    where = "continuous time" if lin.dt is None else f"discrete time, dt = {lin.dt:g}"
+    if lin.time == "continuous":
+        where = "continuous time"
+    else:
+        where = "discrete time, " + (
+            "sample time not recorded" if lin.dt is None else f"dt = {lin.dt:g}"
+        )
     lines = [f"linearised at x0 = {np.round(lin.x0, 6).tolist()}, u0 = {lin.u0.tolist()} ({where})"]
     lines += [_matrix(k, getattr(lin, k)) for k in ("A", "B", "C", "D")]
     lines.append("poles: " + ", ".join(f"{p:.6g}" for p in poles))
@@ -99,7 +105,7 @@ def linearize(
         lines += [
             _continuous_line(z, p, w, d) for z, p, w, d in zip(poles, s, wn, zeta, strict=True)
         ]
-    else:
+    elif lin.time == "continuous":
         wn = np.abs(poles)
         zeta = np.where(wn > 0, -poles.real / np.where(wn > 0, wn, 1), np.nan)
         payload["natural_frequency"], payload["damping"] = wn, zeta

@@ -30,7 +30,7 @@ from ..simulation._linear import LinearStateSpace
 from ..simulation._record import Simulation
 from ..structures import Structure
 from ..utils._optional import require
-from ..utils._validation import as_2d
+from ..utils._validation import as_2d, check_names, name_problem
 from ._equations import render_equations
 from ._initial import WindowEstimator
 from ._run import free_run, operating_point, rest_state, simulate_measured
@@ -44,9 +44,10 @@ __all__ = ["Linearization", "TaylorSystem"]
 class Linearization:
     """``(A, B, C, D)`` at an operating point; unpacks as the four matrices.
 
-    ``x0`` (model coordinates) and ``u0`` (user units) are the operating point; ``dt``
-    is ``None`` for continuous time (``A``, ``B`` of ``x' = f``), the sample time for
-    discrete time (of ``x[k+1] = f``).
+    ``x0`` (model coordinates) and ``u0`` (user units) are the operating point;
+    ``time`` says whether ``A``, ``B`` are of ``x' = f`` (``"continuous"``) or of
+    ``x[k+1] = f`` (``"discrete"``); ``dt`` is the sample time of a discrete system
+    (``None`` where it was not recorded, and for continuous time).
     """
 
     A: np.ndarray
@@ -56,6 +57,13 @@ class Linearization:
     x0: np.ndarray
     u0: np.ndarray
     dt: float | None
+    time: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.time:  # the former rule: a sample time means discrete time
+            self.time = "continuous" if self.dt is None else "discrete"
+        if self.time not in ("continuous", "discrete"):
+            raise ValueError(f"time must be 'continuous' or 'discrete', got {self.time!r}.")
 
     def __iter__(self):
         return iter((self.A, self.B, self.C, self.D))
@@ -134,9 +142,9 @@ class TaylorSystem:
             raise ValueError(f"time must be 'continuous' or 'discrete', got {time!r}.")
         self.structure = structure
         self.theta = np.asarray(theta, dtype=float)
-        self.input_names = list(input_names)
-        self.output_names = list(output_names)
-        self.state_names = list(state_names)
+        self.input_names = check_names(list(input_names), "input")
+        self.output_names = check_names(list(output_names), "output")
+        self.state_names = check_names(list(state_names), "state")
         self.time = time
         self.dt = None if dt is None else float(dt)
         self.scaling = scaling if scaling is not None else _scaling(structure, vectors)
@@ -306,6 +314,7 @@ class TaylorSystem:
             x0=x,
             u0=u,
             dt=None if self.time == "continuous" else self.dt,
+            time=self.time,
         )
 
     def to_control(self, name: str = "taylorid") -> Any:
@@ -313,6 +322,9 @@ class TaylorSystem:
 
         Its signals carry this system's names; ``dt`` is 0 for continuous time.
         """
+        why = name_problem(name)
+        if why:
+            raise DataError(f"to_control: the system's name {name!r:.40} {why}.")
         control = require("control")
         return control.nlsys(
             self.f,
@@ -335,8 +347,13 @@ class TaylorSystem:
         ``init_window`` samples of ``u`` and ``y`` (user units), by the system's own
         initial-state estimator (`WindowEstimator`)."""
         m = self.n_inputs
-        U = as_2d(u, "u", allow_1d=True) if m else np.zeros((len(as_2d(y, "y", True)), 0))
-        Y = as_2d(y, "y", allow_1d=True)
+        names = self.output_names
+        U = (
+            as_2d(u, "u", allow_1d=True, names=self.input_names)
+            if m
+            else np.zeros((len(as_2d(y, "y", True, names=names)), 0))
+        )
+        Y = as_2d(y, "y", allow_1d=True, names=names)
         if U.shape[1] != m or Y.shape[1] != self.n_outputs:
             raise DataError(
                 f"Expected {m} input and {self.n_outputs} output column(s), got "
@@ -398,14 +415,14 @@ class TaylorSystem:
         m = self.n_inputs
         if u is None and m:
             raise DataError(f"This system has {m} input(s); pass u.")
-        U = as_2d(u, "u", allow_1d=True) if m else np.zeros((_steps(t), 0))
+        U = as_2d(u, "u", allow_1d=True, names=self.input_names) if m else np.zeros((_steps(t), 0))
         if U.shape[1] != m:
             raise DataError(f"Expected {m} input column(s), got {U.shape[1]}.")
         K, start, Y = len(U), 0, None
         if x0 is None and init_window is not None:
             if y is None:
                 raise DataError("init_window needs the measured outputs y of that window.")
-            Y = as_2d(y, "y", allow_1d=True)
+            Y = as_2d(y, "y", allow_1d=True, names=self.output_names)
             if len(Y) != K:
                 raise DataError(f"u has {K} samples but y has {len(Y)}.")
             w = _check_init_window(init_window, self.min_init_window, K, self.n_states)
