@@ -43,7 +43,8 @@ def predict_k_step(model: Any, u: Any, y: Any, init_window: int | None, horizon:
             raise DataError(f"horizon must be a whole number of samples (1 or more), got {h!r}.")
     if y is None:
         raise DataError("k-step prediction needs the measured outputs y (the past it uses).")
-    U, Y = as_2d(u, "u", allow_1d=True), as_2d(y, "y", allow_1d=True)
+    U = as_2d(u, "u", allow_1d=True, names=model.input_names_)
+    Y = as_2d(y, "y", allow_1d=True, names=model.output_names_, min_columns=1)
     if len(U) != len(Y):
         raise DataError(f"u has {len(U)} samples but y has {len(Y)}.")
     if U.shape[1] != model.n_inputs_:

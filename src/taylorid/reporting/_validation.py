@@ -111,7 +111,7 @@ def validate_outputs(
     """
     if y is None and hasattr(u, "y"):
         u, y = u.u, u.y
-    Y = as_2d(y, "y", allow_1d=True)
+    Y = as_2d(y, "y", allow_1d=True, names=model.output_names_)
     need = model.min_init_window
     w = need if init_window is None else init_window
     if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < need:
@@ -182,7 +182,7 @@ def validate_states(
         if model.time == "continuous"
         else np.arange(X.shape[0], dtype=float)
     )
-    U = None if u is None else as_2d(u, "u", allow_1d=True)
+    U = None if u is None else as_2d(u, "u", allow_1d=True, names=model.input_names_)
     with warnings.catch_warnings():  # tt was checked (and warned about) once, above
         warnings.simplefilter("ignore", SamplingWarning)
         measured, predicted = model.one_step(X, U, tt, x_dot)

@@ -194,7 +194,11 @@ class Record:
         u_names = column_names(u) or _fit(names[0], u)
         y_names = None if y is None else column_names(y) or _fit(names[1], y)
         U = as_2d(u, "u" + where, allow_1d=True, names=u_names)
-        Y = None if y is None else as_2d(y, "y" + where, allow_1d=True, names=y_names)
+        Y = (
+            None
+            if y is None
+            else as_2d(y, "y" + where, allow_1d=True, names=y_names, min_columns=1)
+        )
         if Y is not None and len(U) != len(Y):
             raise DataError(
                 f"Inputs and outputs have different lengths{where}: u has {len(U)} samples, "

@@ -65,7 +65,7 @@ def collect(
     trajs = []
     n_cols = None
     for k in range(n_traj):
-        X = as_2d(xs[k], "x", names=s_names)
+        X = as_2d(xs[k], "x", names=s_names, min_columns=1)
         if n_cols is not None and X.shape[1] != n_cols:
             raise DataError(f"Experiment {k} has {X.shape[1]} states, expected {n_cols}.")
         n_cols = X.shape[1]
@@ -77,7 +77,7 @@ def collect(
         Y = (
             None
             if lists["y"][k] is None
-            else as_2d(lists["y"][k], "y", allow_1d=True, names=o_names)
+            else as_2d(lists["y"][k], "y", allow_1d=True, names=o_names, min_columns=1)
         )
         XD = None
         if lists["x_dot"][k] is not None:
@@ -115,7 +115,7 @@ def state_input_rows(
 ) -> np.ndarray:
     """``[x, u]`` rows for a model with these states and inputs, both checked."""
     n, m = len(state_names), len(input_names)
-    X = as_2d(x, "x", names=state_names)
+    X = as_2d(x, "x", names=state_names, min_columns=1)
     if X.shape[1] != n:
         raise DataError(f"Expected {n} states in x, got {X.shape[1]}.")
     if not _wants_inputs(u, m):

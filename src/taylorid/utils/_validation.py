@@ -107,6 +107,7 @@ def as_2d(
     *,
     allow_1d: bool = False,
     names: Sequence[str] | None = None,
+    min_columns: int = 0,
 ) -> np.ndarray:
     """Convert ``a`` to a finite float64 array of shape (n_samples, n_columns).
 
@@ -120,6 +121,8 @@ def as_2d(
         Accept a 1-D array as a single column.
     names : sequence of str, optional
         Column names for messages; defaults to ``name1, name2, ...``.
+    min_columns : int
+        Fewest columns accepted (outputs and states need one; inputs may have none).
     """
     if hasattr(a, "to_numpy") and not isinstance(a, np.ndarray):
         a = _frame_values(a, name)
@@ -140,6 +143,10 @@ def as_2d(
         raise DataError(f"Expected 2D array for {name} (n_samples, n_columns), got {arr.ndim}D.")
     if arr.shape[0] == 0:
         raise DataError(f"{name} has no samples (0 rows).")
+    if arr.shape[1] < min_columns:
+        raise DataError(f"{name} has no columns; it needs at least {min_columns}.")
+    if names is not None and len(names) != arr.shape[1]:
+        names = None  # a record of the wrong width: its columns are not the names' (said later)
     check_finite(arr, name, names)
     return arr
 
@@ -169,7 +176,7 @@ def _frame_values(a: Any, name: str) -> np.ndarray:
         return np.asarray(a.to_numpy(dtype=float), dtype=np.float64)
     except (TypeError, ValueError):
         values = a.to_numpy()
-        values = values.reshape(len(values), -1)
+        values = values.reshape(len(values), len(cols))
         for j, col in enumerate(cols):
             for i, v in enumerate(values[:, j]):
                 try:
