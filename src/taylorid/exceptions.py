@@ -7,10 +7,12 @@ keeps working, while callers who want to be specific can catch ours.
 from __future__ import annotations
 
 __all__ = [
+    "BudgetWarning",
     "DataError",
     "IllConditionedWarning",
     "ModelFileError",
     "NotFittedError",
+    "OutlierWarning",
     "SamplingWarning",
     "SimulationWarning",
     "SingularMatrixError",
@@ -43,3 +45,11 @@ class SimulationWarning(RuntimeWarning):
 
 class SamplingWarning(UserWarning):
     """The time axis is not uniform, or its stamps look rounded to a coarse clock."""
+
+
+class OutlierWarning(UserWarning):
+    """A few samples dominate a signal's spread: scaled by the others, and named."""
+
+
+class BudgetWarning(UserWarning):
+    """A fit is estimated to take long: what it costs and what makes it cheaper."""

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -35,7 +36,7 @@ import numpy as np
 from ..basis._library import n_features
 from ..dynamics._scaling import Scaling
 from ..dynamics._system import TaylorSystem
-from ..exceptions import DataError
+from ..exceptions import DataError, OutlierWarning
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..simulation._record import IOSimulation, Record, as_records, is_io_data
@@ -478,7 +479,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         u, y, init_window = _unpack(u, y, init_window)
         if y is None:
             raise DataError("score needs the measured outputs: score(u, y), or a record with y.")
-        Y = as_2d(y, "y", allow_1d=True)
+        Y = as_2d(y, "y", allow_1d=True, names=self.output_names_)
         w = int(init_window or 0)
         sim = self.predict(u, y, init_window=init_window)
         return float(np.mean(metrics.r2(Y[w:], sim[w:])))
@@ -529,7 +530,60 @@ def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.
         raise DataError(
             f"{what} {names[k]!r} is constant in the estimation data (value {mean[k]:.6g}): {why}."
         )
+    for k in range(a.shape[1]):
+        robust = _robust_spread(a[:, k], std[k], names[k], what)
+        if robust is not None:
+            mean[k], std[k] = robust
     return mean, std
+
+
+#: A signal's spread is "dominated" when its deviation exceeds this many times the
+#: deviation of the same signal without its `OUTLIER_SHARE` most distant samples.
+OUTLIER_RATIO = 10.0
+#: The share of samples (at least one) left out to judge whether a few dominate.
+OUTLIER_SHARE = 1e-3
+
+
+def _robust_spread(col: np.ndarray, std: float, name: str, what: str) -> tuple[float, float] | None:
+    """The centre and deviation without the few samples that dominate ``std``, or ``None``.
+
+    A spike (one sample of 1e300, a sensor glitch) would set the scale alone and
+    squash every other sample to 0. The test is a trimmed deviation: without the
+    `OUTLIER_SHARE` of samples farthest from the median, the deviation must not fall
+    by more than `OUTLIER_RATIO`. A signal that is mostly constant with rare pulses
+    (nothing left to scale by) keeps its own deviation. Either way the samples are
+    named in an `OutlierWarning`.
+    """
+    K = len(col)
+    k = max(1, int(np.ceil(OUTLIER_SHARE * K)))
+    if K < 20 * k:
+        return None
+    med = float(np.median(col))
+    dist = np.abs(col - med)
+    far = np.argpartition(dist, K - k)[K - k :]
+    keep = np.ones(K, dtype=bool)
+    keep[far] = False
+    rest = col[keep]
+    top = float(np.abs(rest).max()) or 1.0
+    rest_std = float((rest / top).std() * top)
+    if not (std > OUTLIER_RATIO * rest_std):
+        return None
+    worst = int(far[np.argmax(dist[far])])
+    used = rest_std > CONSTANT * top
+    if used:
+        k = int(np.count_nonzero(np.abs(col - rest.mean()) > OUTLIER_RATIO * rest_std))
+    how = (
+        f"scaled by the deviation of the others ({rest_std:.4g}) instead of {std:.4g}"
+        if used
+        else "the others are constant, so its own deviation is kept"
+    )
+    warnings.warn(
+        f"{what} {name!r}: {k} sample(s) dominate its spread (the farthest at row {worst}, "
+        f"value {col[worst]:.6g}); {how}. A spike or a glitch? Remove or repair those rows.",
+        OutlierWarning,
+        stacklevel=5,  # the user's fit call
+    )
+    return (float(rest.mean()), rest_std) if used else None
 
 
 def _early_budget(s: Any, n_samples: int) -> None:
