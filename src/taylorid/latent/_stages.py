@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import DataError
+from ..exceptions import BudgetWarning, DataError
 from ..simulation._record import Record
 from ..simulation._sums import WindowSums, windows_per_chunk
 from ..simulation._windows import (
@@ -65,6 +65,14 @@ ROUND = 15
 #: A stage ends when a round lowers its best held-out error by less than this share: a
 #: crawl the selection cannot see (its rules compare candidates at 1 % and coarser).
 ROUND_GAIN = 1e-3
+#: ... and when the last `GAIN_WINDOW` rounds together lowered it by less than
+#: `WINDOW_GAIN`: a noise-free record's error falls by a few tenths of a percent a round,
+#: each above `ROUND_GAIN`, for as long as ``max_iter`` lets it (a 1e9 budget ran 130 s of
+#: such rounds on a 2,000-sample record, at a held-out MSE of 6e-15, already rounding).
+#: With the default budget a stage has at most 7 rounds, so the window judges only its
+#: last two or three.
+GAIN_WINDOW = 5
+WINDOW_GAIN = 0.02
 #: The refinement ends when this many rounds in a row end on a model that fails the stress
 #: test (`StressTest`): the iterates have left the bounded models, `robust` passes over
 #: them, and the rounds and stages that follow start from them. Runs of two and of three
@@ -196,6 +204,42 @@ def check_optimiser_budget(
     )
 
 
+#: The cost model of one Levenberg-Marquardt iteration, fitted to this machine's stages
+#: (2 to 4 states, 1 to 3 outputs, 64 to 182 parameters, 2,000 to 8,000 samples: 0.01 to
+#: 0.04 s): a fixed part and the Jacobian and Gauss-Newton sums (samples x outputs x
+#: parameters squared). Its purpose is the order of magnitude, for `warn_slow_stage`.
+ITERATION_SECONDS, SUM_SECONDS = 0.01, 1.2e-10
+#: A stage estimated to take longer than this (its iterations at the cost model) is
+#: announced before it starts, with what it costs and what makes it cheaper.
+SLOW_STAGE_SECONDS = 120.0
+#: The iterations a stage is estimated at: the default ``max_iter``; larger budgets are
+#: cut short by the convergence rules (`ROUND_GAIN`, `WINDOW_GAIN`), not spent.
+TYPICAL_ITERATIONS = 100
+
+
+def stage_seconds(samples: int, p: int, n_params: int, iterations: int) -> float:
+    """Estimated seconds of ``iterations`` iterations over ``samples`` window samples."""
+    per = ITERATION_SECONDS + SUM_SECONDS * samples * p * float(n_params) ** 2
+    return per * iterations
+
+
+def warn_slow_stage(s: Settings, form: Any, samples: int, diag: dict[str, Any]) -> None:
+    """Warn (`BudgetWarning`) when a candidate's first stage is estimated past
+    `SLOW_STAGE_SECONDS`; ``diag`` keeps every estimate."""
+    iterations = min(int(s.max_iter), TYPICAL_ITERATIONS)
+    est = stage_seconds(samples, form.p, form.n_params, iterations)
+    diag.setdefault("estimated_stage_seconds", []).append(round(est, 3))
+    if est > SLOW_STAGE_SECONDS:
+        warnings.warn(
+            f"A simulation-error stage of the {form.n}-state candidate is estimated at about "
+            f"{est / 60:.0f} min ({samples} window samples, {form.p} output(s), "
+            f"{form.n_params} parameters, {iterations} iterations); fewer states (n_states, "
+            f"max_order), lower degrees or fewer outputs make it shorter.",
+            BudgetWarning,
+            stacklevel=2,
+        )
+
+
 def minimise(
     s: Settings,
     form: Any,
@@ -226,6 +270,9 @@ def minimise(
     for length, burn in prep.stages if s.max_iter > 0 else []:
         B = count_windows(lengths, length, burn) + len(prep.held.x0)
         check_optimiser_budget(B, length, form.n, form.m, form.p, form.n_params)
+    if s.max_iter > 0 and prep.stages:
+        length, burn = prep.stages[0]
+        warn_slow_stage(s, form, count_windows(lengths, length, burn) * length, diag)
     stages = []
     start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best (and last bounded): fallbacks
@@ -234,6 +281,7 @@ def minimise(
         win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
         held = prep.held
         budget, best_val, rounds, escaped = int(s.max_iter), np.inf, [], 0
+        bests: list[float] = []  # each round's best held-out error, for the window rule
         returned = None  # the states a round started from, when it returned its start
         schedule = JacobianSchedule()  # when trials carry the Jacobian, learnt by the rounds
         while budget > 0:
@@ -265,6 +313,15 @@ def minimise(
             if val >= best_val * (1 - ROUND_GAIN):
                 break
             best_val = val
+            bests.append(val)
+            if len(bests) > GAIN_WINDOW and bests[-1] >= bests[-1 - GAIN_WINDOW] * (
+                1 - WINDOW_GAIN
+            ):
+                rounds[-1]["stopped"] = (
+                    f"{GAIN_WINDOW} rounds lowered the held-out error by less than "
+                    f"{WINDOW_GAIN:.0%} together"
+                )
+                break
             fails = stress is not None and not stress(theta)  # cached: robust reuses it
             escaped = escaped + 1 if fails and budget > 0 else 0
             if fails:  # the round's last iterate that stays bounded is a fallback too
