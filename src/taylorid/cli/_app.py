@@ -38,7 +38,46 @@ MeasuredOutputs = Annotated[
 ]
 
 #: Errors that are the user's to fix: one line on stderr, exit status 2.
-USER_ERRORS = (DataError, ModelFileError, ValueError, FileNotFoundError, ImportError, MemoryError)
+USER_ERRORS = (
+    DataError,
+    ModelFileError,
+    ValueError,
+    FileNotFoundError,
+    ImportError,
+    MemoryError,
+    OverflowError,
+    FloatingPointError,
+    ZeroDivisionError,
+)
+
+#: What each command was doing when a computation failed, and what the user can change:
+#: a library's own text (NumPy's, SciPy's, Python's) is said after it, never alone.
+FAILED = {
+    "fit": (
+        "the fit's computation failed",
+        "the data are probably ill-conditioned (constant, duplicated or huge columns) or the "
+        "model is too large for them; check the columns, or use fewer states or lower degrees",
+    ),
+    "linearize": (
+        "the linearisation at the operating point failed",
+        "the operating point (--at, --u0) is probably far outside the model's range; try one "
+        "nearer the estimation data",
+    ),
+    "simulate": (
+        "the simulation failed",
+        "the input probably leaves the range of the estimation data; check its columns and "
+        "units, or simulate a shorter span",
+    ),
+    "predict": (
+        "the prediction failed",
+        "the data probably leave the range of the estimation data; check the columns and units",
+    ),
+    "validate": (
+        "the validation failed",
+        "the data probably leave the range of the estimation data; check the columns and units",
+    ),
+}
+_ANY = ("the command's computation failed", "check the data and options")
 
 
 class State:
@@ -233,6 +272,41 @@ def _bare(exc: BaseException) -> str:
     return f"{type(exc).__name__} without a message (please report this)."
 
 
+def _command(argv: list[str]) -> str | None:
+    """The subcommand named on the command line (the first word that is one)."""
+    names = {c.name or c.callback.__name__ for c in app.registered_commands if c.callback}
+    return next((a for a in argv if a in names), None)
+
+
+def _ours(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by taylorid's own code (its text is written for users)."""
+    if isinstance(exc, DataError | ModelFileError):
+        return True
+    tb, last = exc.__traceback__, None
+    while tb is not None:
+        last, tb = tb, tb.tb_next
+    if last is None:
+        return False
+    here = Path(__file__).resolve().parents[1]
+    return Path(last.tb_frame.f_code.co_filename).resolve().is_relative_to(here)
+
+
+def user_message(exc: BaseException, command: str | None) -> str:
+    """The one line a user reads for ``exc`` raised while ``command`` ran.
+
+    taylorid's own errors say what is wrong and where; a library's (NumPy's
+    ``LinAlgError``, Python's "math domain error", an overflow) is said in the
+    command's words, what it was doing and what to change, with the library's text
+    after it.
+    """
+    msg = " ".join(printable(str(exc)).split()) or _bare(exc)
+    library = isinstance(exc, np.linalg.LinAlgError | ArithmeticError) or not _ours(exc)
+    if not library or isinstance(exc, FileNotFoundError | ImportError | MemoryError):
+        return msg
+    what, advice = FAILED.get(command or "", _ANY)
+    return f"{what} ({type(exc).__name__}: {msg[:160]}): {advice}."
+
+
 def main() -> None:
     """Entry point: user errors become one line on stderr and exit status 2."""
     try:
@@ -245,14 +319,7 @@ def main() -> None:
         typer.echo("Aborted.", err=True)
         sys.exit(130)
     except USER_ERRORS as exc:
-        msg = " ".join(printable(str(exc)).split()) or _bare(exc)
-        if isinstance(exc, np.linalg.LinAlgError):  # raw library text, said in our words
-            msg = (
-                f"the linear algebra of the fit failed ({msg}): the data are probably "
-                "ill-conditioned (constant, duplicated or huge columns) or the model is too "
-                "large for them; check the columns, or use fewer states or lower degrees."
-            )
-        typer.echo(f"error: {msg}", err=True)
+        typer.echo(f"error: {user_message(exc, _command(sys.argv[1:]))}", err=True)
         sys.exit(2)
     except Exception as exc:
         # Usage errors (bad option, missing argument) carry their own message and

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..files._readers import parquet_chunks, read_table
+from ..basis._library import n_features
+from ..exceptions import DataError
+from ..files._readers import parquet_chunks, peek_shape, read_table
 from ..solvers._solvers import get_solver
 from ..state._model import TaylorModel
 
@@ -58,6 +60,23 @@ def solver_from_options(
     return get_solver(name, **params[name])
 
 
+def _check_rows_before_parsing(data: Path, model: TaylorModel, n_vars: int) -> None:
+    """Refuse a text file with fewer rows than the model has coefficients per equation,
+    from its line count, before it is parsed (and differentiated)."""
+    shape = peek_shape(data)
+    if shape is None:
+        return
+    rows = shape[0]
+    terms = len(model.extra_terms or ())
+    need = n_features(n_vars, model.degrees, include_bias=model.include_bias) + terms
+    if rows < need:
+        raise DataError(
+            f"Too few samples: {data.name} has {rows} rows for L = {need} unknown coefficients "
+            f"per equation ({n_vars} states and inputs, degrees {tuple(model.degrees)}). At least "
+            f"{need} are needed (more for least squares); use fewer degrees or more data."
+        )
+
+
 def fit_state_file(
     data: Path,
     model: TaylorModel,
@@ -84,6 +103,7 @@ def fit_state_file(
             output_names=list(outputs),
         )
         return StateFit(model, columns, streamed=True)
+    _check_rows_before_parsing(data, model, len(states) + len(inputs))
     tab = read_table(data)
     x, s_names = tab.columns(states)
     u, i_names = tab.columns(inputs) if inputs else (None, [])

@@ -77,7 +77,7 @@ class Table:
         else:
             raise DataError(
                 f"{self.path.name} has no column {spec!r}; its columns are: "
-                f"{', '.join(repr(n) for n in self.names)} (or give a 0-based index)."
+                f"{shown_names(self.names)} (or give a 0-based index)."
             )
         if not 0 <= idx < len(self.names):
             raise DataError(
@@ -215,6 +215,15 @@ def list_readers() -> list[str]:
 
 
 _NUMBER = NUMBER  # the one rule for numbers read from text
+#: Column names a message lists before it says how many more there are.
+SHOWN_NAMES = 24
+
+
+def shown_names(names: Sequence[str]) -> str:
+    """Column names for a message: all of a few, the first `SHOWN_NAMES` of many."""
+    head = ", ".join(repr(n) for n in names[:SHOWN_NAMES])
+    more = len(names) - SHOWN_NAMES
+    return head if more <= 0 else f"{head} and {more} more ({len(names)} columns)"
 
 
 def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
@@ -241,6 +250,34 @@ def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
     header = not all(_NUMBER.fullmatch(c) for c in cells if c)
     names = cells if header else [f"col{i}" for i in range(len(cells))]
     return delim, header, names, cells
+
+
+#: The suffixes whose files are text, read by `_read_text`.
+TEXT_SUFFIXES = (".csv", ".tsv", ".txt", ".dat")
+
+
+def peek_shape(path: str | Path) -> tuple[int, int] | None:
+    """``(rows, columns)`` of a text data file from its header and its line count, unparsed.
+
+    What decides that a file is too short for a model (its rows against the
+    coefficients) is known before the file is parsed: this counts the lines in
+    blocks (no parsing, no arrays) so a fit can refuse it first. ``None`` for the
+    binary formats (their readers know their shapes).
+    """
+    path = check_readable(path, "data file")
+    if (
+        path.suffix.lower() not in TEXT_SUFFIXES
+        or _READERS.get(path.suffix.lower()) is not _read_text
+    ):
+        return None
+    _, header, names, _ = _sniff(path)
+    lines, last = 0, b"\n"
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            lines += block.count(b"\n")
+            last = block[-1:]
+    lines += last != b"\n"  # a last line without its line break
+    return max(lines - bool(header), 0), len(names)
 
 
 def _read_text(path: Path, source: Any = None) -> Table:
@@ -492,7 +529,7 @@ def parquet_chunks(
     missing = [c for c in cols if c not in have]
     if missing:
         raise DataError(
-            f"{path.name} has no column {missing[0]!r}; its columns are: {', '.join(have)}."
+            f"{path.name} has no column {missing[0]!r}; its columns are: {shown_names(have)}."
         )
 
     def chunks() -> Any:
@@ -516,7 +553,7 @@ def parquet_chunks(
 
 
 for _suffix, _reader in (
-    *((sfx, _read_text) for sfx in (".csv", ".tsv", ".txt", ".dat")),
+    *((sfx, _read_text) for sfx in TEXT_SUFFIXES),
     (".parquet", _read_parquet),
     (".mat", _read_mat),
     (".npz", _read_npz),
