@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import taylorid as ti
 from taylorid.basis import unregister_term_kind
@@ -220,3 +222,289 @@ def test_the_provenance_and_the_envelope_are_checked_at_load(io_file, tmp_path, 
     bad.write_text(json.dumps(doc))
     with pytest.raises(ModelFileError, match=message):
         ti.load_model(bad)
+
+
+# ------------------------------------------------------------ the system's door and the CLI
+def test_a_discrete_system_without_a_sample_time_is_not_labelled_continuous():
+    x = np.empty((300, 1))
+    x[0] = 0.9
+    for k in range(299):
+        x[k + 1] = 0.5 * x[k] + 0.1 * x[k] ** 3
+    model = ti.TaylorModel(degrees=(1, 3), time="discrete").fit(x)
+    lin = model.system_.linearize(np.zeros(1))
+    assert lin.time == "discrete" and lin.dt is None
+    np.testing.assert_allclose(lin.A, [[0.5]], atol=1e-8)
+
+
+def test_to_control_refuses_a_name_python_control_could_not_take():
+    u = np.random.default_rng(0).normal(size=300)
+    y = np.convolve(u, [0.0, 0.5, 0.25])[:300]
+    system = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=2).fit(u, y).system_
+    with pytest.raises(DataError, match="to_control: the system's name 3 must be a non-empty"):
+        system.to_control(name=3)
+
+
+def test_zero_width_outputs_and_states_are_one_line():
+    u = np.random.default_rng(0).normal(size=300)
+    with pytest.raises(DataError, match="y has no columns; it needs at least 1"):
+        ti.TaylorIOModel(n_states=1).fit(u, np.zeros((300, 0)))
+    with pytest.raises(DataError, match="x has no columns; it needs at least 1"):
+        ti.TaylorModel().fit(np.zeros((100, 0)), x_dot=np.zeros((100, 0)))
+
+
+def test_messages_on_the_run_paths_name_the_models_columns(duffing_map):
+    u = 0.4 * np.random.default_rng(2).normal(size=600)
+    y = duffing_map(u)
+    model = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=2).fit(
+        u, y, input_names=["volts"], output_names=["angle"]
+    )
+    bad = u.copy()
+    bad[10] = np.nan
+    for call in (
+        lambda: model.simulate(bad),
+        lambda: model.predict(bad, y, horizon=3),
+        lambda: model.system_.initial_state(bad, y, 8),
+        lambda: model.predict(u, np.where(np.arange(600) == 4, np.inf, y), horizon=2),
+    ):
+        with pytest.raises(DataError, match="column '(volts|angle)' \\(index 0\\)"):
+            call()
+
+
+def test_one_spike_does_not_set_the_input_scale_and_is_named(duffing_map):
+    u = 0.4 * np.random.default_rng(3).normal(size=2000)
+    y = duffing_map(u)
+    spiked = u.copy()
+    spiked[500] = 1e6
+    with pytest.warns(ti.exceptions.OutlierWarning, match="1 sample\\(s\\) dominate .* row 500"):
+        model = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=1).fit(spiked, y)
+    assert model.u_std_[0] == pytest.approx(u.std(), rel=0.05)  # the others' deviation
+    clean = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=1)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ti.exceptions.OutlierWarning)
+        clean.fit(u, y)  # a Gaussian input has no sample that dominates
+    assert clean.u_std_[0] == pytest.approx(u.std())
+
+
+def test_pulses_on_a_constant_keep_their_own_scale_with_a_warning():
+    from taylorid.latent._model import _robust_spread
+
+    col = np.zeros(5000)
+    col[[100, 2500]] = 1.0
+    with pytest.warns(ti.exceptions.OutlierWarning, match="the others are constant"):
+        assert _robust_spread(col, float(col.std()), "pulse", "Input") is None
+
+
+def _raised(fn):
+    try:
+        fn()
+    except Exception as exc:  # the exception with its traceback, as main() sees it
+        return exc
+    raise AssertionError("nothing was raised")
+
+
+def test_library_errors_are_said_in_the_words_of_the_command_that_ran():
+    import math
+
+    from taylorid.cli._app import user_message
+
+    singular = _raised(lambda: np.linalg.inv(np.zeros((2, 2))))
+    said = user_message(singular, "linearize")
+    assert said.startswith("the linearisation at the operating point failed (LinAlgError: ")
+    assert "--at, --u0" in said and "fit" not in said
+    assert user_message(singular, "simulate").startswith("the simulation failed")
+    domain = _raised(lambda: math.log(-1.0))
+    assert user_message(domain, "validate").startswith(
+        "the validation failed (ValueError: math domain error)"
+    )
+    ours = _raised(lambda: ti.TaylorIOModel(n_states=0).fit(np.ones(50), np.ones(50)))
+    assert user_message(ours, "fit") == str(ours)  # taylorid's own text, unchanged
+
+
+def test_poles_without_a_continuous_equivalent_say_so():
+    from taylorid.cli.control import _continuous_line, continuous_poles
+
+    poles = np.array([0.0, -0.5, 0.9])
+    s, wn, zeta = continuous_poles(poles, 0.1)
+    lines = [_continuous_line(*row) for row in zip(poles, s, wn, zeta, strict=True)]
+    assert lines[0] == "  pole at z = 0 (a pure delay): no continuous equivalent"
+    assert "z = -0.5 on the negative real axis" in lines[1] and "nan" not in " ".join(lines)
+    assert "wn 1.05361" in lines[2]
+
+
+def test_operating_points_on_the_command_line_follow_the_number_rule():
+    from taylorid.utils._validation import parse_numbers
+
+    assert parse_numbers(" 1e-3, -2 ", "--u0").tolist() == [0.001, -2.0]
+    for text, message in (("1_0", "'1_0' is not a number"), ("0x1f", "is not a number"),
+                          ("inf", "finite numbers"), ("1,2", "takes 1 number")):  # fmt: skip
+        with pytest.raises(DataError, match=message):
+            parse_numbers(text, "--at", 1)
+
+
+def test_a_text_file_too_short_for_its_basis_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    import taylorid.files._readers as readers
+    from taylorid.cli._state_jobs import fit_state_file
+
+    names = [f"s{i}" for i in range(12)]
+    data = tmp_path / "wide.csv"
+    rows = np.random.default_rng(0).normal(size=(200, 13))
+    np.savetxt(data, rows, delimiter=",", header=",".join(["t", *names]), comments="")
+    assert readers.peek_shape(data) == (200, 13)
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("the file was parsed")
+
+    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", no_parse)
+    with pytest.raises(DataError, match="wide.csv has 200 rows for L = 454 unknown coefficients"):
+        fit_state_file(data, ti.TaylorModel(degrees=(1, 2, 3)), names, time="t")
+
+
+# ------------------------------------------------------------ budgets that bound time
+def test_a_stage_ends_when_its_rounds_stop_paying_whatever_max_iter_allows(
+    duffing_map, monkeypatch
+):
+    """A noise-free record's held-out error falls a few tenths of a percent a round for as
+    long as the budget lasts; the window rule ends the stage after `GAIN_WINDOW` such rounds."""
+    import taylorid.latent._stages as stages
+    from taylorid.solvers._lm import Trace
+
+    calls = []
+
+    def crawl(win, theta, *, held_out, max_iter, **kwargs):
+        calls.append(max_iter)
+        val = 1e-6 * (1 - 0.004) ** len(calls)  # 0.4 % a round: above ROUND_GAIN
+        trace = Trace(cost=[1.0, 0.9], held_out=[val * 1.01, val], best_iteration=1)
+        trace.iterates = [theta, theta]
+        return theta, trace
+
+    monkeypatch.setattr(stages, "levenberg_marquardt_sums", crawl)
+    u = 0.4 * np.random.default_rng(4).normal(size=600)
+    model = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=10**9, branches=(),
+                             hysteresis=False, prune=False, stress_factor=None)  # fmt: skip
+    model.fit(u, duffing_map(u))
+    first = model.diagnostics_["stages"][0]
+    assert first["rounds"] == stages.GAIN_WINDOW + 1
+    assert "rounds lowered the held-out error by less than 2% together" in first["stopped"]
+
+
+def test_a_stage_estimated_past_two_minutes_is_announced_before_it_starts():
+    from taylorid.latent._stages import SLOW_STAGE_SECONDS, stage_seconds
+
+    assert stage_seconds(2000, 1, 64, 100) < 5  # the class tests' size: seconds
+    slow = stage_seconds(2000, 12, 7000, 100)  # 12 outputs, 12 states, degree 3
+    assert slow > 100 * SLOW_STAGE_SECONDS
+    from types import SimpleNamespace
+
+    from taylorid.latent._stages import warn_slow_stage
+
+    diag = {}
+    form = SimpleNamespace(n=12, p=12, n_params=7000)
+    with pytest.warns(ti.exceptions.BudgetWarning, match="12-state candidate is estimated at"):
+        warn_slow_stage(SimpleNamespace(max_iter=10**9), form, 2000, diag)
+    assert diag["estimated_stage_seconds"] == [pytest.approx(slow, rel=1e-3)]
+
+
+# ------------------------------------------------------------ fuzz (seeded, under a minute)
+_JUNK = st.recursive(
+    st.none() | st.booleans() | st.integers(-5, 10**6) | st.floats() | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner),
+    max_leaves=8,
+)
+
+
+def _paths(node, prefix=()):
+    """Every key path of a JSON document (dicts and lists)."""
+    items = (
+        node.items()
+        if isinstance(node, dict)
+        else enumerate(node)
+        if isinstance(node, list)
+        else []
+    )
+    for k, v in items:
+        yield (*prefix, k)
+        yield from _paths(v, (*prefix, k))
+
+
+def _set(doc, path, value):
+    for k in path[:-1]:
+        doc = doc[k]
+    doc[path[-1]] = value
+
+
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())  # fmt: skip
+def test_fuzzed_systems_read_back_or_raise_model_file_error(io_file, data):
+    model = ti.load_model(io_file[0])
+    d = json.loads(json.dumps(model.system_.to_dict()))
+    path = data.draw(st.sampled_from(sorted(_paths(d), key=str)))
+    _set(d, path, data.draw(_JUNK))
+    try:
+        system = ti.TaylorSystem.from_dict(d)
+    except ModelFileError:
+        return
+    sim = system.simulate(io_file[1][:50])
+    assert sim.x.shape[1] == system.n_states  # what reads is usable
+
+
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())  # fmt: skip
+def test_fuzzed_io_files_load_or_raise_model_file_error(io_file, tmp_path_factory, data):
+    doc = json.loads(io_file[0].read_text())
+    part = data.draw(st.sampled_from(["diagnostics", "provenance", "model", "replaced"]))
+    doc.setdefault(part, {})
+    paths = sorted(_paths(doc[part]), key=str)
+    if paths and data.draw(st.booleans()):
+        _set(doc[part], data.draw(st.sampled_from(paths)), data.draw(_JUNK))
+    else:
+        doc[part] = data.draw(_JUNK)
+    path = tmp_path_factory.mktemp("fz") / "m.json"
+    path.write_text(json.dumps(doc))
+    try:
+        model = ti.load_model(path)
+    except ModelFileError:
+        return
+    u = io_file[1][:80]
+    assert np.all(np.isfinite(model.predict(u, model.simulate(u).y, horizon=2)))
+
+
+_CELL = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-10, 10),
+    st.text(alphabet="0123456789.-e_x ", max_size=4),
+    st.none(),
+    st.booleans(),
+)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(
+    rows=st.integers(0, 6),
+    names=st.lists(st.sampled_from(["u", "y", "a", "t", ""]), min_size=1, max_size=4),
+    data=st.data(),
+    pick=st.booleans(),
+)
+def test_fuzzed_frames_give_a_record_or_a_data_error(rows, names, data, pick):
+    cells = [[data.draw(_CELL) for _ in names] for _ in range(rows)]
+    frame = pd.DataFrame(cells, columns=names)
+    kwargs = {}
+    if pick:
+        pool = st.lists(st.sampled_from([*names, "zz"]), max_size=2)
+        kwargs = {"inputs": data.draw(pool), "outputs": data.draw(pool)}
+    try:
+        record = Record.from_data(frame, **kwargs)
+    except DataError:
+        return
+    assert np.all(np.isfinite(record.u)) and record.n_samples == rows > 0
