@@ -104,7 +104,7 @@ def test_benchmark_command(shared_data, tmp_path):
     assert payload["metric"] == "RMSE [output units]"
     # measured 0.0100: the linear model with three tanh branches beats the linear model on
     # the held-out tail of 410 samples (1.15e-3 against 1.35e-3), not on the test (0.00942,
-    # returned at the last stop, whose start differed by rounding; 0.0109 before)
+    # returned by a version whose start differed by rounding; 0.0109 before)
     chosen = next(iter(payload["scores"].values()))  # the model chosen on estimation data
     assert chosen["last_512"] < 0.0105
     assert (tmp_path / "benchmark_daisy_robot_arm.png").stat().st_size > 5000

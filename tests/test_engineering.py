@@ -94,7 +94,7 @@ def test_linearize_from_the_command_line(io_model):
     text = run("linearize", path).stdout
     assert "A =" in text and "continuous equivalents" in text
     bad = run("linearize", path, "--at", "1,2,3")
-    assert bad.returncode == 2 and "--at takes 2 finite number(s)" in bad.stderr
+    assert bad.returncode == 2 and "--at takes 2 number(s) separated by commas, got 3" in bad.stderr
 
 
 @pytest.mark.parametrize("which", ["measured", "latent"])

@@ -508,3 +508,32 @@ def test_fuzzed_frames_give_a_record_or_a_data_error(rows, names, data, pick):
     except DataError:
         return
     assert np.all(np.isfinite(record.u)) and record.n_samples == rows > 0
+
+
+def test_a_misspelt_column_of_a_long_file_is_said_before_it_is_parsed(tmp_path, monkeypatch):
+    from taylorid.cli._io_jobs import fit_io_file
+    from taylorid.cli._state_jobs import fit_state_file
+
+    data = tmp_path / "log.csv"
+    np.savetxt(data, np.ones((50, 3)), delimiter=",", header="t,force,pos", comments="")
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("the file was parsed")
+
+    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", no_parse)
+    monkeypatch.setattr("taylorid.cli._io_jobs.read_table", no_parse)
+    with pytest.raises(DataError, match="log.csv has no column 'presure'; its columns are"):
+        fit_io_file(data, ["force"], ["presure"], dt=0.1)
+    with pytest.raises(DataError, match="log.csv has no column 'tme'"):
+        fit_state_file(data, ti.TaylorModel(degrees=(1,)), ["pos"], time="tme")
+
+
+def test_a_derivative_estimator_is_checked_when_it_is_registered():
+    from taylorid.differentiation import list_differentiators
+    from taylorid.differentiation._estimators import register
+
+    with pytest.raises(ValueError, match="derivative estimator 'fd' is built in"):
+        register("fd")(ti.FiniteDifference)
+    with pytest.raises(TypeError, match="decorates a Differentiator subclass"):
+        register("mine")(dict)
+    assert "mine" not in list_differentiators()

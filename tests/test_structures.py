@@ -232,7 +232,7 @@ class _Incomplete:
 @pytest.mark.parametrize(
     ("kind", "cls", "error", "message"),
     [
-        ("lagged", InputSaturation, ValueError, "already registered \\(built in\\)"),
+        ("lagged", InputSaturation, ValueError, "is built in; pass replace=True"),
         ("test-incomplete", _Incomplete, TypeError, "lacks evaluate, rate"),
         ("test-other-name", InputSaturation, ValueError, "declares kind"),
         ("no spaces", InputSaturation, ValueError, "letters, digits and '-'"),

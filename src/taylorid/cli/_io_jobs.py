@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
-from ..files._readers import Table, read_table
+from ..files._readers import Table, peek_header, read_table
 from ..files._safe import save_figure
 from ..latent._model import TaylorIOModel
 from ..reporting._html import output_figure, write_io_report
@@ -91,6 +91,9 @@ def fit_io_file(
         raise DataError("an input-output fit needs --output columns (and --input columns).")
     if time_column is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
+    peek = peek_header(data)
+    if peek is not None:  # a misspelt column of a long file is said before it is parsed
+        peek.check_columns([*inputs, *outputs, *([time_column] if time_column else [])])
     tab = read_table(data)
     u, y, u_names, y_names, dt_t = io_columns(tab, inputs, outputs, time_column)
     if client is not None:

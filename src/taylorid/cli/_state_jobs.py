@@ -16,7 +16,7 @@ from typing import Any
 
 from ..basis._library import n_features
 from ..exceptions import DataError
-from ..files._readers import parquet_chunks, peek_shape, read_table
+from ..files._readers import parquet_chunks, peek_header, read_table
 from ..solvers._solvers import get_solver
 from ..state._model import TaylorModel
 
@@ -60,13 +60,9 @@ def solver_from_options(
     return get_solver(name, **params[name])
 
 
-def _check_rows_before_parsing(data: Path, model: TaylorModel, n_vars: int) -> None:
-    """Refuse a text file with fewer rows than the model has coefficients per equation,
-    from its line count, before it is parsed (and differentiated)."""
-    shape = peek_shape(data)
-    if shape is None:
-        return
-    rows = shape[0]
+def _check_rows(rows: int, data: Path, model: TaylorModel, n_vars: int) -> None:
+    """Refuse a file with fewer rows than the model has coefficients per equation, from
+    its line count, before it is parsed (and differentiated)."""
     terms = len(model.extra_terms or ())
     need = n_features(n_vars, model.degrees, include_bias=model.include_bias) + terms
     if rows < need:
@@ -103,7 +99,10 @@ def fit_state_file(
             output_names=list(outputs),
         )
         return StateFit(model, columns, streamed=True)
-    _check_rows_before_parsing(data, model, len(states) + len(inputs))
+    peek = peek_header(data)
+    if peek is not None:  # what the header and the line count decide, before parsing
+        peek.check_columns([*states, *inputs, *outputs, *state_dot, *([time] if time else [])])
+        _check_rows(peek.rows, data, model, len(states) + len(inputs))
     tab = read_table(data)
     x, s_names = tab.columns(states)
     u, i_names = tab.columns(inputs) if inputs else (None, [])

@@ -30,7 +30,7 @@ from ..simulation._linear import LinearStateSpace
 from ..simulation._record import Simulation
 from ..structures import Structure
 from ..utils._optional import require
-from ..utils._validation import as_2d, check_names, name_problem
+from ..utils._validation import as_2d, name_problem
 from ._equations import render_equations
 from ._initial import WindowEstimator
 from ._run import free_run, operating_point, rest_state, simulate_measured
@@ -142,9 +142,9 @@ class TaylorSystem:
             raise ValueError(f"time must be 'continuous' or 'discrete', got {time!r}.")
         self.structure = structure
         self.theta = np.asarray(theta, dtype=float)
-        self.input_names = check_names(list(input_names), "input")
-        self.output_names = check_names(list(output_names), "output")
-        self.state_names = check_names(list(state_names), "state")
+        self.input_names = list(input_names)  # checked by reading the system back, below
+        self.output_names = list(output_names)
+        self.state_names = list(state_names)
         self.time = time
         self.dt = None if dt is None else float(dt)
         self.scaling = scaling if scaling is not None else _scaling(structure, vectors)

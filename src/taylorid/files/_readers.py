@@ -264,11 +264,31 @@ def peek_shape(path: str | Path) -> tuple[int, int] | None:
     blocks (no parsing, no arrays) so a fit can refuse it first. ``None`` for the
     binary formats (their readers know their shapes).
     """
+    peek = peek_header(path)
+    return None if peek is None else (peek.rows, len(peek.names))
+
+
+@dataclass
+class Peek:
+    """A text file's header names and its row count, read without parsing it."""
+
+    names: list[str]
+    rows: int
+    path: Path
+
+    def check_columns(self, wanted: Sequence[str | int]) -> None:
+        """Refuse a column the file does not have (the same line `Table.columns` gives)."""
+        empty = Table(self.names, np.empty((0, len(self.names))), self.path)
+        for spec in wanted:
+            empty.column_index(spec)
+
+
+def peek_header(path: str | Path) -> Peek | None:
+    """The header and line count of a text data file (`Peek`), or ``None`` for the binary
+    formats and readers registered by users."""
     path = check_readable(path, "data file")
-    if (
-        path.suffix.lower() not in TEXT_SUFFIXES
-        or _READERS.get(path.suffix.lower()) is not _read_text
-    ):
+    suffix = path.suffix.lower()
+    if suffix not in TEXT_SUFFIXES or not _READERS.is_builtin(suffix):
         return None
     _, header, names, _ = _sniff(path)
     lines, last = 0, b"\n"
@@ -277,7 +297,7 @@ def peek_shape(path: str | Path) -> tuple[int, int] | None:
             lines += block.count(b"\n")
             last = block[-1:]
     lines += last != b"\n"  # a last line without its line break
-    return max(lines - bool(header), 0), len(names)
+    return Peek(names, max(lines - bool(header), 0), path)
 
 
 def _read_text(path: Path, source: Any = None) -> Table:
