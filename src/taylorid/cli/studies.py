@@ -93,7 +93,12 @@ def noise_study_cmd(
 @app.command()
 def benchmark(
     name: Annotated[
-        str, typer.Argument(metavar="NAME", help="silverbox, emps, daisy_robot_arm or bouc_wen.")
+        str,
+        typer.Argument(
+            metavar="NAME",
+            help="silverbox, emps, daisy_robot_arm, bouc_wen, cascaded_tanks or "
+            "wiener_hammerstein_2009.",
+        ),
     ],
     data: Annotated[Path, typer.Option("--data", help="Folder holding the benchmark's own files.")],
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the figure.")] = None,

@@ -54,6 +54,10 @@ RECIPES: dict[str, Recipe] = {
     "emps": Recipe(note="shared settings; the order is chosen on estimation data"),
     "daisy_robot_arm": Recipe(note="shared settings; the order is chosen on estimation data"),
     "bouc_wen": Recipe(note="shared settings; the order (3) is chosen on estimation data"),
+    "cascaded_tanks": Recipe(note="shared settings; the order is chosen on estimation data"),
+    "wiener_hammerstein_2009": Recipe(
+        note="shared settings; the order is chosen on estimation data"
+    ),
 }
 
 

@@ -300,11 +300,84 @@ def load_bouc_wen(folder: str | Path) -> Benchmark:
     )
 
 
+def _first(tab: Table, name: str) -> float:
+    """A constant a benchmark's CSV writes in its first row only (``Ts``, ``fs``)."""
+    v = _vec(tab, name)
+    if not (len(v) and np.isfinite(v[0]) and v[0] > 0):
+        raise DataError(f"{tab.path.name}: the first row's {name!r} must be a positive number.")
+    return float(v[0])
+
+
+def load_cascaded_tanks(folder: str | Path) -> Benchmark:
+    """Cascaded tanks (Schoukens, Mattsson, Wigren, Noël 2016): a pump's voltage in, the lower
+    tank's level out [V], Ts = 4 s, 1,024 samples a record; the upper tank overflows.
+
+    Estimate on ``uEst, yEst``, test on ``uVal, yVal`` (``dataBenchmark.csv``); the first
+    4 test samples set the state (the ``nonlinear_benchmarks`` loader's window); metric
+    RMSE in V of the free run.
+    """
+    (path,) = _need(Path(folder), "dataBenchmark.csv")
+    tab = read_table(path)
+    ts = _first(tab, "Ts")
+
+    def rec(u: str, y: str, name: str) -> Record:
+        return Record(_vec(tab, u)[:, None], _vec(tab, y), ts, name)
+
+    return Benchmark(
+        name="cascaded_tanks",
+        train=[rec("uEst", "yEst", "estimation")],
+        tests={"validation": rec("uVal", "yVal", "validation")},
+        ts=ts,
+        units={"u": "V", "y": "V"},
+        init_window=4,
+        metric="RMSE [V]",
+        scale=1.0,
+        published={
+            "grey-box model with overflow (the best reported)": {"validation": 0.19},
+            "NLSS2 (Relan et al. 2017)": {"validation": 0.34},
+        },
+    )
+
+
+def load_wiener_hammerstein_2009(folder: str | Path) -> Benchmark:
+    """Wiener-Hammerstein 2009 (Schoukens, Suykens, Ljung): an electronic circuit, a static
+    diode nonlinearity between two third-order filters; fs = 51,200 Hz, voltages [V].
+
+    The ``nonlinear_benchmarks`` loader's split (``WienerHammerBenchmark.csv``): samples
+    5,200 to 183,999, the first 100,000 of them to estimate, the remaining 78,800 to
+    test; the first 50 test samples set the state; metric RMSE in mV of the free run.
+    """
+    (path,) = _need(Path(folder), "WienerHammerBenchmark.csv")
+    tab = read_table(path)
+    ts = 1.0 / _first(tab, "fs")
+    u, y = _vec(tab, "uBenchMark"), _vec(tab, "yBenchMark")
+    if len(y) < 184_000:
+        raise DataError(f"{path.name}: expected 188,000 samples, found {len(y)}.")
+    a, cut, b = 5200, 5200 + 100_000, 184_000
+    return Benchmark(
+        name="wiener_hammerstein_2009",
+        train=[Record(u[a:cut, None], y[a:cut], ts, "estimation")],
+        tests={"test": Record(u[cut:b, None], y[cut:b], ts, "test")},
+        ts=ts,
+        units={"u": "V", "y": "V"},
+        init_window=50,
+        metric="RMSE [mV]",
+        scale=1000.0,
+        published={
+            "SUBNET (Beintema, Toth, Schoukens 2021)": {"test": 0.241},
+            "M. Schoukens, Pintelon, Rolain (2014)": {"test": 0.28},
+            "GRU baseline (Champneys et al. 2024)": {"test": 3.97},
+        },
+    )
+
+
 BENCHMARKS = {
     "silverbox": load_silverbox,
     "emps": load_emps,
     "daisy_robot_arm": load_daisy_robot_arm,
     "bouc_wen": load_bouc_wen,
+    "cascaded_tanks": load_cascaded_tanks,
+    "wiener_hammerstein_2009": load_wiener_hammerstein_2009,
 }
 
 
