@@ -250,3 +250,42 @@ def test_a_long_record_starts_from_an_excerpt_and_still_beats_its_linear_model(
     assert stage["windows"] * (stage["window"] - stage["burn"]) > 4 * 1500  # all of it fitted
     ours, linear = _against_linear(model, u[8000:], y[8000:])
     assert ours < 0.5 * linear, (ours, linear)
+
+
+def _actuator(u: np.ndarray, noise: float, seed: int) -> np.ndarray:
+    """An oscillating hydraulic actuator: a valve lag driving a lightly damped load through
+    a saturating (tanh) flow; three states, the load's position measured."""
+    rng = np.random.default_rng(seed)
+    x, y = np.zeros(3), np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = x[1]
+        v, p, w = x
+        x = np.array(
+            [0.7 * v + 0.3 * u[k], p + 0.25 * w, w - 0.15 * p - 0.08 * w + 0.25 * np.tanh(2 * v)]
+        )
+    return y + noise * y.std() * rng.normal(size=len(u))
+
+
+def test_a_short_record_of_a_three_state_actuator_gets_three_states_and_beats_its_arx():
+    """500 samples (held steps of 5): the order search's linear models choose 2 states; the
+    whole fits up the orders find the third, which lowers the held-out error eightfold."""
+    u = np.repeat(np.random.default_rng(1).normal(size=100), 5)
+    model = TaylorIOModel().fit(u, _actuator(u, 0.02, 2))
+    d = model.diagnostics_
+    assert model.n_states_ >= 3
+    assert float(d["order_ascent"]["3"]) < 0.2 * float(d["order_ascent"]["2"])
+    floor = d["floor"]
+    assert floor["beaten"] and floor["model"] < 0.1 * floor["arx"]["held_out_mse"]
+    assert floor["model"] < 0.01 * floor["mean"]
+
+
+def test_a_model_that_cannot_beat_an_arx_is_not_returned_silently():
+    """One linear state for the three-state actuator, refinement off: an ARX of the
+    held-out search's orders simulates the held-out blocks better, and the fit says so."""
+    u = np.repeat(np.random.default_rng(1).normal(size=100), 5)
+    y = _actuator(u, 0.02, 2)
+    weak = TaylorIOModel(n_states=1, degrees=(1,), branches=(), hysteresis=False, max_iter=0)
+    with pytest.warns(UserWarning, match=r"does not beat a least-squares ARX \(lags \d, \d\)"):
+        weak.fit(u, y)
+    floor = weak.diagnostics_["floor"]
+    assert not floor["beaten"] and floor["arx"]["held_out_mse"] < floor["model"]

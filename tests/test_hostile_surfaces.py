@@ -288,7 +288,7 @@ def test_one_spike_does_not_set_the_input_scale_and_is_named(duffing_map):
 
 
 def test_pulses_on_a_constant_keep_their_own_scale_with_a_warning():
-    from taylorid.latent._model import _robust_spread
+    from taylorid.latent._scales import robust_spread as _robust_spread
 
     col = np.zeros(5000)
     col[[100, 2500]] = 1.0
@@ -537,3 +537,19 @@ def test_a_derivative_estimator_is_checked_when_it_is_registered():
     with pytest.raises(TypeError, match="decorates a Differentiator subclass"):
         register("mine")(dict)
     assert "mine" not in list_differentiators()
+
+
+def test_the_arx_floor_recovers_an_arx_and_its_filter_run_is_the_step_by_step_one():
+    from taylorid.latent._floor import arx_fit, arx_free_run
+
+    rng = np.random.default_rng(0)
+    U = rng.normal(size=(400, 2))
+    Y = np.zeros((400, 1))
+    for k in range(2, 400):
+        Y[k] = 1.5 * Y[k - 1] - 0.7 * Y[k - 2] + 0.5 * U[k, 0] - 0.2 * U[k - 1, 1] + 0.1
+    theta = arx_fit([Record(u=U[:300], y=Y[:300])], 2, 2)
+    np.testing.assert_allclose(theta[:, 0], [1.5, -0.7, 0.5, 0.0, 0.0, -0.2, 0.1], atol=1e-9)
+    np.testing.assert_allclose(arx_free_run(theta, U, Y, 2, 2, 10), Y, atol=1e-9)
+    two = np.hstack([Y, -Y])  # two outputs run step by step: the same trajectory
+    theta2 = arx_fit([Record(u=U[:300], y=two[:300])], 2, 2)
+    np.testing.assert_allclose(arx_free_run(theta2, U, two, 2, 2, 10), two, atol=1e-8)

@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "BudgetWarning",
     "DataError",
+    "FloorWarning",
     "IllConditionedWarning",
     "ModelFileError",
     "NotFittedError",
@@ -53,3 +54,7 @@ class OutlierWarning(UserWarning):
 
 class BudgetWarning(UserWarning):
     """A fit is estimated to take long: what it costs and what makes it cheaper."""
+
+
+class FloorWarning(UserWarning):
+    """A fitted model does not beat the mean or a least-squares ARX on held-out data."""

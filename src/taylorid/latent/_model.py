@@ -36,7 +36,7 @@ import numpy as np
 from ..basis._library import n_features
 from ..dynamics._scaling import Scaling
 from ..dynamics._system import TaylorSystem
-from ..exceptions import DataError, OutlierWarning
+from ..exceptions import DataError
 from ..files._modelfile import ModelFileMixin
 from ..reporting import metrics
 from ..simulation._record import IOSimulation, Record, as_records, is_io_data
@@ -44,13 +44,16 @@ from ..simulation._sums import dask_client, run_location
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_section, read_io_model
+from ._floor import check_floor
 from ._given import check_given, init_given
 from ._init import init_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
 from ._prune import prune_choice
+from ._scales import check_distinct, spread
 from ._select import refine_and_select, sibling
 from ._settings import check_settings
+from ._short import ascend_order, is_short
 from ._stages import check_optimiser_budget, split_records
 
 __all__ = ["TaylorIOModel"]
@@ -259,6 +262,41 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         fitted.
         """
         t_start = _time.perf_counter()
+        args = {"dt": dt, "input_names": input_names, "output_names": output_names}
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self._fit_once(u, y, init_system=init_system, **args)
+        if is_short(self, init_system):  # a short record's order: among whole fits
+            best, caught, table = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args))
+            if best is not self:
+                self._take_fit(best)
+            self.diagnostics_["order_ascent"] = table
+            self.diagnostics_["fit_seconds"] = _time.perf_counter() - t_start
+        for w in caught:  # the returned model's warnings, once each, at the caller's line
+            warnings.warn(w.message, w.category, stacklevel=2)
+        return self
+
+    def _take_fit(self, other: TaylorIOModel) -> None:
+        """Every fitted attribute of ``other`` (a fit of the same records at another order)."""
+        for key in [k for k in vars(self) if k.endswith("_") or k == "_system"]:
+            delattr(self, key)
+        for key, value in vars(other).items():
+            if key.endswith("_") or key == "_system":
+                setattr(self, key, value)
+        self.candidates_ = {k: self if v is other else v for k, v in other.candidates_.items()}
+
+    def _fit_once(
+        self,
+        u: Any,
+        y: Any,
+        *,
+        dt: float | None,
+        input_names: Sequence[str] | None,
+        output_names: Sequence[str] | None,
+        init_system: TaylorSystem | None = None,
+    ) -> None:
+        """One fit at the order the order search chooses (or the one given)."""
+        t_start = _time.perf_counter()
         settings = check_settings(self)
         client = dask_client(u, y)
         for what, given in (("input", input_names), ("output", output_names)):
@@ -294,11 +332,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             candidates, plan, self.linear_ = init_state(settings, scaled, est, held, diag)
         diag["initialisation_seconds"] = _time.perf_counter() - t_start
         choice = prune_choice(settings, refine_and_select(settings, candidates, plan, diag), diag)
+        check_floor(plan, choice.form, choice.theta, scaled, est, held, diag)
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
         self.candidates_ = {
             name: sibling(self, name, form, theta) for name, (form, theta) in choice.refined.items()
         }
-        return self
 
     def _set_names(self, records: list, input_names: Any, output_names: Any) -> None:
         m, p = records[0].u.shape[1], records[0].y.shape[1]
@@ -311,9 +349,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
     def _set_scaling(self, records: list) -> None:
         U = np.vstack([r.u for r in records])
         Y = np.vstack([r.y for r in records])
-        u_mean, u_std = _spread(U, self.input_names_, "Input")
-        y_mean, y_std = _spread(Y, self.output_names_, "Output")
-        _check_distinct(U, Y, self.input_names_, self.output_names_)
+        u_mean, u_std = spread(U, self.input_names_, "Input")
+        y_mean, y_std = spread(Y, self.output_names_, "Output")
+        check_distinct(U, Y, self.input_names_, self.output_names_)
         self.scaling_ = Scaling(u_mean, u_std, y_mean, y_std)
 
     # the scaling's vectors, under the names of the estimator's attributes
@@ -492,100 +530,6 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
 
 
 # ------------------------------------------------------------------- helpers
-#: A column whose deviation is below this fraction of its largest magnitude is constant
-#: to working precision (rounding of a constant gives about 1e-16): nothing to identify.
-CONSTANT = 1e-12
-
-
-def _check_distinct(U: np.ndarray, Y: np.ndarray, u_names: list, y_names: list) -> None:
-    """Refuse an output that is one of the inputs: the model would be the identity."""
-    for i in range(U.shape[1]):
-        for j in range(Y.shape[1]):
-            if np.array_equal(U[:, i], Y[:, j]):
-                raise DataError(
-                    f"Input {u_names[i]!r} and output {y_names[j]!r} are the same signal: the "
-                    "model would be the identity. Give the output another column."
-                )
-
-
-def _spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and deviation of every column, computed scaled so that 1e300 does not overflow.
-
-    A constant column (deviation within `CONSTANT` of its magnitude, whatever its
-    scale: a signal of size 1e-200 that varies is not constant) is refused by name.
-    """
-    top = np.abs(a).max(axis=0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        mean, std = a.mean(axis=0), a.std(axis=0)
-    # near 1e308 the squares overflow, near 1e-200 they underflow: those columns again, scaled
-    big = ~(np.isfinite(mean) & np.isfinite(std)) | ~(std > CONSTANT * top)
-    if big.any():
-        s = np.where(top > 0, top, 1.0)
-        mean = np.where(big, (a / s).mean(axis=0) * s, mean)
-        std = np.where(big, (a / s).std(axis=0) * s, std)
-    flat = np.flatnonzero(~(std > CONSTANT * top))
-    if flat.size:
-        k = flat[0]
-        why = "it excites nothing; leave it out" if what == "Input" else "nothing to identify"
-        raise DataError(
-            f"{what} {names[k]!r} is constant in the estimation data (value {mean[k]:.6g}): {why}."
-        )
-    for k in range(a.shape[1]):
-        robust = _robust_spread(a[:, k], std[k], names[k], what)
-        if robust is not None:
-            mean[k], std[k] = robust
-    return mean, std
-
-
-#: A signal's spread is "dominated" when its deviation exceeds this many times the
-#: deviation of the same signal without its `OUTLIER_SHARE` most distant samples.
-OUTLIER_RATIO = 10.0
-#: The share of samples (at least one) left out to judge whether a few dominate.
-OUTLIER_SHARE = 1e-3
-
-
-def _robust_spread(col: np.ndarray, std: float, name: str, what: str) -> tuple[float, float] | None:
-    """The centre and deviation without the few samples that dominate ``std``, or ``None``.
-
-    A spike (one sample of 1e300, a sensor glitch) would set the scale alone and
-    squash every other sample to 0. The test is a trimmed deviation: without the
-    `OUTLIER_SHARE` of samples farthest from the median, the deviation must not fall
-    by more than `OUTLIER_RATIO`. A signal that is mostly constant with rare pulses
-    (nothing left to scale by) keeps its own deviation. Either way the samples are
-    named in an `OutlierWarning`.
-    """
-    K = len(col)
-    k = max(1, int(np.ceil(OUTLIER_SHARE * K)))
-    if K < 20 * k:
-        return None
-    med = float(np.median(col))
-    dist = np.abs(col - med)
-    far = np.argpartition(dist, K - k)[K - k :]
-    keep = np.ones(K, dtype=bool)
-    keep[far] = False
-    rest = col[keep]
-    top = float(np.abs(rest).max()) or 1.0
-    rest_std = float((rest / top).std() * top)
-    if not (std > OUTLIER_RATIO * rest_std):
-        return None
-    worst = int(far[np.argmax(dist[far])])
-    used = rest_std > CONSTANT * top
-    if used:
-        k = int(np.count_nonzero(np.abs(col - rest.mean()) > OUTLIER_RATIO * rest_std))
-    how = (
-        f"scaled by the deviation of the others ({rest_std:.4g}) instead of {std:.4g}"
-        if used
-        else "the others are constant, so its own deviation is kept"
-    )
-    warnings.warn(
-        f"{what} {name!r}: {k} sample(s) dominate its spread (the farthest at row {worst}, "
-        f"value {col[worst]:.6g}); {how}. A spike or a glitch? Remove or repair those rows.",
-        OutlierWarning,
-        stacklevel=5,  # the user's fit call
-    )
-    return (float(rest.mean()), rest_std) if used else None
-
-
 def _early_budget(s: Any, n_samples: int) -> None:
     """The optimiser's memory for the smallest model these settings allow, before any work.
 
