@@ -267,35 +267,15 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
             warnings.simplefilter("always")
             self._fit_once(u, y, init_system=init_system, **args)
         if is_short(self, init_system):  # a short record's order: among whole fits
-            best, caught, table = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args))
-            if best is not self:
-                self._take_fit(best)
-            self.diagnostics_["order_ascent"] = table
-            self.diagnostics_["fit_seconds"] = _time.perf_counter() - t_start
+            caught = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args), t_start)
         for w in caught:  # the returned model's warnings, once each, at the caller's line
             warnings.warn(w.message, w.category, stacklevel=2)
         return self
 
-    def _take_fit(self, other: TaylorIOModel) -> None:
-        """Every fitted attribute of ``other`` (a fit of the same records at another order)."""
-        for key in [k for k in vars(self) if k.endswith("_") or k == "_system"]:
-            delattr(self, key)
-        for key, value in vars(other).items():
-            if key.endswith("_") or key == "_system":
-                setattr(self, key, value)
-        self.candidates_ = {k: self if v is other else v for k, v in other.candidates_.items()}
-
-    def _fit_once(
-        self,
-        u: Any,
-        y: Any,
-        *,
-        dt: float | None,
-        input_names: Sequence[str] | None,
-        output_names: Sequence[str] | None,
-        init_system: TaylorSystem | None = None,
-    ) -> None:
-        """One fit at the order the order search chooses (or the one given)."""
+    def _fit_once(self, u: Any, y: Any, init_system: Any = None, **args: Any) -> None:
+        """One fit at the order the order search chooses (or the one given); ``args`` are
+        `fit`'s ``dt``, ``input_names`` and ``output_names``."""
+        dt, input_names, output_names = args["dt"], args["input_names"], args["output_names"]
         t_start = _time.perf_counter()
         settings = check_settings(self)
         client = dask_client(u, y)

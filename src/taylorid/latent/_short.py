@@ -7,20 +7,25 @@ the order search may spend (`data_poor`), so the linear models decide, and they 
 share a wrong order. A 3-state oscillating actuator with 500 samples got 2 states
 (held-out MSE 0.025, its ARX 0.067); the fit at 3 states reached 0.0029. And a short
 record's whole fit costs seconds. So there the fit goes on up the orders: the
-selection, all candidates, at the next order, kept while it lowers the held-out error
-by `ORDER_TOLERANCE` (5 %), at most `MAX_STEPS` orders up, all judged on the same
-held-out blocks by the same free run (``diagnostics_["order_ascent"]``).
+selection, all candidates, at the next order, kept while it halves the held-out error
+(`OVERRULE`, the rule by which the order search's refined candidates overrule its
+choice), at most `MAX_STEPS` orders up, all judged on the same held-out blocks by the
+same free run (``diagnostics_["order_ascent"]``). A smaller gain is not taken: a
+short record's held-out blocks are a few hundred samples, and on a cascade of tanks
+with 1,024 samples an order that lowered them by 44 % simulated later data 30 % worse.
 """
 
 from __future__ import annotations
 
+import time
 import warnings
 from collections.abc import Callable
 from typing import Any
 
-from ._order import ORDER_SAMPLES, ORDER_TOLERANCE
+from ._order import ORDER_SAMPLES
+from ._settings import OVERRULE
 
-__all__ = ["MAX_STEPS", "SHORT_RECORD", "ascend_order", "is_short"]
+__all__ = ["MAX_STEPS", "SHORT_RECORD", "ascend_order", "is_short", "take_fit"]
 
 #: A record of at most this many estimation samples is short (the DaISy arm's 512, the
 #: cascaded tanks' 1,024 are); longer ones keep the order search's choice.
@@ -42,14 +47,13 @@ def is_short(model: Any, init_system: Any) -> bool:
     )
 
 
-def ascend_order(
-    model: Any, caught: list, refit: Callable[[Any], None]
-) -> tuple[Any, list, dict[str, float]]:
-    """The best of ``model`` and whole fits at the orders above it, with its warnings.
+def ascend_order(model: Any, caught: list, refit: Callable[[Any], None], t_start: float) -> list:
+    """Make ``model`` the best of itself and whole fits at the orders above it; its warnings.
 
     ``refit(other)`` fits another estimator on the same records; ``caught`` are the
-    warnings ``model``'s fit raised. Returns the winner, its warnings, and every order's
-    held-out MSE.
+    warnings ``model``'s fit raised; ``t_start`` when the fit began. The winner's fitted
+    attributes go into ``model`` (`take_fit`), with every order's held-out MSE in
+    ``diagnostics_["order_ascent"]``; returns the winner's warnings.
     """
     best, best_caught = model, caught
     n = model.n_states_
@@ -68,7 +72,22 @@ def ascend_order(
             except (ValueError, ArithmeticError):  # an order the data cannot carry
                 break
         table[str(k)] = float(other.diagnostics_["held_out_mse"])
-        if not table[str(k)] * ORDER_TOLERANCE < best.diagnostics_["held_out_mse"]:
+        if not table[str(k)] < OVERRULE * best.diagnostics_["held_out_mse"]:
             break
         best, best_caught = other, list(more)
-    return best, best_caught, table
+    if best is not model:
+        take_fit(model, best)
+    model.diagnostics_["order_ascent"] = table
+    model.diagnostics_["fit_seconds"] = time.perf_counter() - t_start
+    return best_caught
+
+
+def take_fit(model: Any, other: Any) -> None:
+    """Every fitted attribute of ``other`` (a fit of the same records at another order)
+    into ``model``, whose parameters stay as given (``n_states="auto"``)."""
+    for key in [k for k in vars(model) if k.endswith("_") or k == "_system"]:
+        delattr(model, key)
+    for key, value in vars(other).items():
+        if key.endswith("_") or key == "_system":
+            setattr(model, key, value)
+    model.candidates_ = {k: model if v is other else v for k, v in other.candidates_.items()}
