@@ -274,7 +274,7 @@ def test_one_spike_does_not_set_the_input_scale_and_is_named(duffing_map):
     u = 0.4 * np.random.default_rng(3).normal(size=2000)
     y = duffing_map(u)
     spiked = u.copy()
-    spiked[500] = 1e6
+    spiked[500] = 1e3
     with pytest.warns(ti.exceptions.OutlierWarning, match="1 sample\\(s\\) dominate .* row 500"):
         model = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=1).fit(spiked, y)
     assert model.u_std_[0] == pytest.approx(u.std(), rel=0.05)  # the others' deviation
@@ -285,6 +285,14 @@ def test_one_spike_does_not_set_the_input_scale_and_is_named(duffing_map):
         warnings.simplefilter("error", ti.exceptions.OutlierWarning)
         clean.fit(u, y)  # a Gaussian input has no sample that dominates
     assert clean.u_std_[0] == pytest.approx(u.std())
+
+
+def test_a_sample_a_million_deviations_out_is_refused_by_row(duffing_map):
+    u = 0.4 * np.random.default_rng(3).normal(size=2000)
+    y = duffing_map(u)
+    u[700] = 1e300
+    with pytest.raises(DataError, match="Input 'u' holds 1e\\+300 at row 700, .* Remove or repair"):
+        ti.TaylorIOModel(n_states=2).fit(u, y)
 
 
 def test_pulses_on_a_constant_keep_their_own_scale_with_a_warning():
@@ -428,19 +436,23 @@ def _paths(node, prefix=()):
         yield from _paths(v, (*prefix, k))
 
 
+#: Seeded (derandomised) so that CI runs the same cases every time, within seconds.
+_FUZZ = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+
+
 def _set(doc, path, value):
     for k in path[:-1]:
         doc = doc[k]
     doc[path[-1]] = value
 
 
-@settings(
-    max_examples=150,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-@given(data=st.data())  # fmt: skip
+@_FUZZ
+@given(data=st.data())
 def test_fuzzed_systems_read_back_or_raise_model_file_error(io_file, data):
     model = ti.load_model(io_file[0])
     d = json.loads(json.dumps(model.system_.to_dict()))
@@ -454,13 +466,8 @@ def test_fuzzed_systems_read_back_or_raise_model_file_error(io_file, data):
     assert sim.x.shape[1] == system.n_states  # what reads is usable
 
 
-@settings(
-    max_examples=150,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-@given(data=st.data())  # fmt: skip
+@_FUZZ
+@given(data=st.data())
 def test_fuzzed_io_files_load_or_raise_model_file_error(io_file, tmp_path_factory, data):
     doc = json.loads(io_file[0].read_text())
     part = data.draw(st.sampled_from(["diagnostics", "provenance", "model", "replaced"]))

@@ -263,13 +263,15 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         """
         t_start = _time.perf_counter()
         args = {"dt": dt, "input_names": input_names, "output_names": output_names}
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            self._fit_once(u, y, init_system=init_system, **args)
-        if is_short(self, init_system):  # a short record's order: among whole fits
-            caught = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args), t_start)
-        for w in caught:  # the returned model's warnings, once each, at the caller's line
-            warnings.warn(w.message, w.category, stacklevel=2)
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                self._fit_once(u, y, init_system=init_system, **args)
+            if is_short(self, init_system):  # a short record's order: among whole fits
+                caught = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args), t_start)
+        finally:  # the returned model's warnings (or those before an error), at the caller's
+            for w in caught:
+                warnings.warn(w.message, w.category, stacklevel=2)
         return self
 
     def _fit_once(self, u: Any, y: Any, init_system: Any = None, **args: Any) -> None:

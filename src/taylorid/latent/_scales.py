@@ -17,6 +17,7 @@ from ..exceptions import DataError, OutlierWarning
 __all__ = [
     "CONSTANT",
     "OUTLIER_RATIO",
+    "OUTLIER_REFUSE",
     "OUTLIER_SHARE",
     "check_distinct",
     "robust_spread",
@@ -74,6 +75,10 @@ def spread(a: np.ndarray, names: list[str], what: str) -> tuple[np.ndarray, np.n
 OUTLIER_RATIO = 10.0
 #: The share of samples (at least one) left out to judge whether a few dominate.
 OUTLIER_SHARE = 1e-3
+#: A sample this many of the others' deviations from their median is refused: in the
+#: model's coordinates it would be 1e6 where the rest are about 1 (a cubic term 1e18),
+#: and no simulation of it means anything.
+OUTLIER_REFUSE = 1e6
 
 
 def robust_spread(col: np.ndarray, std: float, name: str, what: str) -> tuple[float, float] | None:
@@ -84,7 +89,7 @@ def robust_spread(col: np.ndarray, std: float, name: str, what: str) -> tuple[fl
     `OUTLIER_SHARE` of samples farthest from the median, the deviation must not fall
     by more than `OUTLIER_RATIO`. A signal that is mostly constant with rare pulses
     (nothing left to scale by) keeps its own deviation. Either way the samples are
-    named in an `OutlierWarning`.
+    named in an `OutlierWarning`; one past `OUTLIER_REFUSE` deviations is refused.
     """
     K = len(col)
     k = max(1, int(np.ceil(OUTLIER_SHARE * K)))
@@ -102,6 +107,12 @@ def robust_spread(col: np.ndarray, std: float, name: str, what: str) -> tuple[fl
         return None
     worst = int(far[np.argmax(dist[far])])
     used = rest_std > CONSTANT * top
+    if used and dist[worst] > OUTLIER_REFUSE * rest_std:
+        raise DataError(
+            f"{what} {name!r} holds {col[worst]:.6g} at row {worst}, {dist[worst] / rest_std:.3g} "
+            f"times the deviation of its other samples: a glitch, not a signal a model can "
+            f"follow. Remove or repair that row."
+        )
     if used:
         k = int(np.count_nonzero(np.abs(col - rest.mean()) > OUTLIER_RATIO * rest_std))
     how = (
