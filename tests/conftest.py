@@ -67,7 +67,8 @@ def shared_data() -> Path:
         where = os.environ.get("TAYLORID_DATA") or str(REPO_SIBLING_DATA)
         msg = (
             f"benchmark data not found at {where}: set TAYLORID_DATA=/path/to/data "
-            "(folders silverbox/, emps/, bouc_wen/, daisy_robot_arm/) to run these tests"
+            "(folders silverbox/, emps/, bouc_wen/, daisy_robot_arm/, cascaded_tanks/, "
+            "wiener_hammerstein_2009/) to run these tests"
         )
         if os.environ.get("TAYLORID_REQUIRE_DATA"):
             pytest.fail(msg + " (TAYLORID_REQUIRE_DATA is set)")

@@ -31,6 +31,8 @@ def test_silverbox_loader_follows_the_protocol(shared_data):
         ("emps", [24841], {"pulses": 24841}),
         ("daisy_robot_arm", [512], {"last_512": 512}),
         ("bouc_wen", [40960], {"multisine": 8192, "sinesweep": 153000}),
+        ("cascaded_tanks", [1024], {"validation": 1024}),
+        ("wiener_hammerstein_2009", [100000], {"test": 78800}),
     ],
 )
 def test_other_loaders(shared_data, name, train, tests):
@@ -102,11 +104,11 @@ def test_benchmark_command(shared_data, tmp_path):
     assert proc.returncode == 0, proc.stderr
     payload = json.loads(proc.stdout.split("\nwrote")[0])
     assert payload["metric"] == "RMSE [output units]"
-    # measured 0.0100: the linear model with three tanh branches beats the linear model on
-    # the held-out tail of 410 samples (1.15e-3 against 1.35e-3), not on the test (0.00942,
-    # returned by a version whose start differed by rounding; 0.0109 before)
+    # measured 0.00575: a short record, its order chosen among whole fits (8 states halve
+    # the held-out error of the order search's 7: 1.2e-4 against 1.15e-3); 0.0100 with 7
     chosen = next(iter(payload["scores"].values()))  # the model chosen on estimation data
-    assert chosen["last_512"] < 0.0105
+    assert payload["fit"][next(iter(payload["fit"]))]["n_states"] == 8
+    assert chosen["last_512"] < 0.0075
     assert (tmp_path / "benchmark_daisy_robot_arm.png").stat().st_size > 5000
     bad = subprocess.run(
         [sys.executable, "-m", "taylorid.cli", "benchmark", "silverbox", "--data", str(tmp_path)],
