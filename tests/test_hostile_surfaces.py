@@ -360,11 +360,7 @@ def test_a_text_file_too_short_for_its_basis_is_refused_before_it_is_parsed(tmp_
     rows = np.random.default_rng(0).normal(size=(200, 13))
     np.savetxt(data, rows, delimiter=",", header=",".join(["t", *names]), comments="")
     assert readers.peek_shape(data) == (200, 13)
-
-    def no_parse(*args, **kwargs):
-        raise AssertionError("the file was parsed")
-
-    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", no_parse)
+    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", _no_parse)
     with pytest.raises(DataError, match="wide.csv has 200 rows for L = 454 unknown coefficients"):
         fit_state_file(data, ti.TaylorModel(degrees=(1, 2, 3)), names, time="t")
 
@@ -517,6 +513,10 @@ def test_fuzzed_frames_give_a_record_or_a_data_error(rows, names, data, pick):
     assert np.all(np.isfinite(record.u)) and record.n_samples == rows > 0
 
 
+def _no_parse(*args, **kwargs):
+    raise AssertionError("the file was parsed")
+
+
 def test_a_misspelt_column_of_a_long_file_is_said_before_it_is_parsed(tmp_path, monkeypatch):
     from taylorid.cli._io_jobs import fit_io_file
     from taylorid.cli._state_jobs import fit_state_file
@@ -524,15 +524,28 @@ def test_a_misspelt_column_of_a_long_file_is_said_before_it_is_parsed(tmp_path, 
     data = tmp_path / "log.csv"
     np.savetxt(data, np.ones((50, 3)), delimiter=",", header="t,force,pos", comments="")
 
-    def no_parse(*args, **kwargs):
-        raise AssertionError("the file was parsed")
-
-    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", no_parse)
-    monkeypatch.setattr("taylorid.cli._io_jobs.read_table", no_parse)
+    monkeypatch.setattr("taylorid.cli._state_jobs.read_table", _no_parse)
+    monkeypatch.setattr("taylorid.cli._io_jobs.read_table", _no_parse)
     with pytest.raises(DataError, match="log.csv has no column 'presure'; its columns are"):
         fit_io_file(data, ["force"], ["presure"], dt=0.1)
     with pytest.raises(DataError, match="log.csv has no column 'tme'"):
         fit_state_file(data, ti.TaylorModel(degrees=(1,)), ["pos"], time="tme")
+
+
+def test_the_run_commands_check_a_files_columns_before_parsing_it(io_file, tmp_path, monkeypatch):
+    from taylorid.cli._io_jobs import predict_io_file, simulate_io_file, validate_io_file
+
+    model = ti.load_model(io_file[0])
+    data = tmp_path / "run.csv"
+    np.savetxt(data, np.ones((60, 2)), delimiter=",", header="volts,y", comments="")
+    monkeypatch.setattr("taylorid.cli._io_jobs.read_table", _no_parse)
+    for run in (
+        lambda: simulate_io_file(model, data),
+        lambda: predict_io_file(model, data, 2),
+        lambda: validate_io_file(model, data),
+    ):
+        with pytest.raises(DataError, match="run.csv has no column 'u'; its columns are"):
+            run()
 
 
 def test_a_derivative_estimator_is_checked_when_it_is_registered():

@@ -91,10 +91,7 @@ def fit_io_file(
         raise DataError("an input-output fit needs --output columns (and --input columns).")
     if time_column is not None and dt is not None:
         raise DataError("give --time or --dt, not both.")
-    peek = peek_header(data)
-    if peek is not None:  # a misspelt column of a long file is said before it is parsed
-        peek.check_columns([*inputs, *outputs, *([time_column] if time_column else [])])
-    tab = read_table(data)
+    tab = _read(data, [*inputs, *outputs, *([time_column] if time_column else [])])
     u, y, u_names, y_names, dt_t = io_columns(tab, inputs, outputs, time_column)
     if client is not None:
         import dask.array as da
@@ -107,6 +104,23 @@ def fit_io_file(
             u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
         )
     return model, _unique(str(w.message) for w in caught), tab.digest()
+
+
+def _read(data: Path, wanted: Sequence[str]) -> Table:
+    """The data file's table; a column it lacks is said from its header, before parsing."""
+    peek = peek_header(data)
+    if peek is not None:
+        peek.check_columns(wanted)
+    return read_table(data)
+
+
+def _measured(
+    model: TaylorIOModel, data: Path, inputs: Sequence[str], outputs: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inputs and measured outputs of a file, by the given or the model's column names."""
+    cols_u, cols_y = list(inputs) or model.input_names_, list(outputs) or model.output_names_
+    u, y, _, _, _ = io_columns(_read(data, [*cols_u, *cols_y]), cols_u, cols_y, None)
+    return u, y
 
 
 def connect_scheduler(address: str) -> Any:
@@ -156,7 +170,7 @@ def simulate_io_file(
     file's output columns when the file has them, else the model starts at rest.
     """
     inputs = list(inputs) or model.input_names_
-    tab = read_table(data)
+    tab = _read(data, [*inputs, *outputs])
     if outputs:  # named on the command line: each must be there
         given = list(outputs)
     else:  # the model's own output names: all there (the init window), or none (at rest)
@@ -194,12 +208,7 @@ def predict_io_file(
     init_window: int | None = None,
 ) -> tuple[list[str], np.ndarray]:
     """Outputs predicted ``horizon`` samples ahead from a data file's measured past."""
-    u, y, _, _, _ = io_columns(
-        read_table(data),
-        list(inputs) or model.input_names_,
-        list(outputs) or model.output_names_,
-        None,
-    )
+    u, y = _measured(model, data, inputs, outputs)
     w = None if init_window is None else _init_window(model, init_window)
     return list(model.output_names_), model.predict(u, y, init_window=w, horizon=horizon)
 
@@ -222,12 +231,7 @@ def validate_io_file(
     figure (measured against simulated outputs) in the format of the suffix.
     ``protect`` are files no output may overwrite.
     """
-    u, y, _, _, _ = io_columns(
-        read_table(data),
-        list(inputs) or model.input_names_,
-        list(outputs) or model.output_names_,
-        None,
-    )
+    u, y = _measured(model, data, inputs, outputs)
     w = _init_window(model, init_window)
     rep = validate_outputs(model, u, y, init_window=w)
     if report is not None:
