@@ -559,6 +559,20 @@ def test_a_derivative_estimator_is_checked_when_it_is_registered():
     assert "mine" not in list_differentiators()
 
 
+def test_an_exact_model_is_not_said_to_lose_to_an_exact_arx():
+    """A two-tap FIR: the state model and the ARX both simulate it to rounding (1e-25 and
+    1e-31 held-out); that is a tie, not a model worse than its floor."""
+    import warnings
+
+    u = np.random.default_rng(0).normal(size=300)
+    y = np.convolve(u, [0.0, 0.5, 0.25])[:300]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ti.exceptions.FloorWarning)
+        model = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=2).fit(u, y)
+    floor = model.diagnostics_["floor"]
+    assert floor["beaten"] and floor["model"] < 1e-12 and floor["arx"]["held_out_mse"] < 1e-12
+
+
 def test_the_arx_floor_recovers_an_arx_and_its_filter_run_is_the_step_by_step_one():
     from taylorid.latent._floor import arx_fit, arx_free_run
 

@@ -26,6 +26,7 @@ import scipy.signal as sig
 
 from ..exceptions import FloorWarning
 from ._plan import protocol_window
+from ._select import EXACT
 from ._settings import FitPlan
 from ._stages import held_out_mse
 
@@ -158,7 +159,8 @@ def check_floor(
     if "arx" in floor:
         na, nb = floor["arx"]["lags"]
         beaten[f"a least-squares ARX (lags {na}, {nb})"] = floor["arx"]["held_out_mse"]
-    lost = {k: v for k, v in beaten.items() if not mine < v}
+    # a model at a free run's rounding (`EXACT`) is exact: an ARX at 1e-31 does not beat it
+    lost = {k: v for k, v in beaten.items() if not (mine < v or mine < EXACT)}
     floor["beaten"] = not lost
     diag["floor"] = floor
     if lost:
