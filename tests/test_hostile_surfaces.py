@@ -359,7 +359,8 @@ def test_a_text_file_too_short_for_its_basis_is_refused_before_it_is_parsed(tmp_
     data = tmp_path / "wide.csv"
     rows = np.random.default_rng(0).normal(size=(200, 13))
     np.savetxt(data, rows, delimiter=",", header=",".join(["t", *names]), comments="")
-    assert readers.peek_shape(data) == (200, 13)
+    peek = readers.peek_header(data)
+    assert (peek.rows, len(peek.names)) == (200, 13)
     monkeypatch.setattr("taylorid.cli._state_jobs.read_table", _no_parse)
     with pytest.raises(DataError, match="wide.csv has 200 rows for L = 454 unknown coefficients"):
         fit_state_file(data, ti.TaylorModel(degrees=(1, 2, 3)), names, time="t")

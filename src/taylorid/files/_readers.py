@@ -27,7 +27,7 @@ import numpy as np
 
 from ..exceptions import DataError
 from ..utils._registry import Registry
-from ..utils._validation import NUMBER
+from ..utils._validation import NUMBER, shown_names
 from ._safe import MAX_READ_BYTES, atomic_write_text, check_readable, file_sha256
 
 __all__ = [
@@ -214,18 +214,6 @@ def list_readers() -> list[str]:
     return list(_READERS)
 
 
-_NUMBER = NUMBER  # the one rule for numbers read from text
-#: Column names a message lists before it says how many more there are.
-SHOWN_NAMES = 24
-
-
-def shown_names(names: Sequence[str]) -> str:
-    """Column names for a message: all of a few, the first `SHOWN_NAMES` of many."""
-    head = ", ".join(repr(n) for n in names[:SHOWN_NAMES])
-    more = len(names) - SHOWN_NAMES
-    return head if more <= 0 else f"{head} and {more} more ({len(names)} columns)"
-
-
 def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
     """Delimiter (None = whitespace), whether the first row is a header, names, first cells."""
     try:
@@ -247,25 +235,13 @@ def _sniff(path: Path) -> tuple[str | None, bool, list[str], list[str]]:
         delim = None
     cells = next(csv.reader([first], delimiter=delim)) if delim else first.split()
     cells = [c.strip() for c in cells]
-    header = not all(_NUMBER.fullmatch(c) for c in cells if c)
+    header = not all(NUMBER.fullmatch(c) for c in cells if c)
     names = cells if header else [f"col{i}" for i in range(len(cells))]
     return delim, header, names, cells
 
 
 #: The suffixes whose files are text, read by `_read_text`.
 TEXT_SUFFIXES = (".csv", ".tsv", ".txt", ".dat")
-
-
-def peek_shape(path: str | Path) -> tuple[int, int] | None:
-    """``(rows, columns)`` of a text data file from its header and its line count, unparsed.
-
-    What decides that a file is too short for a model (its rows against the
-    coefficients) is known before the file is parsed: this counts the lines in
-    blocks (no parsing, no arrays) so a fit can refuse it first. ``None`` for the
-    binary formats (their readers know their shapes).
-    """
-    peek = peek_header(path)
-    return None if peek is None else (peek.rows, len(peek.names))
 
 
 @dataclass
@@ -285,7 +261,12 @@ class Peek:
 
 def peek_header(path: str | Path) -> Peek | None:
     """The header and line count of a text data file (`Peek`), or ``None`` for the binary
-    formats and readers registered by users."""
+    formats and readers registered by users.
+
+    What decides that a file lacks a column, or is too short for a model (its rows
+    against the coefficients), is known before the file is parsed: this reads the
+    header and counts the lines in blocks (no parsing, no arrays).
+    """
     path = check_readable(path, "data file")
     suffix = path.suffix.lower()
     if suffix not in TEXT_SUFFIXES or not _READERS.is_builtin(suffix):
@@ -351,7 +332,7 @@ def _read_text_careful(path: Path, delim: str | None, header: bool, names: list[
                     cell = raw.strip()
                     if cell == "":
                         cols[c].append(math.nan)
-                    elif c not in stamps and _NUMBER.fullmatch(cell):
+                    elif c not in stamps and NUMBER.fullmatch(cell):
                         cols[c].append(float(cell))
                     else:
                         cols[c].append(_seconds(cell, c, stamps, path, names, header, r, cols[c]))

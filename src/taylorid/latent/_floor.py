@@ -66,8 +66,8 @@ def arx_free_run(theta: np.ndarray, U: np.ndarray, Y: np.ndarray, na: int, nb: i
     """The ARX's free run over a whole record, its first ``w`` samples the measured ones."""
     K, p = Y.shape
     m = U.shape[1]
-    A = theta[: p * na].reshape(na, p, p)  # A[i-1][r, c]: y_c[k-i] in output c... transposed
-    B = theta[p * na : p * na + m * nb].reshape(nb, m, p)
+    A = theta[: p * na].reshape(na, p, p)  # A[i - 1] maps y[k-i] (a row) to y[k]: y @ A
+    B = theta[p * na : p * na + m * nb].reshape(nb, m, p)  # B[j] maps u[k-j] likewise
     c = theta[-1]
     ys = np.array(Y, dtype=float)
     if p == 1:

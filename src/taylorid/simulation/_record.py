@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DataError
-from ..utils._validation import as_2d, column_names
+from ..utils._validation import as_2d, column_names, shown_names
 
 __all__ = ["IOSimulation", "Record", "Simulation", "SimulationResult", "as_records", "is_io_data"]
 
@@ -234,8 +234,9 @@ def select_columns(frame: Any, want: Sequence[Any], what: str) -> Any:
         seen.add(key)
         hits = [i for i, c in enumerate(labels) if c == w or text[i] == key]
         if not hits:
-            shown = f"{text[:12]}{' ...' if len(text) > 12 else ''}"
-            raise DataError(f"The frame has no {what} column {key!r}; its columns are {shown}.")
+            raise DataError(
+                f"The frame has no {what} column {key!r}; its columns are {shown_names(text)}."
+            )
         if len(hits) > 1:
             raise DataError(
                 f"The frame has {len(hits)} columns named {key!r} (positions "

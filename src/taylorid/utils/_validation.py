@@ -43,6 +43,25 @@ def parse_numbers(text: str, what: str, count: int | None = None) -> np.ndarray:
     return values
 
 
+#: Column names a message lists before it says how many more there are.
+SHOWN_NAMES = 24
+
+
+def shown_names(names: Sequence[Any]) -> str:
+    """Column names for a message: all of a few, the first `SHOWN_NAMES` of many.
+
+    Examples
+    --------
+    >>> shown_names(["t", "u"])
+    "'t', 'u'"
+    >>> shown_names([f"x{i}" for i in range(30)]).endswith("and 6 more (30 columns)")
+    True
+    """
+    head = ", ".join(repr(n) for n in names[:SHOWN_NAMES])
+    more = len(names) - SHOWN_NAMES
+    return head if more <= 0 else f"{head} and {more} more ({len(names)} columns)"
+
+
 #: Longest name (of a state, input or output) a model takes.
 MAX_NAME = 200
 
@@ -170,24 +189,30 @@ def _frame_values(a: Any, name: str) -> np.ndarray:
                 f"{name}: column {col!r} holds {what}, not a signal; give the sample times as t "
                 f"(or dt), and signals as numbers."
             )
+    if not any(getattr(d, "kind", "O") in "OSU" for d in dtypes):  # text: by the number rule
+        try:
+            return np.asarray(a.to_numpy(dtype=float), dtype=np.float64)
+        except (TypeError, ValueError):
+            pass  # a cell that is not a number: found and named below
+    values = a.to_numpy().reshape(len(a), len(cols))
+    for j, col in enumerate(cols):
+        for i, v in enumerate(values[:, j]):
+            if not _is_number(v):
+                raise DataError(
+                    f"{name}: column {col!r} is not numeric: row {i} holds {_shown(v)}."
+                )
+    return np.asarray(values, dtype=np.float64)
+
+
+def _is_number(v: Any) -> bool:
+    """A cell ``float`` takes, text by the `NUMBER` rule (no ``1_0``, no hex)."""
+    if isinstance(v, str):
+        return NUMBER.fullmatch(v.strip()) is not None
     try:
-        if any(getattr(d, "kind", "O") in "OSU" for d in dtypes):
-            raise ValueError("text cells are read by the number rule")
-        return np.asarray(a.to_numpy(dtype=float), dtype=np.float64)
+        float(v)
     except (TypeError, ValueError):
-        values = a.to_numpy()
-        values = values.reshape(len(values), len(cols))
-        for j, col in enumerate(cols):
-            for i, v in enumerate(values[:, j]):
-                try:
-                    float(v)
-                    if isinstance(v, str) and not NUMBER.fullmatch(v.strip()):
-                        raise ValueError(v)
-                except (TypeError, ValueError):
-                    raise DataError(
-                        f"{name}: column {col!r} is not numeric: row {i} holds {_shown(v)}."
-                    ) from None
-        return np.asarray(values, dtype=np.float64)
+        return False
+    return True
 
 
 def _shown(v: Any) -> str:
