@@ -58,9 +58,8 @@ fig.tight_layout()
 
 # %%
 # The self-contained HTML report (what ``taylorid validate MODEL DATA --report
-# r.html`` writes): figures embedded, no network needed to open it.
-from taylorid.reporting._html import write_io_report  # noqa: E402
-
+# r.html`` writes): a summary and a verdict in words on top, then the figures,
+# embedded, so that no network is needed to open it.
 path = Path(tempfile.mkdtemp()) / "report.html"
-write_io_report(path, model, u[2000:], y[2000:], 10, title="k-step example")
+ti.report(model, (u[2000:], y[2000:]), path, init_window=10, title="k-step example")
 print(f"wrote {path.name}: {path.stat().st_size // 1024} KiB")

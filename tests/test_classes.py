@@ -139,14 +139,14 @@ def test_lightly_damped_multi_output_structure_gets_the_states_its_modes_need():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         grown = TaylorIOModel(degrees=(1,), max_iter=0).fit(force, acc)
-        capped = TaylorIOModel(degrees=(1,), max_iter=0, max_order=6, horizon=12)
+        capped = TaylorIOModel(degrees=(1,), max_iter=0, max_order=6, block_rows=12)
         capped.fit(force, acc)
     assert grown.n_states_ >= 10, grown.diagnostics_["order_selection"]
     best = min(grown.diagnostics_["order_selection"].values())
     best_capped = min(capped.diagnostics_["order_selection"].values())
     assert best < 0.9 * best_capped, (best, best_capped)  # measured 0.63 against 0.79
-    assert grown.diagnostics_["horizon"] > 12
-    assert set(grown.diagnostics_["horizon_selection"]) >= {"12", "24"}
+    assert grown.diagnostics_["block_rows"] > 12
+    assert set(grown.diagnostics_["block_rows_selection"]) >= {"12", "24"}
 
 
 def test_a_mass_with_coulomb_and_stribeck_friction_gets_friction_branches(friction_mass):

@@ -182,7 +182,7 @@ def test_a_bad_sample_time_is_one_line(dt, duffing_map):
     ("params", "message"),
     [
         ({"window": -3}, "window must be an integer of at least 2"),
-        ({"horizon": 1}, "horizon must be an integer of at least 2"),
+        ({"block_rows": 1}, "block_rows must be an integer of at least 2"),
         ({"stress_factor": 0}, "stress_factor must be a positive number"),
         ({"validation_fraction": "0.2"}, "validation_fraction must be between"),
     ],

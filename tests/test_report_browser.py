@@ -83,29 +83,38 @@ def test_report_renders_in_chromium_without_errors(tmp_path):
 def test_input_output_report_renders_in_chromium(tmp_path, duffing_map):
     browser_path = _chromium()
 
-    from taylorid import TaylorIOModel
-    from taylorid.reporting._html import write_io_report
+    import taylorid as ti
 
     rng = np.random.default_rng(21)
     u = 0.3 * rng.normal(size=2500)
     y = duffing_map(u) + 0.002 * rng.normal(size=2500)
-    model = TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=20).fit(u[:1800], y[:1800])
+    model = ti.TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=20).fit(u[:1800], y[:1800])
     page_path = tmp_path / "io_report.html"
-    rep = write_io_report(page_path, model, u[1800:], y[1800:], 10, title="Duffing map <i>io</i>")
+    rep = ti.report(
+        model, (u[1800:], y[1800:]), page_path, init_window=10, title="Duffing map <i>io</i>"
+    )
     assert rep.rows[0]["k_step_nrmse"][1] < rep.rows[0]["free_run_nrmse"] * 1.5
     shot = tmp_path / "io_report.png"
     problems, images, headings, title = _render(browser_path, page_path, shot)
     assert problems == []
-    assert len(images) == 3 and all(ok and w > 300 and h > 100 for ok, w, h in images), images
+    assert len(images) == 6 and all(ok and w > 300 and h > 100 for ok, w, h in images), images
     assert title == "Duffing map <i>io</i>"
+    assert headings[:2] == ["Summary", "Verdict"]  # the verdict before any figure
     for heading in (
-        "Validation (after an init window of 10 samples)",
-        "Measured and simulated outputs (free run) and the error",
+        "Validation (free run and k-step, after the init window)",
+        "Comparison",
+        "Measured and simulated outputs: the whole record, a zoomed window, and the error",
+        "Spectrum of the outputs and of the simulation error (Welch)",
         "k-step prediction error against the horizon",
-        "Residual analysis (95 % bands of a white residual)",
+        "Residual tests (95 % bands of a white residual)",
         "Residual whiteness",
+        "Linearisation at rest",
+        "Frequency response: the linearisation at rest against the data's estimate",
+        "Poles and zeros of the linearisation at rest",
+        "Candidates the fit weighed",
         "Equations",
-        "Coefficients",
+        "Parameters with standard errors",
+        "Diagnostics",
     ):
         assert heading in headings, headings
     if os.environ.get("TAYLORID_SCREENSHOT_IO"):

@@ -154,8 +154,6 @@ def report() -> None:
     """A screenshot of the input-output report (what ``validate --report`` writes)."""
     from playwright.sync_api import sync_playwright
 
-    from taylorid.reporting._html import write_io_report
-
     def system(u):
         x, y = np.zeros(2), np.empty(len(u))
         for k in range(len(u)):
@@ -170,7 +168,8 @@ def report() -> None:
     y = system(u) + 0.01 * rng.standard_normal(2500)
     model = ti.TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=20).fit(u[:1800], y[:1800])
     page = Path(tempfile.mkdtemp()) / "report.html"
-    write_io_report(page, model, u[1800:], y[1800:], 10, title="taylorid: io.json on val.csv")
+    ti.report(model, (u[1800:], y[1800:]), page, init_window=10,
+              title="taylorid: io.json on val.csv")  # fmt: skip
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     with sync_playwright() as pw:
         b = pw.chromium.launch(executable_path=browser, args=["--no-sandbox"])

@@ -69,7 +69,7 @@ from .exceptions import (
 )
 from .files import list_readers, load_model, read_table, register_reader, save_model
 from .latent import TaylorIOModel
-from .reporting import ValidationReport, metrics, validate
+from .reporting import Comparison, ValidationReport, compare, metrics, report, validate
 from .solvers import (
     STLSQ,
     ExactSolver,
@@ -106,6 +106,7 @@ __all__ = [
     "ActiveBasis",
     "BranchedLaggedStructure",
     "BranchedStructure",
+    "Comparison",
     "DataError",
     "Differentiator",
     "ExactSolver",
@@ -143,6 +144,7 @@ __all__ = [
     "Whittaker",
     "WindowEstimator",
     "__version__",
+    "compare",
     "differentiation",
     "get_differentiator",
     "get_solver",
@@ -160,6 +162,7 @@ __all__ = [
     "register_solver",
     "register_structure",
     "register_term_kind",
+    "report",
     "sampling",
     "save_model",
     "select_model",

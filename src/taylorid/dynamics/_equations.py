@@ -21,7 +21,16 @@ import numpy as np
 from ..basis._terms import get_term_kind
 from ..exceptions import DataError
 
-__all__ = ["FORMATS", "c_string", "equation_rows", "latex_text", "render_equations"]
+__all__ = [
+    "FORMATS",
+    "branch_variables",
+    "c_string",
+    "column_names",
+    "equation_lines",
+    "equation_rows",
+    "latex_text",
+    "render_equations",
+]
 
 FORMATS = ("text", "latex", "python", "c")
 
@@ -71,7 +80,7 @@ def _variables(system: Any) -> tuple[list[str], list[str]]:
     return list(system.state_names), [f"{nm}{tilde}" for nm in system.input_names]
 
 
-def _rows(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
+def equation_lines(system: Any) -> list[tuple[str, np.ndarray, Any, int]]:
     """``(left-hand side, coefficient row, library, equation index)`` of every equation,
     from the structure's own rows (`Structure.equation_rows`: the branches' weights and a
     hysteresis' update last in each state's row)."""
@@ -99,22 +108,22 @@ def _bases(system: Any) -> tuple[Any, Any]:
 def equation_rows(system: Any) -> list[tuple[str, str, float]]:
     """``(left-hand side, term, coefficient)`` of every nonzero coefficient, equations in order."""
     out = []
-    for lhs, coef, lib, _ in _rows(system):
-        names = _column_names(system, lib)
+    for lhs, coef, lib, _ in equation_lines(system):
+        names = column_names(system, lib)
         out += [(lhs, names[j], float(coef[j])) for j in np.flatnonzero(coef)]
     return out
 
 
-def _column_names(system: Any, lib: Any) -> list[str]:
+def column_names(system: Any, lib: Any) -> list[str]:
     xs, us = _variables(system)
     if system.is_lagged:
-        names = lib.get_feature_names(_branch_variables(system))
+        names = lib.get_feature_names(branch_variables(system))
         return names + _branch_names(system, lib, "text")
     names = xs + us
     return lib.get_feature_names(names[: lib.n_features_in_]) + _branch_names(system, lib, "text")
 
 
-def _branch_variables(system: Any, arg: str = "") -> list[str]:
+def branch_variables(system: Any, arg: str = "") -> list[str]:
     """The variables a branch's direction weighs: ``[x, u]`` (at ``arg``), or the lagged
     form's regressors."""
     s, (xs, us) = system.structure, _variables(system)
@@ -233,13 +242,27 @@ def _at(features: list[str], arg: str) -> list[str]:
     ]
 
 
-def _poly(coef: np.ndarray, names: list[str], precision: int, tol: float) -> str:
+def _poly(
+    coef: np.ndarray, names: list[str], precision: int, tol: float, scaled: bool = False
+) -> str:
+    """``c1 name1 + c2 name2 ...`` with ``precision`` decimals.
+
+    A coefficient that rounds to zero there is left out in scaled coordinates
+    (its variables are of order one: the term is below the last digit shown),
+    and shown to ``precision`` significant digits in user units, where a small
+    coefficient can weigh a large variable.
+    """
     terms = []
     for c, nm in zip(coef, names, strict=True):
         if c == 0 or abs(c) <= tol:
             continue
         sign = "-" if c < 0 else "+"
-        body = f"{abs(c):.{precision}f}" + ("" if nm == "1" else f" {nm}")
+        value = f"{abs(c):.{precision}f}"
+        if not value.strip("0."):
+            if scaled:
+                continue
+            value = f"{abs(c):.{max(precision, 1)}g}"
+        body = value + ("" if nm == "1" else f" {nm}")
         terms.append((sign, body))
     if not terms:
         return "0"
@@ -263,10 +286,11 @@ def _text(system: Any, precision: int, tol: float) -> str:
     if not _scaled(system):
         arg = ""
     lines = []
-    for lhs, coef, lib, _ in _rows(system):
-        names = _column_names(system, lib)
-        lines.append(f"{lhs} = " + _poly(coef, _at(names, arg), precision, tol))
-    lines += _branch_lines(system, _branch_variables(system, arg), precision, latex=False)
+    for lhs, coef, lib, _ in equation_lines(system):
+        names = column_names(system, lib)
+        poly = _poly(coef, _at(names, arg), precision, tol, _scaled(system))
+        lines.append(f"{lhs} = {poly}")
+    lines += _branch_lines(system, branch_variables(system, arg), precision, latex=False)
     return "\n".join(lines + _scaling_lines(system))
 
 
@@ -312,7 +336,7 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
     xs, us = _variables(system)
     names = xs + us
     out = ["\\begin{aligned}"]
-    for _, coef, lib, row in _rows(system):
+    for _, coef, lib, row in equation_lines(system):
         feats = _features(lib, names[: lib.n_features_in_], "latex")
         feats += _branch_names(system, lib, "latex")
         terms = []
@@ -341,7 +365,7 @@ def _python(system: Any, shown: Any) -> str:
         parts = [f"({_py_float(coef[j])})*{feats[j]}" for j in _kept(coef, row, shown)]
         return " + ".join(parts) or "0.0"
 
-    rows = _rows(system)
+    rows = equation_lines(system)
     lines = ["import numpy as np", ""]
     if scaled:
         for nm, v in (
@@ -433,7 +457,7 @@ def _c(system: Any, shown: Any) -> str:
         return f"static const char *const {name}[{max(len(values), 1)}] = {{{items}}};"
 
     what = "x[k+1]" if system.time == "discrete" else "dx/dt"
-    rows = _rows(system)
+    rows = equation_lines(system)
     lines = [
         "/* A taylorid model: f gives " + what + ", g the outputs; user units in and out.",
         " * C99, no allocation, no state: compile it into a controller or an observer. */",
@@ -504,9 +528,10 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
     and gives user units, ``f`` takes the user's ``u`` and returns the next window.
     """
     s = system.structure
-    Theta = np.array([coef for _, coef, _, _ in _rows(system)])  # then the branches' weights
+    # the rows of Theta, then the branches' weights
+    Theta = np.array([coef for _, coef, _, _ in equation_lines(system)])
     ys = [f"{nm}~" for nm in system.output_names]
-    regressors = _branch_variables(system)
+    regressors = branch_variables(system)
     ny, n, m, p = s.na * s.p, s.n, s.m, s.p
     feed = bool(s.feedthrough and m and s.nb)
     if format == "latex":

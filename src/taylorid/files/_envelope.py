@@ -40,6 +40,7 @@ _COUNTS = (
     "n_parameters",
     "start_samples",
     "horizon",
+    "block_rows",
     "n_states",
     "n_inputs",
     "n_outputs",
@@ -54,6 +55,7 @@ _OBJECTS = (
     "stress_test",
     "initialisation",
     "horizon_selection",
+    "block_rows_selection",
 )
 _LISTS = ("singular_values", "residual_norm", "column_scale", "n4sid_singular_values", "stages")
 

@@ -70,13 +70,13 @@ def init_state(
     auto = s.n_states == "auto"
     top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states
     short, n_samples = min(len(y) for y in ys), sum(len(y) for y in ys)
-    horizons = [s.horizon] if s.horizon else horizon_grid(top, short, n_samples, m, p)
+    horizons = [s.block_rows] if s.block_rows else horizon_grid(top, short, n_samples, m, p)
     need = 2 * horizons[0] * (m + p) + 2 * horizons[0]
     if short < need:
         raise DataError(
             f"The estimation record has {short} samples (after holding out "
-            f"{s.validation_fraction:.0%}): too short for {top} states with horizon "
-            f"{horizons[0]} (need {need}). Give more data, fewer states or a smaller horizon."
+            f"{s.validation_fraction:.0%}): too short for {top} states with block_rows="
+            f"{horizons[0]} (need {need}). Give more data, fewer states or fewer block rows."
         )
     search = OrderSearch(us, ys, scaled, held, horizons)
     orders: dict[int, Order] = {}
@@ -100,8 +100,8 @@ def init_state(
     else:
         pick = int(s.n_states)
         h = search.best_horizon(pick)
-    diag["horizon_selection"] = search.table()
-    diag["horizon"] = int(h)
+    diag["block_rows_selection"] = search.table()
+    diag["block_rows"] = int(h)
     if search.model(h, pick).stabilised:
         warnings.warn(
             f"The linear initial model of order {pick} was unstable and has been stabilised "

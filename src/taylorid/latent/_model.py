@@ -49,12 +49,14 @@ from ._given import check_given, init_given
 from ._init import init_state
 from ._lagged import init_lagged
 from ._predict import predict_k_step
+from ._present import IOPresentMixin
 from ._prune import prune_choice
 from ._scales import check_distinct, spread
 from ._select import refine_and_select, sibling
 from ._settings import check_settings
 from ._short import ascend_order, is_short
 from ._stages import check_optimiser_budget, split_records
+from ._uncertainty import parameter_uncertainty
 
 __all__ = ["TaylorIOModel"]
 
@@ -62,7 +64,7 @@ __all__ = ["TaylorIOModel"]
 #: Levenberg-Marquardt iterations between two re-estimations of the windows' initial states.
 
 
-class TaylorIOModel(ModelFileMixin, ParamsMixin):
+class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     """Nonlinear state-space model with latent states, identified from inputs and outputs.
 
     ``x[k+1] = f(x[k], u[k])`` (``time="discrete"``) or ``x' = f(x, u)``
@@ -119,9 +121,11 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         Continuous time integrates ``f`` by RK4 on the sample grid, input held.
     substeps : int, default 1
         RK4 steps per sample interval (continuous time).
-    horizon : int, optional
-        Block rows of the subspace step; by default ``h = max(10, 2 n)``, ``2 h``, ``4 h``
-        are tried, the best linear model on held-out data decides.
+    block_rows : int, optional
+        Block rows (the past and future horizon) of the subspace step; by default
+        ``h = max(10, 2 n)``, ``2 h``, ``4 h`` are tried, the best linear model on
+        held-out data decides. (Named ``horizon`` before 0.9; ``predict``'s ``horizon``
+        is the k-step prediction's.)
     window : int, optional
         Short windows' length (default from the settling time); long ones are 8 times it.
     max_iter : int, default 100
@@ -191,7 +195,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         prune: bool = True,
         time: str = "discrete",
         substeps: int = 1,
-        horizon: int | None = None,
+        block_rows: int | None = None,
         window: int | None = None,
         max_iter: int = 100,
         patience: int = 10,
@@ -213,7 +217,7 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         self.prune = prune
         self.time = time
         self.substeps = substeps
-        self.horizon = horizon
+        self.block_rows = block_rows
         self.window = window
         self.max_iter = max_iter
         self.patience = patience
@@ -316,6 +320,9 @@ class TaylorIOModel(ModelFileMixin, ParamsMixin):
         choice = prune_choice(settings, refine_and_select(settings, candidates, plan, diag), diag)
         check_floor(plan, choice.form, choice.theta, scaled, est, held, diag)
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
+        diag["uncertainty"] = parameter_uncertainty(
+            self.system_, est, diag.get("effective_parameters")
+        )
         self.candidates_ = {
             name: sibling(self, name, form, theta) for name, (form, theta) in choice.refined.items()
         }

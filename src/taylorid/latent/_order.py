@@ -164,7 +164,7 @@ class OrderSearch:
         self.score(range(n, n + 1))
         have = {h: e[n] for h, e in self.errors.items() if n in e}
         if not have:
-            raise DataError(f"No horizon tried allows {n} states; give a larger horizon.")
+            raise DataError(f"No block rows tried allow {n} states; give a larger block_rows.")
         return min(have, key=lambda h: have[h])
 
     def choose(self, top: int, grow: bool, most: int = AUTO_ORDER_MAX) -> tuple[int, int]:

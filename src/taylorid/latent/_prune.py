@@ -38,6 +38,7 @@ import scipy.linalg
 
 from ..simulation._sums import WindowSums
 from ..simulation._windows import make_windows
+from ._select import describe_branches
 from ._settings import Settings
 from ._stages import passed_stress_test, refine, ridge_weights
 
@@ -165,6 +166,17 @@ def drop_parameters(
     return pruned, out, keep
 
 
+def _renamed(name: str, form: Any, pform: Any) -> str:
+    """``name`` with its branches counted as the pruned form has them (a removed branch is
+    not in the model's name)."""
+    kinds = tuple(getattr(form, "branch_kinds", ()) or ())
+    left = tuple(getattr(pform, "branch_kinds", ()) or ())
+    if not kinds or kinds == left:
+        return name
+    said = describe_branches(kinds)
+    return name.replace(f" + {said}", f" + {describe_branches(left)}" if left else "")
+
+
 def gauss_newton(
     form: Any, theta: np.ndarray, plan: Any, client: Any = None
 ) -> tuple[float, np.ndarray, int]:
@@ -234,7 +246,7 @@ def _attempt(
     warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1))
     pplan = dataclasses.replace(plan, stages=plan.stages[-1:])
     ptheta, pdiag = refine(warm, pform, ptheta, pplan, pridge)
-    pname = f"{name}, pruned to {pform.n_params} parameters"
+    pname = f"{_renamed(name, form, pform)}, pruned to {pform.n_params} parameters"
     table, sel = diag["candidates"], diag["selection"]
     table[pname] = pdiag
     sel["held_out_mse"][pname] = e = pdiag["held_out_mse"]

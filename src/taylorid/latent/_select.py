@@ -39,7 +39,7 @@ from ..structures import (
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
 
-__all__ = ["Choice", "branch_kinds", "refine_and_select", "sibling"]
+__all__ = ["Choice", "branch_kinds", "describe_branches", "refine_and_select", "sibling"]
 
 #: The branches' start weights, tried largest first (`_branch_start`) ...
 START_WEIGHTS = (START_WEIGHT, 1e-4, 1e-5, 1e-6)
@@ -123,7 +123,7 @@ def refine_and_select(
         bform, btheta = _branch_start(form, theta, kinds, V, plan, table[base]["held_out_mse"])
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
-        candidate(f"{base} + {_describe(kinds)}", bform, btheta, ridge, warm)  # warm start
+        candidate(f"{base} + {describe_branches(kinds)}", bform, btheta, ridge, warm)  # warm start
     short = {}  # hysteresis candidates that did not halve the error of the one they extend
     best = _branch_bases(s, refined, ridges, table, passed, s.hysteresis)[-1:]
     for base, form, theta, ridge in best:  # the best so far: on the linear model where others
@@ -283,7 +283,7 @@ def branch_kinds(s: Settings, r: int) -> tuple[str, ...]:
     return ("tanh",) * r if s.branches == "auto" else tuple(s.branches)
 
 
-def _describe(kinds: tuple[str, ...]) -> str:
+def describe_branches(kinds: tuple[str, ...]) -> str:
     if len(set(kinds)) == 1:
         return f"{len(kinds)} {kinds[0]} branch" + ("es" if len(kinds) > 1 else "")
     return "branches " + ", ".join(kinds)

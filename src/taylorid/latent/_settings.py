@@ -54,7 +54,7 @@ class Settings:
     include_bias: bool
     time: str
     substeps: int
-    horizon: int | None
+    block_rows: int | None
     window: int | None
     max_iter: int
     patience: int
@@ -169,7 +169,7 @@ def check_settings(model: Any) -> Settings:
         v = getattr(model, name)
         if not _is_int(v) or v < (0 if name == "max_iter" else 1):
             raise DataError(f"{name} must be a positive integer, got {v!r}.")
-    for name, least in (("horizon", 2), ("window", 2)):
+    for name, least in (("block_rows", 2), ("window", 2)):
         v = getattr(model, name)
         if v is not None and (not _is_int(v) or v < least):
             raise DataError(f"{name} must be an integer of at least {least} (or None), got {v!r}.")
@@ -207,7 +207,7 @@ def check_settings(model: Any) -> Settings:
         include_bias=bool(model.include_bias),
         time=model.time,
         substeps=int(model.substeps),
-        horizon=None if model.horizon is None else int(model.horizon),
+        block_rows=None if model.block_rows is None else int(model.block_rows),
         window=None if model.window is None else int(model.window),
         max_iter=int(model.max_iter),
         patience=int(model.patience),

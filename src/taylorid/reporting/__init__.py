@@ -5,6 +5,8 @@ holds one), whichever estimator built it.
 """
 
 from . import metrics
+from ._compare import Comparison, compare
+from ._report import report
 from ._validation import (
     ResidualAnalysis,
     ValidationReport,
@@ -16,10 +18,13 @@ from ._validation import (
 )
 
 __all__ = [
+    "Comparison",
     "ResidualAnalysis",
     "ValidationReport",
+    "compare",
     "free_run_rows",
     "metrics",
+    "report",
     "residual_analysis",
     "validate",
     "validate_outputs",

@@ -12,19 +12,23 @@ import numpy as np
 from ..files._safe import png_bytes
 from ..simulation._record import SimulationResult
 from ._validation import MeasuredStateModel, ResidualAnalysis, ValidationReport, residual_analysis
+from ._verdict import diagnostic_rows
 
 __all__ = [
     "HORIZONS",
     "compare_figure",
+    "image_sections",
     "output_figure",
+    "page_head",
+    "png_text",
     "residual_figure",
     "validation_figure",
-    "write_io_report",
+    "whiteness_section",
     "write_report",
 ]
 
 
-def _png(fig: Any) -> str:
+def png_text(fig: Any) -> str:
     return base64.b64encode(png_bytes(fig)).decode("ascii")
 
 
@@ -170,7 +174,7 @@ def write_report(
     figs = []
     sim = report.simulation
     fig = validation_figure(model, t, x, sim)
-    figs.append(("Measured and simulated states (free run)", _png(fig)))
+    figs.append(("Measured and simulated states (free run)", png_text(fig)))
     plt.close(fig)
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged model is drawn, not raised
         measured, predicted, rows = model.one_step(x, u, t, return_rows=True)
@@ -188,14 +192,14 @@ def write_report(
             axes[i, 1].set_xlabel(f"residual of {model.state_names_[i]}'")
         axes[0, 0].legend(loc="upper right", fontsize=8)
         fig.tight_layout()
-        figs.append(("Derivative fit (one step) and residual histograms", _png(fig)))
+        figs.append(("Derivative fit (one step) and residual histograms", png_text(fig)))
         plt.close(fig)
     U = None if u is None or not model.n_inputs_ else np.asarray(u).reshape(len(x), -1)
     analysis = residual_analysis(residual, None if U is None else U[rows])
     fig = residual_figure(model, analysis)
-    figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
+    figs.append(("Residual analysis (95 % bands of a white residual)", png_text(fig)))
     plt.close(fig)
-    whiteness = _whiteness(analysis, model.state_names_)
+    whiteness = whiteness_section(analysis, model.state_names_)
     rows = "".join(
         f"<tr><td>{html.escape(r['state'])}</td><td>{r['one_step_nrmse']:.4g}</td>"
         f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_rmse']:.4g}</td>"
@@ -210,13 +214,13 @@ def write_report(
         if c["coef"] != 0
     )
     eqs = html.escape(model.equations(precision=4, min_contribution=1e-3))
-    imgs = _images(figs)
+    imgs = image_sections(figs)
     status = (
         ""
         if sim.success
         else f"<p class='warn'>Free run stopped early: {html.escape(sim.message)}</p>"
     )
-    page = f"""{_head(title)}
+    page = f"""{page_head(title)}
 {status}
 <h2>Validation</h2><table><tr><th>state</th><th>one-step NRMSE</th><th>free-run NRMSE</th>
 <th>free-run RMSE</th><th>fit %</th></tr>{rows}</table>
@@ -233,19 +237,20 @@ def write_report(
     atomic_write_text(path, page, inputs=inputs)
 
 
-def _head(title: str) -> str:
+def page_head(title: str) -> str:
     """The page's head, style and title, and the definitions of its figures."""
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}
-.warn{{color:#a00}} pre{{white-space:pre-wrap}}</style></head><body>
+.warn{{color:#a00}} .note{{color:#850}} .ok{{color:#060}} pre{{white-space:pre-wrap}}
+ul.verdict li{{margin:0.3em 0}} img{{max-width:100%}}</style></head><body>
 <h1>{html.escape(title)}</h1>
 <p>NRMSE is the RMSE divided by the standard deviation of the measured signal;
 fit % is MATLAB's <code>compare</code> fit, 100 (1 - |y - ŷ| / |y - mean(y)|).</p>"""
 
 
-def _images(figs: list[tuple[str, str]]) -> str:
+def image_sections(figs: list[tuple[str, str]]) -> str:
     return "".join(
         f"<h2>{html.escape(cap)}</h2>"
         f"<img alt='{html.escape(cap)}' src='data:image/png;base64,{b64}'>"
@@ -253,7 +258,7 @@ def _images(figs: list[tuple[str, str]]) -> str:
     )
 
 
-def _whiteness(analysis: ResidualAnalysis, names: Sequence[str]) -> str:
+def whiteness_section(analysis: ResidualAnalysis, names: Sequence[str]) -> str:
     """The residual-whiteness section: share of lags outside the 95 % band, per residual."""
     acf_out, ccf_out = analysis.outside()
     rows = "".join(
@@ -272,9 +277,10 @@ the input does not explain; lags 1 to {K} of the autocorrelation,
 
 
 def _diagnostics(diag: dict[str, Any]) -> str:
+    """The diagnostics as a table of dotted names and values (`diagnostic_rows`)."""
     rows = "".join(
-        f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(_short(v))}</td></tr>"
-        for k, v in diag.items()
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>"
+        for k, v in diagnostic_rows(diag)
     )
     return f"<h2>Diagnostics</h2><table>{rows}</table>"
 
@@ -289,116 +295,3 @@ def output_figure(model: Any, u: Any, y: np.ndarray, w: int, sim: SimulationResu
 
 #: The horizons of the report's k-step curve, in samples (the free run is added).
 HORIZONS = (1, 2, 5, 10, 20, 50, 100, 200)
-
-
-def write_io_report(
-    path: Any,
-    model: Any,
-    u: np.ndarray,
-    y: np.ndarray,
-    init_window: int,
-    *,
-    title: str = "taylorid validation report",
-    inputs: Sequence[Any] = (),
-) -> ValidationReport:
-    """One self-contained HTML page for an input-output model on a record; returns its figures.
-
-    Measured against simulated outputs and the error curve; the k-step prediction
-    error against the horizon (the free run as the limit); the one-step residual's
-    autocorrelation and input cross-correlation with 95 % bands; the equations,
-    the coefficients and the diagnostics.
-    """
-    from ..files._safe import atomic_write_text
-    from ..utils._optional import pyplot
-    from ._validation import validate_outputs
-
-    plt = pyplot()
-    U = np.asarray(u, dtype=float).reshape(len(y), -1)
-    Y = np.asarray(y, dtype=float).reshape(len(y), -1)
-    w = int(init_window)
-    report = validate_outputs(model, U, Y, init_window=w, horizons=(1, 10))
-    sim = report.simulation
-    names = list(model.output_names_)
-    figs = []
-    p = Y.shape[1]
-    fig = output_figure(model, U, Y, w, sim)
-    figs.append(("Measured and simulated outputs (free run) and the error", _png(fig)))
-    plt.close(fig)
-    horizons = [h for h in HORIZONS if h < len(Y) - w]
-    ahead = model.predict(U, Y, init_window=w, horizon=(1, *horizons))  # one filter pass
-    curve = np.array(
-        [
-            [
-                float(np.sqrt(np.mean((Y[w:, j] - yh[w:, j]) ** 2)) / max(np.std(Y[w:, j]), 1e-300))
-                for j in range(p)
-            ]
-            for yh in (ahead[h] for h in horizons)
-        ]
-    ).reshape(len(horizons), p)
-    free = np.array([r["free_run_nrmse"] for r in report.rows])
-    fig, ax = plt.subplots(figsize=(7, 3.2))
-    for j in range(p):
-        ax.plot(horizons, curve[:, j], "o-", lw=1.0, label=names[j])
-        ax.axhline(free[j], ls=":", color=ax.lines[-1].get_color(), lw=1.0)
-    ax.set_xscale("log")
-    ax.set_xlabel("prediction horizon [samples] (dotted: the free run)")
-    ax.set_ylabel("NRMSE")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    figs.append(("k-step prediction error against the horizon", _png(fig)))
-    plt.close(fig)
-    one = ahead[1]
-    analysis = residual_analysis((Y - one)[w:], U[w:] if U.shape[1] else None)
-    fig = residual_figure(model, analysis, names, "one-step prediction residual")
-    figs.append(("Residual analysis (95 % bands of a white residual)", _png(fig)))
-    plt.close(fig)
-    rows = "".join(
-        f"<tr><td>{html.escape(r['output'])}</td><td>{r['free_run_rmse']:.4g}</td>"
-        f"<td>{r['free_run_nrmse']:.4g}</td><td>{r['free_run_fit_percent']:.2f}</td>"
-        + "".join(f"<td>{v:.4g}</td>" for v in r["k_step_nrmse"].values())
-        + "</tr>"
-        for r in report.rows
-    )
-    heads = "".join(f"<th>{h}-step NRMSE</th>" for h in report.rows[0]["k_step_nrmse"])
-    system = model.system_
-    table = _coefficients(system)
-    status = (
-        ""
-        if sim.success
-        else f"<p class='warn'>The free run diverged: {html.escape(sim.message)}</p>"
-    )
-    page = f"""{_head(title)}
-{status}
-<h2>Validation (after an init window of {w} samples)</h2>
-<table><tr><th>output</th><th>free-run RMSE</th><th>free-run NRMSE</th><th>fit %</th>{heads}
-</tr>{rows}</table>
-{_images(figs)}
-{_whiteness(analysis, names)}
-<h2>Equations</h2><pre>{html.escape(system.equations("text"))}</pre>
-<h2>Coefficients</h2>
-<table><tr><th>equation</th><th>term</th><th>coefficient</th></tr>{table}</table>
-{_diagnostics(getattr(model, "diagnostics_", {}) or {})}
-</body></html>
-"""
-    atomic_write_text(path, page, inputs=inputs)
-    return report
-
-
-def _coefficients(system: Any) -> str:
-    """The nonzero coefficients of every equation, named by their terms."""
-    from ..dynamics._equations import equation_rows
-
-    return "".join(
-        f"<tr><td>{html.escape(lhs)}</td><td>{html.escape(term)}</td><td>{c:.6g}</td></tr>"
-        for lhs, term, c in equation_rows(system)
-    )
-
-
-def _short(v: Any) -> str:
-    if isinstance(v, np.ndarray):
-        if v.size > 8:
-            return f"array{v.shape}: min {np.min(v):.4g}, max {np.max(v):.4g}"
-        return np.array2string(v, precision=4)
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)

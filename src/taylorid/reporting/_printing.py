@@ -154,6 +154,12 @@ def export_equations(
 class EquationsMixin:
     """``equations`` and ``coefficient_table`` for a fitted `TaylorModel`."""
 
+    def report(self, data: Any, path: Any, **options: Any) -> Any:
+        """Write the HTML report of this model on ``data`` (`taylorid.report`)."""
+        from ._report import report
+
+        return report(self, data, path, **options)
+
     def equations(
         self,
         precision: int = 4,
