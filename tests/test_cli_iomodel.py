@@ -51,8 +51,24 @@ def files(tmp_path_factory, duffing_map):
 @pytest.fixture(scope="module")
 def fitted(files):
     out = files["dir"] / "m.json"
-    proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
-               "--states", 2, "--max-iter", 40, "-o", out, "--json", check=0)  # fmt: skip
+    proc = run(
+        "fit",
+        files["est"],
+        "--input",
+        "force",
+        "--output",
+        "pos",
+        "--dt",
+        4,
+        "--states",
+        2,
+        "--max-iter",
+        40,
+        "-o",
+        out,
+        "--json",
+        check=0,
+    )
     return out, json.loads(proc.stdout)
 
 
@@ -107,8 +123,23 @@ def test_validate_and_equations(files, fitted):
 
 def test_lagged_form_from_the_command_line(files):
     out = files["dir"] / "lag.json"
-    run("fit", files["est"], "-u", "force", "-y", "pos", "--time", "t", "--lags", "2,2",
-        "--max-iter", 10, "-o", out, check=0)  # fmt: skip
+    run(
+        "fit",
+        files["est"],
+        "-u",
+        "force",
+        "-y",
+        "pos",
+        "--time",
+        "t",
+        "--lags",
+        "2,2",
+        "--max-iter",
+        10,
+        "-o",
+        out,
+        check=0,
+    )
     model = load_model(out)
     assert model.structure == "lagged" and model.dt_ == 4.0
     assert run("validate", out, files["val"], check=0).stdout.count("pos") == 1
@@ -184,32 +215,48 @@ def _structure(m):
 @pytest.mark.parametrize(
     ("change", "field"),
     [
-        (lambda m: _structure(m).update(coef=[[float("nan")] * len(_structure(m)["coef"][0])]
-                                        * len(_structure(m)["coef"])), "system.structure.coef"),
+        (
+            lambda m: _structure(m).update(
+                coef=[[float("nan")] * len(_structure(m)["coef"][0])] * len(_structure(m)["coef"])
+            ),
+            "system.structure.coef",
+        ),
         (lambda m: _structure(m).update(coef=_structure(m)["coef"][:1]), "system.structure.coef"),
-        (lambda m: m["system"].update(output_names=["pos\n    import os"]),
-         "system.output_names[0]"),
+        (
+            lambda m: m["system"].update(output_names=["pos\n    import os"]),
+            "system.output_names[0]",
+        ),
         (lambda m: m["system"].update(input_names=[7]), "system.input_names[0]"),
-        (lambda m: _structure(m)["basis_f"].update(degrees=[0, 1, 9], n_vars=200),
-         "system.structure.basis_f.degrees"),
-        (lambda m: _structure(m)["basis_f"].update(degrees=[3, 3]),
-         "system.structure.basis_f.degrees"),
-        (lambda m: _structure(m)["basis_f"].update(degrees=["3"]),
-         "system.structure.basis_f.degrees[0]"),
+        (
+            lambda m: _structure(m)["basis_f"].update(degrees=[0, 1, 9], n_vars=200),
+            "system.structure.basis_f.degrees",
+        ),
+        (
+            lambda m: _structure(m)["basis_f"].update(degrees=[3, 3]),
+            "system.structure.basis_f.degrees",
+        ),
+        (
+            lambda m: _structure(m)["basis_f"].update(degrees=["3"]),
+            "system.structure.basis_f.degrees[0]",
+        ),
         (lambda m: _structure(m).update(kind="pickle"), "system.structure.kind"),
         (lambda m: m["system"].update(dt=-1), "system.dt"),
         (lambda m: m["system"].update(time="sometimes"), "system.time"),
         (lambda m: m["system"]["scaling"].update(u_scale=[0.0]), "system.scaling.u_scale"),
         (lambda m: m["system"]["linear"].update(A=[[1.0]]), "system.linear.A"),
         (lambda m: m["system"].pop("substeps"), "system.substeps"),
-        (lambda m: _structure(m).update(free=[[2] * len(_structure(m)["coef"][0])]
-                                        * len(_structure(m)["coef"])), "system.structure.free"),
+        (
+            lambda m: _structure(m).update(
+                free=[[2] * len(_structure(m)["coef"][0])] * len(_structure(m)["coef"])
+            ),
+            "system.structure.free",
+        ),
         (lambda m: _structure(m).update(free_output=[[1]]), "system.structure.free_output"),
         (lambda m: m["params"].update(max_iter=-1), "params"),
         (lambda m: m["params"].update(__class__="os.system"), "params.__class__"),
         (lambda m: m["params"].update(degrees={"a": 1}), "params.degrees"),
     ],
-)  # fmt: skip
+)
 def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, change, field):
     out, _ = fitted
     path = _tampered(out, tmp_path, change)
@@ -247,9 +294,26 @@ def test_fit_on_a_dask_scheduler_gives_the_in_process_model(files, fitted):
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
-                   "--states", 2, "--max-iter", 40, "-o", out, "--json",
-                   "--scheduler", cluster.scheduler_address, check=0)  # fmt: skip
+        proc = run(
+            "fit",
+            files["est"],
+            "--input",
+            "force",
+            "--output",
+            "pos",
+            "--dt",
+            4,
+            "--states",
+            2,
+            "--max-iter",
+            40,
+            "-o",
+            out,
+            "--json",
+            "--scheduler",
+            cluster.scheduler_address,
+            check=0,
+        )
     d = json.loads(proc.stdout)["diagnostics"]
     assert "(2 workers)" in d["window_sums"]
     assert fitted[1]["diagnostics"]["window_sums"] == "this process"
@@ -258,11 +322,149 @@ def test_fit_on_a_dask_scheduler_gives_the_in_process_model(files, fitted):
 
 def test_an_unreachable_scheduler_is_one_line_before_the_file_is_read(files, tmp_path):
     pytest.importorskip("distributed")
-    proc = run("fit", tmp_path / "absent.csv", "--input", "force", "--output", "pos",
-               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
+    proc = run(
+        "fit",
+        tmp_path / "absent.csv",
+        "--input",
+        "force",
+        "--output",
+        "pos",
+        "--scheduler",
+        "tcp://127.0.0.1:9",
+        "-o",
+        tmp_path / "m.json",
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "--scheduler 'tcp://127.0.0.1:9'" in lines[0], proc.stderr
-    proc = run("fit", files["est"], "--state", "pos", "--input", "force", "--dt", 4,
-               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
+    proc = run(
+        "fit",
+        files["est"],
+        "--state",
+        "pos",
+        "--input",
+        "force",
+        "--dt",
+        4,
+        "--scheduler",
+        "tcp://127.0.0.1:9",
+        "-o",
+        tmp_path / "m.json",
+    )
     assert proc.returncode == 2 and "--scheduler" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_validate_compares_several_models_on_one_file(files, fitted, tmp_path):
+    out, _ = fitted
+    lin = tmp_path / "lin.json"
+    run(
+        "fit",
+        files["est"],
+        "-u",
+        "force",
+        "-y",
+        "pos",
+        "--dt",
+        4,
+        "--states",
+        2,
+        "--degrees",
+        1,
+        "--branches",
+        "none",
+        "--hysteresis",
+        "off",
+        "--max-iter",
+        10,
+        "-o",
+        lin,
+        check=0,
+    )
+    page, plot = tmp_path / "cmp.html", tmp_path / "cmp.png"
+    proc = run(
+        "validate",
+        out,
+        lin,
+        files["val"],
+        "-u",
+        "force",
+        "-y",
+        "pos",
+        "--json",
+        "--report",
+        page,
+        "--plot",
+        plot,
+        check=0,
+    )
+    payload = json.loads(proc.stdout)
+    models = [r["model"] for r in payload["rows"]]
+    assert models == ["m.json", "lin.json", "linear"]
+    fit = {r["model"]: r["fit_percent"] for r in payload["rows"]}
+    assert payload["best"] == "m.json" and fit["m.json"] > fit["lin.json"]  # the cubic map
+    text = page.read_text()
+    assert "<td>lin.json</td>" in text and "<h2>Verdict</h2>" in text
+    assert plot.stat().st_size > 10_000
+    bad = run("validate", out, files["val"].with_name("nope.json"), files["val"], check=2)
+    assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
+    alone = run("validate", files["val"], check=2)
+    assert "MODEL... DATA" in alone.stderr
+
+
+def test_fit_help_is_grouped_by_kind_of_model():
+    text = run("fit", "--help", check=0).stdout
+    heads = [ln for ln in text.splitlines() if ln and not ln.startswith(" ") and ln.endswith(":")]
+    assert heads[1:4] == [
+        "Data, model file and basis:",
+        "Measured-state models (with --state):",
+        "Input-output models (without --state):",
+    ]
+    io_part = text.split("Input-output models (without --state):")[1]
+    assert "--states" in io_part and "--solver" not in io_part
+
+
+def test_an_io_fit_without_a_sample_time_says_what_it_assumed(files, tmp_path):
+    proc = run(
+        "fit",
+        files["est"],
+        "-u",
+        "force",
+        "-y",
+        "pos",
+        "--states",
+        1,
+        "--degrees",
+        1,
+        "--max-iter",
+        2,
+        "-o",
+        tmp_path / "m.json",
+        check=0,
+    )
+    assert "no --dt and no --time column" in proc.stderr
+    timed = run(
+        "fit",
+        files["est"],
+        "-u",
+        "force",
+        "-y",
+        "pos",
+        "--time",
+        "t",
+        "--states",
+        1,
+        "--degrees",
+        1,
+        "--max-iter",
+        2,
+        "-o",
+        tmp_path / "t.json",
+        check=0,
+    )
+    assert "no --dt" not in timed.stderr
+
+
+def test_linearize_says_its_units(fitted):
+    out, _ = fitted
+    text = run("linearize", out, check=0).stdout
+    assert "units: x is the model's scaled latent state" in text

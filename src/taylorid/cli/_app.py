@@ -15,6 +15,7 @@ from typing import Annotated, Any
 
 import numpy as np
 import typer
+from typer.core import TyperCommand
 
 from .._version import __version__
 from ..exceptions import DataError, ModelFileError
@@ -27,6 +28,33 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # Click's plain help: flag pairs shown, no "<bool>" after each flag
 )
+
+
+class PanelCommand(TyperCommand):
+    """Click's plain help with the options under their ``rich_help_panel`` headings.
+
+    Typer groups options by panel only in its Rich help, which this CLI does not use
+    (``rich_markup_mode=None``); this keeps the plain help and its grouping.
+    """
+
+    def format_options(self, ctx: Any, formatter: Any) -> None:
+        args, panels = [], {}
+        for param in self.get_params(ctx):
+            record = param.get_help_record(ctx)
+            if record is None:
+                continue
+            if param.param_type_name == "argument":
+                args.append(record)
+            else:
+                panel = getattr(param, "rich_help_panel", None) or "Other options"
+                panels.setdefault(panel, []).append(record)
+        if args:
+            with formatter.section("Arguments"):
+                formatter.write_dl(args)
+        for panel, records in panels.items():
+            with formatter.section(panel):
+                formatter.write_dl(records)
+
 
 #: Options shared by the commands that run input-output models on data files.
 InitWindow = Annotated[

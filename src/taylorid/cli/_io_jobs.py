@@ -17,11 +17,20 @@ from ..exceptions import DataError
 from ..files._readers import Table, peek_header, read_table
 from ..files._safe import save_figure
 from ..latent._model import TaylorIOModel
-from ..reporting._html import output_figure, write_io_report
+from ..reporting._compare import Comparison, compare
+from ..reporting._html import output_figure
+from ..reporting._report import write_io_report
 from ..reporting._validation import ValidationReport, validate_outputs
 from ..utils._optional import pyplot
 
-__all__ = ["fit_io_file", "io_columns", "predict_io_file", "simulate_io_file", "validate_io_file"]
+__all__ = [
+    "compare_io_files",
+    "fit_io_file",
+    "io_columns",
+    "predict_io_file",
+    "simulate_io_file",
+    "validate_io_file",
+]
 
 
 def io_columns(
@@ -70,6 +79,14 @@ def io_columns(
     return u, y, u_names, y_names, dt
 
 
+#: What ``fit`` says of an input-output record given neither --dt nor --time.
+NO_SAMPLE_TIME = (
+    "no --dt and no --time column: the record is taken as sampled every 1 time unit, so the "
+    "model's sample time is 1 and its frequencies are in cycles per sample; give --dt for "
+    "seconds and Hz."
+)
+
+
 def fit_io_file(
     data: Path,
     inputs: Sequence[str],
@@ -103,7 +120,10 @@ def fit_io_file(
         model.fit(
             u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
         )
-    return model, _unique(str(w.message) for w in caught), tab.digest()
+    said = _unique(str(w.message) for w in caught)
+    if dt is None and dt_t is None:
+        said.insert(0, NO_SAMPLE_TIME)
+    return model, said, tab.digest()
 
 
 def _read(data: Path, wanted: Sequence[str]) -> Table:
@@ -241,3 +261,40 @@ def validate_io_file(
         save_figure(fig, plot, inputs=protect)
         pyplot().close(fig)
     return rep
+
+
+def compare_io_files(
+    models: Sequence[TaylorIOModel],
+    labels: Sequence[str],
+    data: Path,
+    *,
+    inputs: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+    init_window: int | None = None,
+    plot: Path | None = None,
+    report: Path | None = None,
+    title: str = "taylorid comparison",
+    protect: Sequence[Path] = (),
+) -> Comparison:
+    """Several models' free runs on one data file (`taylorid.compare`), the first one's
+    columns read; with ``report`` the first model's report with the others beside it."""
+    u, y = _measured(models[0], data, inputs, outputs)
+    w = None if init_window is None else max(_init_window(m, init_window) for m in models)
+    cmp = compare((u, y), *models, labels=list(labels), init_window=w, linear=True)
+    if report is not None:
+        write_io_report(
+            report,
+            models[0],
+            u,
+            y,
+            cmp.init_window,
+            title=title,
+            inputs=protect,
+            others=models[1:],
+            labels=list(labels[1:]),
+        )
+    if plot is not None:
+        fig = cmp.figure()
+        save_figure(fig, plot, inputs=protect)
+        pyplot().close(fig)
+    return cmp

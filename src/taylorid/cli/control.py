@@ -17,6 +17,17 @@ def _numbers(text: str | None, what: str, count: int) -> np.ndarray | None:
     return None if text is None else parse_numbers(text, what, count)
 
 
+def _units(system: Any) -> str:
+    """What the matrices' rows and columns are in: the states are the model's own coordinates."""
+    if system.kind == "latent":
+        return (
+            "units: x is the model's scaled latent state; B and D are per unit of "
+            f"{', '.join(system.input_names)} and C, D in units of "
+            f"{', '.join(system.output_names)} (the user's units)"
+        )
+    return "units: the data's own units for x, u and y"
+
+
 def _matrix(name: str, a: np.ndarray) -> str:
     rows = [" ".join(f"{v: .6g}" for v in row) for row in np.atleast_2d(a)]
     return f"{name} =\n" + "\n".join("  " + r for r in rows) if a.size else f"{name} = (empty)"
@@ -95,6 +106,8 @@ def linearize(
             "sample time not recorded" if lin.dt is None else f"dt = {lin.dt:g}"
         )
     lines = [f"linearised at x0 = {np.round(lin.x0, 6).tolist()}, u0 = {lin.u0.tolist()} ({where})"]
+    lines.append(_units(system))
+    payload["units"] = lines[-1]
     lines += [_matrix(k, getattr(lin, k)) for k in ("A", "B", "C", "D")]
     lines.append("poles: " + ", ".join(f"{p:.6g}" for p in poles))
     if lin.dt is not None:

@@ -10,6 +10,7 @@ import typer
 from .._version import __version__
 from ..exceptions import DataError
 from ._app import (
+    PanelCommand,
     app,
     check_outputs,
     echo,
@@ -20,14 +21,22 @@ from ._app import (
     status,
 )
 
-
 # --------------------------------------------------------------------------- fit
-@app.command()
+#: The headings of ``fit --help``: options for every file, then each kind of model's.
+PANEL_DATA = "Data, model file and basis"
+PANEL_STATE = "Measured-state models (with --state)"
+PANEL_IO = "Input-output models (without --state)"
+
+
+@app.command(cls=PanelCommand)
 def fit(
     data: Annotated[
         Path, typer.Argument(metavar="DATA", help="Data file: .csv .tsv .txt .parquet .mat .npz")
     ],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="Model file to write (JSON).", rich_help_panel=PANEL_DATA),
+    ],
     state: Annotated[
         list[str] | None,
         typer.Option(
@@ -35,27 +44,42 @@ def fit(
             "-x",
             help="State column (name or 0-based index); repeat or comma-separate. Without it, "
             "--output columns make an input-output model with latent states.",
+            rich_help_panel=PANEL_DATA,
         ),
     ] = None,
     input: Annotated[
-        list[str] | None, typer.Option("--input", "-u", help="Input column(s).")
+        list[str] | None,
+        typer.Option("--input", "-u", help="Input column(s).", rich_help_panel=PANEL_DATA),
     ] = None,
-    time: Annotated[str | None, typer.Option("--time", "-t", help="Time column.")] = None,
+    time: Annotated[
+        str | None, typer.Option("--time", "-t", help="Time column.", rich_help_panel=PANEL_DATA)
+    ] = None,
     dt: Annotated[
-        float | None, typer.Option(help="Sampling interval, if there is no time column.")
+        float | None,
+        typer.Option(
+            help="Sampling interval, if there is no time column.", rich_help_panel=PANEL_DATA
+        ),
     ] = None,
     output: Annotated[
-        list[str] | None, typer.Option("--output", "-y", help="Output column(s) for y = g(x, u).")
+        list[str] | None,
+        typer.Option(
+            "--output", "-y", help="Output column(s) for y = g(x, u).", rich_help_panel=PANEL_DATA
+        ),
     ] = None,
     state_dot: Annotated[
         list[str] | None,
-        typer.Option("--state-dot", help="Measured derivative columns (skips estimation)."),
+        typer.Option(
+            "--state-dot",
+            help="Measured derivative columns (skips estimation).",
+            rich_help_panel=PANEL_STATE,
+        ),
     ] = None,
     degrees: Annotated[
         str | None,
         typer.Option(
             help="Degrees of the Taylor basis, 1 the linear part (default 1,3 with --state, "
-            "else 1,2,3)."
+            "else 1,2,3).",
+            rich_help_panel=PANEL_DATA,
         ),
     ] = None,
     bias: Annotated[
@@ -63,11 +87,16 @@ def fit(
         typer.Option(
             "--bias/--no-bias",
             help="Constant terms (default: off with --state, on for input-output models).",
+            rich_help_panel=PANEL_DATA,
         ),
     ] = None,
     term: Annotated[
         list[str] | None,
-        typer.Option("--term", help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01."),
+        typer.Option(
+            "--term",
+            help="Extra term KIND:VAR[:SCALE], e.g. sign:x2 or tanh:x2:0.01.",
+            rich_help_panel=PANEL_STATE,
+        ),
     ] = None,
     differentiation: Annotated[
         str | None,
@@ -76,54 +105,84 @@ def fit(
             "--derivative",
             help="Derivative estimator: auto, fd, savgol, spline, whittaker, kalman "
             "(--derivative is the old name; default auto).",
+            rich_help_panel=PANEL_STATE,
         ),
     ] = None,
     integral: Annotated[
         bool | None,
         typer.Option(
-            "--integral/--no-integral", help="The integral (weak) form instead of derivatives."
+            "--integral/--no-integral",
+            help="The integral (weak) form instead of derivatives.",
+            rich_help_panel=PANEL_STATE,
         ),
     ] = None,
     window: Annotated[
-        int | None, typer.Option(help="Window of the integral form, in samples (default 20).")
+        int | None,
+        typer.Option(
+            help="Window of the integral form, in samples (default 20).",
+            rich_help_panel=PANEL_STATE,
+        ),
     ] = None,
     discrete: Annotated[
         bool | None,
         typer.Option(
-            "--discrete/--no-discrete", help="A discrete-time model x[k+1] = f(x[k], u[k])."
+            "--discrete/--no-discrete",
+            help="A discrete-time model x[k+1] = f(x[k], u[k]).",
+            rich_help_panel=PANEL_STATE,
         ),
     ] = None,
     solver: Annotated[
-        str | None, typer.Option(help="lstsq (default), exact, ridge or stlsq.")
+        str | None,
+        typer.Option(help="lstsq (default), exact, ridge or stlsq.", rich_help_panel=PANEL_STATE),
     ] = None,
     alpha: Annotated[
-        float | None, typer.Option(help="Ridge / STLSQ regularisation (default 0).")
+        float | None,
+        typer.Option(help="Ridge / STLSQ regularisation (default 0).", rich_help_panel=PANEL_STATE),
     ] = None,
     threshold: Annotated[
-        float | None, typer.Option(help="STLSQ relative threshold (default 0.01).")
+        float | None,
+        typer.Option(help="STLSQ relative threshold (default 0.01).", rich_help_panel=PANEL_STATE),
     ] = None,
     select: Annotated[
         str | None,
-        typer.Option(help="Samples for --solver exact: dopt (default), contiguous, random."),
+        typer.Option(
+            help="Samples for --solver exact: dopt (default), contiguous, random.",
+            rich_help_panel=PANEL_STATE,
+        ),
     ] = None,
     start: Annotated[
-        int | None, typer.Option(help="First sample (0-based) for --select contiguous.")
+        int | None,
+        typer.Option(
+            help="First sample (0-based) for --select contiguous.", rich_help_panel=PANEL_STATE
+        ),
     ] = None,
     spacing: Annotated[
-        int | None, typer.Option(help="Sample spacing for --select contiguous.")
+        int | None,
+        typer.Option(help="Sample spacing for --select contiguous.", rich_help_panel=PANEL_STATE),
     ] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed for --select random.")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Seed for --select random.", rich_help_panel=PANEL_STATE)
+    ] = None,
     states: Annotated[
-        str | None, typer.Option(help="Input-output models: state dimension, or auto (default).")
+        str | None,
+        typer.Option(
+            help="Input-output models: state dimension, or auto (default).",
+            rich_help_panel=PANEL_IO,
+        ),
     ] = None,
     lags: Annotated[
         str | None,
-        typer.Option(help="Input-output models: lagged form with NA,NB output and input lags."),
+        typer.Option(
+            help="Input-output models: lagged form with NA,NB output and input lags.",
+            rich_help_panel=PANEL_IO,
+        ),
     ] = None,
     continuous: Annotated[
         bool | None,
         typer.Option(
-            "--continuous/--no-continuous", help="Input-output models: continuous time x' = f."
+            "--continuous/--no-continuous",
+            help="Input-output models: continuous time x' = f.",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
     feedthrough: Annotated[
@@ -131,25 +190,31 @@ def fit(
         typer.Option(
             "--feedthrough/--no-feedthrough",
             help="Input-output models: u[k] acts on y[k] directly (default on).",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
     max_iter: Annotated[
         int | None,
-        typer.Option(help="Input-output models: optimiser iterations per stage (default 100)."),
+        typer.Option(
+            help="Input-output models: optimiser iterations per stage (default 100).",
+            rich_help_panel=PANEL_IO,
+        ),
     ] = None,
     branches: Annotated[
         str | None,
         typer.Option(
             help="Input-output models: branches on learned directions (friction, saturation; "
             "with --lags, along the output's difference too): auto (default, tanh), none, or "
-            "kinds such as tanh,abs."
+            "kinds such as tanh,abs.",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
     hysteresis: Annotated[
         str | None,
         typer.Option(
             help="Input-output models: a candidate with a Bouc-Wen hysteresis state, kept if "
-            "it wins on held-out data: auto (default, on in the state form), on or off."
+            "it wins on held-out data: auto (default, on in the state form), on or off.",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
     prune: Annotated[
@@ -158,16 +223,20 @@ def fit(
             "--prune/--no-prune",
             help="Input-output models: remove the chosen model's negligible terms, kept only "
             "if held-out data agree (default on).",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
             help="Input-output models: a Dask scheduler's address (tcp://host:8786) whose "
-            "workers simulate the fit's windows (taylorid[dask])."
+            "workers simulate the fit's windows (taylorid[dask]).",
+            rich_help_panel=PANEL_IO,
         ),
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Machine-readable output.", rich_help_panel=PANEL_DATA)
+    ] = False,
 ) -> None:
     """Fit a model to a data file, save it, print its equations and diagnostics.
 

@@ -239,8 +239,14 @@ def simulate(
 # ---------------------------------------------------------------------- validate
 @app.command()
 def validate(
-    model_file: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (JSON).")],
-    data: Annotated[Path, typer.Argument(metavar="DATA", help="Validation data file.")],
+    files: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="MODEL... DATA",
+            help="Model files (JSON), then the validation data file; several input-output "
+            "models are compared on it.",
+        ),
+    ],
     plot: Annotated[
         Path | None, typer.Option(help="PNG of measured against simulated states.")
     ] = None,
@@ -258,21 +264,44 @@ def validate(
 
     Input-output models: free-run figures after the init window.
 
+    Several input-output models: one table (and with --plot or --report, one
+    figure) of their free runs on the data, as MATLAB's compare(data, m1, m2).
+
     Examples:
 
     \b
       taylorid validate model.json robot_test2.csv --report report.html
+      taylorid validate auto.json linear.json val.csv --report compare.html
     """
     from ..files._persistence import load_model
     from ..files._safe import figure_format
     from ..latent._model import TaylorIOModel
 
-    check_outputs([plot, report], [model_file, data])
+    if len(files) < 2:
+        raise DataError("give a model file and a data file: taylorid validate MODEL... DATA")
+    *model_files, data = files
+    model_file = model_files[0]
+    check_outputs([plot, report], files)
     if plot is not None:
         figure_format(plot)  # .png, .pdf or .svg, refused now if none
     if report is not None and report.suffix.lower() not in (".html", ".htm"):
         raise DataError(f"{report.name}: the report is HTML; give a path ending in .html.")
     model = load_model(model_file)
+    if len(model_files) > 1:
+        from ._io_jobs import compare_io_files
+
+        others = [load_model(f) for f in model_files[1:]]
+        for f, m in zip(model_files, [model, *others], strict=True):
+            if not isinstance(m, TaylorIOModel):
+                raise DataError(f"{f.name}: only input-output models are compared; this one "
+                                "has measured states.")  # fmt: skip
+        cmp = compare_io_files(
+            [model, *others], [f.name for f in model_files], data, inputs=split(input),
+            outputs=split(output), init_window=init_window, plot=plot, report=report,
+            title=f"taylorid: {len(model_files)} models on {data.name}", protect=files,
+        )  # fmt: skip
+        emit({"rows": cmp.rows, "best": cmp.best()}, as_json, f"{cmp}\nbest: {cmp.best()}")
+        return
     if isinstance(model, TaylorIOModel):
         from ._io_jobs import validate_io_file
 
