@@ -137,10 +137,24 @@ def _compile(header: str, tmp_path):
     )
     lib = tmp_path / "libmodel.so"
     cc = subprocess.run(
-        ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared",
-         "-fPIC", "-o", str(lib), str(tmp_path / "wrap.c"), "-lm"],
-        capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            "cc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-shared",
+            "-fPIC",
+            "-o",
+            str(lib),
+            str(tmp_path / "wrap.c"),
+            "-lm",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert cc.returncode == 0, cc.stderr
     so = ctypes.CDLL(str(lib))
     vec = ctypes.POINTER(ctypes.c_double)
@@ -171,3 +185,100 @@ def test_the_lagged_form_exports_to_python_and_c(feedthrough, duffing_map, tmp_p
         so.g(*args, go.ctypes.data_as(vec))
         np.testing.assert_allclose(fo, system.f(0, x, uk), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(go, system.g(0, x, uk), rtol=1e-12, atol=1e-12)
+
+
+_OBSERVER_HARNESS = """#include "taylorid_model.h"
+void run(int K, const double *u, const double *y, const double *x0, double *yhat)
+{
+    taylorid_observer o;
+    int k;
+    taylorid_observer_start(&o, x0);
+    for (k = 0; k < K; ++k) {
+        taylorid_observer_output(&o, u + k * TAYLORID_N_INPUTS, yhat + k * TAYLORID_N_OUTPUTS);
+        taylorid_observer_update(&o, u + k * TAYLORID_N_INPUTS, y + k * TAYLORID_N_OUTPUTS);
+        taylorid_observer_predict(&o, u + k * TAYLORID_N_INPUTS);
+    }
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def observer_models(io_model, duffing_map):
+    """The fixture's discrete Taylor model, a continuous-time one, and one with an abs
+    branch and a hysteresis state (every function the complex step must continue)."""
+    model, _, _, u, y = io_model
+    rng = np.random.default_rng(4)
+    v = 0.3 * rng.normal(size=800)
+    w = duffing_map(v)
+    cont = ti.TaylorIOModel(
+        n_states=2, degrees=(1, 3), time="continuous", max_iter=3, prune=False
+    ).fit(v, w, dt=0.5)
+    hyst = ti.TaylorIOModel(
+        n_states=2, degrees=(1,), branches=("tanh", "abs"), hysteresis=True, max_iter=3, prune=False
+    ).fit(v, w)
+    hyst = next(m for name, m in hyst.candidates_.items() if "hysteresis" in name)
+    return {
+        "discrete": (model, u[2000:], y[2000:]),
+        "continuous": (cont, v, w),
+        "hysteresis": (hyst, v, w),
+    }
+
+
+@pytest.mark.parametrize("which", ["discrete", "continuous", "hysteresis"])
+def test_the_c_observer_starts_itself_and_matches_the_python_prediction(
+    which, observer_models, tmp_path
+):
+    """The C header's extended Kalman filter, compiled with -Werror -pedantic: from the
+    Python filter's start its one-step predictions are `predict`'s to 1e-12; from the
+    rest state alone (a target with no estimate) within 1e-6 after 100 samples."""
+    assert shutil.which("cc"), (
+        "the C export test needs the system C compiler (.ci/run installs gcc)"
+    )
+    model, u, y = observer_models[which]
+    (tmp_path / "taylorid_model.h").write_text(model.to_c())
+    (tmp_path / "run.c").write_text(_OBSERVER_HARNESS)
+    lib = tmp_path / "libobs.so"
+    cc = subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-shared",
+            "-fPIC",
+            "-o",
+            str(lib),
+            str(tmp_path / "run.c"),
+            "-lm",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert cc.returncode == 0, cc.stderr
+    so = ctypes.CDLL(str(lib))
+    vec = ctypes.POINTER(ctypes.c_double)
+    so.run.argtypes, so.run.restype = [ctypes.c_int, vec, vec, vec, vec], None
+    U = np.ascontiguousarray(np.reshape(u, (len(u), -1)), dtype=float)
+    Y = np.ascontiguousarray(np.reshape(y, (len(y), -1)), dtype=float)
+    w = model.min_init_window
+    x0 = np.ascontiguousarray(model.initial_state(U, Y, w))
+    expected = model.predict(U, Y, init_window=w, horizon=1)
+    got = np.zeros_like(Y)
+    so.run(
+        len(Y),
+        U.ctypes.data_as(vec),
+        Y.ctypes.data_as(vec),
+        x0.ctypes.data_as(vec),
+        got.ctypes.data_as(vec),
+    )
+    scale = np.std(Y)
+    assert np.max(np.abs(got - expected)) < 1e-12 * max(scale, 1.0)
+    alone = np.zeros_like(Y)
+    so.run(len(Y), U.ctypes.data_as(vec), Y.ctypes.data_as(vec), None, alone.ctypes.data_as(vec))
+    assert np.max(np.abs(alone - expected)[100:]) < 1e-6 * scale
+    header = model.to_c()
+    assert "TAYLORID_N_STATES" in header and "taylorid_x_rest" in header
+    assert "user's units" in header and "scaled latent state" in header

@@ -412,7 +412,10 @@ def equations(
                 "--min-contribution is for measured-state models (it weighs each term by its "
                 "RMS over the fitted data, which an input-output model file does not keep)."
             )
-        echo(model.system_.equations(format, precision))
+        if format == "c" and not model.system_.is_lagged:
+            echo(model.to_c())  # f, g and the observer that starts it from measurements
+        else:
+            echo(model.system_.equations(format, precision))
         return
     if format == "text":
         echo(model.equations(precision=precision, min_contribution=min_contribution))

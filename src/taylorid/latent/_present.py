@@ -140,6 +140,26 @@ class IOPresentMixin:
             out.append(f"  {name} = {off:.6g} + {scale:.6g} {name}~")
         return out
 
+    def to_c(self) -> str:
+        """A C99 header: ``f``, ``g``, the rest state and the model's own extended Kalman
+        filter (`taylorid.dynamics._c_observer`), so that a target starts the model from
+        measured samples; its one-step predictions are `predict`'s (``horizon=1``).
+
+        The rest state is the one at the estimation data's mean input; where the model
+        has none (Newton does not converge) the observer starts at the origin.
+        """
+        from ..dynamics._c_observer import c_with_observer
+        from ._predict import noise_covariances
+
+        check_is_fitted(self, "theta_")
+        s = self.system_
+        try:
+            x_rest = s.rest_state(s.u_offset)
+        except DataError:
+            x_rest = np.zeros(s.n_states)
+        Q, R = noise_covariances(self)
+        return c_with_observer(s, Q, R, x_rest)
+
     def report(self, data: Any, path: Any, **options: Any) -> Any:
         """Write the HTML report of this model on ``data`` (`taylorid.report`)."""
         from ..reporting._report import report
