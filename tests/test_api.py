@@ -38,7 +38,7 @@ def test_every_moved_module_path_keeps_a_warning_alias(old, new):
         assert getattr(module, name) is getattr(target, name)
 
 
-@pytest.mark.parametrize("gone", ["taylorid.derivatives", "taylorid.systems"])
+@pytest.mark.parametrize("gone", ["taylorid.derivatives", "taylorid.systems", "taylorid.report"])
 def test_the_aliases_deprecated_last_version_are_gone(gone):
     with pytest.raises(ModuleNotFoundError):
         importlib.import_module(gone)
@@ -85,3 +85,11 @@ def test_importing_the_package_sets_how_openblas_waits_and_a_users_value_stands(
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == expected
+
+
+def test_taylorid_report_is_the_function_not_the_old_module_path():
+    """``taylorid.report`` was an alias of ``taylorid.reporting._html``; it is the public
+    report function now, and importing the old path does not replace it."""
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("taylorid.report")
+    assert callable(taylorid.report) and taylorid.report.__module__ == "taylorid.reporting._report"

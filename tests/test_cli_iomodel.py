@@ -399,7 +399,7 @@ def test_validate_compares_several_models_on_one_file(files, fitted, tmp_path):
     )
     payload = json.loads(proc.stdout)
     models = [r["model"] for r in payload["rows"]]
-    assert models == ["m.json", "lin.json", "linear"]
+    assert models == ["m.json", "lin.json", "linear start"]
     fit = {r["model"]: r["fit_percent"] for r in payload["rows"]}
     assert payload["best"] == "m.json" and fit["m.json"] > fit["lin.json"]  # the cubic map
     text = page.read_text()

@@ -151,7 +151,7 @@ def test_bad_input_is_refused_with_a_clear_error(u, y, kwargs, match, rng):
 
 def test_record_too_short_for_the_order(rng):
     u = rng.normal(size=80)
-    with pytest.raises(DataError, match="too short for 6 states with horizon 12"):
+    with pytest.raises(DataError, match="too short for 6 states with block_rows=12"):
         TaylorIOModel(n_states=6).fit(u, np.convolve(u, [1, 0.5])[:80])
 
 

@@ -217,7 +217,7 @@ def test_compare_ranks_models_on_one_record(wiener_fit):
             u[:2000], y[:2000]
         )
     c = ti.compare((u[2000:], y[2000:]), model, lin, labels=["cubic", "linear fit"], linear=True)
-    assert [r["model"] for r in c.rows] == ["cubic", "linear fit", "linear"]
+    assert [r["model"] for r in c.rows] == ["cubic", "linear fit", "linear start"]
     fit = {r["model"]: r["fit_percent"] for r in c.rows}
     assert fit["cubic"] > fit["linear fit"] + 5  # the cubic is what the class needs
     assert c.best() == "cubic"
@@ -323,3 +323,19 @@ def test_block_rows_is_the_subspace_name_and_old_files_read(wiener_fit, tmp_path
     params["horizon"] = params.pop("block_rows")  # a file written before the rename
     path.write_text(json.dumps(doc))
     assert ti.load_model(path).block_rows == 12
+
+
+def test_a_measured_state_model_gets_its_own_report(tmp_path):
+    from taylorid.studies.systems import Duffing
+
+    t = np.linspace(0, 20, 2001)
+    sim = Duffing().simulate(t, 0.8 * np.sin(0.7 * t), x0=[0.5, 0.0])
+    model = ti.TaylorModel(degrees=(1, 3)).fit(sim.x, sim.u, t=t)
+    page = tmp_path / "state.html"
+    rep = model.report((sim.x, sim.u, t), page)
+    text = page.read_text()
+    assert rep.rows[0]["free_run_nrmse"] < 1e-3
+    assert "Coefficients with 95 % confidence intervals" in text
+    assert "{'" not in text  # diagnostics as a table here too
+    with pytest.raises(DataError, match=r"\(x, u, t\)"):
+        ti.report(model, (sim.x, sim.u), tmp_path / "bad.html")

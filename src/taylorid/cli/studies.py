@@ -101,7 +101,14 @@ def benchmark(
         ),
     ],
     data: Annotated[Path, typer.Option("--data", help="Folder holding the benchmark's own files.")],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for the figure.")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Folder for the figure and the chosen model's HTML report on each test set.",
+        ),
+    ] = None,
     peers: Annotated[
         list[str] | None,
         typer.Option(

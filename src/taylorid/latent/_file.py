@@ -83,7 +83,7 @@ def io_params(r: Fields, names: list[str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, v in r.m.items():
         if key == "horizon" and "block_rows" in names and "block_rows" not in r.m:
-            key = "block_rows"  # the subspace block rows' name in files before 0.9
+            key = "block_rows"  # the subspace block rows' name in older files
         if key not in names:
             raise r.fail(
                 str(key)[:40], f"is not a parameter of TaylorIOModel ({', '.join(names)})."

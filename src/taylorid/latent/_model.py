@@ -124,7 +124,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     block_rows : int, optional
         Block rows (the past and future horizon) of the subspace step; by default
         ``h = max(10, 2 n)``, ``2 h``, ``4 h`` are tried, the best linear model on
-        held-out data decides. (Named ``horizon`` before 0.9; ``predict``'s ``horizon``
+        held-out data decides. (Older versions named it ``horizon``; ``predict``'s ``horizon``
         is the k-step prediction's.)
     window : int, optional
         Short windows' length (default from the settling time); long ones are 8 times it.
@@ -510,12 +510,6 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         w = int(init_window or 0)
         sim = self.predict(u, y, init_window=init_window)
         return float(np.mean(metrics.r2(Y[w:], sim[w:])))
-
-    # ---------------------------------------------------------------- printing
-    def equations(self, precision: int = 4, tol: float = 0.0) -> str:
-        """The identified equations in scaled variables, then the scaling."""
-        check_is_fitted(self, "theta_")
-        return self.system_.equations("text", precision, tol=tol)
 
 
 # ------------------------------------------------------------------- helpers

@@ -20,7 +20,13 @@ __all__ = ["IOPresentMixin"]
 
 
 class IOPresentMixin:
-    """``parameter_table``, ``summary`` and ``report`` of a fitted input-output model."""
+    """``equations``, ``parameter_table``, ``summary``, ``to_c`` and ``report`` of a fitted
+    input-output model."""
+
+    def equations(self, precision: int = 4, tol: float = 0.0) -> str:
+        """The identified equations in scaled variables, then the scaling."""
+        check_is_fitted(self, "theta_")
+        return self.system_.equations("text", precision, tol=tol)
 
     def parameter_table(self) -> list[dict[str, Any]]:
         """Each parameter: ``equation``, ``term``, ``value`` and ``stderr`` (scaled coordinates).

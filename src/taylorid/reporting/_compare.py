@@ -3,7 +3,8 @@
 `compare` runs each model's free run (or its ``horizon``-step prediction) from the
 same init window and gives one table of RMSE, NRMSE and fit % per model and output;
 `Comparison.figure` draws them on one plot. The linear model each fit started from
-(``system_.linear``) can join as ``"linear"``, since every report compares with it.
+(``system_.linear``) can join as ``"linear start"`` (`LINEAR`), since every report
+compares with it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,10 @@ from ..simulation._record import Record
 from ..utils._validation import check_is_fitted
 from . import metrics
 
-__all__ = ["Comparison", "compare", "linear_free_run"]
+__all__ = ["LINEAR", "Comparison", "compare", "linear_free_run"]
+
+#: The label of the linear model the first model's fit started from.
+LINEAR = "linear start"
 
 
 @dataclass
@@ -119,7 +123,7 @@ def compare(
     horizon : int, optional
         Compare ``horizon``-step predictions instead of free runs.
     linear : bool, default False
-        Add the linear model the first model's fit started from, labelled ``"linear"``.
+        Add the linear model the first model's fit started from, labelled `LINEAR`.
 
     Returns
     -------
@@ -134,7 +138,7 @@ def compare(
     >>> m = ti.TaylorIOModel(n_states=2, degrees=(1,), max_iter=5).fit(u[:400], y[:400])
     >>> c = ti.compare((u[400:], y[400:]), m, labels=["two states"], linear=True)
     >>> [r["model"] for r in c.rows]
-    ['two states', 'linear']
+    ['two states', 'linear start']
     >>> bool(c.rows[0]["fit_percent"] > 99)
     True
     """
@@ -149,6 +153,8 @@ def compare(
         raise DataError(
             f"compare: {len(models)} models need as many distinct labels, got {list(names)!r:.120}."
         )
+    if linear and LINEAR in names:
+        raise DataError(f"compare: the label {LINEAR!r} is the linear start's; choose another.")
     first = models[0]
     for label, mo in zip(names, models, strict=True):
         if list(mo.output_names_) != list(first.output_names_) or mo.n_inputs_ != first.n_inputs_:
@@ -170,7 +176,7 @@ def compare(
     if linear:
         lin = linear_free_run(first.system_, U, Y, w)
         if lin is not None:
-            outputs["linear"] = lin
+            outputs[LINEAR] = lin
     rows = []
     for label, ys in outputs.items():
         with np.errstate(all="ignore"):

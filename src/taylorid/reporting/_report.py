@@ -23,7 +23,7 @@ from ..exceptions import DataError
 from ..simulation._record import Record
 from ..utils._validation import check_is_fitted
 from . import metrics
-from ._compare import compare
+from ._compare import LINEAR, compare
 from ._figures import (
     empirical_response,
     frequency_response,
@@ -143,7 +143,8 @@ def write_io_report(
     w = int(init_window)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a diverging run is drawn and said
-        rep = validate_outputs(model, U, Y, init_window=w, horizons=(1, 10))
+        # one pass of the observer for every horizon the page shows
+        rep = validate_outputs(model, U, Y, init_window=w, horizons=(1, *HORIZONS))
         page = _page(model, U, Y, w, rep, title, others, labels)
     atomic_write_text(path, page, inputs=inputs)
     return rep
@@ -164,7 +165,7 @@ def _page(model, U, Y, w, rep, title, others, labels) -> str:
         init_window=w,
         linear=True,
     )
-    lin_y = cmp.outputs.get("linear")
+    lin_y = cmp.outputs.get(LINEAR)
     lin_nrmse = None if lin_y is None else metrics.nrmse(Y[w:], lin_y[w:]).tolist()
     k = np.arange(len(Y), dtype=float)
     figs = []
@@ -188,8 +189,8 @@ def _page(model, U, Y, w, rep, title, others, labels) -> str:
         "Spectrum of the outputs and of the simulation error (Welch)",
         spectrum_figure(Y[w:], err[w:], names, fs, unit),
     )
-    add("k-step prediction error against the horizon", _k_step(model, U, Y, w, rep, names, plt))
-    one = model.predict(U, Y, init_window=w, horizon=1)
+    add("k-step prediction error against the horizon", _k_step(Y, w, rep, names, plt))
+    one = rep.predictions[1]
     analysis = residual_analysis((Y - one)[w:], U[w:] if U.shape[1] else None)
     add(
         "Residual tests (95 % bands of a white residual)",
@@ -273,9 +274,9 @@ def _c(z: complex) -> str:
     return f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g} {z.imag:+.4g}j"
 
 
-def _k_step(model, U, Y, w, rep, names, plt) -> Any:
+def _k_step(Y, w, rep, names, plt) -> Any:
     horizons = [h for h in HORIZONS if h < len(Y) - w]
-    ahead = model.predict(U, Y, init_window=w, horizon=(1, *horizons))
+    ahead = rep.predictions
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for j, name in enumerate(names):
         curve = [float(metrics.nrmse(Y[w:, j], ahead[h][w:, j])[0]) for h in horizons]
@@ -291,10 +292,11 @@ def _k_step(model, U, Y, w, rep, names, plt) -> Any:
 
 def _table(heads: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in heads)
+    head = f"<tr>{head}</tr>" if heads else ""
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows
     )
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return f"<table>{head}{body}</table>"
 
 
 def _summary(model: Any, Y: np.ndarray, w: int) -> str:
@@ -313,11 +315,11 @@ def _summary(model: Any, Y: np.ndarray, w: int) -> str:
         ("fit time", f"{model.diagnostics_.get('fit_seconds', float('nan')):.3g} s"),
         ("record", f"{len(Y)} samples, init window {w}"),
     ]
-    return _table(("", ""), rows)
+    return _table((), rows)
 
 
 def _validation_table(rep: ValidationReport) -> str:
-    ks = list(rep.rows[0]["k_step_nrmse"])
+    ks = [h for h in rep.rows[0]["k_step_nrmse"] if h in (1, 10, 100)]  # the curve has them all
     heads = ("output", "free-run RMSE", "free-run NRMSE", "fit %", *(f"{h}-step NRMSE" for h in ks))
     rows = [
         (
@@ -325,7 +327,7 @@ def _validation_table(rep: ValidationReport) -> str:
             f"{r['free_run_rmse']:.4g}",
             f"{r['free_run_nrmse']:.4g}",
             f"{r['free_run_fit_percent']:.2f}",
-            *(f"{v:.4g}" for v in r["k_step_nrmse"].values()),
+            *(f"{r['k_step_nrmse'][h]:.4g}" for h in ks),
         )
         for r in rep.rows
     ]
@@ -344,8 +346,8 @@ def _compare_table(cmp: Any) -> str:
         for r in cmp.rows
     ]
     note = (
-        "<p>The free run of each model from the same init window; <i>linear</i> is the "
-        "linear model the fit started from (subspace identification).</p>"
+        f"<p>The free run of each model from the same init window; <i>{LINEAR}</i> is "
+        "the linear model the fit started from (subspace identification).</p>"
     )
     return note + _table(("model", "output", "RMSE", "NRMSE", "fit %"), rows)
 

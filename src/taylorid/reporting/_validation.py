@@ -133,7 +133,7 @@ def validate_outputs(
         r["k_step_nrmse"] = {
             h: float(metrics.nrmse(Y[w:, j], yh[w:, j])[0]) for h, yh in ahead.items()
         }
-    return ValidationReport(rows=rows, simulation=sim, n_samples=len(Y))
+    return ValidationReport(rows=rows, simulation=sim, n_samples=len(Y), predictions=ahead)
 
 
 def validate_states(
@@ -197,12 +197,17 @@ def validate_states(
 
 @dataclass
 class ValidationReport:
-    """Per-state validation figures, with the free-run simulation they came from."""
+    """Per-state validation figures, with the free-run simulation they came from.
+
+    ``predictions`` holds an input-output model's k-step predictions ``{k: (K, p)}``,
+    user units, behind its ``k_step_nrmse`` figures.
+    """
 
     rows: list[dict[str, Any]]
     simulation: SimulationResult
     n_samples: int
     simulations: list[SimulationResult] | None = None
+    predictions: dict[int, np.ndarray] | None = None
 
     def __str__(self) -> str:
         if self.rows and "output" in self.rows[0]:

@@ -172,7 +172,25 @@ def run_benchmark(
     )
     if out is not None:
         _figure(Path(out), bench, result)
+        _reports(Path(out), bench, fitted)
     return result
+
+
+def _reports(out: Path, bench: Benchmark, model: TaylorIOModel) -> None:
+    """The chosen model's HTML report on each test set (`taylorid.report`), in ``out``."""
+    from ..reporting._report import report
+
+    w = max(bench.init_window or 0, model.min_init_window)
+    for test, rec in bench.tests.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            report(
+                model,
+                (rec.u, rec.y),
+                out / f"report_{bench.name}_{test}.html",
+                init_window=w,
+                title=f"taylorid on {bench.name}: {test}",
+            )
 
 
 def _figure(out: Path, bench: Benchmark, result: BenchmarkResult) -> None:

@@ -43,7 +43,6 @@ MOVED = {
     "persistence": "files._persistence",
     "printing": "reporting._printing",
     "assessment": "reporting._validation",
-    "report": "reporting._html",
     "metrics": "reporting.metrics",
     "statetasks": "cli._state_jobs",
     "iotasks": "cli._io_jobs",
