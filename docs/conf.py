@@ -30,6 +30,7 @@ extensions = [
     "sphinx_gallery.gen_gallery",
 ]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+templates_path = ["_templates"]  # the class page lists each public method, one page each
 exclude_patterns = ["_build", "model-format.md", "auto_examples/*.ipynb", "auto_examples/*.py"]
 myst_heading_anchors = 3
 autosummary_generate = True

@@ -26,7 +26,15 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
     assert "Parameters" in api and "degrees" in api  # numpydoc rendered the docstring
     gallery = (out / "auto_examples" / "plot_d_optimal.html").read_text(encoding="utf-8")
     assert "log10|det A|" in gallery  # the example ran and its output is on the page
-    for page in ("paper", "noisy-logs", "input-output", "scale", "cli", "model-files"):
+    for page in (
+        "getting-started",
+        "paper",
+        "noisy-logs",
+        "input-output",
+        "scale",
+        "cli",
+        "model-files",
+    ):
         assert (out / "guide" / f"{page}.html").exists(), page
 
 
@@ -45,3 +53,53 @@ def test_the_input_output_guides_refinement_example_runs():
     with contextlib.redirect_stdout(out):
         exec(compile(code, "input-output.md", "exec"), {})
     assert out.getvalue().strip() == "the given state-space system"
+
+
+def test_the_getting_started_page_runs_and_prints_what_it_says(tmp_path, monkeypatch):
+    """Every Python block of the getting-started page, in order, in one namespace; each
+    block followed by a text block prints exactly that text."""
+    import contextlib
+    import io
+    import re
+
+    page = (ROOT / "docs" / "guide" / "getting-started.md").read_text()
+    blocks = re.findall(r"```(python|text)\n(.*?)```", page, flags=re.S)
+    monkeypatch.chdir(tmp_path)  # the page writes report.html, motor.json and motor.h
+    namespace: dict = {}
+    checked = 0
+    for i, (kind, body) in enumerate(blocks):
+        if kind != "python":
+            continue
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(compile(body, f"getting-started.md block {i}", "exec"), namespace)
+        if i + 1 < len(blocks) and blocks[i + 1][0] == "text":
+            assert out.getvalue() == blocks[i + 1][1], (i, out.getvalue())
+            checked += 1
+    assert checked == 5
+    for name in ("report.html", "motor.json", "motor.h"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+
+
+def test_every_code_block_of_the_input_output_guide_runs(tmp_path, monkeypatch):
+    """The guide's Python blocks, in order, in one namespace, each printing what its
+    comments say (the checks are the prints' own comparisons: True where it says so)."""
+    import contextlib
+    import io
+    import re
+    import warnings
+
+    guide = (ROOT / "docs" / "guide" / "input-output.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", guide, flags=re.S)
+    assert len(blocks) >= 7
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i, code in enumerate(blocks):
+            exec(compile(code, f"input-output.md block {i}", "exec"), namespace)
+    printed = out.getvalue()
+    assert "False" not in printed, printed
+    assert printed.count("True") >= 4, printed
+    assert (tmp_path / "io-report.html").stat().st_size > 10_000

@@ -3,9 +3,10 @@
 Each figure is computed by taylorid now, except ``scale.png`` (the benchmark table
 the scale guide quotes, measured by ``make bench``) and the ``benchmark_*.png`` of
 the real-data page, which ``taylorid benchmark NAME --data ../shared/data/NAME
---out docs/figures`` writes (they need the benchmark data). ``report.png`` is a
-screenshot of an input-output report in headless Chromium (needs ``playwright``
-and Debian's ``chromium``).
+--out docs/figures`` writes (they need the benchmark data). ``report_*.png`` are
+screenshots of input-output reports in headless Chromium (needs ``playwright``
+and Debian's ``chromium``; Silverbox's needs its data), ``getting_started.png``
+one of the built page (after ``make docs``).
 """
 
 from __future__ import annotations
@@ -150,36 +151,67 @@ def scale() -> None:
     save(fig, "scale.png")
 
 
-def report() -> None:
-    """A screenshot of the input-output report (what ``validate --report`` writes)."""
+def _shots(page: Path, prefix: str, sections: bool = True) -> None:
+    """Screenshots of an HTML report: its top and, with ``sections``, its linearisation."""
     from playwright.sync_api import sync_playwright
 
-    def system(u):
-        x, y = np.zeros(2), np.empty(len(u))
-        for k in range(len(u)):
-            y[k] = x[0]
-            x = np.array(
-                [0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3]
-            )
-        return y
-
-    rng = np.random.default_rng(2)
-    u = 0.3 * rng.standard_normal(2500)
-    y = system(u) + 0.01 * rng.standard_normal(2500)
-    model = ti.TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=20).fit(u[:1800], y[:1800])
-    page = Path(tempfile.mkdtemp()) / "report.html"
-    ti.report(model, (u[1800:], y[1800:]), page, init_window=10,
-              title="taylorid: io.json on val.csv")  # fmt: skip
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     with sync_playwright() as pw:
         b = pw.chromium.launch(executable_path=browser, args=["--no-sandbox"])
-        p = b.new_page(viewport={"width": 1000, "height": 1300})
+        p = b.new_page(viewport={"width": 1100, "height": 1400})
         p.goto(page.as_uri())
-        p.screenshot(path=str(HERE / "report.png"))
+        p.wait_for_load_state("load")
+        p.screenshot(path=str(HERE / f"{prefix}_top.png" if sections else HERE / f"{prefix}.png"))
+        if sections:
+            where = "[...document.querySelectorAll('h2')].find(h => h.textContent.startsWith('{}'))"
+            top, end = (
+                p.evaluate(where.format(h) + ".getBoundingClientRect().top + window.scrollY")
+                for h in ("Linearisation", "Candidates")
+            )
+            clip = {"x": 0, "y": top - 10, "width": 1100, "height": end - top}
+            p.screenshot(path=str(HERE / f"{prefix}_linear.png"), full_page=True, clip=clip)
         b.close()
-    print("wrote report.png")
+    print("wrote", prefix)
+
+
+def report() -> None:
+    """Screenshots of the report of the getting-started page's record."""
+    page = Path(tempfile.mkdtemp()) / "report.html"
+    guide = (HERE.parent / "guide" / "getting-started.md").read_text()
+    import re
+
+    code = re.findall(r"```python\n(.*?)```", guide, flags=re.S)
+    namespace: dict = {}
+    for block in code[:2]:  # the record and the fit
+        exec(block, namespace)
+    ti.report(namespace["model"], namespace["test"], page, title="taylorid report")
+    _shots(page, "report")
+
+
+def report_silverbox(folder: str = "../shared/data/silverbox") -> None:
+    """A screenshot of the chosen model's report on Silverbox's multisine test."""
+    from taylorid.studies.benchmarks import SHARED
+    from taylorid.studies.datasets import load_benchmark
+
+    bench = load_benchmark("silverbox", folder)
+    model = ti.TaylorIOModel(**SHARED).fit(
+        [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
+    )
+    rec = bench.tests["multisine"]
+    page = Path(tempfile.mkdtemp()) / "silverbox.html"
+    ti.report(model, (rec.u, rec.y), page, init_window=50, title="taylorid on silverbox: multisine")
+    _shots(page, "report_silverbox", sections=False)
+
+
+def getting_started(html: str = "docs/_build/html") -> None:
+    """A screenshot of the built getting-started page (``make docs`` first)."""
+    _shots(Path(html).resolve() / "guide" / "getting-started.html", "getting_started", False)
 
 
 if __name__ == "__main__":
     for job in (noisy_logs, numerics, layout, model_files, scale, report):
         job()
+    if Path("../shared/data/silverbox").is_dir():
+        report_silverbox()
+    if Path("docs/_build/html").is_dir():
+        getting_started()
