@@ -364,7 +364,10 @@ def _have(*modules: str) -> bool:
 
 
 def basis_speed(n: int = 1_000_000) -> dict:
+    """The basis into a preallocated output, each kernel, against one NumPy multiply of the
+    output's size (two full arrays read, one written), best of 5 each, interleaved."""
     import taylorid as ti
+    from taylorid.utils._kernel_choice import use_kernel
 
     rng = np.random.default_rng(0)
     z = rng.uniform(-1, 1, (n, P))
@@ -372,24 +375,31 @@ def basis_speed(n: int = 1_000_000) -> dict:
     L = lib.n_output_features_
     out = np.empty((n, L))
     a, b = rng.standard_normal((n, L)), rng.standard_normal((n, L))
-    best_basis = best_mul = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        lib.transform(z, out=out)
-        best_basis = min(best_basis, time.perf_counter() - t0)
+    kernels = ["numpy"] + (["numba"] if _have("numba") else [])
+    best = dict.fromkeys([*kernels, "multiply"], np.inf)
+    with use_kernel(kernels[-1]):
+        lib.transform(z[:1000], out=out[:1000])  # compiled before the clock
+    for _ in range(5):
+        for k in kernels:
+            with use_kernel(k):
+                t0 = time.perf_counter()
+                lib.transform(z, out=out)
+                best[k] = min(best[k], time.perf_counter() - t0)
         t0 = time.perf_counter()
         np.multiply(a, b, out=out)
-        best_mul = min(best_mul, time.perf_counter() - t0)
+        best["multiply"] = min(best["multiply"], time.perf_counter() - t0)
     gb = n * L * 8 / 1e9
+    fastest = min(best[k] for k in kernels)
     return {
         "n": n,
         "L": L,
-        "basis_s": best_basis,
-        "basis_samples_per_s": n / best_basis,
-        "basis_gb_per_s": gb / best_basis,
-        "multiply_s": best_mul,
-        "multiply_gb_per_s": gb / best_mul,
-        "ratio_basis_over_multiply": best_basis / best_mul,
+        "basis_s": fastest,
+        "basis_samples_per_s": n / fastest,
+        "basis_gb_per_s": gb / fastest,
+        "multiply_s": best["multiply"],
+        "multiply_gb_per_s": gb / best["multiply"],
+        "ratio_basis_over_multiply": fastest / best["multiply"],
+        "ratio_by_kernel": {k: best[k] / best["multiply"] for k in kernels},
     }
 
 
@@ -421,7 +431,9 @@ def main() -> None:
         f"{bs['basis_s']:.3f} s = {bs['basis_samples_per_s'] / 1e6:.1f} M samples/s, "
         f"{bs['basis_gb_per_s']:.2f} GB/s written; NumPy multiply of the same output size "
         f"{bs['multiply_s']:.3f} s ({bs['multiply_gb_per_s']:.2f} GB/s); "
-        f"ratio basis/multiply = {bs['ratio_basis_over_multiply']:.2f}"
+        f"ratio basis/multiply = {bs['ratio_basis_over_multiply']:.2f} ("
+        + ", ".join(f"{k} {v:.2f}" for k, v in bs["ratio_by_kernel"].items())
+        + "; target <= 1.5)"
     )
     print("\nd_optimal on N candidates of the 62-term basis (in memory; 1e6 as a memory map):")
     print(

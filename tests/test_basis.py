@@ -139,3 +139,26 @@ def test_jacobian_matches_finite_differences(rng):
         dz[j] = h
         fd = (lib.transform(z + dz) - lib.transform(z - dz)) / (2 * h)
         np.testing.assert_allclose(jac[:, :, j], fd, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("degrees", "bias", "p"),
+    [((1, 3), False, 6), ((1, 2, 3), True, 4), ((2,), False, 3), ((0, 1, 4), False, 2)],
+)
+def test_the_compiled_basis_kernel_gives_the_numpy_paths_numbers_exactly(degrees, bias, p):
+    """Both compute each monomial as the same parent times the same variable, so the two
+    paths agree bit for bit; row counts around the kernel's block and its threshold, a
+    strided z and an extra term after the monomials included."""
+    pytest.importorskip("numba")
+    from taylorid.basis._kernel import BLOCK_ROWS
+    from taylorid.utils._kernel_choice import use_kernel
+
+    rng = np.random.default_rng(3)
+    lib = MonomialLibrary(degrees, include_bias=bias, extra_terms=[Term("tanh", 0, 0.5)]).build(p)
+    for n in (5, 255, 256, BLOCK_ROWS * 7 + 3, 5000):
+        z = rng.uniform(-2, 2, (n, 2 * p))[:, ::2]  # not contiguous
+        with use_kernel("numpy"):
+            ref = lib.transform(z)
+        with use_kernel("numba"):
+            got = lib.transform(z)
+        assert np.array_equal(got, ref), (degrees, n)

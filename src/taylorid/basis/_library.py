@@ -22,12 +22,16 @@ from ..exceptions import DataError
 from ..utils import _memory
 from ..utils._params import ParamsMixin
 from ..utils._validation import as_2d, check_is_fitted
+from ._kernel import BLOCK_ROWS, compiled
 from ._terms import Term
 
 __all__ = ["ActiveBasis", "MonomialLibrary", "Term", "n_features", "term_support"]
 
 #: Rows evaluated at a time; keeps the transposed scratch (L x rows) in cache.
 _ROW_CHUNK = 1024
+
+#: Fewest rows the compiled kernel is called for: below it a call's dispatch outweighs it.
+_KERNEL_ROWS = 256
 
 
 #: Most basis columns a library builds (its Gram matrix is 3.2 GB at this size).
@@ -257,6 +261,7 @@ class MonomialLibrary(ParamsMixin):
         self.n_output_features_ = self.powers_.shape[0] + len(self._extra)
         self._plan, self._block_size, self._offsets = plan.steps, plan.block_size, plan.offsets
         self._recursion: Any = None  # the Jacobian's plan, built on first use
+        self._flat: Any = None  # the compiled kernel's, likewise
         return self
 
     def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
@@ -325,6 +330,12 @@ class MonomialLibrary(ParamsMixin):
         row ``i``; the block is then copied, transposed, into ``out``.
         """
         n, p = z.shape
+        kernel = compiled() if n >= _KERNEL_ROWS else None
+        if kernel is not None:
+            par, var, select = self._flat_plan()
+            kernel(np.ascontiguousarray(z, dtype=np.float64), par, var, select, out, BLOCK_ROWS)
+            self._extra_columns(z, out)
+            return
         degs = self._degrees
         kmax = max(degs)
         size = self._block_size
@@ -348,6 +359,23 @@ class MonomialLibrary(ParamsMixin):
                     out[r0:r1, o] = 1.0
                 else:
                     out[r0:r1, o : o + size[k]] = T[start[k] : start[k] + size[k]].T
+        self._extra_columns(z, out)
+
+    def _flat_plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The compiled kernel's plan: each monomial of the full list as (parent, variable),
+        and where the library's own columns are in that list (`_recursion_plan`)."""
+        if getattr(self, "_flat", None) is None:
+            kmax = max(self._degrees)
+            blocks, select, total = _recursion_plan(self.n_features_in_, kmax, self.powers_)
+            par, var = np.zeros(total, dtype=np.intp), np.zeros(total, dtype=np.intp)
+            for bpar, bvar, where in blocks:
+                par[where], var[where] = bpar, bvar
+            self._flat = (par, var, select)
+        return self._flat
+
+    def _extra_columns(self, z: np.ndarray, out: np.ndarray) -> None:
+        """The extra terms' columns, after the monomials."""
+        n = z.shape[0]
         base = self.powers_.shape[0]
         for j, (name, fn, _) in enumerate(self._extra):
             col = np.asarray(fn(z), dtype=np.float64).reshape(-1)

@@ -143,6 +143,24 @@ def status(msg: str) -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def fit_progress(msg: str) -> Iterator[Any]:
+    """Where a long fit's events go (`taylorid.utils._progress`): a terminal's spinner shows
+    the latest, any other standard error gets one line an event; nothing with --quiet."""
+    from ..utils._progress import describe, printer
+
+    if State.quiet:
+        yield None
+        return
+    if not sys.stderr.isatty():
+        yield printer(sys.stderr)
+        return
+    from rich.console import Console
+
+    with Console(stderr=True).status(msg) as shown:
+        yield lambda event: shown.update(f"{msg}: {describe(event)}")
+
+
+@contextlib.contextmanager
 def progress_bar(title: str) -> Iterator[Any]:
     """A rich progress bar on a terminal's standard error: ``cb(message, done, total)``.
 

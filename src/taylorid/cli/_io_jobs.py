@@ -95,6 +95,7 @@ def fit_io_file(
     time_column: str | None = None,
     dt: float | None = None,
     client: Any = None,
+    progress: Any = None,
     **params: Any,
 ) -> tuple[TaylorIOModel, list[str], str]:
     """Fit a `TaylorIOModel` to columns of a data file; also return the warnings raised and
@@ -102,7 +103,7 @@ def fit_io_file(
 
     ``params`` are the estimator's parameters; with a ``dask.distributed`` ``client``
     (`connect_scheduler`), the columns go in as Dask arrays, so that the fit's windows
-    run on its workers.
+    run on its workers. ``progress`` gets the fit's events (`TaylorIOModel.fit`).
     """
     if not outputs:
         raise DataError("an input-output fit needs --output columns (and --input columns).")
@@ -118,7 +119,12 @@ def fit_io_file(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(
-            u, y, dt=dt if dt is not None else dt_t, input_names=u_names, output_names=y_names
+            u,
+            y,
+            dt=dt if dt is not None else dt_t,
+            input_names=u_names,
+            output_names=y_names,
+            progress=progress,
         )
     said = _unique(str(w.message) for w in caught)
     if dt is None and dt_t is None:

@@ -15,6 +15,7 @@ from ._app import (
     check_outputs,
     echo,
     emit,
+    fit_progress,
     parse_degrees,
     parse_terms,
     split,
@@ -428,9 +429,16 @@ def _fit_io(
         params["n_states"] = int(states)
     client = connect_scheduler(given["scheduler"]) if "scheduler" in given else None
     try:
-        with status(f"fitting {data.name}"):
+        with fit_progress(f"fitting {data.name}") as progress:
             model, warned, sha256 = fit_io_file(
-                data, inputs, outputs, time_column=time, dt=dt, client=client, **params
+                data,
+                inputs,
+                outputs,
+                time_column=time,
+                dt=dt,
+                client=client,
+                progress=progress,
+                **params,
             )
     finally:
         if client is not None:

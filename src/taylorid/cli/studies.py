@@ -10,9 +10,9 @@ import typer
 from ._app import (
     app,
     emit,
+    fit_progress,
     progress_bar,
     split,
-    status,
 )
 
 
@@ -130,8 +130,8 @@ def benchmark(
 
     if out is not None:
         check_output_dir(out)
-    with status(f"fitting {name}"):
-        res = run_benchmark(name, data, peers=tuple(split(peers)), out=out)
+    with fit_progress(f"fitting {name}") as progress:
+        res = run_benchmark(name, data, peers=tuple(split(peers)), out=out, progress=progress)
     diag = res.info["diagnostics"]
     payload = {
         "benchmark": name,

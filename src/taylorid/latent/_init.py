@@ -21,6 +21,7 @@ from ..simulation._linear import (
     StabilityWarning,
 )
 from ..structures import StateSpaceStructure
+from ..utils._progress import say
 from ._order import (
     AUTO_ORDER_MAX,
     AUTO_ORDER_START,
@@ -102,6 +103,7 @@ def init_state(
         h = search.best_horizon(pick)
     diag["block_rows_selection"] = search.table()
     diag["block_rows"] = int(h)
+    say("order", n_states=int(pick), block_rows=int(h))
     if search.model(h, pick).stabilised:
         warnings.warn(
             f"The linear initial model of order {pick} was unstable and has been stabilised "

@@ -42,6 +42,7 @@ from ..reporting import metrics
 from ..simulation._record import IOSimulation, Record, as_records, is_io_data
 from ..simulation._sums import dask_client, run_location
 from ..utils._params import ParamsMixin
+from ..utils._progress import progress_to, say
 from ..utils._validation import as_2d, check_is_fitted, check_names
 from ._file import io_section, read_io_model
 from ._floor import check_floor
@@ -141,8 +142,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         order chosen is in the upper half of those tried (up to 40 and the data's).
     stress_factor : float or None, default 1.25
         The model returned must not escape on its estimation records with the input
-        scaled by this factor (``diagnostics_["stress_test"]``); ``None`` skips it
-        (a system that truly escapes at larger inputs).
+        scaled by this factor (``diagnostics_["stress_test"]``); ``None`` skips it.
 
     Attributes
     ----------
@@ -164,11 +164,10 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     --------
     >>> rng = np.random.default_rng(0)
     >>> u = 0.3 * rng.normal(size=(3000, 1))
-    >>> x = np.zeros(2); y = np.empty(3000)
-    >>> for k in range(3000):
-    ...     y[k] = x[0]
-    ...     x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k, 0]
-    ...                   - 0.1 * x[0] ** 3])
+    >>> x, y = np.zeros(2), np.empty(3000)
+    >>> for k in range(3000):  # a spring with a cubic, its position logged
+    ...     y[k], x = x[0], np.array([0.8 * x[0] + 0.3 * x[1],
+    ...                               -0.3 * x[0] + 0.8 * x[1] + u[k, 0] - 0.1 * x[0] ** 3])
     >>> model = TaylorIOModel(n_states=2, degrees=(1, 3), max_iter=30).fit(u, y)
     >>> sim = model.predict(u[2000:], y[2000:], init_window=10)
     >>> bool(metrics.nrmse(y[2010:, None], sim[10:])[0] < 0.01)
@@ -235,6 +234,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
         init_system: TaylorSystem | None = None,
+        progress: Any = None,
     ) -> TaylorIOModel:
         """Identify the model from input-output records.
 
@@ -254,25 +254,29 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
             user's own, `register_structure`), its parameters as the start, its scaling
             and names. Only the refinement by simulation error runs; ``degrees``,
             ``branches``, ``hysteresis`` and ``prune`` do not apply.
+        progress : bool or callable, optional
+            ``True`` prints a line a stage on standard error; a callable gets each
+            event as a dict (`taylorid.utils._progress`). Default: silent.
 
         Notes
         -----
-        Dask arrays for ``u`` and ``y`` under an active ``dask.distributed`` client
-        run the simulation-error stages' windows on its workers (their Gauss-Newton
-        sums reduced as a tree; ``diagnostics_["window_sums"]`` says where); the rest
-        runs here, and the model is the in-process one to rounding. A record longer
-        than 200,000 estimation samples starts from its first 200,000 (the subspace
-        and least-squares start, ``diagnostics_["start_samples"]``); every sample is
-        fitted.
+        Dask arrays under an active ``dask.distributed`` client run the stages' windows
+        on its workers (``diagnostics_["window_sums"]``); the model is the in-process
+        one to rounding. A record longer than 200,000 estimation samples starts from
+        its first 200,000 (``diagnostics_["start_samples"]``); every sample is fitted.
         """
         t_start = _time.perf_counter()
         args = {"dt": dt, "input_names": input_names, "output_names": output_names}
+        caught: list = []
         try:
-            with warnings.catch_warnings(record=True) as caught:
+            with warnings.catch_warnings(record=True) as caught, progress_to(progress):
                 warnings.simplefilter("always")
                 self._fit_once(u, y, init_system=init_system, **args)
-            if is_short(self, init_system):  # a short record's order: among whole fits
-                caught = ascend_order(self, caught, lambda m: m._fit_once(u, y, **args), t_start)
+                if is_short(self, init_system):  # a short record's order: among whole fits
+                    fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
+                    caught[:] = ascend_order(self, list(caught), fit, t_start)
+                chosen = self.diagnostics_.get("selection", {}).get("chosen", "the given system")
+                say("done", chosen=chosen, seconds=_time.perf_counter() - t_start)
         finally:  # the returned model's warnings (or those before an error), at the caller's
             for w in caught:
                 warnings.warn(w.message, w.category, stacklevel=2)
@@ -323,6 +327,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         diag["uncertainty"] = parameter_uncertainty(
             self.system_, est, diag.get("effective_parameters")
         )
+        diag["fit_seconds"] = _time.perf_counter() - t_start  # the standard errors' pass too
         self.candidates_ = {
             name: sibling(self, name, form, theta) for name, (form, theta) in choice.refined.items()
         }

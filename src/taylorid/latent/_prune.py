@@ -38,6 +38,7 @@ import scipy.linalg
 
 from ..simulation._sums import WindowSums
 from ..simulation._windows import make_windows
+from ..utils._progress import labelled, say
 from ._select import describe_branches
 from ._settings import Settings
 from ._stages import passed_stress_test, refine, ridge_weights
@@ -206,6 +207,10 @@ def prune_choice(s: Settings, choice: Any, diag: dict[str, Any]) -> Any:
     diag["pruning"] = record
     out = _prune(s, choice, diag, record)
     record["seconds"] = time.perf_counter() - t0
+    if "parameters" in record:  # a pruned model was refined and judged
+        before, after = record["parameters"]
+        with labelled(candidate=record["candidate"]):
+            say("pruning", parameters=f"{before} to {after} parameters", kept=record["kept"])
     return out
 
 
@@ -245,8 +250,9 @@ def _attempt(
     pridge = None if ridge is None else (ridge[0], ridge[1][keep])
     warm = dataclasses.replace(s, max_iter=max(s.max_iter // 2, 1))
     pplan = dataclasses.replace(plan, stages=plan.stages[-1:])
-    ptheta, pdiag = refine(warm, pform, ptheta, pplan, pridge)
     pname = f"{_renamed(name, form, pform)}, pruned to {pform.n_params} parameters"
+    with labelled(candidate=pname):
+        ptheta, pdiag = refine(warm, pform, ptheta, pplan, pridge)
     table, sel = diag["candidates"], diag["selection"]
     table[pname] = pdiag
     sel["held_out_mse"][pname] = e = pdiag["held_out_mse"]

@@ -36,6 +36,7 @@ from ..structures import (
     hysteresis_trajectory,
     loop,
 )
+from ..utils._progress import labelled, say
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
 
@@ -101,7 +102,10 @@ def refine_and_select(
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
         else:  # its held-out MSE is the one the stages' stress test ranked by
-            theta, table[name] = refine(s, form, theta0, on, ridge)
+            with labelled(candidate=name):
+                theta, table[name] = refine(s, form, theta0, on, ridge)
+                say("candidate", held_out=float(table[name]["held_out_mse"]),
+                    seconds=float(table[name]["seconds"]))  # fmt: skip
         refined[name], ridges[name], plans[name] = (form, theta), ridge, on
 
     def passed(k: str) -> bool:

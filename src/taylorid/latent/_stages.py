@@ -28,6 +28,7 @@ from ..simulation._windows import (
 )
 from ..solvers._lm import JacobianSchedule, levenberg_marquardt_sums
 from ..utils._memory import check_budget
+from ..utils._progress import say
 from ._settings import FitPlan, Settings
 
 __all__ = [
@@ -333,6 +334,8 @@ def minimise(
                 rounds[-1]["stopped"] = f"{escaped} rounds in a row escaped in the stress test"
                 break
         stages.append(_stage_summary(length, burn, win, rounds))
+        say("stage", stage=len(stages), stages=len(prep.stages), window=int(length),
+            iterations=stages[-1]["iterations"], held_out=float(best_val))  # fmt: skip
         prep.held = held
         if escaped >= ESCAPED_ROUNDS:
             break  # the later stages would start from an escaped model

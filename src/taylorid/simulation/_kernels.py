@@ -20,11 +20,12 @@ two give the same outputs and Jacobians to rounding (``tests/test_kernels.py``).
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+
+from ..utils._kernel_choice import KERNELS, kernel_choice, use_kernel
+from ..utils._progress import say
 
 __all__ = [
     "KERNELS",
@@ -37,9 +38,6 @@ __all__ = [
     "use_kernel",
 ]
 
-#: The kernels one can ask for: ``"auto"`` (Numba where installed), ``"numba"``, ``"numpy"``.
-KERNELS = ("auto", "numba", "numpy")
-
 #: How Numba's OpenMP threads wait between parallel window passes, set before the OpenMP
 #: runtime loads unless the user set it. libgomp's default is to spin, and its spinning
 #: threads take the two cores OpenBLAS needs next for the Gram product ``J'J`` (27 ms
@@ -50,32 +48,11 @@ KERNELS = ("auto", "numba", "numpy")
 OMP_WAIT = ("OMP_WAIT_POLICY", "PASSIVE")
 
 _state: dict[str, Any] = {
-    "choice": None,
     "compiled": None,
     "lti": None,
     "loop": None,
     "tried": False,
 }
-
-
-def _choice() -> str:
-    choice = _state["choice"] or os.environ.get("TAYLORID_KERNEL", "auto").strip().lower()
-    if choice not in KERNELS:
-        raise ValueError(f"TAYLORID_KERNEL must be one of {', '.join(KERNELS)}, got {choice!r}.")
-    return choice
-
-
-@contextmanager
-def use_kernel(name: str) -> Iterator[None]:
-    """Run the enclosed code with kernel ``name`` (``"auto"``, ``"numba"`` or ``"numpy"``)."""
-    if name not in KERNELS:
-        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {name!r}.")
-    before = _state["choice"]
-    _state["choice"] = name
-    try:
-        yield
-    finally:
-        _state["choice"] = before
 
 
 def _compiled() -> Any:
@@ -88,13 +65,14 @@ def _compiled() -> Any:
         except ImportError:  # numba absent: the NumPy path
             _state["compiled"] = None
         else:
+            say("compiling", kernels="simulation kernels")
             _state["compiled"], (_state["lti"], _state["loop"]) = build(), build_lti()
     return _state["compiled"]
 
 
 def active_kernel() -> str:
     """``"numba"`` or ``"numpy"``: what `simulate_windows` runs now for a kernel structure."""
-    choice = _choice()
+    choice = kernel_choice()
     if choice == "numpy":
         return "numpy"
     if _compiled() is None:

@@ -114,10 +114,12 @@ def run_benchmark(
     *,
     peers: tuple[str, ...] = (),
     out: str | Path | None = None,
+    progress: Any = None,
 ) -> BenchmarkResult:
     """Fit on the estimation data, simulate every test set, score by the protocol.
 
-    ``peers`` names entries of `taylorid.peers.PEERS` to run on the same protocol.
+    ``peers`` names entries of `taylorid.peers.PEERS` to run on the same protocol;
+    ``progress`` gets the fit's events (`TaylorIOModel.fit`).
     """
     bench = load_benchmark(name, folder)
     recipe = RECIPES[name]
@@ -127,7 +129,10 @@ def run_benchmark(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # stabilisation notices; diagnostics_ keeps the facts
         fitted = TaylorIOModel(degrees=recipe.degrees, **SHARED).fit(
-            [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
+            [r.u for r in bench.train],
+            [r.y for r in bench.train],
+            dt=bench.ts,
+            progress=progress,
         )
     labels = {
         "taylor": f"taylorid latent state, degrees {recipe.degrees}",
