@@ -51,24 +51,8 @@ def files(tmp_path_factory, duffing_map):
 @pytest.fixture(scope="module")
 def fitted(files):
     out = files["dir"] / "m.json"
-    proc = run(
-        "fit",
-        files["est"],
-        "--input",
-        "force",
-        "--output",
-        "pos",
-        "--dt",
-        4,
-        "--states",
-        2,
-        "--max-iter",
-        40,
-        "-o",
-        out,
-        "--json",
-        check=0,
-    )
+    proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
+               "--states", 2, "--max-iter", 40, "-o", out, "--json", check=0)  # fmt: skip
     return out, json.loads(proc.stdout)
 
 
@@ -123,23 +107,8 @@ def test_validate_and_equations(files, fitted):
 
 def test_lagged_form_from_the_command_line(files):
     out = files["dir"] / "lag.json"
-    run(
-        "fit",
-        files["est"],
-        "-u",
-        "force",
-        "-y",
-        "pos",
-        "--time",
-        "t",
-        "--lags",
-        "2,2",
-        "--max-iter",
-        10,
-        "-o",
-        out,
-        check=0,
-    )
+    run("fit", files["est"], "-u", "force", "-y", "pos", "--time", "t", "--lags", "2,2",
+        "--max-iter", 10, "-o", out, check=0)  # fmt: skip
     model = load_model(out)
     assert model.structure == "lagged" and model.dt_ == 4.0
     assert run("validate", out, files["val"], check=0).stdout.count("pos") == 1
@@ -215,48 +184,32 @@ def _structure(m):
 @pytest.mark.parametrize(
     ("change", "field"),
     [
-        (
-            lambda m: _structure(m).update(
-                coef=[[float("nan")] * len(_structure(m)["coef"][0])] * len(_structure(m)["coef"])
-            ),
-            "system.structure.coef",
-        ),
+        (lambda m: _structure(m).update(coef=[[float("nan")] * len(_structure(m)["coef"][0])]
+                                        * len(_structure(m)["coef"])), "system.structure.coef"),
         (lambda m: _structure(m).update(coef=_structure(m)["coef"][:1]), "system.structure.coef"),
-        (
-            lambda m: m["system"].update(output_names=["pos\n    import os"]),
-            "system.output_names[0]",
-        ),
+        (lambda m: m["system"].update(output_names=["pos\n    import os"]),
+         "system.output_names[0]"),
         (lambda m: m["system"].update(input_names=[7]), "system.input_names[0]"),
-        (
-            lambda m: _structure(m)["basis_f"].update(degrees=[0, 1, 9], n_vars=200),
-            "system.structure.basis_f.degrees",
-        ),
-        (
-            lambda m: _structure(m)["basis_f"].update(degrees=[3, 3]),
-            "system.structure.basis_f.degrees",
-        ),
-        (
-            lambda m: _structure(m)["basis_f"].update(degrees=["3"]),
-            "system.structure.basis_f.degrees[0]",
-        ),
+        (lambda m: _structure(m)["basis_f"].update(degrees=[0, 1, 9], n_vars=200),
+         "system.structure.basis_f.degrees"),
+        (lambda m: _structure(m)["basis_f"].update(degrees=[3, 3]),
+         "system.structure.basis_f.degrees"),
+        (lambda m: _structure(m)["basis_f"].update(degrees=["3"]),
+         "system.structure.basis_f.degrees[0]"),
         (lambda m: _structure(m).update(kind="pickle"), "system.structure.kind"),
         (lambda m: m["system"].update(dt=-1), "system.dt"),
         (lambda m: m["system"].update(time="sometimes"), "system.time"),
         (lambda m: m["system"]["scaling"].update(u_scale=[0.0]), "system.scaling.u_scale"),
         (lambda m: m["system"]["linear"].update(A=[[1.0]]), "system.linear.A"),
         (lambda m: m["system"].pop("substeps"), "system.substeps"),
-        (
-            lambda m: _structure(m).update(
-                free=[[2] * len(_structure(m)["coef"][0])] * len(_structure(m)["coef"])
-            ),
-            "system.structure.free",
-        ),
+        (lambda m: _structure(m).update(free=[[2] * len(_structure(m)["coef"][0])]
+                                        * len(_structure(m)["coef"])), "system.structure.free"),
         (lambda m: _structure(m).update(free_output=[[1]]), "system.structure.free_output"),
         (lambda m: m["params"].update(max_iter=-1), "params"),
         (lambda m: m["params"].update(__class__="os.system"), "params.__class__"),
         (lambda m: m["params"].update(degrees={"a": 1}), "params.degrees"),
     ],
-)
+)  # fmt: skip
 def test_tampered_model_files_are_refused_naming_the_field(fitted, tmp_path, change, field):
     out, _ = fitted
     path = _tampered(out, tmp_path, change)
@@ -294,26 +247,9 @@ def test_fit_on_a_dask_scheduler_gives_the_in_process_model(files, fitted):
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        proc = run(
-            "fit",
-            files["est"],
-            "--input",
-            "force",
-            "--output",
-            "pos",
-            "--dt",
-            4,
-            "--states",
-            2,
-            "--max-iter",
-            40,
-            "-o",
-            out,
-            "--json",
-            "--scheduler",
-            cluster.scheduler_address,
-            check=0,
-        )
+        proc = run("fit", files["est"], "--input", "force", "--output", "pos", "--dt", 4,
+                   "--states", 2, "--max-iter", 40, "-o", out, "--json",
+                   "--scheduler", cluster.scheduler_address, check=0)  # fmt: skip
     d = json.loads(proc.stdout)["diagnostics"]
     assert "(2 workers)" in d["window_sums"]
     assert fitted[1]["diagnostics"]["window_sums"] == "this process"
@@ -322,35 +258,13 @@ def test_fit_on_a_dask_scheduler_gives_the_in_process_model(files, fitted):
 
 def test_an_unreachable_scheduler_is_one_line_before_the_file_is_read(files, tmp_path):
     pytest.importorskip("distributed")
-    proc = run(
-        "fit",
-        tmp_path / "absent.csv",
-        "--input",
-        "force",
-        "--output",
-        "pos",
-        "--scheduler",
-        "tcp://127.0.0.1:9",
-        "-o",
-        tmp_path / "m.json",
-    )
+    proc = run("fit", tmp_path / "absent.csv", "--input", "force", "--output", "pos",
+               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "--scheduler 'tcp://127.0.0.1:9'" in lines[0], proc.stderr
-    proc = run(
-        "fit",
-        files["est"],
-        "--state",
-        "pos",
-        "--input",
-        "force",
-        "--dt",
-        4,
-        "--scheduler",
-        "tcp://127.0.0.1:9",
-        "-o",
-        tmp_path / "m.json",
-    )
+    proc = run("fit", files["est"], "--state", "pos", "--input", "force", "--dt", 4,
+               "--scheduler", "tcp://127.0.0.1:9", "-o", tmp_path / "m.json")  # fmt: skip
     assert proc.returncode == 2 and "--scheduler" in proc.stderr and "Traceback" not in proc.stderr
 
 

@@ -128,36 +128,29 @@ def test_c_names_are_escaped_literals():
     assert c_string('a"b\\c*/\n') == '"a\\042b\\134c*/\\012"'
 
 
-def _compile(header: str, tmp_path):
+_WRAP = (
+    '#include "taylorid_model.h"\n'
+    "void f(const double *x, const double *u, double *o) { taylorid_f(x, u, o); }\n"
+    "void g(const double *x, const double *u, double *o) { taylorid_g(x, u, o); }\n"
+)
+
+
+def _shared_library(header: str, source: str, tmp_path):
+    """``header`` as taylorid_model.h and ``source`` compiled with every warning an error."""
     (tmp_path / "taylorid_model.h").write_text(header)
-    (tmp_path / "wrap.c").write_text(
-        '#include "taylorid_model.h"\n'
-        "void f(const double *x, const double *u, double *o) { taylorid_f(x, u, o); }\n"
-        "void g(const double *x, const double *u, double *o) { taylorid_g(x, u, o); }\n"
-    )
+    (tmp_path / "wrap.c").write_text(source)
     lib = tmp_path / "libmodel.so"
     cc = subprocess.run(
-        [
-            "cc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-shared",
-            "-fPIC",
-            "-o",
-            str(lib),
-            str(tmp_path / "wrap.c"),
-            "-lm",
-        ],
-        capture_output=True,
-        text=True,
-    )
+        ["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-shared",
+         "-fPIC", "-o", str(lib), str(tmp_path / "wrap.c"), "-lm"],
+        capture_output=True, text=True,
+    )  # fmt: skip
     assert cc.returncode == 0, cc.stderr
-    so = ctypes.CDLL(str(lib))
-    vec = ctypes.POINTER(ctypes.c_double)
+    return ctypes.CDLL(str(lib)), ctypes.POINTER(ctypes.c_double)
+
+
+def _compile(header: str, tmp_path):
+    so, vec = _shared_library(header, _WRAP, tmp_path)
     for fn in (so.f, so.g):
         fn.argtypes, fn.restype = [vec, vec, vec], None
     return so, vec
@@ -235,31 +228,7 @@ def test_the_c_observer_starts_itself_and_matches_the_python_prediction(
         "the C export test needs the system C compiler (.ci/run installs gcc)"
     )
     model, u, y = observer_models[which]
-    (tmp_path / "taylorid_model.h").write_text(model.to_c())
-    (tmp_path / "run.c").write_text(_OBSERVER_HARNESS)
-    lib = tmp_path / "libobs.so"
-    cc = subprocess.run(
-        [
-            "cc",
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-shared",
-            "-fPIC",
-            "-o",
-            str(lib),
-            str(tmp_path / "run.c"),
-            "-lm",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert cc.returncode == 0, cc.stderr
-    so = ctypes.CDLL(str(lib))
-    vec = ctypes.POINTER(ctypes.c_double)
+    so, vec = _shared_library(model.to_c(), _OBSERVER_HARNESS, tmp_path)
     so.run.argtypes, so.run.restype = [ctypes.c_int, vec, vec, vec, vec], None
     U = np.ascontiguousarray(np.reshape(u, (len(u), -1)), dtype=float)
     Y = np.ascontiguousarray(np.reshape(y, (len(y), -1)), dtype=float)

@@ -263,9 +263,7 @@ def validate_io_file(
     if report is not None:
         write_io_report(report, model, u, y, w, title=title, inputs=protect)
     if plot is not None:
-        fig = output_figure(model, u, y, w, rep.simulation)
-        save_figure(fig, plot, inputs=protect)
-        pyplot().close(fig)
+        _figure_file(output_figure(model, u, y, w, rep.simulation), plot, protect)
     return rep
 
 
@@ -300,7 +298,11 @@ def compare_io_files(
             labels=list(labels[1:]),
         )
     if plot is not None:
-        fig = cmp.figure()
-        save_figure(fig, plot, inputs=protect)
-        pyplot().close(fig)
+        _figure_file(cmp.figure(), plot, protect)
     return cmp
+
+
+def _figure_file(fig: Any, plot: Path, protect: Sequence[Path]) -> None:
+    """``fig`` saved to ``plot`` (its format from the suffix), then closed."""
+    save_figure(fig, plot, inputs=protect)
+    pyplot().close(fig)
