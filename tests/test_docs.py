@@ -103,3 +103,23 @@ def test_every_code_block_of_the_input_output_guide_runs(tmp_path, monkeypatch):
     assert "False" not in printed, printed
     assert printed.count("True") >= 4, printed
     assert (tmp_path / "io-report.html").stat().st_size > 10_000
+
+
+def test_the_readme_quick_starts_print_what_the_readme_says(tmp_path, monkeypatch):
+    """Both quick starts of the README run as written and print exactly the lines shown
+    under them."""
+    import contextlib
+    import io
+    import re
+    import warnings
+
+    readme = (ROOT / "README.md").read_text()
+    pairs = re.findall(r"```python\n(.*?)```\n\nprints\n\n```\n(.*?)```", readme, flags=re.S)
+    assert len(pairs) == 2
+    monkeypatch.chdir(tmp_path)  # the first writes report.html, taylorid_model.h, io.json
+    for i, (code, shown) in enumerate(pairs):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)  # the README shows today's API
+            exec(compile(code, f"README quick start {i}", "exec"), {})
+        assert out.getvalue() == shown, (i, out.getvalue())
