@@ -260,8 +260,7 @@ class MonomialLibrary(ParamsMixin):
         self.powers_ = plan.powers
         self.n_output_features_ = self.powers_.shape[0] + len(self._extra)
         self._plan, self._block_size, self._offsets = plan.steps, plan.block_size, plan.offsets
-        self._recursion: Any = None  # the Jacobian's plan, built on first use
-        self._flat: Any = None  # the compiled kernel's, likewise
+        self._recursion: Any = None  # the Jacobian's and the kernel's plan, built on first use
         return self
 
     def _check_extra_terms(self, p: int) -> list[tuple[str | None, Callable[..., Any], Any]]:
@@ -361,17 +360,21 @@ class MonomialLibrary(ParamsMixin):
                     out[r0:r1, o : o + size[k]] = T[start[k] : start[k] + size[k]].T
         self._extra_columns(z, out)
 
+    def _recursion_(self) -> tuple[list, np.ndarray, int]:
+        """Every monomial up to the top degree as parent times variable (`_recursion_plan`),
+        built on first use: the Jacobian's plan and the compiled kernel's."""
+        if self._recursion is None:
+            self._recursion = _recursion_plan(self.n_features_in_, max(self._degrees), self.powers_)
+        return self._recursion
+
     def _flat_plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The compiled kernel's plan: each monomial of the full list as (parent, variable),
-        and where the library's own columns are in that list (`_recursion_plan`)."""
-        if getattr(self, "_flat", None) is None:
-            kmax = max(self._degrees)
-            blocks, select, total = _recursion_plan(self.n_features_in_, kmax, self.powers_)
-            par, var = np.zeros(total, dtype=np.intp), np.zeros(total, dtype=np.intp)
-            for bpar, bvar, where in blocks:
-                par[where], var[where] = bpar, bvar
-            self._flat = (par, var, select)
-        return self._flat
+        """The compiled kernel's plan: the recursion's (parent, variable) per monomial of the
+        full list as two arrays, and where the library's own columns are in that list."""
+        blocks, select, total = self._recursion_()
+        par, var = np.zeros(total, dtype=np.intp), np.zeros(total, dtype=np.intp)
+        for bpar, bvar, where in blocks:
+            par[where], var[where] = bpar, bvar
+        return par, var, select
 
     def _extra_columns(self, z: np.ndarray, out: np.ndarray) -> None:
         """The extra terms' columns, after the monomials."""
@@ -439,9 +442,7 @@ class MonomialLibrary(ParamsMixin):
             if z.shape[1] != self.n_features_in_:
                 raise DataError(f"Expected {self.n_features_in_} variables in z, got {z.shape[1]}.")
         n, p = z.shape
-        if self._recursion is None:
-            self._recursion = _recursion_plan(self.n_features_in_, max(self._degrees), self.powers_)
-        blocks, select, size = self._recursion
+        blocks, select, size = self._recursion_()
         M = np.empty((n, size))
         M[:, 0] = 1.0
         D = np.zeros((n, size, p)) if jacobian else None
