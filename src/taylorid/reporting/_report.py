@@ -116,11 +116,12 @@ def _state_report(model: Any, data: Any, path: Any, title: str | None) -> Valida
     return rep
 
 
-def _frequency_unit(dt: float | None) -> tuple[float, str]:
-    """Sampling rate and the name of the frequency unit (per sample without a sample time)."""
-    if dt is None or dt == 1.0:
+def _frequency_unit(system: Any) -> tuple[float, str]:
+    """Sampling rate and the name of the frequency unit: per sample for a discrete system
+    fitted without a sample time (its dt is 1), Hz otherwise (continuous time has one)."""
+    if system.time == "discrete" and system.dt in (None, 1.0):
         return 1.0, "cycles per sample"
-    return 1.0 / dt, "Hz"
+    return 1.0 / system.dt, "Hz"
 
 
 def write_io_report(
@@ -180,9 +181,7 @@ def _page(model, U, Y, w, rep, title, others, labels) -> str:
             k, Y, list(cmp.outputs.items()), names, w, "sample (grey: end of the init window)"
         ),
     )
-    fs, unit = _frequency_unit(system.dt if system.time == "discrete" else None)
-    if system.time == "continuous":
-        fs, unit = 1.0 / system.dt, "Hz"
+    fs, unit = _frequency_unit(system)
     with np.errstate(all="ignore"):
         err = Y - sim.y[: len(Y)]
     add(
@@ -275,11 +274,11 @@ def _c(z: complex) -> str:
 
 
 def _k_step(Y, w, rep, names, plt) -> Any:
+    """The k-step NRMSE against the horizon, from the validation's own figures."""
     horizons = [h for h in HORIZONS if h < len(Y) - w]
-    ahead = rep.predictions
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for j, name in enumerate(names):
-        curve = [float(metrics.nrmse(Y[w:, j], ahead[h][w:, j])[0]) for h in horizons]
+        curve = [rep.rows[j]["k_step_nrmse"][h] for h in horizons]
         ax.plot(horizons, curve, "o-", lw=1.0, label=name)
         ax.axhline(rep.rows[j]["free_run_nrmse"], ls=":", color=ax.lines[-1].get_color())
     ax.set_xscale("log")
