@@ -30,6 +30,7 @@ __all__ = [
     "equation_rows",
     "latex_text",
     "render_equations",
+    "scaling_lines",
 ]
 
 FORMATS = ("text", "latex", "python", "c")
@@ -270,7 +271,7 @@ def _poly(
     return " ".join([first] + [f"{s} {b}" for s, b in terms[1:]])
 
 
-def _scaling_lines(system: Any) -> list[str]:
+def scaling_lines(system: Any) -> list[str]:
     if not _scaled(system):
         return []
     lines = []
@@ -291,7 +292,7 @@ def _text(system: Any, precision: int, tol: float) -> str:
         poly = _poly(coef, _at(names, arg), precision, tol, _scaled(system))
         lines.append(f"{lhs} = {poly}")
     lines += _branch_lines(system, branch_variables(system, arg), precision, latex=False)
-    return "\n".join(lines + _scaling_lines(system))
+    return "\n".join(lines + scaling_lines(system))
 
 
 def _monomial(powers: np.ndarray, names: list[str], kind: str) -> str:
@@ -349,7 +350,7 @@ def _latex(system: Any, precision: int, shown: Any) -> str:
     out += _branch_lines(system, names, precision, latex=True)
     out.append("\\end{aligned}")
     if _scaled(system):
-        out.append("% " + "; ".join(_scaling_lines(system)).replace("\n", " "))
+        out.append("% " + "; ".join(scaling_lines(system)).replace("\n", " "))
     return "\n".join(out)
 
 
@@ -548,7 +549,7 @@ def _lagged(system: Any, format: str, precision: int, shown: Any) -> str:
             out.append(f"{latex_text(ys[j])}[k] &= {rhs} \\\\")
         out += _branch_lines(system, regressors, precision, latex=True)
         out.append("\\end{aligned}")
-        out.append("% " + "; ".join(_scaling_lines(system)))
+        out.append("% " + "; ".join(scaling_lines(system)))
         return "\n".join(out)
     kind = "python" if format == "python" else "c"
     feats = (

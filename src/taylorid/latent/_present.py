@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..dynamics._equations import scaling_lines
 from ..dynamics._parameters import parameter_names
 from ..exceptions import DataError
 from ..utils._validation import check_is_fitted
@@ -139,11 +140,7 @@ class IOPresentMixin:
             )
         out = ["equations, scaled coordinates (± one standard error):"]
         out += [f"  {eq}: {' '.join(terms)}" for eq, terms in by_eq.items()]
-        sc = self.system_
-        for name, off, scale in zip(sc.input_names, sc.u_offset, sc.u_scale, strict=True):
-            out.append(f"  {name}~ = ({name} - {off:.6g}) / {scale:.6g}")
-        for name, off, scale in zip(sc.output_names, sc.y_offset, sc.y_scale, strict=True):
-            out.append(f"  {name} = {off:.6g} + {scale:.6g} {name}~")
+        out += [f"  {line}" for line in scaling_lines(self.system_)]
         return out
 
     def to_c(self) -> str:
