@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -227,6 +228,14 @@ def fit(
             rich_help_panel=PANEL_IO,
         ),
     ] = None,
+    time_budget: Annotated[
+        float | None,
+        typer.Option(
+            help="Input-output models: seconds the fit may spend on what it can skip (the "
+            "later candidates, pruning, the standard errors); it says what it skipped.",
+            rich_help_panel=PANEL_IO,
+        ),
+    ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -350,6 +359,7 @@ _IO_ONLY = (
     "branches",
     "hysteresis",
     "prune",
+    "time_budget",
     "scheduler",
 )
 
@@ -404,6 +414,11 @@ def _fit_io(
     for key in ("feedthrough", "max_iter", "prune"):
         if key in given:
             params[key] = given[key]
+    if "time_budget" in given:
+        budget = given["time_budget"]
+        if not (math.isfinite(budget) and budget > 0):
+            raise DataError(f"--time-budget takes a positive number of seconds, got {budget!r}.")
+        params["time_budget"] = budget
     if given.get("continuous"):
         params["time"] = "continuous"
     lags, states = given.get("lags"), given.get("states")

@@ -56,6 +56,7 @@ _OBJECTS = (
     "initialisation",
     "horizon_selection",
     "block_rows_selection",
+    "time_budget",
 )
 _LISTS = ("singular_values", "residual_norm", "column_scale", "n4sid_singular_values", "stages")
 

@@ -22,6 +22,7 @@ from ..simulation._linear import (
 )
 from ..structures import StateSpaceStructure
 from ..utils._progress import say
+from ._budget import out_of_time
 from ._order import (
     AUTO_ORDER_MAX,
     AUTO_ORDER_START,
@@ -89,7 +90,8 @@ def init_state(
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
         orders[pick] = refined_order(s, search, pick, scaled, est, held, False)
-        if pick + 1 <= n_data:  # a quick refinement: a halving shows in a round
+        if pick + 1 <= n_data and not out_of_time(f"the quick refinement of {pick + 1} states"):
+            # a quick refinement: a halving shows in a round
             orders[pick + 1] = refined_order(s, search, pick + 1, scaled, est, held, True)
         errors = {k: o.errors() for k, o in orders.items()}
         diag["order_refinement"] = {str(k): e for k, e in errors.items()}

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
-import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -42,8 +41,8 @@ from ..reporting import metrics
 from ..simulation._record import IOSimulation, Record, as_records, is_io_data
 from ..simulation._sums import dask_client, run_location
 from ..utils._params import ParamsMixin
-from ..utils._progress import progress_to, say
 from ..utils._validation import as_2d, check_is_fitted, check_names
+from ._budget import out_of_time
 from ._file import io_section, read_io_model
 from ._floor import check_floor
 from ._given import check_given, init_given
@@ -55,14 +54,11 @@ from ._prune import prune_choice
 from ._scales import check_distinct, spread
 from ._select import refine_and_select, sibling
 from ._settings import check_settings
-from ._short import ascend_order, is_short
 from ._stages import check_optimiser_budget, split_records
 from ._uncertainty import parameter_uncertainty
+from ._whole import fit_whole
 
 __all__ = ["TaylorIOModel"]
-
-
-#: Levenberg-Marquardt iterations between two re-estimations of the windows' initial states.
 
 
 class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
@@ -143,6 +139,11 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     stress_factor : float or None, default 1.25
         The model returned must not escape on its estimation records with the input
         scaled by this factor (``diagnostics_["stress_test"]``); ``None`` skips it.
+    time_budget : float or None, default None
+        Seconds the fit may spend on what it can do without (`taylorid.latent._budget`:
+        the next order, each round, the later candidates, pruning, higher orders, the
+        standard errors), in that order; what it skipped is in
+        ``diagnostics_["time_budget"]``, with a `BudgetWarning`. None: no limit.
 
     Attributes
     ----------
@@ -201,6 +202,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         validation_fraction: float = 0.2,
         max_order: int | str = "auto",
         stress_factor: float | None = 1.25,
+        time_budget: float | None = None,
     ) -> None:
         self.n_states = n_states
         self.degrees = degrees
@@ -223,6 +225,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         self.validation_fraction = validation_fraction
         self.max_order = max_order
         self.stress_factor = stress_factor
+        self.time_budget = time_budget
 
     # ------------------------------------------------------------------ fitting
     def fit(
@@ -265,21 +268,8 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         one to rounding. A record longer than 200,000 estimation samples starts from
         its first 200,000 (``diagnostics_["start_samples"]``); every sample is fitted.
         """
-        t_start = _time.perf_counter()
         args = {"dt": dt, "input_names": input_names, "output_names": output_names}
-        caught: list = []
-        try:
-            with warnings.catch_warnings(record=True) as caught, progress_to(progress):
-                warnings.simplefilter("always")
-                self._fit_once(u, y, init_system=init_system, **args)
-                if is_short(self, init_system):  # a short record's order: among whole fits
-                    fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
-                    caught[:] = ascend_order(self, list(caught), fit, t_start)
-                chosen = self.diagnostics_.get("selection", {}).get("chosen", "the given system")
-                say("done", chosen=chosen, seconds=_time.perf_counter() - t_start)
-        finally:  # the returned model's warnings (or those before an error), at the caller's
-            for w in caught:
-                warnings.warn(w.message, w.category, stacklevel=2)
+        fit_whole(self, u, y, init_system, args, progress)
         return self
 
     def _fit_once(self, u: Any, y: Any, init_system: Any = None, **args: Any) -> None:
@@ -324,8 +314,10 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         choice = prune_choice(settings, refine_and_select(settings, candidates, plan, diag), diag)
         check_floor(plan, choice.form, choice.theta, scaled, est, held, diag)
         self._set_fitted(choice.form, choice.theta, diag, _time.perf_counter() - t_start)
-        diag["uncertainty"] = parameter_uncertainty(
-            self.system_, est, diag.get("effective_parameters")
+        diag["uncertainty"] = (
+            {"stderr": None, "reason": "the time budget was spent before them"}
+            if out_of_time("the standard errors")
+            else parameter_uncertainty(self.system_, est, diag.get("effective_parameters"))
         )
         diag["fit_seconds"] = _time.perf_counter() - t_start  # the standard errors' pass too
         self.candidates_ = {

@@ -21,6 +21,7 @@ from ..simulation._linear import (
     kalman_smoother,
 )
 from ..utils._memory import SHARE, available_memory
+from ..utils._progress import labelled
 from ._plan import protocol_window, windows
 from ._settings import FitPlan, Settings
 from ._stages import ROUND, passed_stress_test, refine
@@ -105,12 +106,14 @@ def refined_order(
         s = dataclasses.replace(s, max_iter=min(s.max_iter, ROUND))
         plan = dataclasses.replace(plan, stages=plan.stages[:1])
     form, theta = state_form(s, order.lin, (), ())
-    order.refined["linear"] = (form, *refine(s, form, theta, plan))
+    with labelled(candidate=f"linear, {n} states"):
+        order.refined["linear"] = (form, *refine(s, form, theta, plan))
     if s.taylor_degrees or s.extra_terms:
         order.taylor = taylor_start(s, order.lin, s.taylor_degrees, est, order.states, plan)
         form, theta, _ = order.taylor
         if form.n_params <= MAX_TAYLOR_PARAMETERS and not data_poor(form, plan):
-            order.refined["taylor"] = (form, *refine(s, form, theta, plan))
+            with labelled(candidate=f"taylor, {n} states"):
+                order.refined["taylor"] = (form, *refine(s, form, theta, plan))
     return order
 
 

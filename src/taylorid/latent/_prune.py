@@ -39,6 +39,7 @@ import scipy.linalg
 from ..simulation._sums import WindowSums
 from ..simulation._windows import make_windows
 from ..utils._progress import labelled, say
+from ._budget import out_of_time
 from ._select import describe_branches
 from ._settings import Settings
 from ._stages import passed_stress_test, refine, ridge_weights
@@ -218,6 +219,10 @@ def _prune(s: Settings, choice: Any, diag: dict[str, Any], record: dict[str, Any
     name, form, theta = choice.name, choice.form, choice.theta
     groups = prunable_groups(form) if s.prune and s.max_iter > 0 else []
     record["groups"] = len(groups)
+    if groups and out_of_time(f"pruning {name!r}"):
+        record["kept"] = False
+        record["reason"] = "the time budget was spent"
+        return choice
     if not groups:
         record["kept"] = False
         record["reason"] = "nothing to prune" if s.prune else "prune=False"

@@ -37,6 +37,7 @@ from ..structures import (
     loop,
 )
 from ..utils._progress import labelled, say
+from ._budget import out_of_time
 from ._settings import OVERRULE, FitPlan, Settings
 from ._stages import held_out_mse, passed_stress_test, refine
 
@@ -101,6 +102,8 @@ def refine_and_select(
     ):
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
+        elif refined and out_of_time(f"the candidate {name!r}"):
+            return  # the first candidate is always scored; the budget is spent
         else:  # its held-out MSE is the one the stages' stress test ranked by
             with labelled(candidate=name):
                 theta, table[name] = refine(s, form, theta0, on, ridge)
@@ -124,6 +127,8 @@ def refine_and_select(
         kinds = branch_kinds(s, r)
         V = plan.branch_directions[:, np.arange(len(kinds)) % r]
     for base, form, theta, ridge in bases:
+        if out_of_time(f"the candidate {base + ' + ' + describe_branches(kinds)!r}"):
+            continue  # its start costs held-out runs too
         bform, btheta = _branch_start(form, theta, kinds, V, plan, table[base]["held_out_mse"])
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
@@ -134,6 +139,8 @@ def refine_and_select(
         # won, it never won on the four benchmarks and costs a refinement (Silverbox, 13 s)
         if form.lib_f.terms_ or form.lib_g.terms_:
             continue  # extra terms (Python callables) have no place for the loop's state
+        if out_of_time(f"the candidate {base + ' + hysteresis state'!r}"):
+            continue
         hform, htheta, hplan = _hysteresis_start(form, theta, plan, table[base]["held_out_mse"])
         if ridge is not None:
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(hform.n_params - form.n_params)])

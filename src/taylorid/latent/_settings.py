@@ -65,6 +65,7 @@ class Settings:
     branches: tuple[str, ...] | str = ()  # "auto": tanh ones, as many as the directions
     hysteresis: bool = False  # a candidate with a Bouc-Wen hysteresis state (state form)
     prune: bool = True  # the winner's negligible terms removed (`taylorid.latent._prune`)
+    time_budget: float | None = None  # seconds for what the fit can skip (`_budget`)
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
@@ -196,6 +197,15 @@ def check_settings(model: Any) -> Settings:
     c = model.stress_factor
     if c is not None and (isinstance(c, bool) or not isinstance(c, int | float) or not c > 0):
         raise DataError(f"stress_factor must be a positive number or None, got {c!r}.")
+    budget = getattr(model, "time_budget", None)
+    if budget is not None and (
+        isinstance(budget, bool)
+        or not isinstance(budget, int | float)
+        or not (np.isfinite(budget) and budget > 0)
+    ):
+        raise DataError(
+            f"time_budget must be a positive number of seconds or None, got {budget!r}."
+        )
     return Settings(
         n_states=n if n == "auto" else int(n),
         taylor_degrees=taylor,
@@ -218,4 +228,5 @@ def check_settings(model: Any) -> Settings:
         branches=branches,
         hysteresis=bool(hysteresis),
         prune=bool(prune),
+        time_budget=None if budget is None else float(budget),
     )

@@ -22,6 +22,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
+from ._budget import out_of_time
 from ._order import ORDER_SAMPLES
 from ._settings import OVERRULE
 
@@ -63,6 +64,8 @@ def ascend_order(model: Any, caught: list, refit: Callable[[Any], None], t_start
     for step in range(1, MAX_STEPS + 1):
         k = n + step
         if k * (k + m + p) * ORDER_SAMPLES > samples * p:  # as the order search limits it
+            break
+        if out_of_time(f"the whole fit at {k} states"):
             break
         other = type(model)(**{**model.get_params(), "n_states": k})
         with warnings.catch_warnings(record=True) as more:

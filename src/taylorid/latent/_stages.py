@@ -28,7 +28,8 @@ from ..simulation._windows import (
 )
 from ..solvers._lm import JacobianSchedule, levenberg_marquardt_sums
 from ..utils._memory import check_budget
-from ..utils._progress import say
+from ..utils._progress import label, say
+from ._budget import out_of_time
 from ._settings import FitPlan, Settings
 
 __all__ = [
@@ -278,7 +279,10 @@ def minimise(
     start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best (and last bounded): fallbacks
     stress = None if s.stress_factor is None else StressTest(s, form, prep)
+    win = None
     for length, burn in prep.stages if s.max_iter > 0 else []:
+        if out_of_time(_budget_step(len(stages) + 1, 0)):
+            break
         win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
         held = prep.held
         budget, best_val, rounds, escaped = int(s.max_iter), np.inf, [], 0
@@ -286,6 +290,8 @@ def minimise(
         returned = None  # the states a round started from, when it returned its start
         schedule = JacobianSchedule()  # when trials carry the Jacobian, learnt by the rounds
         while budget > 0:
+            if out_of_time(_budget_step(len(stages) + 1, len(rounds))):
+                break  # the stage keeps the rounds it has: at least one
             win.refresh(theta)
             held = refresh_initial_states(form, theta, held, bound)
             starts = (win.states(), held.x0)
@@ -342,10 +348,16 @@ def minimise(
     diag["stages"] = stages
     prep.held = start_held
     theta = robust(form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
-    if s.max_iter > 0:
+    if win is not None:
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
+
+
+def _budget_step(stage: int, rounds: int) -> str:
+    """A stage's rounds as a skipped step of the time budget."""
+    who = label("candidate") or "the order search"
+    return f"{who}: stage {stage}" + (f" after {rounds} rounds" if rounds else "")
 
 
 def last_bounded(path: list[np.ndarray], stress: Any) -> int | None:

@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TextIO
 
-__all__ = ["labelled", "printer", "progress_to", "say"]
+__all__ = ["label", "labelled", "printer", "progress_to", "say"]
 
 _state: dict[str, Any] = {"callback": None, "t0": 0.0, "labels": {}}
 
@@ -59,6 +59,8 @@ def describe(e: dict[str, Any]) -> str:
         return f"{who}: refined, held-out MSE {e['held_out']:.4g} ({e['seconds']:.1f} s)"
     if what == "pruning":
         return f"{who}: pruning {e['parameters']}, {'kept' if e['kept'] else 'not kept'}"
+    if what == "skipped":
+        return f"skipped (the time budget of {e['budget']:g} s is spent): {e['step']}"
     if what == "done":
         return f"chosen: {e['chosen']} ({e['seconds']:.1f} s)"
     return f"{what} {who}".strip()
@@ -93,6 +95,11 @@ def labelled(**labels: Any) -> Iterator[None]:
         yield
     finally:
         _state["labels"] = before
+
+
+def label(key: str) -> Any:
+    """The enclosing `labelled` blocks' value of ``key`` (None outside them)."""
+    return _state["labels"].get(key)
 
 
 def say(what: str, **fields: Any) -> None:

@@ -1,0 +1,46 @@
+"""A whole `TaylorIOModel` fit around its one fit: the warnings the caller sees, the time
+budget, and a short record's order chosen among whole fits.
+
+`TaylorIOModel.fit` hands its records here. One fit runs (`TaylorIOModel._fit_once`);
+on a short record, whole fits at higher orders follow (`ascend_order`), all under the
+fit's one time budget (`time_budget`). The warnings are those of the model returned,
+re-raised at the caller's line once the fit is over, and re-raised as well when it fails.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+from ..utils._progress import progress_to, say
+from ._budget import say_budget, time_budget
+from ._short import ascend_order, is_short
+
+__all__ = ["fit_whole"]
+
+
+def fit_whole(
+    model: Any, u: Any, y: Any, init_system: Any, args: dict[str, Any], progress: Any
+) -> None:
+    """Fit ``model`` to ``u``, ``y`` as `TaylorIOModel.fit` does (``args``: its ``dt``,
+    ``input_names`` and ``output_names``; ``progress``: its events' callback)."""
+    t_start = time.perf_counter()
+    caught: list = []
+    try:
+        with (
+            warnings.catch_warnings(record=True) as caught,
+            progress_to(progress),
+            time_budget(model.time_budget) as ledger,
+        ):
+            warnings.simplefilter("always")
+            model._fit_once(u, y, init_system=init_system, **args)
+            if is_short(model, init_system):  # a short record's order: among whole fits
+                fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
+                caught[:] = ascend_order(model, list(caught), fit, t_start)
+            say_budget(model.diagnostics_, ledger)
+            chosen = model.diagnostics_.get("selection", {}).get("chosen", "the given system")
+            say("done", chosen=chosen, seconds=time.perf_counter() - t_start)
+    finally:  # the returned model's warnings (or those before an error), at the caller's
+        for w in caught:
+            warnings.warn(w.message, w.category, stacklevel=3)
