@@ -297,3 +297,22 @@ def test_a_model_that_cannot_beat_an_arx_is_not_returned_silently():
         weak.fit(u, y)
     floor = weak.diagnostics_["floor"]
     assert not floor["beaten"] and floor["arx"]["held_out_mse"] < floor["model"]
+
+
+def test_the_race_stops_only_candidates_that_cannot_win(monkeypatch):
+    """The saturating vessel's cubic escapes (its held-out free run after the short stage is
+    hundreds of times the linear model's): it stops there, and the model returned is, to
+    the bit, the one a fit without the race returns."""
+    from taylorid.latent import _stages
+
+    u, y = _vessel(3000, 0)
+    raced = _auto(u[:1024], y[:1024])
+    race = raced.diagnostics_["selection"]["race"]
+    assert race["taylor"]["stages"] == 1 and "after stage 1" in race["taylor"]["stopped"]
+    assert race[raced.diagnostics_["selection"]["chosen"]]["stopped"] is None
+    assert all(v["seconds"] >= 0 for v in race.values())
+    monkeypatch.setattr(_stages, "RACE_REACH", np.inf)
+    full = _auto(u[:1024], y[:1024])
+    assert full.diagnostics_["selection"]["race"]["taylor"]["stages"] == 2
+    assert raced.diagnostics_["selection"]["chosen"] == full.diagnostics_["selection"]["chosen"]
+    np.testing.assert_array_equal(raced.theta_, full.theta_)

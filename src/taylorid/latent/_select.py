@@ -39,7 +39,7 @@ from ..structures import (
 from ..utils._progress import labelled, say
 from ._budget import out_of_time
 from ._settings import OVERRULE, FitPlan, Settings
-from ._stages import held_out_mse, passed_stress_test, refine
+from ._stages import RACE_REACH, held_out_mse, passed_stress_test, refine
 
 __all__ = ["Choice", "branch_kinds", "describe_branches", "refine_and_select", "sibling"]
 
@@ -98,15 +98,19 @@ def refine_and_select(
     plans: dict[str, FitPlan] = {}  # the windows each was refined on
 
     def candidate(
-        name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s, on=plan
-    ):
+        name: str, form: Any, theta0: np.ndarray, ridge: Any = None, s: Settings = s, on=plan,
+        target: float | None = None,
+    ):  # fmt: skip
         if name in plan.refined:  # refined when the order was chosen
             form, theta, table[name] = plan.refined[name]
         elif refined and out_of_time(f"the candidate {name!r}"):
             return  # the first candidate is always scored; the budget is spent
         else:  # its held-out MSE is the one the stages' stress test ranked by
+            if target is None:  # the race: the best refined so far (none for the first)
+                target = min((v["held_out_mse"] for k, v in table.items() if passed(k)),
+                             default=None)  # fmt: skip
             with labelled(candidate=name):
-                theta, table[name] = refine(s, form, theta0, on, ridge)
+                theta, table[name] = refine(s, form, theta0, on, ridge, target)
                 say("candidate", held_out=float(table[name]["held_out_mse"]),
                     seconds=float(table[name]["seconds"]))  # fmt: skip
         refined[name], ridges[name], plans[name] = (form, theta), ridge, on
@@ -144,8 +148,8 @@ def refine_and_select(
         hform, htheta, hplan = _hysteresis_start(form, theta, plan, table[base]["held_out_mse"])
         if ridge is not None:
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(hform.n_params - form.n_params)])
-        name = f"{base} + hysteresis state"
-        candidate(name, hform, htheta, ridge, warm, hplan)
+        name = f"{base} + hysteresis state"  # in the race to halve its base's error
+        candidate(name, hform, htheta, ridge, warm, hplan, OVERRULE * table[base]["held_out_mse"])
         e, e_base = table[name]["held_out_mse"], table[base]["held_out_mse"]
         if not (e_base > EXACT and e < OVERRULE * e_base):  # halved, and above rounding
             short[name] = base
@@ -161,12 +165,24 @@ def refine_and_select(
         "bounded": sorted(bounded),
         "not_kept": {k: f"did not halve the held-out error of {b!r}" for k, b in short.items()},
         "chosen": chosen,
+        "race": {k: _race(v) for k, v in table.items()},
         "reason": _reason(chosen, {k: e for k, e in errors.items() if k not in short}, bounded)
         + "".join(f"; {k!r} did not halve the error of {b!r}" for k, b in short.items()),
     }
     diag.update(table[chosen])
     form, theta = refined[chosen]
     return Choice(chosen, form, theta, refined, plans, ridges)
+
+
+def _race(d: dict[str, Any]) -> dict[str, Any]:
+    """What a candidate cost in the selection and where it stopped (`RACE_REACH`)."""
+    race = d.get("race") or {}
+    stages = len(d.get("stages", ()))
+    stopped = None if race.get("went_on", True) else (
+        f"after stage {race['after_stage']}: held-out {race['held_out_mse']:.3g}, more than "
+        f"{RACE_REACH:g} times the {race['target']:.3g} it had to beat"
+    )  # fmt: skip
+    return {"seconds": float(d.get("seconds", 0.0)), "stages": stages, "stopped": stopped}
 
 
 def _branch_start(

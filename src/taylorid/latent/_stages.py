@@ -35,6 +35,7 @@ from ._settings import FitPlan, Settings
 __all__ = [
     "ESCAPED_ROUNDS",
     "ESCAPE_FACTOR",
+    "RACE_REACH",
     "ROUND",
     "ROUND_GAIN",
     "StressTest",
@@ -84,6 +85,14 @@ WINDOW_GAIN = 0.02
 #: under both (15 s of a 55 s fit on models never returned), and no stage after a run of
 #: escapes recovered. Two rounds of margin over the longest recovery seen.
 ESCAPED_ROUNDS = 5
+#: A candidate goes on to its next stage only if its held-out free run after this one is
+#: within this factor of the error it must beat to win (the best refined so far; half its
+#: base's for a hysteresis state, which must halve it). The largest gain a later stage
+#: made, over the five benchmarks and seven class records, was 4.8 (EMPS, the branched
+#: cubic, 2.7e-4 to 5.7e-5; a hysteresis state's, 1.3); of the candidates that went on to
+#: beat their target, the farthest from it after the short stage was at 2.6 (Bouc-Wen's
+#: branched linear model). So a candidate more than 5 times off cannot win.
+RACE_REACH = 5.0
 #: The fewest samples a record may have: two estimation pieces and two held-out blocks of
 #: at least ``MIN_BLOCK // 2`` samples each.
 MIN_RECORD = 40
@@ -249,6 +258,7 @@ def minimise(
     prep: FitPlan,
     diag: dict[str, Any],
     ridge: tuple[float, np.ndarray] | None = None,
+    race: float | None = None,
 ) -> np.ndarray:
     """Levenberg-Marquardt by stages (short, then long windows), in rounds.
 
@@ -265,7 +275,9 @@ def minimise(
     ``ridge = (alpha, w)`` adds ``alpha * sum((w * theta)^2)`` to the mean squared
     error (Tikhonov toward zero, ``w`` the scale of each parameter's term). ``diag``
     gets the stages, the stress test, the held-out MSE and the effective number of
-    parameters.
+    parameters. ``race``: the held-out MSE the candidate must beat to win; after each
+    stage but the last, the candidate goes on only if its held-out free run is within
+    `RACE_REACH` of it (``diag["race"]``).
     """
     bound = prep.bound
     lengths = [rec.n_samples for rec in prep.records]
@@ -345,6 +357,13 @@ def minimise(
         prep.held = held
         if escaped >= ESCAPED_ROUNDS:
             break  # the later stages would start from an escaped model
+        if race is not None and len(stages) < len(prep.stages) and prep.score is not None:
+            e = float(prep.score(form, theta))  # as the selection judges it, free run
+            went_on = bool(e < RACE_REACH * race)
+            diag["race"] = {"after_stage": len(stages), "held_out_mse": e,
+                            "target": float(race), "went_on": went_on}  # fmt: skip
+            if not went_on:
+                break  # out of reach: the later stages could not make it win
     diag["stages"] = stages
     prep.held = start_held
     theta = robust(form, candidates, prep, diag, stress)  # its held-out MSE too, in diag
@@ -384,12 +403,13 @@ def refine(
     theta: np.ndarray,
     prep: FitPlan,
     ridge: tuple[float, np.ndarray] | None = None,
+    race: float | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    """One candidate refined (`minimise`): its parameters and its diagnostics, with its
-    size and the seconds it took."""
+    """One candidate refined (`minimise`, in the ``race`` to beat that held-out MSE): its
+    parameters and its diagnostics, with its size and the seconds it took."""
     own: dict[str, Any] = {}
     t0 = time.perf_counter()
-    theta = minimise(s, form, theta, prep, own, ridge)
+    theta = minimise(s, form, theta, prep, own, ridge, race)
     own["n_parameters"] = int(form.n_params)
     own["seconds"] = time.perf_counter() - t0
     return theta, own
