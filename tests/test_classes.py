@@ -316,3 +316,46 @@ def test_the_race_stops_only_candidates_that_cannot_win(monkeypatch):
     assert full.diagnostics_["selection"]["race"]["taylor"]["stages"] == 2
     assert raced.diagnostics_["selection"]["chosen"] == full.diagnostics_["selection"]["chosen"]
     np.testing.assert_array_equal(raced.theta_, full.theta_)
+
+
+def _hydraulic(u: np.ndarray, seed: int, noise: float = 0.03) -> np.ndarray:
+    """An oscillating hydraulic actuator with a dead zone in its valve: a valve lag, the
+    dead zone, a lightly damped load whose position is measured."""
+    rng = np.random.default_rng(seed)
+    x, y = np.zeros(3), np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = x[1]
+        dz = np.sign(x[0]) * max(abs(x[0]) - 0.2, 0.0)
+        x = np.array([0.6 * x[0] + 0.4 * u[k], x[1] + 0.3 * x[2],
+                      x[2] - 0.2 * x[1] - 0.05 * x[2] + 0.3 * dz])  # fmt: skip
+    return y + noise * y.std() * rng.normal(size=len(u))
+
+
+@pytest.mark.parametrize("seed", [1, 6])
+def test_a_short_record_the_state_form_cannot_fit_gets_the_lagged_form(seed):
+    """250 samples of the hydraulic actuator (held steps of 4): the state form does not
+    beat its ARX on the held-out blocks, so the lagged form is fitted too and returned.
+    On later data it beats both the state form's model and its linear model: measured
+    NRMSE 0.261 against a state form that diverges (seed 1), 0.694 against 0.922 (seed 6),
+    and 0.99 and 0.96 for the linear models. Over seeds 1 to 6 the lagged form was
+    returned on four; on the other two it was as good as the state form (0.54) on later
+    data."""
+
+    def steps(n: int, s: int) -> np.ndarray:
+        return np.repeat(np.random.default_rng(s).normal(size=n // 4 + 1), 4)[:n]
+
+    u = steps(250, seed)
+    y = _hydraulic(u, seed + 1)
+    model = _auto(u, y)
+    d = model.diagnostics_
+    sel = d["selection"]
+    assert sel["forms"]["state"] > d["floor"]["arx"]["held_out_mse"]  # the state form lost
+    assert sel["form"].startswith("lagged") and sel["chosen"].startswith(sel["form"])
+    assert d["floor"]["model"] < sel["forms"]["state"]
+    later_u = steps(1000, 50 + seed)
+    later_y = _hydraulic(later_u, 60 + seed, 0.0)
+    state = _auto(u, y, structure="state")
+    ours = _later_nrmse(model, later_u, later_y)
+    theirs = _later_nrmse(state, later_u, later_y)
+    assert ours < 0.8 * (theirs if np.isfinite(theirs) else np.inf), (ours, theirs)
+    assert ours < 0.8 * _later_nrmse(model.candidates_["linear"], later_u, later_y)

@@ -15,16 +15,18 @@ from taylorid.studies.datasets import load_benchmark
 
 def test_cascaded_tanks_measured_figures(benchmark_run):
     _, ours, linear = benchmark_run("cascaded_tanks")
-    # measured 0.620 V, its linear model 0.621 (the bar of the generalisation issue is 0.40;
-    # NLSS2 0.34, the grey-box 0.19). A short record: its order chosen among whole fits
-    assert ours["validation"] < 0.65
+    # measured 0.609 V with the lagged form (2, 2), the state form's linear model 0.621 (the
+    # bar of the generalisation issue is 0.40; NLSS2 0.34, the grey-box 0.19)
+    assert ours["validation"] < 0.64
     assert ours["validation"] <= linear["validation"] * (1 + 1e-9)
 
 
-def test_cascaded_tanks_fit_says_it_does_not_beat_its_arx(shared_data):
+def test_cascaded_tanks_state_form_loses_to_its_arx_so_the_lagged_form_is_fitted(shared_data):
     """The overflow and the square-root outflows: no state-form candidate beats a
-    least-squares ARX on the held-out blocks, and the fit says so instead of returning
-    its model silently (measured: held-out MSE 0.0886 against the ARX's 0.0684)."""
+    least-squares ARX on the held-out blocks (measured: held-out MSE 0.0886 against the
+    ARX's 0.0684), so the lagged form is fitted too, at the ARX's lags (3, 8), at (2, 2)
+    and at (4, 4) (0.0494, 0.0449, 0.0588). (2, 2) is returned: it beats the floor, and
+    nothing warns of it."""
     b = load_benchmark("cascaded_tanks", shared_data / "cascaded_tanks")
     rec = b.train[0]
     with warnings.catch_warnings(record=True) as caught:
@@ -32,6 +34,12 @@ def test_cascaded_tanks_fit_says_it_does_not_beat_its_arx(shared_data):
         model = TaylorIOModel().fit(rec.u, rec.y, dt=rec.ts)
     floor = model.diagnostics_["floor"]
     said = [w for w in caught if issubclass(w.category, FloorWarning)]
-    assert floor["beaten"] == (not said)
-    assert not floor["beaten"] and "least-squares ARX" in str(said[0].message)
+    sel = model.diagnostics_["selection"]
+    assert sel["forms"]["state"] > floor["arx"]["held_out_mse"]  # the state form lost to it
+    assert set(sel["forms"]) == {"state", "lagged (3, 8)", "lagged (2, 2)", "lagged (4, 4)"}
+    assert sel["form"] == min(sel["forms"], key=sel["forms"].get) != "state"
+    assert sel["forms"][sel["form"]] < 0.9 * sel["forms"]["state"]
+    assert sel["chosen"].startswith(sel["form"] + ": ") and sel["chosen"] in model.candidates_
+    assert "linear" in model.candidates_  # the state form's candidates stay, under their names
+    assert floor["beaten"] and not said
     assert np.isfinite(floor["arx"]["held_out_mse"]) and floor["mean"] > floor["model"]

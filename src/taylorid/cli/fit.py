@@ -179,6 +179,14 @@ def fit(
             rich_help_panel=PANEL_IO,
         ),
     ] = None,
+    form: Annotated[
+        str | None,
+        typer.Option(
+            help="Input-output models: auto (default: the state form, and the lagged form "
+            "too where the state form does not beat its ARX), state or lagged.",
+            rich_help_panel=PANEL_IO,
+        ),
+    ] = None,
     continuous: Annotated[
         bool | None,
         typer.Option(
@@ -353,6 +361,7 @@ _STATE_ONLY = (
 _IO_ONLY = (
     "states",
     "lags",
+    "form",
     "continuous",
     "feedthrough",
     "max_iter",
@@ -431,9 +440,17 @@ def _fit_io(
         if choice is True and lags is not None:
             raise DataError("--hysteresis applies to the state form; leave it out with --lags.")
         params["hysteresis"] = choice
-    if lags is not None:
+    structure = given.get("form")
+    if structure is not None:
+        if structure not in ("auto", "state", "lagged"):
+            raise DataError(f"--form takes auto, state or lagged, got {structure!r}.")
+        if lags is not None and structure != "lagged":
+            raise DataError(f"--lags is the lagged form; leave it out with --form {structure}.")
+        params["structure"] = structure
+    if lags is not None or structure == "lagged":
         if states is not None:
             raise DataError("give --lags (the lagged form) or --states, not both.")
+    if lags is not None:
         na_nb = parse_degrees(lags, "--lags", "4,4")
         if len(na_nb) != 2:
             raise DataError(f"--lags takes NA,NB (two integers), got {lags!r}.")
@@ -465,7 +482,8 @@ def _fit_io(
     options = {**chosen, "dt": model.dt_, "degrees": list(model.degrees_)}
     model.save(out, provenance=provenance(data, columns, options, sha256), inputs=[data])
     d = model.diagnostics_
-    form = "lagged" if lags is not None else f"{model.n_states_} latent states"
+    chosen_form = d["selection"].get("form", "lagged" if model.structure == "lagged" else "state")
+    form = f"{model.n_states_} latent states" if chosen_form == "state" else f"{chosen_form} form"
     text = (
         model.equations(precision=4)
         + f"\n\n{form}, {d['n_parameters']} parameters, held-out MSE (scaled) "

@@ -169,7 +169,7 @@ def check_floor(
             f"The returned model does not beat {others} on the held-out blocks of the "
             f"estimation data (its held-out MSE {mine:.4g}, outputs scaled to unit "
             f"deviation): it is the best of its own candidates, not a good model. Try "
-            f"structure='lagged', other orders (n_states) or more data.",
+            f"other orders (n_states) or lags (structure='lagged', lags=...), or more data.",
             FloorWarning,
             stacklevel=3,
         )

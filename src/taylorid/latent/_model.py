@@ -82,9 +82,11 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         linear part is always there (it is where the fit starts), so 1 must be
         listed; the old spelling without it (``(2, 3)``) is read as ``(1, 2, 3)``
         with a `FutureWarning`, for this version.
-    structure : {"state", "lagged"}
+    structure : {"auto", "state", "lagged"}, default "auto"
         ``"lagged"``: ``y[k] = f(y[k-1..k-na], u[k-d..k-nb])`` (polynomial NARX),
-        with ``lags=(na, nb)`` and FROLS term selection.
+        with ``lags=(na, nb)`` and FROLS term selection. ``"auto"``: the state form,
+        and, where it does not beat its floor with the order left to the fit, the
+        lagged form too, returned if a tenth better (`taylorid.latent._forms`).
     lags : (int, int), default (4, 4)
         Output and input lags of the lagged form.
     feedthrough : bool, default True
@@ -183,7 +185,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         n_states: int | str = "auto",
         degrees: Sequence[int] = (1, 2, 3),
         *,
-        structure: str = "state",
+        structure: str = "auto",
         lags: tuple[int, int] = (4, 4),
         feedthrough: bool = True,
         nonlinear_output: bool = False,

@@ -142,8 +142,9 @@ def _degrees(degs: Any) -> tuple[int, ...]:
 
 def check_settings(model: Any) -> Settings:
     """Check the estimator's parameters (one line naming a bad one); return `Settings`."""
-    if model.structure not in ("state", "lagged"):
-        raise DataError(f"structure must be 'state' or 'lagged', got {model.structure!r}.")
+    if model.structure not in ("auto", "state", "lagged"):
+        raise DataError(f"structure must be 'auto', 'state' or 'lagged', got {model.structure!r}.")
+    structure = "lagged" if model.structure == "lagged" else "state"  # "auto" starts so
     if model.time not in ("discrete", "continuous"):
         raise DataError(f"time must be 'discrete' or 'continuous', got {model.time!r}.")
     if model.structure == "lagged" and model.time != "discrete":
@@ -186,10 +187,10 @@ def check_settings(model: Any) -> Settings:
             raise DataError(f"branches: {exc}") from None
     hysteresis = getattr(model, "hysteresis", False)
     if isinstance(hysteresis, str) and hysteresis == "auto":
-        hysteresis = model.structure == "state"  # the lagged form has no latent state to add
+        hysteresis = structure == "state"  # the lagged form has no latent state to add
     elif not isinstance(hysteresis, bool | np.bool_):
         raise DataError(f"hysteresis must be 'auto', True or False, got {hysteresis!r}.")
-    elif hysteresis and model.structure != "state":
+    elif hysteresis and structure != "state":
         raise DataError("hysteresis applies to the state form (structure='state').")
     prune = getattr(model, "prune", True)
     if not isinstance(prune, bool | np.bool_):
@@ -209,8 +210,8 @@ def check_settings(model: Any) -> Settings:
     return Settings(
         n_states=n if n == "auto" else int(n),
         taylor_degrees=taylor,
-        structure=model.structure,
-        lags=(int(lags[0]), int(lags[1])) if model.structure == "lagged" else (4, 4),
+        structure=structure,
+        lags=(int(lags[0]), int(lags[1])) if structure == "lagged" else (4, 4),
         feedthrough=bool(model.feedthrough),
         nonlinear_output=bool(model.nonlinear_output),
         term_selection=model.term_selection,

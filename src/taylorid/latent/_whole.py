@@ -2,8 +2,9 @@
 budget, and a short record's order chosen among whole fits.
 
 `TaylorIOModel.fit` hands its records here. One fit runs (`TaylorIOModel._fit_once`);
-on a short record, whole fits at higher orders follow (`ascend_order`), all under the
-fit's one time budget (`time_budget`). The warnings are those of the model returned,
+on a short record, whole fits at higher orders follow (`ascend_order`); where the state
+form does not beat its floor, the lagged form is fitted too (`choose_form`); all under
+the fit's one time budget (`time_budget`). The warnings are those of the model returned,
 re-raised at the caller's line once the fit is over, and re-raised as well when it fails.
 """
 
@@ -15,6 +16,7 @@ from typing import Any
 
 from ..utils._progress import progress_to, say
 from ._budget import say_budget, time_budget
+from ._forms import choose_form, tries_lagged
 from ._short import ascend_order, is_short
 
 __all__ = ["fit_whole"]
@@ -35,9 +37,11 @@ def fit_whole(
         ):
             warnings.simplefilter("always")
             model._fit_once(u, y, init_system=init_system, **args)
+            fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
             if is_short(model, init_system):  # a short record's order: among whole fits
-                fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
                 caught[:] = ascend_order(model, list(caught), fit, t_start)
+            if tries_lagged(model, init_system):  # the state form lost to its floor
+                caught[:] = choose_form(model, list(caught), fit, t_start)
             say_budget(model.diagnostics_, ledger)
             chosen = model.diagnostics_.get("selection", {}).get("chosen", "the given system")
             say("done", chosen=chosen, seconds=time.perf_counter() - t_start)
