@@ -1,6 +1,8 @@
 """Input-output fit against a plain NumPy polynomial NARX, in one process: where the time goes.
 
-Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``):
+Silverbox's estimation record (``--data``, default ``../shared/data/silverbox``) and
+Wiener-Hammerstein 2009's (``--wiener-hammerstein``; 100,000 samples), each with the
+share of the fit's seconds that went to the start, each candidate and pruning:
 
 - the baseline, a NumPy polynomial NARX: 4 output and 4 input lags plus ``u[k]``,
   every monomial up to degree 3 over the 9 regressors (220 columns), one
@@ -29,6 +31,7 @@ import os
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +59,51 @@ def narx_fit(u: np.ndarray, y: np.ndarray) -> float:
     return best
 
 
+def shares(model: TaylorIOModel, t_fit: float) -> list[tuple[str, float]]:
+    """Where the fit's seconds went: the start (order search included), each candidate,
+    pruning, and the rest (the floor, the standard errors, a short record's orders)."""
+    d = model.diagnostics_
+    parts = [("start (orders, block rows, the chosen order's refinements)",
+              float(d["initialisation_seconds"]))]  # fmt: skip
+    refined_at_start = set(d.get("order_refinement", {}).get(str(model.n_states_), {}))
+    for name, cand in d["candidates"].items():
+        if "pruned" in name:
+            continue
+        if name in refined_at_start:
+            continue  # refined in the start, counted there
+        parts.append((name, float(cand["seconds"])))
+    parts.append(("pruning", float(d.get("pruning", {}).get("seconds", 0.0))))
+    parts.append(("the rest", t_fit - sum(v for _, v in parts)))
+    return parts
+
+
+def measure(name: str, folder: Path, t_narx_of: Any) -> tuple:
+    """The whole automatic fit of benchmark ``name`` against the NumPy NARX on its record."""
+    bench = load_benchmark(name, folder)
+    u = np.concatenate([r.u[:, 0] for r in bench.train])
+    y = np.concatenate([r.y[:, 0] if r.y.ndim > 1 else r.y for r in bench.train])
+    t_narx = t_narx_of(u, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        model = TaylorIOModel(degrees=(1, 2, 3), **SHARED).fit(
+            [r.u for r in bench.train], [r.y for r in bench.train], dt=bench.ts
+        )
+        t_fit = time.perf_counter() - t0
+    chosen = model.diagnostics_["selection"]["chosen"]
+    print(f"\n{name}: samples {len(y)}, order chosen {model.n_states_}, parameters "
+          f"{model.form_.n_params}, chosen {chosen!r}")  # fmt: skip
+    print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
+    print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
+    print(f"{'part of the fit':>60}  seconds   share")
+    for part, sec in shares(model, t_fit):
+        print(f"{part[:60]:>60} {sec:8.1f} {sec / t_fit:7.1%}")
+    race = model.diagnostics_["selection"].get("race", {})
+    stopped = {k: v["stopped"] for k, v in race.items() if v.get("stopped")}
+    print(f"stopped by the race: {stopped or 'none'}")
+    return model, u, y, t_narx, bench
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "silverbox"
@@ -64,27 +112,21 @@ def main() -> None:
         "--state-only", action="store_true", help="skip the lagged form's two fits (7 min)"
     )
     ap.add_argument("--bouc-wen", default=str(default.parent / "bouc_wen"), help="its folder")
+    ap.add_argument(
+        "--wiener-hammerstein",
+        default=str(default.parent / "wiener_hammerstein_2009"),
+        help="the Wiener-Hammerstein 2009 folder (its fit takes about 4 minutes)",
+    )
+    ap.add_argument("--skip-wh", action="store_true", help="leave Wiener-Hammerstein out")
     args = ap.parse_args()
     folder = Path(args.data)
     if not folder.is_dir():
         print(f"skipped: no Silverbox data at {folder} (give --data)")
         return
-    bench = load_benchmark("silverbox", folder)
-    u, y = bench.train[0].u[:, 0], bench.train[0].y
-    t_narx = narx_fit(u, y)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
-        model = TaylorIOModel(degrees=(1, 2, 3), **SHARED).fit(u, y, dt=bench.ts)
-        t_fit = time.perf_counter() - t0
-    print(f"samples {len(y)}, order chosen {model.n_states_}, parameters {model.form_.n_params}")
-    print(f"OPENBLAS_THREAD_TIMEOUT={os.environ.get('OPENBLAS_THREAD_TIMEOUT', 'unset')}")
-    print(f"NumPy NARX lstsq (220 columns), best of 3: {t_narx:.2f} s")
-    print(f"TaylorIOModel fit: {t_fit:.1f} s = {t_fit / t_narx:.1f} x the NARX lstsq")
+    print(f"OPENBLAS_THREAD_TIMEOUT={os.environ.get('OPENBLAS_THREAD_TIMEOUT', 'unset')}, "
+          f"kernel: {active_kernel()}")  # fmt: skip
+    model, u, y, t_narx, bench = measure("silverbox", folder, narx_fit)
     d = model.diagnostics_
-    print(f"kernel: {active_kernel()}; start (orders, horizons, states, and the linear and "
-          "Taylor models of the chosen order and the next, refined: the chosen order's are "
-          f"its candidates below): {d['initialisation_seconds']:.1f} s")  # fmt: skip
     print(f"{'candidate':>26}  stage  window  windows  iterations  jacobians  s/iteration  seconds")
     for name, cand in d["candidates"].items():
         for i, st in enumerate(cand["stages"]):
@@ -124,6 +166,12 @@ def main() -> None:
     print(f"the order given ({model.n_states_}), the linear and cubic candidates only (no "
           f"branches, hysteresis, pruning): {t_two:.1f} s = {t_two / t_narx:.1f} x the NARX "
           f"lstsq; chosen {two.diagnostics_['selection']['chosen']!r}")  # fmt: skip
+    wh = Path(args.wiener_hammerstein)
+    if not args.skip_wh:
+        if wh.is_dir():
+            measure("wiener_hammerstein_2009", wh, narx_fit)
+        else:
+            print(f"Wiener-Hammerstein skipped: no data at {wh} (give --wiener-hammerstein)")
     bouc_wen(Path(args.bouc_wen))
     if not args.state_only:
         lagged(u, y, bench, t_narx)

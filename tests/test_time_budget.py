@@ -91,7 +91,10 @@ def test_a_budget_the_fit_never_reaches_changes_nothing(record, monkeypatch):
     monkeypatch.setattr(_budget, "clock", lambda: 0.0)
     budgeted, warned = _fit(u, y, **params, time_budget=1.0)
     np.testing.assert_array_equal(budgeted.theta_, free.theta_)
-    assert budgeted.diagnostics_["selection"] == free.diagnostics_["selection"]
+    a, b = (dict(m.diagnostics_["selection"]) for m in (budgeted, free))
+    for sel in (a, b):  # the race's seconds are the machine's; its stages and stops are not
+        sel["race"] = {k: (v["stages"], v["stopped"]) for k, v in sel["race"].items()}
+    assert a == b
     assert budgeted.diagnostics_["time_budget"]["skipped"] == [] and not warned
     assert "time_budget" not in free.diagnostics_
 

@@ -29,7 +29,7 @@ Examples
 False
 >>> ledger is None
 True
->>> with time_budget(0.0) as ledger:
+>>> with time_budget(1e-9) as ledger:  # spent at the first check
 ...     out_of_time("pruning")
 True
 >>> ledger.report()["skipped"]
