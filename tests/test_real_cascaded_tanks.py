@@ -43,3 +43,7 @@ def test_cascaded_tanks_state_form_loses_to_its_arx_so_the_lagged_form_is_fitted
     assert "linear" in model.candidates_  # the state form's candidates stay, under their names
     assert floor["beaten"] and not said
     assert np.isfinite(floor["arx"]["held_out_mse"]) and floor["mean"] > floor["model"]
+    # the state form's own model stays a candidate, itself and not the lagged one
+    state = model.candidates_[sel["state_chosen"]]
+    assert state is not model and not state.diagnostics_["selection"]["chosen"].startswith("lag")
+    assert state.n_states_ == 3

@@ -17,12 +17,13 @@ the held-out blocks, and on Silverbox the lagged fit cost 121 s against the stat
 form's 22 s and diverged on the arrow's extrapolation.
 
 Every lagged fit's candidates join the selection's table under ``"lagged (na, nb): "``
-names; ``diagnostics_["selection"]["forms"]`` gives each form's best held-out error and
-``["form"]`` the form chosen.
+names; ``diagnostics_["selection"]["forms"]`` gives each form's best held-out error,
+``["form"]`` the form chosen and ``["state_chosen"]`` the state form's own winner.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 import warnings
 from collections.abc import Callable
@@ -93,9 +94,11 @@ def choose_form(model: Any, caught: list, refit: Callable[[Any], None], t_start:
         forms[label] = float(other.diagnostics_["held_out_mse"])
         fits[label] = (other, list(more))
     best = min(fits, key=lambda k: forms[k], default=None)
-    state = {k: getattr(model, k) for k in ("diagnostics_", "candidates_")}
     won = best is not None and forms[best] < FORM_MARGIN * state_err
-    if won:
+    state = {k: getattr(model, k) for k in ("diagnostics_", "candidates_")}
+    if won:  # the state form's own model stays among the candidates, as a model of its own
+        kept = copy.copy(model)
+        state["candidates_"] = {k: kept if v is model else v for k, v in model.candidates_.items()}
         take_fit(model, fits[best][0])
         caught = fits[best][1]
     _merge(model, state, fits, forms, best if won else "state")
@@ -131,6 +134,7 @@ def _merge(model: Any, state: dict, fits: dict, forms: dict, chosen: str) -> Non
         model.candidates_.update({prefix + k: v for k, v in other.candidates_.items()})
     sel["forms"] = forms
     sel["form"] = chosen
+    sel["state_chosen"] = state["diagnostics_"]["selection"]["chosen"]  # the state form's best
 
 
 def _prefix(sel: dict, diag: dict, model: Any, prefix: str) -> None:
