@@ -30,6 +30,7 @@ docs: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
 	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_fit.py
+	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_stages.py
 	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_scale.py --samples 1e6
 
 clean:
