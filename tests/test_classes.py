@@ -359,3 +359,52 @@ def test_a_short_record_the_state_form_cannot_fit_gets_the_lagged_form(seed):
     theirs = _later_nrmse(state, later_u, later_y)
     assert ours < 0.8 * (theirs if np.isfinite(theirs) else np.inf), (ours, theirs)
     assert ours < 0.8 * _later_nrmse(model.candidates_["linear"], later_u, later_y)
+
+
+def _axis(r: np.ndarray, seed: int, dt: float = 0.01, noise: float = 0.002) -> np.ndarray:
+    """A positioning axis (an integrator, no spring) under a PD loop, with Coulomb, viscous
+    and Stribeck friction (`_friction_mass_record`'s): the reference in, the position out."""
+    rng = np.random.default_rng(seed)
+    fc, fs, vs, c, kp, kd = 0.4, 0.6, 0.1, 0.3, 4.0, 1.0
+    x = v = 0.0
+    y, h = np.empty(len(r)), dt / 10
+    for i in range(len(r)):
+        y[i] = x
+        for _ in range(10):
+            friction = (fc + (fs - fc) * np.exp(-((v / vs) ** 2))) * np.tanh(v / 0.002) + c * v
+            v += h * (kp * (r[i] - x) - kd * v - friction)
+            x += h * v
+    return y + noise * rng.normal(size=len(r))
+
+
+def _moves(n: int, seed: int) -> np.ndarray:
+    """A reference that moves from where it is, held 40 to 160 samples."""
+    rng = np.random.default_rng(seed)
+    levels = np.cumsum(rng.uniform(-1, 1, n // 20 + 1))
+    return np.repeat(levels, rng.integers(40, 160, len(levels)))[:n]
+
+
+@pytest.mark.parametrize(
+    "seed",
+    [
+        1,
+        2,
+        pytest.param(
+            3,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="the order search takes 11 states and a hysteresis state: 0.066 on "
+                "later data against its linear model's 0.020",
+            ),
+        ),
+    ],
+)
+def test_a_positioning_axis_with_stribeck_friction_beats_its_linear_model_on_later_data(seed):
+    """4,000 samples of the axis under its PD loop; later data another reference's 4,000
+    samples. Measured NRMSE: 0.0127 against its linear model's 0.0382 (seed 1), 0.0015
+    against 0.0908 (seed 2), both with two states and tanh branches; seed 3 fails."""
+    r = _moves(4000, seed)
+    model = _auto(r, _axis(r, seed + 1))
+    later = _moves(4000, 50 + seed)
+    err, err_lin = _against_linear(model, later, _axis(later, 60 + seed, noise=0.0))
+    assert err < 0.5 * err_lin, (err, err_lin)
