@@ -122,6 +122,13 @@ def duffing_map():
     return _duffing_map
 
 
+@pytest.fixture(scope="session")
+def duffing_record():
+    """``(u, y)``: 1,500 samples of `_duffing_map` under a Gaussian input (seed 8)."""
+    u = 0.3 * np.random.default_rng(8).normal(size=1500)
+    return u, _duffing_map(u)
+
+
 def _bouc_wen_record(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndarray]:
     """The Bouc-Wen oscillator of the benchmark (its constants), a random-phase multisine of
     5 to 150 Hz and 50 N RMS in, the displacement out with 1 % noise. The hysteresis is a

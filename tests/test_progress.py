@@ -3,17 +3,14 @@
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 import taylorid as ti
 
 
 @pytest.fixture(scope="module")
-def record(duffing_map):
-    rng = np.random.default_rng(8)
-    u = 0.3 * rng.normal(size=1500)
-    return u, duffing_map(u)
+def record(duffing_record):
+    return duffing_record
 
 
 def test_a_fit_reports_each_stage_of_each_candidate_then_the_winner(record):

@@ -14,10 +14,8 @@ from taylorid.latent import _budget
 
 
 @pytest.fixture(scope="module")
-def record(duffing_map):
-    rng = np.random.default_rng(8)
-    u = 0.3 * rng.normal(size=1500)
-    return u, duffing_map(u)
+def record(duffing_record):
+    return duffing_record
 
 
 def _clock(readings):
