@@ -99,6 +99,7 @@ def choose_form(model: Any, caught: list, refit: Callable[[Any], None], t_start:
     if won:  # the state form's own model stays among the candidates, as a model of its own
         kept = copy.copy(model)
         state["candidates_"] = {k: kept if v is model else v for k, v in model.candidates_.items()}
+        kept.candidates_ = state["candidates_"]
         take_fit(model, fits[best][0])
         caught = fits[best][1]
     _merge(model, state, fits, forms, best if won else "state")
