@@ -10,11 +10,13 @@ free run. It is returned where it is below `FORM_MARGIN` times the state form's
 error: in a near tie the state form stays, with its few states, and a figure does not
 flip between the forms with the rounding of a BLAS.
 
-Where the state form beats its floor, the lagged form is not fitted: on every record
-measured here where the state form beat its ARX (Silverbox, Bouc-Wen, EMPS, DaISy, a
-3-state actuator and a polynomial NARX of 400 samples), it also beat the lagged form on
-the held-out blocks, and on Silverbox the lagged fit cost 121 s against the state
-form's 22 s and diverged on the arrow's extrapolation.
+Where the state form beats its floor, the lagged form is not fitted. There it won or
+tied on the held-out blocks on every record measured here but one (DaISy 1.2e-4 against
+4.3e-4; a 3-state actuator on two seeds; a 400-sample polynomial NARX on one seed): on
+that NARX's other seed the lagged form was 14 % lower, and also better on later data
+(NRMSE 0.022 against 0.029), a gain this rule leaves. What it saves: on Silverbox the
+lagged fit cost 121 s against the state form's 22 s, and its free run diverged on the
+arrow's extrapolation, where the state form's is the best published figure.
 
 Every lagged fit's candidates join the selection's table under ``"lagged (na, nb): "``
 names; ``diagnostics_["selection"]["forms"]`` gives each form's best held-out error,
