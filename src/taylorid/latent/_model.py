@@ -143,8 +143,8 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         scaled by this factor (``diagnostics_["stress_test"]``); ``None`` skips it.
     time_budget : float or None, default None
         Seconds the fit may spend on what it can do without (`taylorid.latent._budget`:
-        the next order, each round, the later candidates, pruning, higher orders, the
-        standard errors), in that order; what it skipped is in
+        the next order, each round, the later candidates, pruning, the standard errors,
+        higher orders, the lagged form), in that order; what it skipped is in
         ``diagnostics_["time_budget"]``, with a `BudgetWarning`. None: no limit.
 
     Attributes
