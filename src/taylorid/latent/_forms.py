@@ -27,12 +27,11 @@ from __future__ import annotations
 
 import copy
 import time
-import warnings
 from collections.abc import Callable
 from typing import Any
 
 from ._budget import out_of_time
-from ._short import take_fit
+from ._short import fit_sibling, take_fit
 
 __all__ = ["FORM_MARGIN", "LAGS", "choose_form", "tries_lagged"]
 
@@ -85,16 +84,11 @@ def choose_form(model: Any, caught: list, refit: Callable[[Any], None], t_start:
         label = _label(lags)
         if out_of_time(f"the {label} form"):
             break
-        params = {**model.get_params(), "structure": "lagged", "lags": lags}
-        other = type(model)(**{**params, "hysteresis": False})
-        with warnings.catch_warnings(record=True) as more:
-            warnings.simplefilter("always")
-            try:
-                refit(other)
-            except (ValueError, ArithmeticError):  # lags the record cannot carry
-                continue
-        forms[label] = float(other.diagnostics_["held_out_mse"])
-        fits[label] = (other, list(more))
+        fitted = fit_sibling(model, refit, structure="lagged", lags=lags, hysteresis=False)
+        if fitted is None:  # lags the record cannot carry
+            continue
+        forms[label] = float(fitted[0].diagnostics_["held_out_mse"])
+        fits[label] = fitted
     best = min(fits, key=lambda k: forms[k], default=None)
     won = best is not None and forms[best] < FORM_MARGIN * state_err
     state = {k: getattr(model, k) for k in ("diagnostics_", "candidates_")}

@@ -131,24 +131,25 @@ def refine_and_select(
         kinds = branch_kinds(s, r)
         V = plan.branch_directions[:, np.arange(len(kinds)) % r]
     for base, form, theta, ridge in bases:
-        if out_of_time(f"the candidate {base + ' + ' + describe_branches(kinds)!r}"):
+        name = f"{base} + {describe_branches(kinds)}"
+        if out_of_time(f"the candidate {name!r}"):
             continue  # its start costs held-out runs too
         bform, btheta = _branch_start(form, theta, kinds, V, plan, table[base]["held_out_mse"])
         if ridge is not None:  # the Taylor terms keep their penalty; the branches go free
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(bform.n_params - form.n_params)])
-        candidate(f"{base} + {describe_branches(kinds)}", bform, btheta, ridge, warm)  # warm start
+        candidate(name, bform, btheta, ridge, warm)  # warm start
     short = {}  # hysteresis candidates that did not halve the error of the one they extend
     best = _branch_bases(s, refined, ridges, table, passed, s.hysteresis)[-1:]
     for base, form, theta, ridge in best:  # the best so far: on the linear model where others
         # won, it never won on the four benchmarks and costs a refinement (Silverbox, 13 s)
         if form.lib_f.terms_ or form.lib_g.terms_:
             continue  # extra terms (Python callables) have no place for the loop's state
-        if out_of_time(f"the candidate {base + ' + hysteresis state'!r}"):
+        name = f"{base} + hysteresis state"  # in the race to halve its base's error
+        if out_of_time(f"the candidate {name!r}"):
             continue
         hform, htheta, hplan = _hysteresis_start(form, theta, plan, table[base]["held_out_mse"])
         if ridge is not None:
             ridge = (ridge[0], np.r_[ridge[1], np.zeros(hform.n_params - form.n_params)])
-        name = f"{base} + hysteresis state"  # in the race to halve its base's error
         candidate(name, hform, htheta, ridge, warm, hplan, OVERRULE * table[base]["held_out_mse"])
         e, e_base = table[name]["held_out_mse"], table[base]["held_out_mse"]
         if not (e_base > EXACT and e < OVERRULE * e_base):  # halved, and above rounding

@@ -26,7 +26,7 @@ from ._budget import out_of_time
 from ._order import ORDER_SAMPLES
 from ._settings import OVERRULE
 
-__all__ = ["MAX_STEPS", "SHORT_RECORD", "ascend_order", "is_short", "take_fit"]
+__all__ = ["MAX_STEPS", "SHORT_RECORD", "ascend_order", "fit_sibling", "is_short", "take_fit"]
 
 #: A record of at most this many estimation samples is short (the DaISy arm's 512, the
 #: cascaded tanks' 1,024 are); longer ones keep the order search's choice.
@@ -67,22 +67,33 @@ def ascend_order(model: Any, caught: list, refit: Callable[[Any], None], t_start
             break
         if out_of_time(f"the whole fit at {k} states"):
             break
-        other = type(model)(**{**model.get_params(), "n_states": k})
-        with warnings.catch_warnings(record=True) as more:
-            warnings.simplefilter("always")
-            try:
-                refit(other)
-            except (ValueError, ArithmeticError):  # an order the data cannot carry
-                break
+        fitted = fit_sibling(model, refit, n_states=k)
+        if fitted is None:  # an order the data cannot carry
+            break
+        other, more = fitted
         table[str(k)] = float(other.diagnostics_["held_out_mse"])
         if not table[str(k)] < OVERRULE * best.diagnostics_["held_out_mse"]:
             break
-        best, best_caught = other, list(more)
+        best, best_caught = other, more
     if best is not model:
         take_fit(model, best)
     model.diagnostics_["order_ascent"] = table
     model.diagnostics_["fit_seconds"] = time.perf_counter() - t_start
     return best_caught
+
+
+def fit_sibling(model: Any, refit: Callable[[Any], None], **params: Any) -> tuple[Any, list] | None:
+    """Another estimator of ``model``'s parameters but ``params``, fitted by ``refit`` on
+    the same records, with the warnings its fit raised; None where the data cannot carry
+    it (a `ValueError` or an `ArithmeticError`)."""
+    other = type(model)(**{**model.get_params(), **params})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            refit(other)
+        except (ValueError, ArithmeticError):
+            return None
+    return other, list(caught)
 
 
 def take_fit(model: Any, other: Any) -> None:
