@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from taylorid import TaylorIOModel, metrics
+from taylorid import load_model as ti_load
 
 
 def _closed_loop(K: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -332,7 +333,7 @@ def _hydraulic(u: np.ndarray, seed: int, noise: float = 0.03) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", [1, 6])
-def test_a_short_record_the_state_form_cannot_fit_gets_the_lagged_form(seed):
+def test_a_short_record_the_state_form_cannot_fit_gets_the_lagged_form(seed, tmp_path):
     """250 samples of the hydraulic actuator (held steps of 4): the state form does not
     beat its ARX on the held-out blocks, so the lagged form is fitted too and returned.
     On later data it beats both the state form's model and its linear model: measured
@@ -359,6 +360,11 @@ def test_a_short_record_the_state_form_cannot_fit_gets_the_lagged_form(seed):
     theirs = _later_nrmse(state, later_u, later_y)
     assert ours < 0.8 * (theirs if np.isfinite(theirs) else np.inf), (ours, theirs)
     assert ours < 0.8 * _later_nrmse(model.candidates_["linear"], later_u, later_y)
+    model.save(tmp_path / "m.json")  # the form chosen reads back and runs the same
+    back = ti_load(tmp_path / "m.json")
+    assert back.diagnostics_["selection"]["form"] == sel["form"]
+    np.testing.assert_array_equal(back.predict(later_u, later_y, init_window=50),
+                                  model.predict(later_u, later_y, init_window=50))  # fmt: skip
 
 
 def _axis(r: np.ndarray, seed: int, dt: float = 0.01, noise: float = 0.002) -> np.ndarray:
