@@ -18,6 +18,7 @@ from ..simulation._linear import (
 )
 from ..simulation._windows import window_mse
 from ..structures import StateSpaceStructure
+from ._blocks import CASCADE, wiener_hammerstein_start
 from ._settings import FitPlan, Settings
 from ._stages import start_excerpt
 
@@ -52,17 +53,22 @@ MAX_TAYLOR_PARAMETERS = 2000
 def taylor_start(
     s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], est: list, states: list, prep: Any
 ) -> tuple[StateSpaceStructure, np.ndarray, dict[str, Any]]:
-    """The structure of ``degs`` and its start: the linear model, or least squares on the
-    smoothed states (discrete time), whichever simulates the held-out windows better."""
+    """The structure of ``degs`` and its start: the linear model, least squares on the
+    smoothed states (discrete time) or the Wiener-Hammerstein split of the linear model
+    (`wiener_hammerstein_start`: one input and output, discrete time), whichever
+    simulates the held-out windows best."""
     form, theta = state_form(s, lin, degs, s.extra_terms)
     starts = {"linear": theta}
+    info: dict[str, Any] = {}
     if s.time == "discrete":
-        starts["least squares on smoothed states"] = states_least_squares(
-            s, form, start_excerpt(est), states
-        )
+        head = start_excerpt(est)
+        starts["least squares on smoothed states"] = states_least_squares(s, form, head, states)
+        blocks = wiener_hammerstein_start(form, theta, lin, head, degs)
+        if blocks is not None:
+            starts[CASCADE], info["wiener_hammerstein"] = blocks
     scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
     start = min(scores, key=lambda k: scores[k])
-    return form, starts[start], {"held_out_mse": scores, "chosen": start}
+    return form, starts[start], {"held_out_mse": scores, "chosen": start, **info}
 
 
 def data_poor(form: StateSpaceStructure, plan: FitPlan) -> bool:
