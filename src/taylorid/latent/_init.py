@@ -22,6 +22,7 @@ from ..simulation._linear import (
 )
 from ..structures import StateSpaceStructure
 from ..utils._progress import say
+from ._blocks import CASCADE
 from ._budget import out_of_time
 from ._order import (
     AUTO_ORDER_MAX,
@@ -122,6 +123,11 @@ def init_state(
     form, start, diag["initialisation"] = order.taylor or taylor_start(
         s, lin, degs, est, states, prep
     )
+    blocks = diag["initialisation"].get("wiener_hammerstein")
+    if prep.branch_directions is not None and diag["initialisation"]["chosen"] == CASCADE:
+        # the cascade's internal signal is where its static nonlinearity's branch belongs
+        v = np.asarray(blocks["internal_signal"])[:, None]
+        prep.branch_directions = np.hstack([prep.branch_directions, v])
     only_linear = {"linear": state_form(s, lin, (), ())}
     prep.refined.update(order.refined)  # refined already, when the order was chosen
     if len(degs) > 1:  # if no Taylor candidate beats the linear one: all degrees but the top
