@@ -141,3 +141,32 @@ def test_a_wiener_hammerstein_circuit_gets_a_cascade_start_and_beats_its_linear_
         for m in (model, model.candidates_["linear"])
     ]
     assert later[0] < 0.2 * later[1], later
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_cascade_with_a_smooth_nonlinearity_starts_from_its_split_and_reaches_the_noise(seed):
+    # the class the start is for: a static polynomial between a resonant pair and a first-
+    # order lag, 4,000 samples, 2 % output noise. Measured (seeds 1, 2, 3): the order search
+    # finds the 3 states; the split (2 poles, then 1) starts at held-out 0.00050, against
+    # 0.0016 for the smoothed states' least squares and 0.047 for the linear model; its
+    # internal signal is the fourth branch direction; later data's NRMSE 0.020 (the noise's
+    # own) against 0.16 to 0.20 for the linear model
+    rng = np.random.default_rng(seed)
+    u = 0.4 * rng.standard_normal(6000)
+    v = sig.lfilter(*G1, u)
+    y = sig.lfilter(*G2, v + 0.3 * v**2 - 0.25 * v**3)
+    y = y + 0.02 * y.std() * rng.standard_normal(len(y))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = TaylorIOModel().fit(u[:4000], y[:4000])
+    init = model.diagnostics_["initialisation"]
+    assert init["chosen"] == _blocks.CASCADE, init["held_out_mse"]
+    split = init["wiener_hammerstein"]
+    assert (split["poles_first"], split["poles_second"]) == (2, 1), split
+    assert "linear + 4 tanh branches" in model.diagnostics_["selection"]["held_out_mse"]
+    later = [
+        float(metrics.nrmse(y[4050:, None], m.predict(u[4000:], y[4000:], init_window=50)[50:])[0])
+        for m in (model, model.candidates_["linear"])
+    ]
+    assert later[0] < 0.023, later  # the noise is 0.020 of the output's deviation
+    assert later[0] < 0.15 * later[1], later
