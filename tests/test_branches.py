@@ -73,13 +73,15 @@ def _check_exact(form, theta, x0, u):
 
 
 @pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
-@pytest.mark.parametrize("kinds", [("tanh", "tanh"), ("abs_times", "sin", "cos")], ids=str)
+@pytest.mark.parametrize(
+    "kinds", [("tanh", "tanh"), ("abs_times", "sin", "cos"), ("softplus", "tanh")], ids=str
+)
 def test_the_sensitivities_are_exact(kinds, continuous):
     _check_exact(*_branched(kinds, continuous))
 
 
 @pytest.mark.parametrize("feedthrough", [False, True], ids=["lagged", "lagged-feedthrough"])
-@pytest.mark.parametrize("kinds", [("tanh", "tanh"), ("abs_times", "sin")], ids=str)
+@pytest.mark.parametrize("kinds", [("tanh", "tanh"), ("abs_times", "sin"), ("softplus",)], ids=str)
 def test_lagged_branches_have_exact_sensitivities(kinds, feedthrough):
     form, theta, x0, u = _lagged_branched(kinds, feedthrough)
     assert isinstance(form, BranchedLaggedStructure) and form.n_params == len(theta)
@@ -99,7 +101,8 @@ def test_lagged_branches_have_exact_sensitivities(kinds, feedthrough):
 @pytest.mark.parametrize("continuous", [False, True], ids=["discrete", "continuous"])
 def test_the_compiled_kernel_gives_the_numpy_jacobian(continuous, kernels_agree):
     kernels_agree(*_branched(("tanh",) * 3, continuous, seed=1))
-    assert not kernel_applies(_branched(("abs",), continuous)[0])  # only tanh is compiled
+    kernels_agree(*_branched(("softplus", "tanh", "softplus"), continuous, seed=3))
+    assert not kernel_applies(_branched(("abs",), continuous)[0])  # tanh, softplus compiled
 
 
 @pytest.mark.parametrize("feedthrough", [False, True], ids=["lagged", "lagged-feedthrough"])
@@ -112,7 +115,8 @@ def test_the_compiled_kernel_gives_the_numpy_jacobian_of_the_lagged_form(
     plain = LaggedStructure(form.na, form.nb, form.m, form.p, form.lib, Theta, form.free,
                             feedthrough=feedthrough)  # fmt: skip
     kernels_agree(plain, plain.pack(Theta), x0, u)  # and without
-    assert not kernel_applies(_lagged_branched(("abs",), feedthrough)[0])  # only tanh
+    kernels_agree(*_lagged_branched(("softplus", "tanh"), feedthrough, seed=4))
+    assert not kernel_applies(_lagged_branched(("abs",), feedthrough)[0])  # tanh, softplus
 
 
 def test_zero_weights_leave_the_model_it_extends():

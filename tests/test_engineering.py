@@ -180,6 +180,34 @@ def test_the_lagged_form_exports_to_python_and_c(feedthrough, duffing_map, tmp_p
         np.testing.assert_allclose(go, system.g(0, x, uk), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.filterwarnings("ignore::UserWarning")  # a short fit, refined 5 iterations
+def test_a_softplus_branch_exports_to_python_c_and_latex_and_reads_back(duffing_map, tmp_path):
+    # a hinge, the smooth clip of a saturation: its C form must not overflow where the
+    # exponential would (the argument 800 below)
+    u = 0.3 * np.random.default_rng(3).normal(size=1500)
+    fit = ti.TaylorIOModel(n_states=2, degrees=(1,), branches=("softplus",), max_iter=5)
+    fit.fit(u, duffing_map(u))
+    model = fit.candidates_["linear + 1 softplus branch"]
+    system = model.system_
+    assert "\\operatorname{softplus}(" in system.equations("latex")
+    namespace: dict = {}
+    exec(compile(system.equations("python"), "softplus.py", "exec"), namespace)
+    so, vec = _compile(system.equations("c"), tmp_path)
+    v = model.form_.branches(model.theta_)[1][:2, 0]  # the direction's weights of the states
+    far = np.r_[800.0 * v / (v @ v), 0.0]  # a state where the argument is about 800
+    for z in [*np.random.default_rng(5).normal(size=(5, 3)), far]:
+        x, uk = z[:2].copy(), z[2:].copy()
+        want = system.f(0, x, uk)
+        assert np.all(np.isfinite(want))
+        np.testing.assert_allclose(namespace["f"](0, x, uk), want, rtol=1e-12, atol=1e-12)
+        fo = np.zeros(2)
+        so.f(x.ctypes.data_as(vec), uk.ctypes.data_as(vec), fo.ctypes.data_as(vec))
+        np.testing.assert_allclose(fo, want, rtol=1e-12, atol=1e-12)
+    ti.save_model(model, tmp_path / "s.json")
+    back = ti.load_model(tmp_path / "s.json")
+    np.testing.assert_array_equal(back.predict(u, duffing_map(u)), model.predict(u, duffing_map(u)))
+
+
 _OBSERVER_HARNESS = """#include "taylorid_model.h"
 void run(int K, const double *u, const double *y, const double *x0, double *yhat)
 {
@@ -197,8 +225,9 @@ void run(int K, const double *u, const double *y, const double *x0, double *yhat
 
 @pytest.fixture(scope="module")
 def observer_models(io_model, duffing_map):
-    """The fixture's discrete Taylor model, a continuous-time one, and one with an abs
-    branch and a hysteresis state (every function the complex step must continue)."""
+    """The fixture's discrete Taylor model, a continuous-time one, and one with abs and
+    softplus branches and a hysteresis state (every function the complex step must
+    continue)."""
     model, _, _, u, y = io_model
     rng = np.random.default_rng(4)
     v = 0.3 * rng.normal(size=800)
@@ -207,7 +236,12 @@ def observer_models(io_model, duffing_map):
         n_states=2, degrees=(1, 3), time="continuous", max_iter=3, prune=False
     ).fit(v, w, dt=0.5)
     hyst = ti.TaylorIOModel(
-        n_states=2, degrees=(1,), branches=("tanh", "abs"), hysteresis=True, max_iter=3, prune=False
+        n_states=2,
+        degrees=(1,),
+        branches=("tanh", "abs", "softplus"),
+        hysteresis=True,
+        max_iter=3,
+        prune=False,
     ).fit(v, w)
     hyst = next(m for name, m in hyst.candidates_.items() if "hysteresis" in name)
     return {

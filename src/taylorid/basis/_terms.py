@@ -9,7 +9,9 @@ back as code: a file names a registered kind, never a function.
 
 The paper's friction structure is here: ``sign`` (Coulomb), ``tanh`` (a smooth
 sign, ``tanh(v/s)``), ``abs``, ``abs_times`` (``v|v|``, quadratic drag) and the
-periodic ``sin``/``cos`` (a pendulum's gravity).
+periodic ``sin``/``cos`` (a pendulum's gravity). ``softplus`` (``log(1 + e^(v/s))``, a
+smoothed ``max(v/s, 0)`` with its corner ``s`` wide) is a hinge: beside the linear part, a
+smooth clip, such as a tank's level at its overflow.
 """
 
 from __future__ import annotations
@@ -153,6 +155,11 @@ _builtin("abs", lambda v, s: np.abs(v), lambda v, s: np.sign(v), scaled=False)
 _builtin("sin", lambda v, s: np.sin(v / s), lambda v, s: np.cos(v / s) / s)
 _builtin("cos", lambda v, s: np.cos(v / s), lambda v, s: -np.sin(v / s) / s)
 _builtin("abs_times", lambda v, s: v * np.abs(v), lambda v, s: 2.0 * np.abs(v), scaled=False)
+_builtin(
+    "softplus",
+    lambda v, s: np.logaddexp(0.0, v / s),
+    lambda v, s: 0.5 * (1.0 + np.tanh(0.5 * v / s)) / s,  # the logistic, without overflow
+)
 
 
 @dataclass(frozen=True)

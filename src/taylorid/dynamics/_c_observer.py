@@ -48,7 +48,7 @@ def _complex(code: str, name: str) -> str:
     code = re.sub(r"\bfabs\(", "taylorid_cabs(", code)
     code = code.replace("@REAL_ABS_A@", "fabs(creal(a))")
     code = re.sub(r"\bexpm1\(", "taylorid_cexpm1(", code)
-    for fn in ("tanh", "sin", "cos"):
+    for fn in ("tanh", "sin", "cos", "exp", "log"):
         code = re.sub(rf"\b{fn}\(", f"c{fn}(", code)
     head, body = code.split("{", 1)
     head = head.replace(f"void {name}(", f"void {name}c(")

@@ -1,10 +1,10 @@
 r"""A `TaylorSystem`'s equations as text, LaTeX or a Python module: one renderer, every kind.
 
-The rows of the structure's coefficient matrices over the names of the basis
-columns, with the left-hand side its sampling gives (``x'`` or ``x[k+1]``).
-Latent systems work in scaled coordinates: their inputs and outputs carry a
-``~`` (``u~ = (u - mean) / std``) and the scaling is written out, in the Python
-module as code, so ``f`` and ``g`` take and give the user's units.
+The rows of the structure's coefficient matrices over the names of the basis columns,
+with the left-hand side its sampling gives (``x'`` or ``x[k+1]``). Latent systems work
+in scaled coordinates: their inputs and outputs carry a ``~`` (``u~ = (u - mean) /
+std``) and the scaling is written out, in the Python module as code, so ``f`` and ``g``
+take and give the user's units.
 
 Names are data, never code: the Python module refers to variables by index
 (``z[0]``) and writes names only as ``repr`` literals inside comments; LaTeX
@@ -50,9 +50,8 @@ _TEX = {
 
 
 def latex_text(name: str) -> str:
-    r"""``name`` as LaTeX math: ``\text{...}`` with TeX's special characters escaped.
-
-    Control characters are dropped.
+    r"""``name`` as LaTeX math: ``\text{...}`` with TeX's special characters escaped;
+    control characters are dropped.
 
     Examples
     --------
@@ -125,8 +124,7 @@ def column_names(system: Any, lib: Any) -> list[str]:
 
 
 def branch_variables(system: Any, arg: str = "") -> list[str]:
-    """The variables a branch's direction weighs: ``[x, u]`` (at ``arg``), or the lagged
-    form's regressors."""
+    """The variables a branch's direction weighs: ``[x, u]`` (at ``arg``), or the lags'."""
     s, (xs, us) = system.structure, _variables(system)
     if system.is_lagged:
         return s.regressor_names([f"{nm}~" for nm in system.output_names], us)
@@ -136,10 +134,11 @@ def branch_variables(system: Any, arg: str = "") -> list[str]:
 #: Each term kind's form in Python and C, of its argument ``{a}``: extra terms and branches.
 _KIND_FORMS = {
     "python": {"sign": "np.sign({a})", "abs": "np.abs({a})", "abs_times": "{a}*np.abs({a})",
-               "tanh": "np.tanh({a})", "sin": "np.sin({a})", "cos": "np.cos({a})"},
+               "tanh": "np.tanh({a})", "sin": "np.sin({a})", "cos": "np.cos({a})",
+               "softplus": "np.logaddexp(0.0, {a})"},
     "c": {"sign": "(double)(({a} > 0) - ({a} < 0))", "abs": "fabs({a})",
           "abs_times": "{a}*fabs({a})", "tanh": "tanh({a})", "sin": "sin({a})",
-          "cos": "cos({a})"},
+          "cos": "cos({a})", "softplus": "(0.5*(({a}) + fabs({a})) + log(1.0 + exp(-fabs({a}))))"},
 }  # fmt: skip
 
 
@@ -225,7 +224,8 @@ def _branch_lines(system: Any, names: list[str], precision: int, latex: bool) ->
     lines = s.branch_labels(system.theta, [latex_text(nm) for nm in names], precision)
     for k, (kind, line) in enumerate(zip(s.kinds, lines, strict=True)):
         arg = line.split(" = ", 1)[1][len(kind) + 1 : -1]
-        forms = {"abs": f"\\left|{arg}\\right|", "abs_times": f"({arg})\\left|{arg}\\right|"}
+        forms = {"abs": f"\\left|{arg}\\right|", "abs_times": f"({arg})\\left|{arg}\\right|",
+                 "softplus": f"\\operatorname{{softplus}}({arg})"}  # fmt: skip
         rhs = forms.get(kind, "\\" + kind + f"({arg})")
         out.append(f"h_{{{k + 1}}} &= {rhs} \\\\")
     return out + eta

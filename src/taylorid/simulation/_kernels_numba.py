@@ -146,11 +146,11 @@ def _times(A, S, out):  # pragma: no cover (compiled)
 @nb.njit(cache=True, nogil=True, inline="always")
 def _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, A, hb, db,
           smap, hy, discrete):  # fmt: skip  # pragma: no cover
-    """``v = F phi([x, u]) + W tanh(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
+    """``v = F phi([x, u]) + W h(V'[x, u] + b)`` (+ the hysteresis ``eta`` in the last
     state's row) and, with ``jac``, its sensitivity ``dv = f_x S (+ f_theta)``, ``f_x``
     gathered in ``A`` first so that ``S`` is multiplied once; ``br`` is ``(W, V, b, offset
-    of W, of V, of b)``, ``hy`` ``(on, c, beta, gamma, offset of c, of beta)``
-    (`HystereticStructure`)."""
+    of W, of V, of b, kinds)`` (`_activation`), ``hy`` ``(on, c, beta, gamma, offset of
+    c, of beta)`` (`HystereticStructure`)."""
     n, m = x.shape[0], uk.shape[0]
     for j in range(n):
         z[j] = x[j]
@@ -179,11 +179,14 @@ def _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, z, pw, phi, dphi, br, 
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _activation(z, Vb, bb, k):  # pragma: no cover (compiled)
-    """Branch ``k``'s ``h = tanh(V_k'z + b_k)`` and its slope ``1 - h^2``."""
+def _activation(z, Vb, bb, kb, k):  # pragma: no cover (compiled)
+    """Branch ``k``'s ``h = kind(V_k'z + b_k)`` and its slope: ``tanh`` (``kb[k] == 0``,
+    slope ``1 - h^2``) or ``softplus`` (1: ``log(1 + e^a)``, slope the logistic)."""
     a = bb[k]
     for j in range(z.shape[0]):
         a += z[j] * Vb[j, k]
+    if kb[k] == 1:
+        return max(a, 0.0) + np.log1p(np.exp(-abs(a))), 0.5 * (1.0 + np.tanh(0.5 * a))
     hk = np.tanh(a)
     return hk, 1.0 - hk * hk
 
@@ -194,10 +197,10 @@ def _branches(z, smap, br, jac, v, A, hb, db):  # pragma: no cover (compiled)
     Jacobian ``A`` (as `_BranchTerms._add_branches`): ``z_j`` is the state's entry
     ``smap[j]``, or an input where that is negative; ``h`` and ``h'`` are kept in ``hb``,
     ``db`` for `_branch_params`."""
-    Wb, Vb, bb = br[0], br[1], br[2]
+    Wb, Vb, bb, kb = br[0], br[1], br[2], br[6]
     r, rows, nz = bb.shape[0], v.shape[0], z.shape[0]
     for k in range(r):
-        hk, dk = _activation(z, Vb, bb, k)
+        hk, dk = _activation(z, Vb, bb, kb, k)
         hb[k], db[k] = hk, dk
         for i in range(rows):
             v[i] += Wb[i, k] * hk
@@ -373,10 +376,10 @@ def _lagged_branches(z, smap, S, br, jac, param_jac, v, dv, vs):  # pragma: no c
     sensitivity term by term (as `_BranchTerms._add_branches`; the state kernel gathers them
     in the step's Jacobian first, `_branches`): ``z_j`` is the window's entry ``smap[j]``, or
     an input where that is negative."""
-    Wb, Vb, bb, oW, oV, ob = br
+    Wb, Vb, bb, oW, oV, ob, kb = br
     r, P, rows, nz = bb.shape[0], S.shape[1], v.shape[0], z.shape[0]
     for k in range(r):
-        hk, dk = _activation(z, Vb, bb, k)
+        hk, dk = _activation(z, Vb, bb, kb, k)
         if jac:
             for q in range(P):
                 acc = 0.0

@@ -12,7 +12,9 @@ directions and the offsets with the coefficients. ``tanh`` on a velocity-like
 direction is friction, Coulomb's smoothed with a fitted width (the direction's
 length is ``1 / epsilon``), and two of them on one direction with different widths
 give a Stribeck bump; ``tanh`` on a level is a saturation; ``abs`` with an offset is
-a dead zone's kink; ``abs_times`` is quadratic drag. The branches act in the state
+a dead zone's kink; ``abs_times`` is quadratic drag; ``softplus`` with an offset is a
+hard saturation's hinge (with a weight that cancels the slope beyond it, a clip at a
+learned level whose sharpness is the direction's length: an overflow). The branches act in the state
 equation: an output map through them would feed the input through to the output
 where the model has no feedthrough, and a latent state can carry a saturated
 output.
@@ -35,7 +37,7 @@ import numpy as np
 
 from ..basis._terms import builtin_term_kind
 from ..files._modelfile import MAX_DIMENSION, Fields
-from ._base import builtin
+from ._base import COMPILED_KINDS, builtin
 from ._lagged import LaggedStructure
 from ._state_space import StateSpaceStructure
 
@@ -51,7 +53,7 @@ __all__ = [
 
 #: Kinds a branch may be: registered, with a derivative that is not zero everywhere, and with
 #: a Python and a C form for `equations`.
-BRANCH_KINDS = ("tanh", "abs", "abs_times", "sin", "cos")
+BRANCH_KINDS = ("tanh", "abs", "abs_times", "sin", "cos", "softplus")
 #: The branches' weights start this small: the model starts as the one it extends (to this
 #: relative size) and every parameter has a gradient from the first step. A fit starts
 #: from smaller ones where this size already moves the held-out error
@@ -175,7 +177,8 @@ class _BranchTerms:
     def _kernel_branch_tuple(self, Fb: Any) -> tuple[np.ndarray, tuple]:
         """The coefficient matrix and the kernels' branch tuple ``(W, V, b, offsets)``."""
         M, Wb, Vb, bb = (np.ascontiguousarray(a, dtype=float) for a in Fb[:4])
-        return M, (Wb, Vb, bb, int(self._oW), int(self._oV), int(self._ob))
+        kinds = np.array([COMPILED_KINDS.index(k) for k in self.kinds], dtype=np.int64)
+        return M, (Wb, Vb, bb, int(self._oW), int(self._oV), int(self._ob), kinds)
 
     def _branch_slopes(self, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """``W diag(h') `` at ``z`` (B, rows, r): times ``V'`` the branches' Jacobian."""

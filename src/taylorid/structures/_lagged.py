@@ -15,7 +15,15 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields
-from ._base import add_param_jacobian, builtin, read_basis, read_mask, write_basis
+from ._base import (
+    _NO_KINDS,
+    COMPILED_KINDS,
+    add_param_jacobian,
+    builtin,
+    read_basis,
+    read_mask,
+    write_basis,
+)
 
 __all__ = ["LaggedStructure"]
 
@@ -169,9 +177,10 @@ class LaggedStructure:
         return self.lag_states(pad(U), pad(Y))[w]
 
     def kernel(self) -> str | None:
-        """``"lagged"`` over monomials with tanh branches if any, else None (NumPy)."""
+        """``"lagged"`` over monomials with compiled branch kinds if any (`COMPILED_KINDS`),
+        else None (NumPy)."""
         plain = not self.lib.terms_
-        return "lagged" if plain and all(k == "tanh" for k in self.branch_kinds) else None
+        return "lagged" if plain and set(self.branch_kinds) <= set(COMPILED_KINDS) else None
 
     def linear_states(self) -> int:
         """The order of the linear model this structure extends: its lag window."""
@@ -201,7 +210,8 @@ class LaggedStructure:
 
     def kernel_branches(self, Theta: Any, over: int) -> tuple[np.ndarray, tuple]:
         """The coefficients and the kernel's (empty) branch arguments."""
-        return Theta, (np.zeros((self.p, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0)
+        empty = (np.zeros((self.p, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, _NO_KINDS)
+        return Theta, empty
 
     def equation_rows(self, theta: np.ndarray) -> list[tuple[str, np.ndarray, Any, int]]:
         """Each output's row of ``Theta`` over the lagged regressors' basis."""

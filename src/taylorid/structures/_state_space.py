@@ -18,7 +18,15 @@ import numpy as np
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields
 from ..simulation._integrate import rk4_sensitivity_step
-from ._base import add_param_jacobian, builtin, read_basis, read_mask, write_basis
+from ._base import (
+    _NO_KINDS,
+    COMPILED_KINDS,
+    add_param_jacobian,
+    builtin,
+    read_basis,
+    read_mask,
+    write_basis,
+)
 
 __all__ = ["StateSpaceStructure"]
 
@@ -174,9 +182,10 @@ class StateSpaceStructure:
         return None
 
     def kernel(self) -> str | None:
-        """``"state"`` over monomial bases with tanh branches if any, else None (NumPy)."""
+        """``"state"`` over monomial bases with compiled branch kinds if any (`COMPILED_KINDS`),
+        else None (NumPy)."""
         plain = not self.lib_f.terms_ and not self.lib_g.terms_
-        return "state" if plain and all(k == "tanh" for k in self.branch_kinds) else None
+        return "state" if plain and set(self.branch_kinds) <= set(COMPILED_KINDS) else None
 
     def linear_states(self) -> int:
         """The order of the linear model this structure extends: its states."""
@@ -208,7 +217,7 @@ class StateSpaceStructure:
     def kernel_branches(self, F: Any) -> tuple[np.ndarray, tuple]:
         """The coefficient matrix and the kernel's (empty) branch arguments."""
         rows, over = self.n, self.n + self.m
-        return F, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0)
+        return F, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, _NO_KINDS)
 
     def kernel_hysteresis(self, F: Any) -> tuple:
         """The kernel's (absent) hysteresis arguments."""
