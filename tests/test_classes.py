@@ -414,3 +414,22 @@ def test_a_positioning_axis_with_stribeck_friction_beats_its_linear_model_on_lat
     later = _moves(4000, 50 + seed)
     err, err_lin = _against_linear(model, later, _axis(later, 60 + seed, noise=0.0))
     assert err < 0.5 * err_lin, (err, err_lin)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_overflowing_tank_with_a_quantised_level_gets_its_clip_from_softplus_branches(seed):
+    # the upper tank overflows (a hard clip of its level), and the lower level is read in
+    # steps of 0.02 (twice its noise's deviation). A softplus branch with an offset is the
+    # clip's hinge. Measured on later data (NRMSE), seeds 0 and 1: the linear model with
+    # softplus branches 0.040 and 0.017, the automatic fit (tanh branches) 0.084 and 0.021,
+    # the linear model 0.39 and 0.27
+    u, y = _vessel(3000, seed)
+    y = np.round(y / 0.02) * 0.02
+    auto = _auto(u[:1500], y[:1500])
+    clip = _auto(u[:1500], y[:1500], branches=("softplus",) * 3)
+    assert any("softplus" in k for k in clip.diagnostics_["selection"]["held_out_mse"])
+    err_auto, err_lin = _against_linear(auto, u[1500:], y[1500:])
+    err_clip = _later_nrmse(clip, u[1500:], y[1500:])
+    assert err_auto < 0.25 * err_lin, (err_auto, err_lin)
+    assert err_clip < 0.25 * err_lin, (err_clip, err_lin)
+    assert err_clip < 0.9 * err_auto, (err_clip, err_auto)
