@@ -27,8 +27,17 @@ import numpy as np
 from ..utils._kernel_choice import KERNELS, kernel_choice, use_kernel
 from ..utils._progress import say
 
+#: The branch kinds the compiled kernels evaluate, by their index there
+#: (`taylorid.simulation._kernels_numba._activation`); a structure with any other runs in
+#: NumPy.
+COMPILED_KINDS = ("tanh", "softplus")
+#: The kernels' branch kinds where a structure has no branches.
+NO_KINDS = np.zeros(0, dtype=np.int64)
+
 __all__ = [
+    "COMPILED_KINDS",
     "KERNELS",
+    "NO_KINDS",
     "active_kernel",
     "hysteresis_loop",
     "kernel_applies",

@@ -27,7 +27,6 @@ from ..utils._registry import Registry
 
 __all__ = [
     "ATTRIBUTES",
-    "COMPILED_KINDS",
     "CONTRACT",
     "Structure",
     "get_structure",
@@ -38,12 +37,6 @@ __all__ = [
     "unregister_structure",
     "write_basis",
 ]
-
-#: The branch kinds the compiled kernels evaluate, by their index there
-#: (`taylorid.simulation._kernels_numba._activation`); a structure with any other runs in
-#: NumPy.
-COMPILED_KINDS = ("tanh", "softplus")
-_NO_KINDS = np.zeros(0, dtype=np.int64)  # the kernels' branch kinds where there are none
 
 
 @runtime_checkable

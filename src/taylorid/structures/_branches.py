@@ -37,7 +37,8 @@ import numpy as np
 
 from ..basis._terms import builtin_term_kind
 from ..files._modelfile import MAX_DIMENSION, Fields
-from ._base import COMPILED_KINDS, builtin
+from ..simulation._kernels import COMPILED_KINDS
+from ._base import builtin
 from ._lagged import LaggedStructure
 from ._state_space import StateSpaceStructure
 

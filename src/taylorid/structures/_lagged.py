@@ -15,15 +15,8 @@ import numpy as np
 
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields
-from ._base import (
-    _NO_KINDS,
-    COMPILED_KINDS,
-    add_param_jacobian,
-    builtin,
-    read_basis,
-    read_mask,
-    write_basis,
-)
+from ..simulation._kernels import COMPILED_KINDS, NO_KINDS
+from ._base import add_param_jacobian, builtin, read_basis, read_mask, write_basis
 
 __all__ = ["LaggedStructure"]
 
@@ -210,7 +203,7 @@ class LaggedStructure:
 
     def kernel_branches(self, Theta: Any, over: int) -> tuple[np.ndarray, tuple]:
         """The coefficients and the kernel's (empty) branch arguments."""
-        empty = (np.zeros((self.p, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, _NO_KINDS)
+        empty = (np.zeros((self.p, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, NO_KINDS)
         return Theta, empty
 
     def equation_rows(self, theta: np.ndarray) -> list[tuple[str, np.ndarray, Any, int]]:

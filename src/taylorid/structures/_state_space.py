@@ -18,15 +18,8 @@ import numpy as np
 from ..basis._library import MonomialLibrary
 from ..files._modelfile import MAX_DIMENSION, Fields
 from ..simulation._integrate import rk4_sensitivity_step
-from ._base import (
-    _NO_KINDS,
-    COMPILED_KINDS,
-    add_param_jacobian,
-    builtin,
-    read_basis,
-    read_mask,
-    write_basis,
-)
+from ..simulation._kernels import COMPILED_KINDS, NO_KINDS
+from ._base import add_param_jacobian, builtin, read_basis, read_mask, write_basis
 
 __all__ = ["StateSpaceStructure"]
 
@@ -217,7 +210,7 @@ class StateSpaceStructure:
     def kernel_branches(self, F: Any) -> tuple[np.ndarray, tuple]:
         """The coefficient matrix and the kernel's (empty) branch arguments."""
         rows, over = self.n, self.n + self.m
-        return F, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, _NO_KINDS)
+        return F, (np.zeros((rows, 0)), np.zeros((over, 0)), np.zeros(0), 0, 0, 0, NO_KINDS)
 
     def kernel_hysteresis(self, F: Any) -> tuple:
         """The kernel's (absent) hysteresis arguments."""
