@@ -106,7 +106,8 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         regressors (lagged form). Any registered kind (`register_term_kind`).
     branches : "auto", sequence of str or None, default "auto"
         State form: candidates with branches ``W h(V'[x, u] + b)`` on learned directions
-        (`BranchedStructure`; ``"auto"``: tanh ones), kept if they win on held-out data.
+        (`BranchedStructure`; ``"auto"``: tanh ones; ``("softplus",) * 3`` the hinges of
+        hard saturations), kept if they win on held-out data.
     hysteresis : "auto" or bool, default "auto"
         State form: candidates with a Bouc-Wen hysteresis state (`HystereticStructure`),
         kept if they win on held-out data; ``"auto"`` is True in the state form.
