@@ -93,11 +93,12 @@ def wiener_hammerstein_start(
     y = np.concatenate(ys)
     bias = form.lib_f.include_bias
     powers = ([0] if bias else []) + nonlinear
-    runs = [lin.simulate(u[:, None]) for u in us]
+    runs = [lin.simulate(u[:, None]) for u in us]  # from rest, as the filters run
     x_lin = np.vstack([x for x, _ in runs])
     y_lin = np.concatenate([yl[:, 0] for _, yl in runs])
-    cut = max(SEARCH_SAMPLES // len(us), 1)
-    split = _best_split(lin, [u[:cut] for u in us], [y[:cut] for y in ys], powers)
+    cut = max(SEARCH_SAMPLES // len(us), 1)  # the search reads each record's first samples
+    head = np.concatenate([yl[:cut, 0] for _, yl in runs])
+    split = _best_split(lin, [u[:cut] for u in us], [y[:cut] for y in ys], head, powers)
     if split is None:
         return None
     n1, d1, n2, d2 = split
@@ -179,11 +180,11 @@ def _splits(poles: list, zeros: list):
             yield _filter(_poly(z1), _poly(p1)), _filter(_poly(z2), _poly(p2))
 
 
-def _best_split(lin: LinearStateSpace, us: list, ys: list, powers: list[int]):
+def _best_split(lin: LinearStateSpace, us: list, ys: list, y_lin: np.ndarray, powers: list[int]):
     """The filters ``(n1, d1, n2, d2)`` of the split whose least squares (`_fit_split`)
-    leaves the smallest residual, or None."""
+    leaves the smallest residual, or None; ``y_lin`` is the linear model's output on
+    ``us`` from rest."""
     zeros, poles, _ = sig.ss2zpk(lin.A, lin.B, lin.C, lin.D)
-    y_lin = np.concatenate([lin.simulate(u[:, None])[1][:, 0] for u in us])
     best, filters = np.inf, None
     for (n1, d1), (n2, d2) in _splits(_units(poles), _units(zeros)):
         e = _fit_split(us, ys, y_lin, powers, n1, d1, n2, d2)[0]
