@@ -279,95 +279,140 @@ def _clip(x, S, lim, jac):  # pragma: no cover (compiled)
                     S[i, q] = 0.0
 
 
-@nb.njit(cache=True, parallel=True)
-def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, lim,
-         jac, param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
-    B, W, m = u.shape
-    n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
-    Pf = rf.shape[0]
-    Lf, Lg = F.shape[1], G.shape[1]
+@nb.njit(cache=True, nogil=True, inline="always")
+def _buffers(x0, G, Ef, Eg, F, P, m, br):  # pragma: no cover (compiled)
+    """One window's work arrays: the bases' variables, powers, monomials and their
+    Jacobians (state equation, then output), the update and its sensitivity, ``f_x`` and
+    ``g_x``, the branches' ``h`` and ``h'``, and the map from ``z = [x, u]`` to the state."""
+    n, p = x0.shape[1], G.shape[0]
     top_f = max(1, Ef.max()) if Ef.size else 1
     top_g = max(1, Eg.max()) if Eg.size else 1
-    dg = Eg.shape[1]
+    Lf, Lg, dg = F.shape[1], G.shape[1], Eg.shape[1]
+    r = br[2].shape[0]
+    smap = np.empty(n + m, dtype=np.int64)  # z = [x, u]: the state's entries, then inputs
+    for j in range(n + m):
+        smap[j] = j if j < n else -1
+    return (np.empty(n + m), np.empty((n + m, top_f + 1)), np.empty(Lf), np.empty((Lf, n)),
+            np.empty(dg), np.empty((dg, top_g + 1)), np.empty(Lg), np.empty((Lg, n)),
+            np.empty(n), np.empty((n, P)), np.zeros((n, n)), np.zeros((p, n)), np.empty(r),
+            np.empty(r), smap)  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, keep, param_jac, zg, pwg, psi, dpsi, Ag, yk,
+            dy, b, k):  # fmt: skip  # pragma: no cover (compiled)
+    """The output ``G psi(x, u)`` into ``yk`` and, with ``keep``, its sensitivity
+    ``g_x S (+ g_theta)`` into ``dy[b, k]``."""
+    n, m = x.shape[0], uk.shape[0]
+    for j in range(n):
+        zg[j] = x[j]
+    if feed_g:
+        for j in range(m):
+            zg[n + j] = uk[j]
+    _basis(zg, sg, pwg, psi, dpsi, n, keep)
+    _map(G, psi, dpsi, keep, yk, Ag, sg)
+    if keep:
+        dyk = dy[b, k]
+        _times(Ag, S, dyk)
+        if param_jac:
+            for kk in range(rg.shape[0]):
+                dyk[rg[kk], Pf + kk] += psi[cg[kk]]
+
+
+@nb.njit(cache=True, parallel=True)
+def _run_discrete(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim, jac,
+                  param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
+    """`StateSpaceStructure`'s windows in discrete time: ``x[k+1] = F phi(x[k], u[k])``
+    (with branches and a hysteresis state), the sensitivity carried alongside."""
+    B, W, m = u.shape
+    n, P, Pf = x0.shape[1], S0.shape[2], rf.shape[0]
     sf, sg = _support(Ef) + _columns(Ef, n), _support(Eg) + _columns(Eg, n)
     for b in nb.prange(B):
         x = x0[b].copy()
         S = S0[b].copy()
-        zf, pwf = np.empty(n + m), np.empty((n + m, top_f + 1))
-        phi, dphi = np.empty(Lf), np.empty((Lf, n))
-        zg, pwg = np.empty(dg), np.empty((dg, top_g + 1))
-        psi, dpsi = np.empty(Lg), np.empty((Lg, n))
-        v, dv = np.empty(n), np.empty((n, P))
-        xs, Ss = np.empty(n), np.empty((n, P))
-        xacc, Sacc = np.empty(n), np.empty((n, P))
-        A, Ag = np.zeros((n, n)), np.zeros((p, n))  # f_x and g_x at the current sample
-        r = br[2].shape[0]
-        hb, db = np.empty(r), np.empty(r)  # the branches' h and h'
-        smap = np.empty(n + m, dtype=np.int64)  # z = [x, u]: the state's entries, then inputs
-        for j in range(n + m):
-            smap[j] = j if j < n else -1
+        zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
+            x0, G, Ef, Eg, F, P, m, br
+        )
         for k in range(W):
             uk = u[b, k]
             if keep_states:
                 X[b, k] = x
-            # the output and its sensitivity, at (x, u)
-            for j in range(n):
-                zg[j] = x[j]
-            if feed_g:
-                for j in range(m):
-                    zg[n + j] = uk[j]
-            keep = jac and k >= first  # the output's sensitivity, after the burn-in only
-            _basis(zg, sg, pwg, psi, dpsi, n, keep)
-            _map(G, psi, dpsi, keep, y[b, k], Ag, sg)
-            if keep:
-                _times(Ag, S, dy[b, k - first])
-                if param_jac:
-                    for kk in range(rg.shape[0]):
-                        dy[b, k - first, rg[kk], Pf + kk] += psi[cg[kk]]
-            # the state update
-            if not continuous:
-                _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
-                      A, hb, db, smap, hy, True)  # fmt: skip
-                x[:] = v
-                if jac:  # the new sensitivity is dv's buffer: swapped, not copied
-                    S, dv = dv, S
-            else:
-                for _ in range(substeps):
-                    for stage in range(4):
-                        if stage == 0:
-                            xs[:] = x
-                            if jac:
-                                Ss[:, :] = S
-                        _rate(xs, uk, Ss, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
-                              dphi, br, A, hb, db, smap, hy, False)  # fmt: skip
-                        wgt = 1.0 if stage in (0, 3) else 2.0
-                        step = 0.5 * h if stage < 2 else h
-                        if stage == 0:
-                            xacc[:] = v
-                            if jac:
-                                Sacc[:, :] = dv
-                        else:
-                            for i in range(n):
-                                xacc[i] += wgt * v[i]
-                            if jac:
-                                for i in range(n):
-                                    for q in range(P):
-                                        Sacc[i, q] += wgt * dv[i, q]
-                        if stage < 3:
-                            for i in range(n):
-                                xs[i] = x[i] + step * v[i]
-                            if jac:
-                                for i in range(n):
-                                    for q in range(P):
-                                        Ss[i, q] = S[i, q] + step * dv[i, q]
-                    for i in range(n):
-                        x[i] = x[i] + (h / 6.0) * xacc[i]
-                    if jac:
-                        for i in range(n):
-                            for q in range(P):
-                                S[i, q] = S[i, q] + (h / 6.0) * Sacc[i, q]
+            _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, jac and k >= first, param_jac, zg, pwg,
+                    psi, dpsi, Ag, y[b, k], dy, b, k - first)  # fmt: skip
+            _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
+                  A, hb, db, smap, hy, True)  # fmt: skip
+            x[:] = v
+            if jac:  # the new sensitivity is dv's buffer: swapped, not copied
+                S, dv = dv, S
             _clip(x, S, lim, jac)
         xf[b] = x
+
+
+@nb.njit(cache=True, parallel=True)
+def _run_continuous(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim, jac,
+                    param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
+    """`StateSpaceStructure`'s windows in continuous time: ``substeps`` RK4 steps of
+    ``x' = F phi(x, u)`` a sample, the input held, the sensitivity through every stage."""
+    B, W, m = u.shape
+    n, P, Pf = x0.shape[1], S0.shape[2], rf.shape[0]
+    sf, sg = _support(Ef) + _columns(Ef, n), _support(Eg) + _columns(Eg, n)
+    for b in nb.prange(B):
+        x = x0[b].copy()
+        S = S0[b].copy()
+        zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
+            x0, G, Ef, Eg, F, P, m, br
+        )
+        xs, Ss = np.empty(n), np.empty((n, P))
+        xacc, Sacc = np.empty(n), np.empty((n, P))
+        for k in range(W):
+            uk = u[b, k]
+            if keep_states:
+                X[b, k] = x
+            _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, jac and k >= first, param_jac, zg, pwg,
+                    psi, dpsi, Ag, y[b, k], dy, b, k - first)  # fmt: skip
+            for _ in range(substeps):
+                for stage in range(4):
+                    if stage == 0:
+                        xs[:] = x
+                        if jac:
+                            Ss[:, :] = S
+                    _rate(xs, uk, Ss, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi,
+                          dphi, br, A, hb, db, smap, hy, False)  # fmt: skip
+                    wgt = 1.0 if stage in (0, 3) else 2.0
+                    step = 0.5 * h if stage < 2 else h
+                    if stage == 0:
+                        xacc[:] = v
+                        if jac:
+                            Sacc[:, :] = dv
+                    else:
+                        for i in range(n):
+                            xacc[i] += wgt * v[i]
+                        if jac:
+                            for i in range(n):
+                                for q in range(P):
+                                    Sacc[i, q] += wgt * dv[i, q]
+                    if stage < 3:
+                        for i in range(n):
+                            xs[i] = x[i] + step * v[i]
+                        if jac:
+                            for i in range(n):
+                                for q in range(P):
+                                    Ss[i, q] = S[i, q] + step * dv[i, q]
+                for i in range(n):
+                    x[i] = x[i] + (h / 6.0) * xacc[i]
+                if jac:
+                    for i in range(n):
+                        for q in range(P):
+                            S[i, q] = S[i, q] + (h / 6.0) * Sacc[i, q]
+            _clip(x, S, lim, jac)
+        xf[b] = x
+
+
+def _run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, continuous, h, substeps, *rest):
+    """The state program: the discrete or the continuous kernel, each compiled on its first
+    call only (a discrete-time user never waits for the RK4 kernel's compilation)."""
+    run = _run_continuous if continuous else _run_discrete
+    run(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, *rest)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
