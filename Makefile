@@ -10,6 +10,8 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	@echo "compiling the Numba kernels once (about a minute); the first fit then loads them"
+	$(VENV)/bin/taylorid compile
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -32,6 +34,7 @@ bench: $(STAMP)
 	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_fit.py
 	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_stages.py
 	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/io_scale.py --samples 1e6
+	OPENBLAS_THREAD_TIMEOUT=4 $(PY) benchmarks/first_fit.py
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache docs/_build docs/auto_examples docs/generated

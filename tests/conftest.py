@@ -18,36 +18,13 @@ def data_folder() -> Path | None:
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    """Compile the step kernels (and the linear recursion and hysteresis loop) once per test
-    process, before any test times a fit.
+    """Compile every kernel once per test process (`compile_kernels`; ``make`` compiles
+    them after installing, so this loads them from Numba's cache), before any test times
+    a fit, so that the command-line tests' subprocesses load them too instead of each
+    compiling under a timeout."""
+    from taylorid import compile_kernels
 
-    Numba compiles them on first use (34 s for the state form's, 23 s more for the lagged
-    form's, on an idle machine) and caches them on disk, so the command-line tests'
-    subprocesses load them instead of each compiling under a timeout.
-    """
-    from taylorid.dynamics import LaggedStructure, simulate_windows
-    from taylorid.simulation._kernels import active_kernel
-    from taylorid.structures import add_branches
-
-    if active_kernel() != "numba":
-        return
-    from taylorid import MonomialLibrary, StateSpaceStructure
-
-    lib = MonomialLibrary((1, 2)).build(2)
-    F = np.zeros((1, lib.n_output_features_))
-    base = StateSpaceStructure(1, 1, 1, lib, lib, F, F, F == 0, F == 0)
-    lagged = LaggedStructure(1, 1, 1, 1, lib, F, F == 0, feedthrough=True)
-    u = np.zeros((1, 3, 1))
-    for form in (base, lagged):
-        branched, theta = add_branches(form, np.zeros(form.n_params), ("tanh",), np.ones((2, 1)))
-        for jac in (False, True):
-            simulate_windows(branched, theta, np.zeros((1, form.n)), u, sensitivities=jac)
-    # and the other compiled functions a fit calls: the linear recursion, the hysteresis loop
-    from taylorid.simulation._kernels import lti_recursion
-    from taylorid.structures import loop
-
-    lti_recursion(np.eye(2), np.zeros((3, 2)), np.zeros(2))
-    loop(np.zeros(3), 0.5, 0.1, False)
+    compile_kernels()
 
 
 @pytest.fixture

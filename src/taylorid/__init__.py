@@ -57,6 +57,7 @@ from .dynamics import (
     SimulationResult,
     TaylorSystem,
     WindowEstimator,
+    compile_kernels,
 )
 from .exceptions import (
     DataError,
@@ -145,6 +146,7 @@ __all__ = [
     "WindowEstimator",
     "__version__",
     "compare",
+    "compile_kernels",
     "differentiation",
     "get_differentiator",
     "get_solver",

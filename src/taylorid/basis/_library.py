@@ -31,7 +31,7 @@ __all__ = ["ActiveBasis", "MonomialLibrary", "Term", "n_features", "term_support
 _ROW_CHUNK = 1024
 
 #: Fewest rows the compiled kernel is called for: below it a call's dispatch outweighs it.
-_KERNEL_ROWS = 256
+KERNEL_ROWS = 256
 
 
 #: Most basis columns a library builds (its Gram matrix is 3.2 GB at this size).
@@ -329,7 +329,7 @@ class MonomialLibrary(ParamsMixin):
         row ``i``; the block is then copied, transposed, into ``out``.
         """
         n, p = z.shape
-        kernel = compiled() if n >= _KERNEL_ROWS else None
+        kernel = compiled() if n >= KERNEL_ROWS else None
         if kernel is not None:
             par, var, select = self._flat_plan()
             kernel(np.ascontiguousarray(z, dtype=np.float64), par, var, select, out, BLOCK_ROWS)

@@ -36,6 +36,7 @@ from ..structures import (
     add_branches,
     add_hysteresis,
 )
+from ._compile import compile_kernels
 from ._initial import WindowEstimator
 from ._scaling import Scaling
 from ._system import Linearization, TaylorSystem
@@ -62,6 +63,7 @@ __all__ = [
     "add_hysteresis",
     "as_records",
     "check_dt",
+    "compile_kernels",
     "d2c",
     "kalman_smoother",
     "make_windows",

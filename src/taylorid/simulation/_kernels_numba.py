@@ -6,8 +6,10 @@ sensitivity, the window's shift, term by term as the NumPy path. (Gathered as th
 state kernel's are, its sums moved the lagged class tests' refinements past their
 thresholds: measured, and kept term by term.)
 
-One compiled function runs every window of a `StateSpaceStructure` over its
-samples: the monomial bases and their Jacobians from a table of powers, the
+Two compiled functions run every window of a `StateSpaceStructure` over its
+samples, `_run_discrete` and `_run_continuous` (Numba compiles each on its first call,
+about 35 s apiece: one function for both took 64 s, which every discrete-time fit
+paid for the RK4 code it never ran): the monomial bases and their Jacobians from a table of powers, the
 output ``G psi`` with its sensitivity ``g_x S + g_theta``, the state update
 ``F phi`` (discrete) or four RK4 stages of it per substep (continuous, input
 held), with the sensitivity ``f_x S + f_theta``, and the state clip of
@@ -320,8 +322,9 @@ def _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, keep, param_jac, zg, pwg, psi, 
 
 
 @nb.njit(cache=True, parallel=True)
-def _run_discrete(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim, jac,
-                  param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
+def _run_discrete(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim,
+                  jac, param_jac, keep_states, first, y, dy, X, xf, br,
+                  hy):  # fmt: skip  # pragma: no cover
     """`StateSpaceStructure`'s windows in discrete time: ``x[k+1] = F phi(x[k], u[k])``
     (with branches and a hysteresis state), the sensitivity carried alongside."""
     B, W, m = u.shape
@@ -349,8 +352,9 @@ def _run_discrete(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, 
 
 
 @nb.njit(cache=True, parallel=True)
-def _run_continuous(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim, jac,
-                    param_jac, keep_states, first, y, dy, X, xf, br, hy):  # fmt: skip  # pragma: no cover
+def _run_continuous(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, lim,
+                    jac, param_jac, keep_states, first, y, dy, X, xf, br,
+                    hy):  # fmt: skip  # pragma: no cover
     """`StateSpaceStructure`'s windows in continuous time: ``substeps`` RK4 steps of
     ``x' = F phi(x, u)`` a sample, the input held, the sensitivity through every stage."""
     B, W, m = u.shape

@@ -47,7 +47,10 @@ def describe(e: dict[str, Any]) -> str:
     who = e.get("candidate", "")
     what = e["what"]
     if what == "compiling":
-        return f"loading the compiled {e['kernels']} (the first run after install compiles them)"
+        return (
+            f"loading the compiled {e['kernels']} (the first run after install compiles them, "
+            "about 40 s each kind; `taylorid compile` does it ahead)"
+        )
     if what == "order":
         return f"order: {e['n_states']} states (subspace block rows {e['block_rows']})"
     if what == "stage":
