@@ -54,7 +54,7 @@ def compile_cmd(
         )
     else:
         text = (
-            f"{len(loaded)} kernels compiled or loaded, in {jobs} process{'es' if jobs > 1 else ''}; "
-            f"Numba's cache: {cache}"
+            f"{len(loaded)} kernels compiled or loaded, in {jobs} "
+            f"process{'es' if jobs > 1 else ''}; Numba's cache: {cache}"
         )
     emit(payload, as_json, text)

@@ -7,13 +7,13 @@ state kernel's are, its sums moved the lagged class tests' refinements past thei
 thresholds: measured, and kept term by term.)
 
 Two compiled functions run every window of a `StateSpaceStructure` over its
-samples, `_run_discrete` and `_run_continuous` (Numba compiles each on its first call,
-about 35 s apiece: one function for both took 64 s, which every discrete-time fit
-paid for the RK4 code it never ran): the monomial bases and their Jacobians from a table of powers, the
-output ``G psi`` with its sensitivity ``g_x S + g_theta``, the state update
-``F phi`` (discrete) or four RK4 stages of it per substep (continuous, input
-held), with the sensitivity ``f_x S + f_theta``, and the state clip of
-`taylorid.dynamics.simulation.clip_states`. Windows are independent, so they
+samples, `_run_discrete` and `_run_continuous`. Numba compiles each on its first call,
+about 35 s apiece; one function for both compiles in 64 s, which a discrete-time fit
+would pay for RK4 code it never runs. Each computes the monomial bases and their
+Jacobians from a table of powers, the output ``G psi`` with its sensitivity
+``g_x S + g_theta``, the state update ``F phi`` (discrete) or four RK4 stages of it
+per substep (continuous, input held), with the sensitivity ``f_x S + f_theta``, and
+the state clip of `taylorid.dynamics.simulation.clip_states`. Windows are independent, so they
 run in parallel (``prange``). The arithmetic is the NumPy path's, except that a
 sensitivity's sums come in another order (the step's Jacobian in the state gathered
 first, then one product with ``S``): the two agree to rounding.
