@@ -282,11 +282,12 @@ def _clip(x, S, lim, jac):  # pragma: no cover (compiled)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _buffers(x0, G, Ef, Eg, F, P, m, br):  # pragma: no cover (compiled)
-    """One window's work arrays: the bases' variables, powers, monomials and their
-    Jacobians (state equation, then output), the update and its sensitivity, ``f_x`` and
-    ``g_x``, the branches' ``h`` and ``h'``, and the map from ``z = [x, u]`` to the state."""
-    n, p = x0.shape[1], G.shape[0]
+def _buffers(b, x0, S0, G, Ef, Eg, F, m, br):  # pragma: no cover (compiled)
+    """Window ``b``'s start state and sensitivity (copies) and its work arrays: the bases'
+    variables, powers, monomials and their Jacobians (state equation, then output), the
+    update and its sensitivity, ``f_x`` and ``g_x``, the branches' ``h`` and ``h'``, and
+    the map from ``z = [x, u]`` to the state."""
+    n, p, P = x0.shape[1], G.shape[0], S0.shape[2]
     top_f = max(1, Ef.max()) if Ef.size else 1
     top_g = max(1, Eg.max()) if Eg.size else 1
     Lf, Lg, dg = F.shape[1], G.shape[1], Eg.shape[1]
@@ -294,10 +295,24 @@ def _buffers(x0, G, Ef, Eg, F, P, m, br):  # pragma: no cover (compiled)
     smap = np.empty(n + m, dtype=np.int64)  # z = [x, u]: the state's entries, then inputs
     for j in range(n + m):
         smap[j] = j if j < n else -1
-    return (np.empty(n + m), np.empty((n + m, top_f + 1)), np.empty(Lf), np.empty((Lf, n)),
+    return (x0[b].copy(), S0[b].copy(), np.empty(n + m), np.empty((n + m, top_f + 1)),
+            np.empty(Lf), np.empty((Lf, n)),
             np.empty(dg), np.empty((dg, top_g + 1)), np.empty(Lg), np.empty((Lg, n)),
             np.empty(n), np.empty((n, P)), np.zeros((n, n)), np.zeros((p, n)), np.empty(r),
             np.empty(r), smap)  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _observe(b, k, x, u, S, X, y, dy, G, sg, rg, cg, Pf, feed_g, jac, first, param_jac,
+             keep_states, zg, pwg, psi, dpsi, Ag):  # fmt: skip  # pragma: no cover (compiled)
+    """Sample ``k`` of window ``b``: its state kept (``keep_states``), its output and, after
+    the burn-in ``first``, the output's sensitivity (`_output`); returns its input."""
+    uk = u[b, k]
+    if keep_states:
+        X[b, k] = x
+    _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, jac and k >= first, param_jac, zg, pwg, psi,
+            dpsi, Ag, y[b, k], dy, b, k - first)  # fmt: skip
+    return uk
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -328,20 +343,15 @@ def _run_discrete(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps, 
     """`StateSpaceStructure`'s windows in discrete time: ``x[k+1] = F phi(x[k], u[k])``
     (with branches and a hysteresis state), the sensitivity carried alongside."""
     B, W, m = u.shape
-    n, P, Pf = x0.shape[1], S0.shape[2], rf.shape[0]
+    n, Pf = x0.shape[1], rf.shape[0]
     sf, sg = _support(Ef) + _columns(Ef, n), _support(Eg) + _columns(Eg, n)
     for b in nb.prange(B):
-        x = x0[b].copy()
-        S = S0[b].copy()
-        zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
-            x0, G, Ef, Eg, F, P, m, br
+        x, S, zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
+            b, x0, S0, G, Ef, Eg, F, m, br
         )
         for k in range(W):
-            uk = u[b, k]
-            if keep_states:
-                X[b, k] = x
-            _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, jac and k >= first, param_jac, zg, pwg,
-                    psi, dpsi, Ag, y[b, k], dy, b, k - first)  # fmt: skip
+            uk = _observe(b, k, x, u, S, X, y, dy, G, sg, rg, cg, Pf, feed_g, jac, first,
+                          param_jac, keep_states, zg, pwg, psi, dpsi, Ag)  # fmt: skip
             _rate(x, uk, S, F, sf, rf, cf, jac, param_jac, v, dv, zf, pwf, phi, dphi, br,
                   A, hb, db, smap, hy, True)  # fmt: skip
             x[:] = v
@@ -361,19 +371,14 @@ def _run_continuous(x0, u, S0, F, G, Ef, Eg, rf, cf, rg, cg, feed_g, h, substeps
     n, P, Pf = x0.shape[1], S0.shape[2], rf.shape[0]
     sf, sg = _support(Ef) + _columns(Ef, n), _support(Eg) + _columns(Eg, n)
     for b in nb.prange(B):
-        x = x0[b].copy()
-        S = S0[b].copy()
-        zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
-            x0, G, Ef, Eg, F, P, m, br
+        x, S, zf, pwf, phi, dphi, zg, pwg, psi, dpsi, v, dv, A, Ag, hb, db, smap = _buffers(
+            b, x0, S0, G, Ef, Eg, F, m, br
         )
         xs, Ss = np.empty(n), np.empty((n, P))
         xacc, Sacc = np.empty(n), np.empty((n, P))
         for k in range(W):
-            uk = u[b, k]
-            if keep_states:
-                X[b, k] = x
-            _output(x, uk, S, G, sg, rg, cg, Pf, feed_g, jac and k >= first, param_jac, zg, pwg,
-                    psi, dpsi, Ag, y[b, k], dy, b, k - first)  # fmt: skip
+            uk = _observe(b, k, x, u, S, X, y, dy, G, sg, rg, cg, Pf, feed_g, jac, first,
+                          param_jac, keep_states, zg, pwg, psi, dpsi, Ag)  # fmt: skip
             for _ in range(substeps):
                 for stage in range(4):
                     if stage == 0:
