@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from taylorid import TaylorIOModel, compile_kernels
-from taylorid.dynamics._compile import KERNELS
+from taylorid.dynamics import simulate_windows
+from taylorid.dynamics._compile import KERNELS, _state_space
 
 numba = pytest.importorskip("numba", reason="the compiled kernels need numba (taylorid[fast])")
 
@@ -29,10 +30,11 @@ def _signatures() -> dict[str, int]:
 
 
 def _record(n: int = 800) -> tuple[np.ndarray, np.ndarray]:
+    """A Duffing-like map: the input, and both states as outputs."""
     rng = np.random.default_rng(0)
-    u, x, y = 0.3 * rng.normal(size=n), np.zeros(2), np.empty(n)
+    u, x, y = 0.3 * rng.normal(size=n), np.zeros(2), np.empty((n, 2))
     for k in range(n):
-        y[k] = x[0]
+        y[k] = x
         x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
     return u, y
 
@@ -45,13 +47,18 @@ def test_a_fit_after_compile_kernels_compiles_nothing_new():
     assert sorted(seconds) == sorted(KERNELS)
     before = _signatures()
     assert before["_run_discrete"] == before["_run_continuous"] == before["_run_lagged"] == 1
-    u, y = _record()
+    u, ys = _record()
+    y = ys[:, 0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         kw = {"max_iter": 2, "prune": False}
         TaylorIOModel(n_states=2, branches=("tanh", "softplus"), hysteresis=True, **kw).fit(u, y)
+        TaylorIOModel(n_states=2, **kw).fit(u, ys)
         TaylorIOModel(structure="lagged", lags=(2, 2), branches=("tanh",), **kw).fit(u, y)
         TaylorIOModel(n_states=2, time="continuous", **kw).fit(u, y, dt=1.0)
+    form, theta = _state_space(False)  # a bound per state: a read-only broadcast
+    x0, win = np.zeros((3, form.n)), np.zeros((3, 20, form.m))
+    simulate_windows(form, theta, x0, win, sensitivities=True, bound=np.full(form.n, 10.0))
     assert _signatures() == before
 
 
@@ -88,7 +95,9 @@ def test_the_command_compiles_every_kernel_and_says_where_the_cache_is():
 def test_the_command_refuses_a_negative_number_of_jobs_in_one_line():
     out = _cli("--jobs", "-2")
     assert out.returncode == 2
-    assert out.stderr.strip() == "error: --jobs takes a positive number of processes, got -2."
+    assert (
+        out.stderr.strip() == "error: --jobs takes a number of processes (0: one a core), got -2."
+    )
 
 
 def test_the_command_says_there_is_nothing_to_compile_on_the_numpy_path():

@@ -15,7 +15,10 @@ from ._app import app, emit
 @app.command("compile")
 def compile_cmd(
     jobs: Annotated[
-        int, typer.Option("--jobs", "-j", help="Processes that compile at once (default: cores).")
+        int,
+        typer.Option(
+            "--jobs", "-j", help="Processes that compile at once; 0, the default: a core each."
+        ),
     ] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
@@ -30,11 +33,11 @@ def compile_cmd(
       taylorid compile
       taylorid compile --jobs 1
     """
-    from ..dynamics._compile import compile_kernels
+    from ..dynamics._compile import KERNELS, compile_kernels
 
     if jobs < 0:
-        raise DataError(f"--jobs takes a positive number of processes, got {jobs}.")
-    jobs = jobs or min(os.cpu_count() or 1, 5)  # five kernels
+        raise DataError(f"--jobs takes a number of processes (0: one a core), got {jobs}.")
+    jobs = min(jobs or os.cpu_count() or 1, len(KERNELS))  # one kernel a process at most
     seconds: dict[str, float] = {}
 
     def report(name: str, sec: float) -> None:

@@ -106,7 +106,8 @@ def compile_kernels(
     Parameters
     ----------
     jobs : int, default 1
-        Processes that compile at once (each kernel is one job); 1 compiles here.
+        Processes that compile at once (each kernel is one job, so at most as many as
+        there are kernels); 1 compiles here.
     progress : callable, optional
         Called as ``progress(name, seconds)`` when each kernel is ready.
 
@@ -133,6 +134,7 @@ def compile_kernels(
     if active_kernel() != "numba":
         return {}
     names = list(KERNELS)
+    jobs = min(int(jobs), len(names))  # one kernel a process at most
     if jobs > 1:  # compile in other processes, fill the cache, then load it here
         context = multiprocessing.get_context("spawn")  # a clean interpreter for each
         with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:

@@ -142,12 +142,32 @@ def run_windows(
         out = (into[0], into[1] if jac else out[1], *out[2:])
     head = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(u, dtype=float),
             np.ascontiguousarray(S0) if jac else np.zeros((B, n, 1)))  # fmt: skip
-    tail = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states),
-            int(first), *out)  # fmt: skip
+    flags = (np.ascontiguousarray(lim, dtype=float), jac, bool(param_jac), bool(states),
+             int(first))  # fmt: skip
+    if not all(a.flags.c_contiguous and a.flags.writeable for a in out):
+        raise ValueError("the kernel writes into C-contiguous, writable arrays only (into=).")
     body, extra = form.kernel_arguments(F, G)
-    _compiled()[PROGRAMS[form.kernel()]](*head, *body, *tail, *extra)
+    head, body, flags, extra = _canonical((head, body, flags, extra))  # not the outputs
+    _compiled()[PROGRAMS[form.kernel()]](*head, *body, *flags, *out, *extra)
     y, dy, X, xf = out
     return y, (dy if jac else None), (X if states else xf)
+
+
+def _canonical(args: Any) -> Any:
+    """Every array among a kernel's arguments (in tuples too) C-contiguous and writable.
+
+    Numba compiles a kernel anew for each combination of argument types, and a read-only
+    array (a library's frozen powers, a bound broadcast to the states) is a type of its
+    own: one multi-output fit compiled the state kernel twice, 35 s more, and the
+    kernels `compile_kernels` compiled ahead did not serve it. A read-only or strided
+    array is copied (they are small: powers, bounds, branch tables); the others pass as
+    they are.
+    """
+    if isinstance(args, np.ndarray):
+        return np.require(args, requirements=("C", "W", "A"))
+    if isinstance(args, tuple):
+        return tuple(_canonical(a) for a in args)
+    return args
 
 
 def _outputs(B: int, W: int, n: int, p: int, P: int, jac: bool, states: bool, first: int) -> tuple:
