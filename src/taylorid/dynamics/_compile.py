@@ -33,7 +33,8 @@ __all__ = ["KERNELS", "compile_kernels"]
 
 
 def _state_space(continuous: bool) -> tuple[Any, np.ndarray]:
-    """A 2-state cubic with a tanh and a softplus branch (and one without)."""
+    """A 2-state cubic over ``[x1, x2, u]`` (coefficients 0.01) in discrete or continuous
+    time, the structure every state-form kernel call starts from."""
     lib = MonomialLibrary((1, 2, 3)).build(3)
     F = np.zeros((2, lib.n_output_features_))
     G = np.zeros((1, lib.n_output_features_))
@@ -43,7 +44,7 @@ def _state_space(continuous: bool) -> tuple[Any, np.ndarray]:
     return form, np.full(form.n_params, 0.01)
 
 
-def _run(form: Any, theta: np.ndarray) -> None:
+def _passes(form: Any, theta: np.ndarray) -> None:
     """One pass with sensitivities (and the initial state's) and one without, states kept."""
     rng = np.random.default_rng(0)
     x0, u = 0.1 * rng.normal(size=(2, form.n)), rng.normal(size=(2, 8, form.m))
@@ -53,11 +54,11 @@ def _run(form: Any, theta: np.ndarray) -> None:
 
 def _state(continuous: bool) -> None:
     form, theta = _state_space(continuous)
-    _run(form, theta)
+    _passes(form, theta)
     V = np.eye(3)[:, :2]
     branched, btheta = add_branches(form, theta, ("tanh", "softplus"), V)
-    _run(branched, btheta)
-    _run(*add_hysteresis(branched, btheta, np.array([1.0, 0.0, 0.0]), 0.01))
+    _passes(branched, btheta)
+    _passes(*add_hysteresis(branched, btheta, np.array([1.0, 0.0, 0.0]), 0.01))
 
 
 def _lagged() -> None:
@@ -65,8 +66,8 @@ def _lagged() -> None:
     Theta = np.zeros((1, lib.n_output_features_))
     form = LaggedStructure(2, 1, 1, 1, lib, Theta, Theta == 0, feedthrough=True)
     theta = np.full(form.n_params, 0.01)
-    _run(form, theta)
-    _run(*add_branches(form, theta, ("tanh", "softplus"), np.eye(3)[:, :2]))
+    _passes(form, theta)
+    _passes(*add_branches(form, theta, ("tanh", "softplus"), np.eye(3)[:, :2]))
 
 
 def _recursions() -> None:
