@@ -9,8 +9,8 @@ has) and fits the same record twice in one new process, timing both:
 
 The record is Silverbox's estimation record (``--data``, default
 ``../shared/data/silverbox``) with the benchmark's settings, or, where that is absent, a
-Duffing-like map of 20,000 samples. The target: the first fit at most 1.5 times the
-second.
+Duffing-like map of 20,000 samples (`io_stages.record`). The target: the first fit at
+most 1.5 times the second.
 
     python benchmarks/first_fit.py [--data ...]
 """
@@ -29,7 +29,6 @@ from pathlib import Path
 #: The child: fit the record twice, print both times as JSON.
 CHILD = """
 import json, sys, time, warnings
-import numpy as np
 from taylorid import TaylorIOModel
 from taylorid.studies.benchmarks import SHARED
 folder = sys.argv[1]
@@ -38,13 +37,9 @@ if folder:
     bench = load_benchmark("silverbox", folder)
     u, y, dt = [r.u for r in bench.train], [r.y for r in bench.train], bench.ts
 else:
-    rng = np.random.default_rng(0)
-    n = 20_000
-    u, x, y = 0.3 * rng.normal(size=n), np.zeros(2), np.empty(n)
-    for k in range(n):
-        y[k] = x[0]
-        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
-    dt = 1.0
+    sys.path.insert(0, sys.argv[2])
+    from io_stages import record
+    (u, y), dt = record(20_000), 1.0
 times = []
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -69,8 +64,8 @@ def case(folder: str, precompile: bool) -> tuple[float, float, float]:
             )  # fmt: skip
             t_compile = time.perf_counter() - t0
         out = subprocess.run(
-            [sys.executable, "-c", CHILD, folder], env=env, check=True, capture_output=True,
-            text=True,
+            [sys.executable, "-c", CHILD, folder, str(Path(__file__).resolve().parent)], env=env,
+            check=True, capture_output=True, text=True,
         )  # fmt: skip
         first, second = json.loads(out.stdout.strip().splitlines()[-1])
         return t_compile, first, second

@@ -29,17 +29,7 @@ def _signatures() -> dict[str, int]:
     return out
 
 
-def _record(n: int = 800) -> tuple[np.ndarray, np.ndarray]:
-    """A Duffing-like map: the input, and both states as outputs."""
-    rng = np.random.default_rng(0)
-    u, x, y = 0.3 * rng.normal(size=n), np.zeros(2), np.empty((n, 2))
-    for k in range(n):
-        y[k] = x
-        x = np.array([0.8 * x[0] + 0.3 * x[1], -0.3 * x[0] + 0.8 * x[1] + u[k] - 0.2 * x[0] ** 3])
-    return u, y
-
-
-def test_a_fit_after_compile_kernels_compiles_nothing_new():
+def test_a_fit_after_compile_kernels_compiles_nothing_new(duffing_record):
     """Every kernel a fit calls was compiled for the argument types the fit gives it: the
     state programs in discrete and continuous time with branches of both kinds and a
     hysteresis state, the lagged form with branches, the basis, the recursions."""
@@ -47,8 +37,8 @@ def test_a_fit_after_compile_kernels_compiles_nothing_new():
     assert sorted(seconds) == sorted(KERNELS)
     before = _signatures()
     assert before["_run_discrete"] == before["_run_continuous"] == before["_run_lagged"] == 1
-    u, ys = _record()
-    y = ys[:, 0]
+    u, y = duffing_record
+    u, y, ys = u[:800], y[:800], np.column_stack([y[:800], y[1:801]])  # y[k+1]: 0.8 x1 + 0.3 x2
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         kw = {"max_iter": 2, "prune": False}

@@ -71,8 +71,7 @@ def _lagged() -> None:
 
 
 def _recursions() -> None:
-    lti_recursion(0.5 * np.eye(2), np.ones((4, 2)), np.zeros(2))
-    lti_recursion(0.5 * np.eye(2), np.ones((4, 2, 3)), np.zeros((2, 3)))
+    lti_recursion(0.5 * np.eye(2), np.ones((4, 2)), np.zeros(2))  # vectors run as (K, n, 1)
     loop(np.linspace(-1.0, 1.0, 5), 0.5, 0.25, False)
 
 
