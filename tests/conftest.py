@@ -106,6 +106,26 @@ def duffing_record():
     return u, _duffing_map(u)
 
 
+def _blind_drive(u, seed, noise=0.02, blind=True, internal=False):
+    """Coupled drives: a belt and a spring-held pulley, a lightly damped third-order linear
+    plant under a zero-mean input, the pulley's speed read by a pulse counter that cannot
+    tell its direction (``blind=False``: by one that can). ``internal``: the speed itself,
+    the internal signal."""
+    rng = np.random.default_rng(seed)
+    x, y = np.zeros(3), np.empty(len(u))
+    for k in range(len(u)):
+        y[k] = x[1] if internal or not blind else abs(x[1])
+        x = np.array([0.8 * x[0] + 0.2 * u[k], 0.9 * x[1] + 0.3 * x[2] + 0.1 * x[0],
+                      -0.3 * x[1] + 0.9 * x[2]])  # fmt: skip
+    return y if internal else y + noise * y.std() * rng.normal(size=len(u))
+
+
+@pytest.fixture(scope="session")
+def blind_drive():
+    """``y = blind_drive(u, seed, noise=0.02, blind=True, internal=False)`` (`_blind_drive`)."""
+    return _blind_drive
+
+
 def _bouc_wen_record(K: int, seed: int, fs: float = 750.0) -> tuple[np.ndarray, np.ndarray]:
     """The Bouc-Wen oscillator of the benchmark (its constants), a random-phase multisine of
     5 to 150 Hz and 50 N RMS in, the displacement out with 1 % noise. The hysteresis is a

@@ -170,3 +170,27 @@ def test_a_cascade_with_a_smooth_nonlinearity_starts_from_its_split_and_reaches_
     ]
     assert later[0] < 0.023, later  # the noise is 0.020 of the output's deviation
     assert later[0] < 0.15 * later[1], later
+
+
+def test_the_internal_signal_of_an_output_even_in_the_states_is_found(blind_drive):
+    """A direction-blind sensor: the quadratic form on Laguerre filters of the input finds the
+    pulley's speed (measured correlation 0.90 to 0.92 over seeds 1 to 6), which no linear
+    term of the same filters explains."""
+    from taylorid.latent._internal import internal_signal, signal_order
+    from taylorid.latent._stages import split_records
+    from taylorid.simulation._record import Record
+
+    u = np.repeat(np.random.default_rng(1).normal(size=100), 5)
+    y = blind_drive(u, 2)
+    rec = Record(u=((u - u.mean()) / u.std())[:, None], y=((y - y.mean()) / y.std())[:, None],
+                 span=slice(0, 500), source=0)  # fmt: skip
+    est, _ = split_records([rec], 0.2)
+    v, info = internal_signal([rec], est)
+    speed = blind_drive(u, 2, internal=True)
+    assert abs(np.corrcoef(v[0][50:], speed[50:])[0, 1]) > 0.85
+    assert info["explained"] > info["linear_explained"] + 0.5  # measured 0.71 and 0.13
+    assert np.std(v[0][est[0].span]) == pytest.approx(1.0, abs=0.05)
+    two = Record(u=rec.u, y=np.hstack([rec.y, rec.y]), span=rec.span, source=0)
+    assert internal_signal([two], split_records([two], 0.2)[0]) is None  # one output only
+    assert signal_order({1: 0.7, 2: 0.09, 3: 0.06}) == 2
+    assert signal_order({1: 0.7, 2: 0.3}) == 2  # none explains 90 %: the best

@@ -130,6 +130,12 @@ def test_lagged_form_from_the_command_line(files):
         (["--state", "pos", "--time", "t", "--branches", "tanh"], "--branches is for input"),
         (["--state", "pos", "--time", "t", "--no-prune"], "--prune is for input"),
         (["--input", "force", "--output", "pos", "--hysteresis", "yes"], "auto, on or off"),
+        (["--input", "force", "--output", "pos", "--output-map", "cubic"], "auto, linear or"),
+        (
+            ["--input", "force", "--output", "pos", "--lags", "2,2", "--output-map", "taylor"],
+            "--output-map applies to the state form",
+        ),
+        (["--state", "pos", "--time", "t", "--output-map", "taylor"], "--output-map is for input"),
         (
             ["--input", "force", "--output", "pos", "--lags", "2,2", "--hysteresis", "on"],
             "--hysteresis applies to the state form",

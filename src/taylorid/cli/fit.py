@@ -227,6 +227,15 @@ def fit(
             rich_help_panel=PANEL_IO,
         ),
     ] = None,
+    output_map: Annotated[
+        str | None,
+        typer.Option(
+            help="Input-output models: the output map y = g(x, u): auto (default: Taylor "
+            "terms tried where a linear map explains less than half of the output), linear "
+            "or taylor.",
+            rich_help_panel=PANEL_IO,
+        ),
+    ] = None,
     prune: Annotated[
         bool | None,
         typer.Option(
@@ -367,6 +376,7 @@ _IO_ONLY = (
     "max_iter",
     "branches",
     "hysteresis",
+    "output_map",
     "prune",
     "time_budget",
     "scheduler",
@@ -440,6 +450,15 @@ def _fit_io(
         if choice is True and lags is not None:
             raise DataError("--hysteresis applies to the state form; leave it out with --lags.")
         params["hysteresis"] = choice
+    if "output_map" in given:
+        choice = {"auto": "auto", "linear": False, "taylor": True}.get(given["output_map"])
+        if choice is None:
+            raise DataError(
+                f"--output-map takes auto, linear or taylor, got {given['output_map']!r}."
+            )
+        if choice is True and lags is not None:
+            raise DataError("--output-map applies to the state form; leave it out with --lags.")
+        params["nonlinear_output"] = choice
     structure = given.get("form")
     if structure is not None:
         if structure not in ("auto", "state", "lagged"):

@@ -14,7 +14,8 @@ blocks. The steps, in the order they come:
 4. pruning the winner;
 5. the standard errors (`parameter_uncertainty`);
 6. a short record's whole fits at higher orders (`ascend_order`);
-7. the lagged form, where the state form lost to its floor (`choose_form`).
+7. the output map's Taylor terms, where the linear map explains little (`choose_output`);
+8. the lagged form, where the state form lost to its floor (`choose_form`).
 
 So the budget goes first to what wins most often: the linear and Taylor models
 before their extensions, the refinement before the pruning. A round or a step that

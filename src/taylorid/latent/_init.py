@@ -24,6 +24,7 @@ from ..structures import StateSpaceStructure
 from ..utils._progress import say
 from ._blocks import CASCADE
 from ._budget import out_of_time
+from ._internal import internal_signal, on_output, signal_order, with_signal
 from ._order import (
     AUTO_ORDER_MAX,
     AUTO_ORDER_START,
@@ -81,7 +82,15 @@ def init_state(
             f"{s.validation_fraction:.0%}): too short for {top} states with block_rows="
             f"{horizons[0]} (need {need}). Give more data, fewer states or fewer block rows."
         )
-    search = OrderSearch(us, ys, scaled, held, horizons)
+    signal = None
+    if s.internal_start:  # an output even in the states: the linear part from u to v
+        signal = internal_signal(scaled, est)
+        if signal is None:
+            raise DataError("The record shows no internal signal of an even output map.")
+        diag["internal_signal"] = signal[1]
+        us, ys = [e.u for e in head], [e.y for e in with_signal(head, signal[0])]
+    on_v = (lambda recs: recs) if signal is None else (lambda recs: with_signal(recs, signal[0]))
+    search = OrderSearch(us, ys, on_v(scaled), on_v(held), horizons)
     orders: dict[int, Order] = {}
     if auto:
         fits = [n for n in range(1, AUTO_ORDER_MAX + 1)
@@ -90,17 +99,12 @@ def init_state(
         grow = s.max_order == "auto"
         pick, h = search.choose(min(top, n_data) if grow else top, grow=grow, most=n_data)
         diag["order_selection"] = {str(k): float(v) for k, v in search.best_by_order().items()}
-        orders[pick] = refined_order(s, search, pick, scaled, est, held, False)
-        if pick + 1 <= n_data and not out_of_time(f"the quick refinement of {pick + 1} states"):
-            # a quick refinement: a halving shows in a round
-            orders[pick + 1] = refined_order(s, search, pick + 1, scaled, est, held, True)
-        errors = {k: o.errors() for k, o in orders.items()}
-        diag["order_refinement"] = {str(k): e for k, e in errors.items()}
-        best = {k: min(e.values(), default=np.inf) for k, e in errors.items()}
-        if pick + 1 in best and best[pick + 1] < OVERRULE * best[pick]:
-            pick += 1
-            orders[pick].refined = {}  # refined quickly: the selection refines them in full
-        h = orders[pick].h
+        if signal is None:  # refined against y: not where the search ran on v
+            pick = _refined_pick(s, search, pick, n_data, scaled, est, held, orders, diag)
+        else:
+            pick = signal_order(search.best_by_order())
+            h = search.best_horizon(pick)
+        h = orders[pick].h if pick in orders else h
     else:
         pick = int(s.n_states)
         h = search.best_horizon(pick)
@@ -115,7 +119,9 @@ def init_state(
             stacklevel=3,
         )
     diag["n4sid_singular_values"] = search.model(h, pick).singular_values[: 2 * pick + 2].tolist()
-    order = orders.get(pick) or Order(h, *order_plan(s, search.model(h, pick), scaled, est, held))
+    lin0 = search.model(h, pick)
+    lin0 = lin0 if signal is None else on_output(lin0, scaled, est)  # C, D refitted on y
+    order = orders.get(pick) or Order(h, *order_plan(s, lin0, scaled, est, held))
     lin, states, prep = order.lin, order.states, order.plan
     n = lin.n_states
     if s.branches or s.hysteresis:
@@ -157,3 +163,22 @@ def init_state(
         for alpha in RIDGE_GRID:
             candidates[f"taylor, ridge {alpha:g}"] = (form, start, (alpha, w))
     return candidates, prep, lin
+
+
+def _refined_pick(
+    s: Settings, search: OrderSearch, pick: int, n_data: int, scaled: list, est: list,
+    held: list, orders: dict[int, Order], diag: dict[str, Any],
+) -> int:  # fmt: skip
+    """The order search's ``pick`` or the next order, by their refined candidates' held-out
+    errors (each refined into ``orders``): the next where it halves the error."""
+    orders[pick] = refined_order(s, search, pick, scaled, est, held, False)
+    if pick + 1 <= n_data and not out_of_time(f"the quick refinement of {pick + 1} states"):
+        # a quick refinement: a halving shows in a round
+        orders[pick + 1] = refined_order(s, search, pick + 1, scaled, est, held, True)
+    errors = {k: o.errors() for k, o in orders.items()}
+    diag["order_refinement"] = {str(k): e for k, e in errors.items()}
+    best = {k: min(e.values(), default=np.inf) for k, e in errors.items()}
+    if pick + 1 in best and best[pick + 1] < OVERRULE * best[pick]:
+        pick += 1
+        orders[pick].refined = {}  # refined quickly: the selection refines them in full
+    return pick

@@ -77,11 +77,9 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         within 5 % of the best on held-out data), or the next order if, both refined as
         linear and (data allowing) Taylor models, its best halves the held-out error.
     degrees : sequence of int, default (1, 2, 3)
-        Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the
-        linear model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. The
-        linear part is always there (it is where the fit starts), so 1 must be
-        listed; the old spelling without it (``(2, 3)``) is read as ``(1, 2, 3)``
-        with a `FutureWarning`, for this version.
+        Degrees of the Taylor terms of ``f``, as for `TaylorModel`: ``(1,)`` is the linear
+        model, ``(1, 2, 3)`` adds every quadratic and cubic monomial. 1 must be listed (the
+        old ``(2, 3)`` is read as ``(1, 2, 3)`` with a `FutureWarning`, for this version).
     structure : {"auto", "state", "lagged"}, default "auto"
         ``"lagged"``: ``y[k] = f(y[k-1..k-na], u[k-d..k-nb])`` (polynomial NARX),
         with ``lags=(na, nb)`` and FROLS term selection. ``"auto"``: the state form,
@@ -92,9 +90,10 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     feedthrough : bool, default True
         ``u[k]`` enters ``g`` (the state form's ``D`` and its Taylor terms) or
         the lagged form's regressors.
-    nonlinear_output : bool, default False
-        Taylor terms in ``g`` as well as in ``f`` (state form). Off by default: ``y``
-        can be a state coordinate, so they add nothing and extrapolate worse.
+    nonlinear_output : "auto" or bool, default "auto"
+        Taylor terms in ``g`` as well as in ``f`` (state form); ``"auto"``: tried where the
+        linear model explains less than half of the output (an output even in the states,
+        a direction-blind sensor), kept if they win (``diagnostics_["output_map"]``).
     term_selection : {"frols", None}, default "frols"
         Lagged form only: choose the terms by FROLS and AIC.
     include_bias : bool, default True
@@ -157,8 +156,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
     linear_ : LinearStateSpace
         The subspace model the fit started from (scaled coordinates).
     diagnostics_ : dict
-        Order and initialisation choices, each stage's costs and timings, per
-        candidate (``"candidates"``); ``"selection"``: held-out errors, winner, why.
+        Order, start, each candidate's stages (``"candidates"``); ``"selection"``: why.
     candidates_ : dict of str to TaylorIOModel
         Each refined candidate as a fitted model: ``"linear"``, ``"taylor"``
         (``degrees``), ridge, lower-degree and branched ones. The model is the one with
@@ -189,7 +187,7 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         structure: str = "auto",
         lags: tuple[int, int] = (4, 4),
         feedthrough: bool = True,
-        nonlinear_output: bool = False,
+        nonlinear_output: bool | str = "auto",
         term_selection: str | None = "frols",
         include_bias: bool = True,
         extra_terms: Sequence[Any] | None = None,
@@ -277,10 +275,10 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
 
     def _fit_once(self, u: Any, y: Any, init_system: Any = None, **args: Any) -> None:
         """One fit at the order the order search chooses (or the one given); ``args`` are
-        `fit`'s ``dt``, ``input_names`` and ``output_names``."""
+        `fit`'s ``dt``, ``input_names``, ``output_names`` (and ``internal``: `_internal`)."""
         dt, input_names, output_names = args["dt"], args["input_names"], args["output_names"]
         t_start = _time.perf_counter()
-        settings = check_settings(self)
+        settings = check_settings(self, internal=bool(args.get("internal")))
         client = dask_client(u, y)
         for what, given in (("input", input_names), ("output", output_names)):
             if given is not None:  # checked before the data, whose messages name them

@@ -66,6 +66,7 @@ class Settings:
     hysteresis: bool = False  # a candidate with a Bouc-Wen hysteresis state (state form)
     prune: bool = True  # the winner's negligible terms removed (`taylorid.latent._prune`)
     time_budget: float | None = None  # seconds for what the fit can skip (`_budget`)
+    internal_start: bool = False  # the linear part from an even output's internal signal
     n_inputs: int = 0
     n_outputs: int = 0
     dt: float = 1.0
@@ -140,8 +141,9 @@ def _degrees(degs: Any) -> tuple[int, ...]:
     return tuple(sorted(int(d) for d in degs if d != 1))
 
 
-def check_settings(model: Any) -> Settings:
-    """Check the estimator's parameters (one line naming a bad one); return `Settings`."""
+def check_settings(model: Any, internal: bool = False) -> Settings:
+    """Check the estimator's parameters (one line naming a bad one); return `Settings`
+    (``internal``: the linear part from an even output's internal signal)."""
     if model.structure not in ("auto", "state", "lagged"):
         raise DataError(f"structure must be 'auto', 'state' or 'lagged', got {model.structure!r}.")
     structure = "lagged" if model.structure == "lagged" else "state"  # "auto" starts so
@@ -185,6 +187,11 @@ def check_settings(model: Any) -> Settings:
             branches = check_branch_kinds(branches)
         except (TypeError, ValueError) as exc:
             raise DataError(f"branches: {exc}") from None
+    nlo = getattr(model, "nonlinear_output", False)
+    if isinstance(nlo, str) and nlo == "auto":
+        nlo = False  # the linear map first; `taylorid.latent._output` tries the Taylor one
+    elif not isinstance(nlo, bool | np.bool_):
+        raise DataError(f"nonlinear_output must be 'auto', True or False, got {nlo!r}.")
     hysteresis = getattr(model, "hysteresis", False)
     if isinstance(hysteresis, str) and hysteresis == "auto":
         hysteresis = structure == "state"  # the lagged form has no latent state to add
@@ -213,7 +220,7 @@ def check_settings(model: Any) -> Settings:
         structure=structure,
         lags=(int(lags[0]), int(lags[1])) if structure == "lagged" else (4, 4),
         feedthrough=bool(model.feedthrough),
-        nonlinear_output=bool(model.nonlinear_output),
+        nonlinear_output=bool(nlo),
         term_selection=model.term_selection,
         include_bias=bool(model.include_bias),
         time=model.time,
@@ -230,4 +237,5 @@ def check_settings(model: Any) -> Settings:
         hysteresis=bool(hysteresis),
         prune=bool(prune),
         time_budget=None if budget is None else float(budget),
+        internal_start=bool(internal),
     )

@@ -32,7 +32,7 @@ __all__ = ["RECIPES", "SHARED", "BenchmarkResult", "Recipe", "run_benchmark"]
 SHARED: dict[str, Any] = {
     "n_states": "auto",
     "max_order": "auto",
-    "nonlinear_output": False,
+    "nonlinear_output": "auto",
     "feedthrough": True,
     "include_bias": True,
     "validation_fraction": 0.2,

@@ -1,0 +1,111 @@
+"""The output map is chosen too: Taylor terms in ``g`` where a linear one explains little.
+
+The state form's output map is linear by default, ``y = C x + D u``: an output can be a
+state coordinate, so Taylor terms in ``g`` add parameters that extrapolate worse. That
+fails where the output is an even function of the states: a pulse counter on a pulley
+that turns both ways (a direction-blind speed sensor), a rectifier, a square-law
+detector. There the best linear approximation of the record is near zero, so its linear
+model, the states the Taylor terms start from, and the least-squares ARX all explain
+little more than the mean, and every candidate inherits that. Measured on a drive whose
+pulley speed is read without its sign (500 samples, the class test, seeds 1 to 6): one
+state, later data's NRMSE 0.91 to 1.09, no better than the mean.
+
+With ``nonlinear_output="auto"`` (the default) the fit is made again, with Taylor terms
+in ``g`` and its linear part read from the output's internal signal
+(`taylorid.latent._internal`; from the usual linear model where that does not apply),
+where the best linear model of the held-out blocks, the refined linear candidate or the
+floor's ARX, leaves more than `WEAK_LINEAR` of the mean's error (on the six benchmarks
+here the ARX alone leaves 0.1 % to 18 %). That fit, with its own order ascent on a
+short record, is returned where its held-out error is below `FORM_MARGIN` times the
+linear map's: on the drive's six seeds it was, and its later data's NRMSE is 0.28 to
+0.69. ``diagnostics_["output_map"]`` gives the errors and the map chosen; the other
+fit's candidates join the selection's table under ``"linear output: "`` or
+``"internal signal: "`` names.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable
+from typing import Any
+
+from ._budget import out_of_time
+from ._forms import FORM_MARGIN
+from ._short import fit_sibling, take_fit
+
+__all__ = ["WEAK_LINEAR", "choose_output", "tries_output"]
+
+#: The linear map is weak where its best linear model's held-out MSE is above this share
+#: of the mean's (explains less than half of the output's held-out variance).
+WEAK_LINEAR = 0.5
+
+
+def tries_output(model: Any, init_system: Any) -> bool:
+    """Whether ``model``'s fit (just done) should try Taylor terms in its output map: the
+    map left to the fit, the state form, degrees above one, refinement asked for, and a
+    linear model that explains less than half of the mean's held-out error."""
+    d = model.diagnostics_
+    floor = d.get("floor") or {}
+    if not (
+        isinstance(model.nonlinear_output, str)
+        and model.structure != "lagged"
+        and max(model.degrees) > 1
+        and model.max_iter > 0
+        and init_system is None
+        and "selection" in d
+        and floor.get("mean")
+    ):
+        return False
+    arx = (floor.get("arx") or {}).get("held_out_mse", float("inf"))
+    linear = d["selection"]["held_out_mse"].get("linear", float("inf"))
+    return min(float(arx), float(linear)) > WEAK_LINEAR * float(floor["mean"])
+
+
+def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], None]],
+                  t_start: float) -> list:  # fmt: skip
+    """Make ``model`` the better of itself and its fit with Taylor terms in ``g``; return
+    its warnings. ``refits`` are that fit by the start it takes, the first that applies
+    is made (``"internal signal"``: `taylorid.latent._internal`, one input or two and one
+    output; ``"nonlinear"``: the linear model of ``u`` to ``y``); ``caught`` and
+    ``t_start`` as in `choose_form`."""
+    errors = {"linear": float(model.diagnostics_["held_out_mse"])}
+    fits: dict[str, tuple[Any, list]] = {}
+    for label, refit in refits.items():
+        if out_of_time(f"the output map's {label} fit"):
+            break
+        fitted = fit_sibling(model, refit, nonlinear_output=True)
+        if fitted is not None:  # None: the start does not apply, or the data cannot carry it
+            errors[label] = float(fitted[0].diagnostics_["held_out_mse"])
+            fits[label] = fitted
+            break
+    best = min(fits, key=lambda k: errors[k], default=None)
+    won = best is not None and errors[best] < FORM_MARGIN * errors["linear"]
+    losers = {k: v[0] for k, v in fits.items() if not (won and k == best)}
+    if won:
+        kept = copy.copy(model)  # the linear map's model stays a model of its own
+        kept.candidates_ = {k: kept if v is model else v for k, v in model.candidates_.items()}
+        losers["linear"] = kept
+        take_fit(model, fits[best][0])
+        caught = fits[best][1]
+    for label, other in losers.items():
+        _join(model, other, f"{label} output: " if label == "linear" else f"{label}: ")
+    model.diagnostics_["output_map"] = {
+        "held_out_mse": errors,
+        "chosen": best if won else "linear",
+        "reason": (
+            f"the linear model explains little: its held-out MSE is more than {WEAK_LINEAR:g} "
+            "times the mean's"
+        ),
+    }
+    model.diagnostics_["fit_seconds"] = time.perf_counter() - t_start
+    return caught
+
+
+def _join(model: Any, other: Any, prefix: str) -> None:
+    """``other``'s candidates into ``model``'s selection table, under ``prefix``."""
+    sel, diag = model.diagnostics_["selection"], model.diagnostics_
+    o = other.diagnostics_
+    sel["held_out_mse"].update({prefix + k: v for k, v in o["selection"]["held_out_mse"].items()})
+    diag["candidates"].update({prefix + k: v for k, v in o["candidates"].items()})
+    model.candidates_.update({prefix + k: v for k, v in other.candidates_.items()})
