@@ -192,5 +192,5 @@ def test_the_internal_signal_of_an_output_even_in_the_states_is_found(blind_driv
     assert np.std(v[0][est[0].span]) == pytest.approx(1.0, abs=0.05)
     two = Record(u=rec.u, y=np.hstack([rec.y, rec.y]), span=rec.span, source=0)
     assert internal_signal([two], split_records([two], 0.2)[0]) is None  # one output only
-    assert signal_order({1: 0.7, 2: 0.09, 3: 0.06}) == 2
-    assert signal_order({1: 0.7, 2: 0.3}) == 2  # none explains 90 %: the best
+    assert signal_order({1: 0.7, 2: 0.009, 3: 0.006}) == 2
+    assert signal_order({1: 0.7, 2: 0.3}) == 2  # none explains 99 %: the best

@@ -19,8 +19,12 @@ eigenvalue (the form is ``f''`` times ``h h'`` for ``v = h' x``). The linear par
 is then identified from ``u`` to ``v`` (the order search of the state form, on
 ``v``: `with_signal`), its output map refitted on ``y`` (`on_output`), and the fit goes on from
 there as from any linear model: its smoothed states, the Taylor terms by least
-squares on them (``g``'s included, where the fit has them), the refinement. On the
-class test's six seeds the whole fit's later data's NRMSE went to 0.28 to 0.69.
+squares on them, the refinement, with one difference: the Taylor monomials of ``f``
+are fixed at zero (`state_form`'s ``wiener``), so the plant stays linear and only
+``g`` is a polynomial, the structure the start assumes. A polynomial ``f`` also
+reached the held-out blocks, but its cubic of 4 states fitted on 300 samples of the
+class test's drive diverged on later data. On the class test's six seeds (500
+samples) the whole fit's later data's NRMSE went to 0.04 to 0.67.
 """
 
 from __future__ import annotations
@@ -54,9 +58,10 @@ MAX_INPUTS = 2
 #: Kalman filters' Riccati equations, regular.
 NOISE_FLOOR = 0.01
 #: The internal signal's order: the smallest whose linear model simulates this share of
-#: ``v``'s held-out variance. ``v`` is exactly of the network's order (6 an input), not the
-#: plant's; the order ascent of a short record goes higher where that halves the error.
-EXPLAINED = 0.9
+#: ``v``'s held-out variance (``v`` is of the network's order, 6 an input, at most). The
+#: class test's drive, six seeds: 90 % took 1 to 2 states and reached later data's NRMSE
+#: 0.04 to 1.01; 99 % took 5 or 6 and reached 0.04 to 0.67.
+EXPLAINED = 0.99
 #: The states' process noise, as a share of the output map's residual variance.
 PROCESS_SHARE = 1e-3
 

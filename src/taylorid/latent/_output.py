@@ -17,9 +17,10 @@ where the best linear model of the held-out blocks, the refined linear candidate
 floor's ARX, leaves more than `WEAK_LINEAR` of the mean's error (on the six benchmarks
 here the ARX alone leaves 0.1 % to 18 %). That fit, with its own order ascent on a
 short record, is returned where its held-out error is below `FORM_MARGIN` times the
-linear map's: on the drive's six seeds it was, and its later data's NRMSE is 0.28 to
-0.69. ``diagnostics_["output_map"]`` gives the errors and the map chosen; the other
-fit's candidates join the selection's table under ``"linear output: "`` or
+linear map's and its free run over the whole records is better too (`record_mse`): on
+the drive's six seeds it was, and its later data's NRMSE is 0.04 to 0.67.
+``diagnostics_["output_map"]`` gives the errors and the map chosen; the other fit's
+candidates join the selection's table under ``"linear output: "`` or
 ``"internal signal: "`` names.
 """
 
@@ -30,8 +31,11 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from ._budget import out_of_time
 from ._forms import FORM_MARGIN
+from ._plan import protocol_window
 from ._short import fit_sibling, take_fit
 
 __all__ = ["WEAK_LINEAR", "choose_output", "tries_output"]
@@ -62,14 +66,32 @@ def tries_output(model: Any, init_system: Any) -> bool:
     return min(float(arx), float(linear)) > WEAK_LINEAR * float(floor["mean"])
 
 
+def record_mse(model: Any, records: list) -> float:
+    """``model``'s free run over every whole record after its init window, started as a
+    user starts it (``predict(init_window=...)``): the MSE of outputs scaled to unit
+    deviation. A short record's held-out blocks are a few dozen samples, where an output
+    even in the states may keep one sign: the whole record shows a model that fits them
+    and not the rest."""
+    errs = []
+    for rec in records:
+        w = max(protocol_window(rec.n_samples), model.n_states_)
+        sim = model.predict(rec.u, rec.y, init_window=w)
+        errs.append(np.mean(((sim[w:] - rec.y[w:]) / model.y_std_) ** 2))
+    e = float(np.mean(errs))
+    return e if np.isfinite(e) else np.inf
+
+
 def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], None]],
-                  t_start: float) -> list:  # fmt: skip
+                  t_start: float, records: list) -> list:  # fmt: skip
     """Make ``model`` the better of itself and its fit with Taylor terms in ``g``; return
     its warnings. ``refits`` are that fit by the start it takes, the first that applies
     is made (``"internal signal"``: `taylorid.latent._internal`, one input or two and one
     output; ``"nonlinear"``: the linear model of ``u`` to ``y``); ``caught`` and
-    ``t_start`` as in `choose_form`."""
+    ``t_start`` as in `choose_form`; ``records`` the estimation records (`record_mse`).
+    It is returned where a tenth better on the held-out blocks and better on the whole
+    records too."""
     errors = {"linear": float(model.diagnostics_["held_out_mse"])}
+    whole = {"linear": record_mse(model, records)}
     fits: dict[str, tuple[Any, list]] = {}
     for label, refit in refits.items():
         if out_of_time(f"the output map's {label} fit"):
@@ -77,10 +99,15 @@ def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], No
         fitted = fit_sibling(model, refit, nonlinear_output=True)
         if fitted is not None:  # None: the start does not apply, or the data cannot carry it
             errors[label] = float(fitted[0].diagnostics_["held_out_mse"])
+            whole[label] = record_mse(fitted[0], records)
             fits[label] = fitted
             break
     best = min(fits, key=lambda k: errors[k], default=None)
-    won = best is not None and errors[best] < FORM_MARGIN * errors["linear"]
+    won = (
+        best is not None
+        and errors[best] < FORM_MARGIN * errors["linear"]
+        and whole[best] < whole["linear"]
+    )
     losers = {k: v[0] for k, v in fits.items() if not (won and k == best)}
     if won:
         kept = copy.copy(model)  # the linear map's model stays a model of its own
@@ -92,6 +119,7 @@ def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], No
         _join(model, other, f"{label} output: " if label == "linear" else f"{label}: ")
     model.diagnostics_["output_map"] = {
         "held_out_mse": errors,
+        "record_mse": whole,
         "chosen": best if won else "linear",
         "reason": (
             f"the linear model explains little: its held-out MSE is more than {WEAK_LINEAR:g} "

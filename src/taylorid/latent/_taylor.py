@@ -57,7 +57,7 @@ def taylor_start(
     smoothed states (discrete time) or the Wiener-Hammerstein split of the linear model
     (`wiener_hammerstein_start`: one input and output, discrete time), whichever
     simulates the held-out windows best."""
-    form, theta = state_form(s, lin, degs, s.extra_terms)
+    form, theta = state_form(s, lin, degs, s.extra_terms, wiener=s.internal_start)
     starts = {"linear": theta}
     info: dict[str, Any] = {}
     if s.time == "discrete":
@@ -103,14 +103,18 @@ def term_scales(form: StateSpaceStructure, records: list) -> np.ndarray:
 
 
 def state_form(
-    s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], terms: Any
+    s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], terms: Any, wiener: bool = False
 ) -> tuple[StateSpaceStructure, np.ndarray]:
-    """The state-space structure of these degrees and terms, holding the linear model."""
+    """The state-space structure of these degrees and terms, holding the linear model
+    (``wiener``: the Taylor monomials of ``f`` fixed at zero, those of ``g`` free)."""
     n, m, p = lin.n_states, s.n_inputs, s.n_outputs
     lib_f, lib_g = state_space_bases(
         n, m, degs, s.include_bias, terms, s.feedthrough, s.nonlinear_output
     )
     F, G = linear_coefficients(s, lin, lib_f, lib_g)
+    free_f = np.ones_like(F, dtype=bool)
+    if wiener:  # a linear plant read through a static output map: f cannot escape
+        free_f[:, : len(lib_f.powers_)] = lib_f.powers_.sum(axis=1) <= 1
     form = StateSpaceStructure(
         n,
         m,
@@ -119,7 +123,7 @@ def state_form(
         lib_g,
         F,
         G,
-        np.ones_like(F, dtype=bool),
+        free_f,
         np.ones_like(G, dtype=bool),
         continuous=s.time == "continuous",
         dt=s.dt,

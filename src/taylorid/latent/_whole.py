@@ -16,6 +16,7 @@ import time
 import warnings
 from typing import Any
 
+from ..simulation._record import as_records
 from ..utils._progress import progress_to, say
 from ._budget import say_budget, time_budget
 from ._forms import choose_form, tries_lagged
@@ -47,7 +48,9 @@ def fit_whole(
             if weak:  # the Taylor map's own whole fits, their order ascent too
                 internal = lambda m: m._fit_once(u, y, internal=True, **args)  # noqa: E731
                 refits = {"internal signal": _whole_fit(internal), "nonlinear": _whole_fit(fit)}
-                caught[:] = choose_output(model, list(caught), refits, t_start)
+                records = as_records(u, y, args["dt"], input_names=args["input_names"],
+                                     output_names=args["output_names"])[0]  # fmt: skip
+                caught[:] = choose_output(model, list(caught), refits, t_start, records)
             output_map = model.diagnostics_.get("output_map")  # the lagged fits' own lack it
             if tries_lagged(model, init_system):  # the state form lost to its floor
                 caught[:] = choose_form(model, list(caught), fit, t_start)
