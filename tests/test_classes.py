@@ -441,8 +441,9 @@ def test_a_direction_blind_speed_sensor_gets_a_nonlinear_output_map(seed, blind_
     so the linear model and the ARX explain little more than the mean, and the linear output
     map's fit is no better than the mean on later data. The Taylor map's whole fit, its
     linear part from the internal signal, wins on the held-out blocks. Later data's NRMSE
-    over seeds 1 to 6: 1.01, 1.02, 1.01, 0.97, 0.91, 1.09 with one state before; 0.42,
-    0.06, 0.44, 0.04, 0.49, 0.67 now (on seeds 5 and 6 the Taylor map started from the
+    over seeds 1 to 6: 1.01, 1.02, 1.01, 0.97, 0.91, 1.09 with one state before; 0.60,
+    0.44, 0.44, 0.09, 0.49, 0.53 now (on 300 and 400 samples, two and four seeds: 0.55 to
+    0.89, from 0.93 to 1.35 before; on seeds 5 and 6 the Taylor map started from the
     linear model of u to y did not win: 0.76 and 1.05 on the held-out blocks against the
     linear map's 0.76 and 0.96)."""
 
@@ -459,8 +460,7 @@ def test_a_direction_blind_speed_sensor_gets_a_nonlinear_output_map(seed, blind_
     assert whole["internal signal"] < whole["linear"], whole
     assert d["floor"]["beaten"] and d["floor"]["model"] < 0.2 * d["floor"]["mean"]
     assert model.form_.lib_g.degrees_ != (1,)
-    F, _ = model.form_.coefficient_matrices(model.theta_)  # a linear plant, a polynomial g
-    assert not F[:, model.form_.lib_f.powers_.sum(axis=1) > 1].any()
+    assert max(model.form_.lib_f.degrees_) == 1  # a linear plant read through a polynomial
     assert any(k.startswith("linear output: ") for k in d["selection"]["held_out_mse"])
     later_u = steps(1000, 50 + seed)
     later_y = blind_drive(later_u, 60 + seed, 0.0)

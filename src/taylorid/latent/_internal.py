@@ -19,12 +19,11 @@ eigenvalue (the form is ``f''`` times ``h h'`` for ``v = h' x``). The linear par
 is then identified from ``u`` to ``v`` (the order search of the state form, on
 ``v``: `with_signal`), its output map refitted on ``y`` (`on_output`), and the fit goes on from
 there as from any linear model: its smoothed states, the Taylor terms by least
-squares on them, the refinement, with one difference: the Taylor monomials of ``f``
-are fixed at zero (`state_form`'s ``wiener``), so the plant stays linear and only
-``g`` is a polynomial, the structure the start assumes. A polynomial ``f`` also
-reached the held-out blocks, but its cubic of 4 states fitted on 300 samples of the
-class test's drive diverged on later data. On the class test's six seeds (500
-samples) the whole fit's later data's NRMSE went to 0.04 to 0.67.
+squares on them, the refinement, with one difference: ``f`` is linear (`state_form`'s
+``wiener``) and only ``g`` is a polynomial, the structure the start assumes. A
+polynomial ``f`` also reached the held-out blocks, but its cubic of 4 states fitted
+on 300 samples of the class test's drive diverged on later data. On the class test's
+six seeds (500 samples) the whole fit's later data's NRMSE went to 0.09 to 0.60.
 """
 
 from __future__ import annotations
@@ -58,9 +57,9 @@ MAX_INPUTS = 2
 #: Kalman filters' Riccati equations, regular.
 NOISE_FLOOR = 0.01
 #: The internal signal's order: the smallest whose linear model simulates this share of
-#: ``v``'s held-out variance (``v`` is of the network's order, 6 an input, at most). The
-#: class test's drive, six seeds: 90 % took 1 to 2 states and reached later data's NRMSE
-#: 0.04 to 1.01; 99 % took 5 or 6 and reached 0.04 to 0.67.
+#: ``v``'s held-out variance (``v`` is of the network's order, 6 an input, at most). On the
+#: class test's drive 90 % took one or two states, from which the order ascent did not
+#: always climb (one seed of six stayed at the mean's error); 99 % takes 4 to 6.
 EXPLAINED = 0.99
 #: The states' process noise, as a share of the output map's residual variance.
 PROCESS_SHARE = 1e-3

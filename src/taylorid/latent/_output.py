@@ -18,7 +18,7 @@ floor's ARX, leaves more than `WEAK_LINEAR` of the mean's error (on the six benc
 here the ARX alone leaves 0.1 % to 18 %). That fit, with its own order ascent on a
 short record, is returned where its held-out error is below `FORM_MARGIN` times the
 linear map's and its free run over the whole records is better too (`record_mse`): on
-the drive's six seeds it was, and its later data's NRMSE is 0.04 to 0.67.
+the drive's six seeds it was, and its later data's NRMSE is 0.09 to 0.60.
 ``diagnostics_["output_map"]`` gives the errors and the map chosen; the other fit's
 candidates join the selection's table under ``"linear output: "`` or
 ``"internal signal: "`` names.

@@ -63,8 +63,10 @@ def taylor_start(
     if s.time == "discrete":
         head = start_excerpt(est)
         starts["least squares on smoothed states"] = states_least_squares(s, form, head, states)
-        blocks = wiener_hammerstein_start(form, theta, lin, head, degs)
-        if blocks is not None:
+        blocks = (
+            None if s.internal_start else wiener_hammerstein_start(form, theta, lin, head, degs)
+        )
+        if blocks is not None:  # (a cascade's start reads the linear model, near zero there)
             starts[CASCADE], info["wiener_hammerstein"] = blocks
     scores = {k: window_mse(form, th, prep.held, prep.bound) for k, th in starts.items()}
     start = min(scores, key=lambda k: scores[k])
@@ -106,15 +108,14 @@ def state_form(
     s: Settings, lin: LinearStateSpace, degs: tuple[int, ...], terms: Any, wiener: bool = False
 ) -> tuple[StateSpaceStructure, np.ndarray]:
     """The state-space structure of these degrees and terms, holding the linear model
-    (``wiener``: the Taylor monomials of ``f`` fixed at zero, those of ``g`` free)."""
+    (``wiener``: ``f`` linear, the Taylor monomials in ``g`` alone)."""
     n, m, p = lin.n_states, s.n_inputs, s.n_outputs
     lib_f, lib_g = state_space_bases(
         n, m, degs, s.include_bias, terms, s.feedthrough, s.nonlinear_output
     )
-    F, G = linear_coefficients(s, lin, lib_f, lib_g)
-    free_f = np.ones_like(F, dtype=bool)
     if wiener:  # a linear plant read through a static output map: f cannot escape
-        free_f[:, : len(lib_f.powers_)] = lib_f.powers_.sum(axis=1) <= 1
+        lib_f = MonomialLibrary((1,), s.include_bias, list(terms or ()) or None).build(n + m)
+    F, G = linear_coefficients(s, lin, lib_f, lib_g)
     form = StateSpaceStructure(
         n,
         m,
@@ -123,7 +124,7 @@ def state_form(
         lib_g,
         F,
         G,
-        free_f,
+        np.ones_like(F, dtype=bool),
         np.ones_like(G, dtype=bool),
         continuous=s.time == "continuous",
         dt=s.dt,
