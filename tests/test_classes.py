@@ -461,6 +461,7 @@ def test_a_direction_blind_speed_sensor_gets_a_nonlinear_output_map(seed, blind_
     assert d["floor"]["beaten"] and d["floor"]["model"] < 0.2 * d["floor"]["mean"]
     assert model.form_.lib_g.degrees_ != (1,)
     assert max(model.form_.lib_f.degrees_) == 1  # a linear plant read through a polynomial
+    assert model.degrees_ == (1, 2, 3)  # the degrees of f and g together
     assert any(k.startswith("linear output: ") for k in d["selection"]["held_out_mse"])
     later_u = steps(1000, 50 + seed)
     later_y = blind_drive(later_u, 60 + seed, 0.0)

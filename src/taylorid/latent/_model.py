@@ -396,8 +396,8 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         self.form_, self.theta_ = form, theta
         self.n_states_ = form.n
         self.state_names_ = list(system.state_names)
-        basis = form.equation_rows(theta)[0][2]  # the state equation's: the fitted degrees
-        self.degrees_ = tuple(int(d) for d in basis.degrees_ if d != 0)
+        bases = {id(row[2]): row[2] for row in form.equation_rows(theta)}  # f's and g's
+        self.degrees_ = tuple(sorted({int(d) for b in bases.values() for d in b.degrees_} - {0}))
         self.coef_, self.coef_output_ = form.coefficient_matrices(theta)
         self.feature_names_, self.output_feature_names_ = form.feature_names(
             self.state_names_, self._u_sym(), self._y_sym()
