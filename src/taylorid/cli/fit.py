@@ -503,6 +503,13 @@ def _fit_io(
     d = model.diagnostics_
     chosen_form = d["selection"].get("form", "lagged" if model.structure == "lagged" else "state")
     form = f"{model.n_states_} latent states" if chosen_form == "state" else f"{chosen_form} form"
+    output_map = d.get("output_map", {}).get("chosen", "linear")
+    if output_map != "linear":
+        form += ", a polynomial output map" + (
+            " (its linear part from the output's internal signal)"
+            if output_map == "internal signal"
+            else ""
+        )
     text = (
         model.equations(precision=4)
         + f"\n\n{form}, {d['n_parameters']} parameters, held-out MSE (scaled) "
