@@ -388,3 +388,24 @@ def test_linearize_says_its_units(fitted):
     out, _ = fitted
     text = run("linearize", out, check=0).stdout
     assert "units: x is the model's scaled latent state" in text
+
+
+def test_fit_says_the_output_map_it_chose_and_the_file_runs(tmp_path, blind_drive):
+    """A speed read without its sign: the fit returns a polynomial output map from the
+    internal signal, says so, and the file it writes simulates; `--output-map linear`
+    keeps the linear map."""
+    u = np.repeat(np.random.default_rng(5).normal(size=100), 5)
+    est = _csv(tmp_path / "est.csv", [u, blind_drive(u, 6)], ["volts", "speed"])
+    out = tmp_path / "m.json"
+    proc = run("fit", est, "--input", "volts", "--output", "speed", "--dt", 0.02, "-o", out,
+               check=0)  # fmt: skip
+    assert "a polynomial output map (its linear part from the output's internal signal)" in (
+        proc.stdout
+    )
+    assert load_model(out).diagnostics_["output_map"]["chosen"] == "internal signal"
+    run("simulate", out, est, "-o", tmp_path / "sim.csv", check=0)
+    assert len((tmp_path / "sim.csv").read_text().splitlines()) == 501
+    linear = run("fit", est, "--input", "volts", "--output", "speed", "--dt", 0.02,
+                 "--output-map", "linear", "-o", tmp_path / "l.json", check=0)  # fmt: skip
+    assert "output map" not in linear.stdout
+    assert "output_map" not in load_model(tmp_path / "l.json").diagnostics_
