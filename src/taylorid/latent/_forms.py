@@ -25,13 +25,12 @@ names; ``diagnostics_["selection"]["forms"]`` gives each form's best held-out er
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Callable
 from typing import Any
 
 from ._budget import out_of_time
-from ._short import fit_sibling, take_fit
+from ._short import detached, fit_sibling, join_fit, take_fit
 
 __all__ = ["FORM_MARGIN", "LAGS", "choose_form", "tries_lagged"]
 
@@ -93,9 +92,7 @@ def choose_form(model: Any, caught: list, refit: Callable[[Any], None], t_start:
     won = best is not None and forms[best] < FORM_MARGIN * state_err
     state = {k: getattr(model, k) for k in ("diagnostics_", "candidates_")}
     if won:  # the state form's own model stays among the candidates, as a model of its own
-        kept = copy.copy(model)
-        state["candidates_"] = {k: kept if v is model else v for k, v in model.candidates_.items()}
-        kept.candidates_ = state["candidates_"]
+        state["candidates_"] = detached(model).candidates_
         take_fit(model, fits[best][0])
         caught = fits[best][1]
     _merge(model, state, fits, forms, best if won else "state")
@@ -123,12 +120,7 @@ def _merge(model: Any, state: dict, fits: dict, forms: dict, chosen: str) -> Non
     else:
         mine = fits
     for label, (other, _) in mine.items():
-        o = other.diagnostics_
-        prefix = f"{label}: "
-        held = o["selection"]["held_out_mse"]
-        sel["held_out_mse"].update({prefix + k: v for k, v in held.items()})
-        diag["candidates"].update({prefix + k: v for k, v in o["candidates"].items()})
-        model.candidates_.update({prefix + k: v for k, v in other.candidates_.items()})
+        join_fit(model, other, f"{label}: ")
     sel["forms"] = forms
     sel["form"] = chosen
     sel["state_chosen"] = state["diagnostics_"]["selection"]["chosen"]  # the state form's best

@@ -26,7 +26,6 @@ candidates join the selection's table under ``"linear output: "`` or
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Callable
 from typing import Any
@@ -36,7 +35,7 @@ import numpy as np
 from ._budget import out_of_time
 from ._forms import FORM_MARGIN
 from ._plan import protocol_window
-from ._short import fit_sibling, take_fit
+from ._short import detached, fit_sibling, join_fit, take_fit
 
 __all__ = ["WEAK_LINEAR", "choose_output", "tries_output"]
 
@@ -102,21 +101,19 @@ def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], No
             whole[label] = record_mse(fitted[0], records)
             fits[label] = fitted
             break
-    best = min(fits, key=lambda k: errors[k], default=None)
+    best = next(iter(fits), None)
     won = (
         best is not None
         and errors[best] < FORM_MARGIN * errors["linear"]
         and whole[best] < whole["linear"]
     )
-    losers = {k: v[0] for k, v in fits.items() if not (won and k == best)}
-    if won:
-        kept = copy.copy(model)  # the linear map's model stays a model of its own
-        kept.candidates_ = {k: kept if v is model else v for k, v in model.candidates_.items()}
-        losers["linear"] = kept
+    if won:  # the linear map's model stays among the candidates, as a model of its own
+        kept = detached(model)
         take_fit(model, fits[best][0])
         caught = fits[best][1]
-    for label, other in losers.items():
-        _join(model, other, f"{label} output: " if label == "linear" else f"{label}: ")
+        join_fit(model, kept, "linear output: ")
+    elif best is not None:
+        join_fit(model, fits[best][0], f"{best}: ")
     model.diagnostics_["output_map"] = {
         "held_out_mse": errors,
         "record_mse": whole,
@@ -128,12 +125,3 @@ def choose_output(model: Any, caught: list, refits: dict[str, Callable[[Any], No
     }
     model.diagnostics_["fit_seconds"] = time.perf_counter() - t_start
     return caught
-
-
-def _join(model: Any, other: Any, prefix: str) -> None:
-    """``other``'s candidates into ``model``'s selection table, under ``prefix``."""
-    sel, diag = model.diagnostics_["selection"], model.diagnostics_
-    o = other.diagnostics_
-    sel["held_out_mse"].update({prefix + k: v for k, v in o["selection"]["held_out_mse"].items()})
-    diag["candidates"].update({prefix + k: v for k, v in o["candidates"].items()})
-    model.candidates_.update({prefix + k: v for k, v in other.candidates_.items()})

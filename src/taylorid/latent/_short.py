@@ -17,6 +17,7 @@ with 1,024 samples an order that lowered them by 44 % simulated later data 30 % 
 
 from __future__ import annotations
 
+import copy
 import time
 import warnings
 from collections.abc import Callable
@@ -26,7 +27,16 @@ from ._budget import out_of_time
 from ._order import ORDER_SAMPLES
 from ._settings import OVERRULE
 
-__all__ = ["MAX_STEPS", "SHORT_RECORD", "ascend_order", "fit_sibling", "is_short", "take_fit"]
+__all__ = [
+    "MAX_STEPS",
+    "SHORT_RECORD",
+    "ascend_order",
+    "detached",
+    "fit_sibling",
+    "is_short",
+    "join_fit",
+    "take_fit",
+]
 
 #: A record of at most this many estimation samples is short (the DaISy arm's 512, the
 #: cascaded tanks' 1,024 are); longer ones keep the order search's choice.
@@ -105,3 +115,20 @@ def take_fit(model: Any, other: Any) -> None:
         if key.endswith("_") or key == "_system":
             setattr(model, key, value)
     model.candidates_ = {k: model if v is other else v for k, v in other.candidates_.items()}
+
+
+def detached(model: Any) -> Any:
+    """A copy of fitted ``model`` that is a model of its own (its candidates name it, not
+    ``model``), to keep among the candidates once `take_fit` gives ``model`` another fit."""
+    kept = copy.copy(model)
+    kept.candidates_ = {k: kept if v is model else v for k, v in model.candidates_.items()}
+    return kept
+
+
+def join_fit(model: Any, other: Any, prefix: str) -> None:
+    """``other``'s candidates into ``model``'s selection table and ``candidates_``, each
+    name under ``prefix``."""
+    sel, diag, o = model.diagnostics_["selection"], model.diagnostics_, other.diagnostics_
+    sel["held_out_mse"].update({prefix + k: v for k, v in o["selection"]["held_out_mse"].items()})
+    diag["candidates"].update({prefix + k: v for k, v in o["candidates"].items()})
+    model.candidates_.update({prefix + k: v for k, v in other.candidates_.items()})
