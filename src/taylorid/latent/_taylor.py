@@ -111,10 +111,8 @@ def state_form(
     (``wiener``: ``f`` linear, the Taylor monomials in ``g`` alone)."""
     n, m, p = lin.n_states, s.n_inputs, s.n_outputs
     lib_f, lib_g = state_space_bases(
-        n, m, degs, s.include_bias, terms, s.feedthrough, s.nonlinear_output
+        n, m, degs, s.include_bias, terms, s.feedthrough, s.nonlinear_output, linear_f=wiener
     )
-    if wiener:  # a linear plant read through a static output map: f cannot escape
-        lib_f = MonomialLibrary((1,), s.include_bias, list(terms or ()) or None).build(n + m)
     F, G = linear_coefficients(s, lin, lib_f, lib_g)
     form = StateSpaceStructure(
         n,
@@ -142,14 +140,18 @@ def state_space_bases(
     terms: Any,
     feedthrough: bool,
     nonlinear_output: bool,
+    linear_f: bool = False,
 ) -> tuple[MonomialLibrary, MonomialLibrary]:
     """The bases of ``f`` (over ``[x, u]``) and ``g`` (over ``[x, u]`` or ``x``).
 
     The one place they are built: the fit and the model-file reader both call it,
-    so a file always gets the basis it was fitted with.
+    so a file always gets the basis it was fitted with. ``linear_f``: ``f``'s basis is
+    the linear part alone (a linear plant read through a static output map, where
+    ``nonlinear_output`` gives ``g`` the degrees).
     """
     degs = (1, *taylor_degrees)
-    lib_f = MonomialLibrary(degs, bias, list(terms or ()) or None).build(n + m)
+    lib_f = MonomialLibrary((1,) if linear_f else degs, bias, list(terms or ()) or None)
+    lib_f = lib_f.build(n + m)
     lib_g = MonomialLibrary(degs if nonlinear_output else (1,), bias)
     return lib_f, lib_g.build(n + (m if feedthrough else 0))
 
