@@ -18,6 +18,7 @@ from typing import Any
 
 from ..simulation._record import as_records
 from ..utils._progress import progress_to, say
+from ..utils._threads import one_blas_thread
 from ._budget import say_budget, time_budget
 from ._forms import choose_form, tries_lagged
 from ._output import choose_output, tries_output
@@ -37,6 +38,7 @@ def fit_whole(
         with (
             warnings.catch_warnings(record=True) as caught,
             progress_to(progress),
+            one_blas_thread(),  # the same model for any number of threads
             time_budget(model.time_budget) as ledger,
         ):
             warnings.simplefilter("always")

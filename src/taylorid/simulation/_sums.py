@@ -28,6 +28,7 @@ import numpy as np
 
 from ..solvers._lm import residual_sums
 from ..utils._optional import is_dask
+from ..utils._threads import one_blas_thread
 from ._kernels import active_kernel
 from ._windows import Windows, refresh_initial_states, window_residuals
 
@@ -86,18 +87,19 @@ def _on_worker(fn: Any, *args: Any) -> Any:
     """``fn(*args)`` on a Dask worker, the compiled kernel's threads first cut to the
     worker's own: Numba starts as many as the machine has cores in every worker process,
     so two one-thread workers on two cores ran four. Threads change no arithmetic (each
-    window is one thread's)."""
-    if active_kernel() != "numba":  # (loading it sets how its threads wait, first)
-        return fn(*args)
-    import numba
-    from distributed import get_worker
+    window is one thread's, and the sums run under `one_blas_thread`, as in the fit)."""
+    with one_blas_thread():
+        if active_kernel() != "numba":  # (loading it sets how its threads wait, first)
+            return fn(*args)
+        import numba
+        from distributed import get_worker
 
-    try:
-        want = int(get_worker().nthreads)
-    except (ValueError, AttributeError):  # not on a worker after all
+        try:
+            want = int(get_worker().nthreads)
+        except (ValueError, AttributeError):  # not on a worker after all
+            return fn(*args)
+        numba.set_num_threads(max(1, min(want, numba.config.NUMBA_NUM_THREADS)))
         return fn(*args)
-    numba.set_num_threads(max(1, min(want, numba.config.NUMBA_NUM_THREADS)))
-    return fn(*args)
 
 
 def _add(a: tuple, b: tuple) -> tuple:

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ..utils._threads import gram
+
 __all__ = [
     "DampedSystem",
     "JacobianSchedule",
@@ -190,9 +192,10 @@ def residual_sums(
     r: np.ndarray, J: np.ndarray | None
 ) -> tuple[float, np.ndarray | None, np.ndarray | None]:
     """``(r'r, J'J, J'r)`` of residuals and their Jacobian; ``(r'r, None, None)`` without
-    one. ``r'r`` is infinite where a residual is not finite (a diverging trial)."""
+    one. ``r'r`` is infinite where a residual is not finite (a diverging trial). Inside
+    `one_blas_thread`, the same bits for any number of threads (`gram`)."""
     rr = float(r @ r) if np.all(np.isfinite(r)) else np.inf
-    return (rr, None, None) if J is None else (rr, J.T @ J, J.T @ r)
+    return (rr, None, None) if J is None else (rr, *gram(J, r))
 
 
 def levenberg_marquardt_sums(
