@@ -10,10 +10,10 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 import taylorid.utils._threads as threads
 from taylorid import TaylorIOModel
-from taylorid.utils._threads import GRAM_ROWS, gram, one_blas_thread
+from taylorid.utils._threads import GRAM_ROWS, GRAM_SPLIT, gram, one_blas_thread
 
 
-@pytest.mark.parametrize("shape", [(10 * GRAM_ROWS + 17, 40), (3 * GRAM_ROWS, 300), (500, 700)])
+@pytest.mark.parametrize("shape", [(GRAM_SPLIT + 17, 40), (6 * GRAM_ROWS, 200), (500, 700)])
 def test_the_gauss_newton_sums_have_the_same_bits_on_one_thread_and_on_two(shape, monkeypatch):
     rng = np.random.default_rng(3)
     J, r = rng.normal(size=shape), rng.normal(size=shape[0])

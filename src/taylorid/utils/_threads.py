@@ -7,9 +7,9 @@ Bouc-Wen's branched cubic scored a test RMSE of 4.83e-6 m with one OpenBLAS thre
 4.15e-6 m with two, on the same data and code.
 
 So an input-output fit runs its linear algebra on one BLAS thread (`one_blas_thread`),
-and the products large enough to pay for threads of their own (the Gauss-Newton sums
-of a stage's windows, `gram`) are cut into row blocks of a fixed size, each block's
-product on one thread, the blocks summed in their order. The blocks do not depend on
+and the products long enough to pay for threads of their own (the Gauss-Newton sums
+of a long record's windows, `gram`) are cut into row blocks of a fixed size, each
+block's product on one thread, the blocks summed in their order. The blocks do not depend on
 how many threads there are, so neither do the bits. The compiled simulation kernels
 give each window to one thread already, which changes no arithmetic either.
 
@@ -19,8 +19,8 @@ threads as BLAS has.
 Examples
 --------
 >>> import numpy as np
->>> J = np.random.default_rng(0).normal(size=(5_000, 3))
->>> r = np.ones(5_000)
+>>> J = np.random.default_rng(0).normal(size=(100_000, 3))
+>>> r = np.ones(100_000)
 >>> with one_blas_thread():
 ...     H, g = gram(J, r)
 >>> bool(np.allclose(H, J.T @ J) and np.allclose(g, J.T @ r))
@@ -38,13 +38,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GRAM_ROWS", "gram", "one_blas_thread"]
+__all__ = ["GRAM_ROWS", "GRAM_SPLIT", "gram", "one_blas_thread"]
 
-#: The rows of one block of `gram`. Measured on two cores against one product on two
-#: OpenBLAS threads: 65,000 x 40 (Silverbox) 0.0033 s against 0.0086; 100,000 x 500
-#: (Wiener-Hammerstein) 0.30 against 0.35; 3,000 x 700 (DaISy) 0.025 against 0.024;
-#: blocks of 8,192 or 16,384 rows were slower on the narrower products.
-GRAM_ROWS = 2_048
+#: The rows of one block of `gram`, where a product has more than `GRAM_SPLIT` rows.
+#: Measured on two cores: 100,000 x 500 (Wiener-Hammerstein's stages) 0.29 s by blocks
+#: on two threads, against 0.35 s for one product on two OpenBLAS threads and 0.58 s on
+#: one.
+GRAM_ROWS = 16_384
+#: Shorter products are one product on one thread: Silverbox's 65,000 x 40 takes 0.0047 s
+#: so, against 0.0086 s on two OpenBLAS threads, and the fits of records up to this size
+#: (every other benchmark, every class test) keep the arithmetic of one BLAS thread.
+GRAM_SPLIT = 4 * GRAM_ROWS
 
 _ONE: contextvars.ContextVar[bool] = contextvars.ContextVar("one_blas_thread", default=False)
 _POOL: dict[int, ThreadPoolExecutor] = {}
@@ -86,10 +90,11 @@ def _pool(n: int) -> ThreadPoolExecutor:
 
 
 def gram(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(J'J, J'r)``; inside `one_blas_thread`, by blocks of `GRAM_ROWS` rows, each on one
-    thread, summed in their order: the same bits for any number of threads."""
+    """``(J'J, J'r)``; inside `one_blas_thread`, on one thread, or for more than
+    `GRAM_SPLIT` rows by blocks of `GRAM_ROWS` rows, each on one thread, summed in their
+    order: the same bits for any number of threads."""
     n = len(J)
-    if not _ONE.get() or n <= GRAM_ROWS:
+    if not _ONE.get() or n <= GRAM_SPLIT:
         return J.T @ J, J.T @ r
 
     def block(a: int) -> tuple[np.ndarray, np.ndarray]:
