@@ -7,10 +7,10 @@ so a regression fails; the published figures are in its SOURCE.md.
 
 def test_bouc_wen_measured_figures(benchmark_run):
     res, bw, bw_linear = benchmark_run("bouc_wen")
-    # measured 4.15e-6 (multisine, the model's periodic steady state: the test is one
-    # steady-state period) / 2.87e-6 m with three tanh branches beside the cubic, pruned
-    # (4.83e-6 / 4.08e-6 with one BLAS thread, as make test runs); the cubic alone
-    # 3.36e-5 / 1.93e-5; linear 1.50e-4 / 1.68e-4. The fit follows its start's rounding:
+    # measured 4.83e-6 (multisine, the model's periodic steady state: the test is one
+    # steady-state period) / 4.08e-6 m with three tanh branches beside the cubic, pruned,
+    # the same with one BLAS thread and with two; the cubic alone 3.36e-5 / 1.93e-5;
+    # linear 1.50e-4 / 1.68e-4. The fit follows its start's rounding:
     # 3.1-4.8e-6 / 2.9-8.5e-6 over two versions' runs, the hysteresis state kept in
     # some. All under decoupled PNLSS's 1.87e-5 and the issue's 3e-5
     assert bw["multisine"] < 1.5e-5 and bw["sinesweep"] < 1.2e-5
