@@ -88,17 +88,17 @@ def _on_worker(fn: Any, *args: Any) -> Any:
     worker's own: Numba starts as many as the machine has cores in every worker process,
     so two one-thread workers on two cores ran four. Threads change no arithmetic (each
     window is one thread's, and the sums run under `one_blas_thread`, as in the fit)."""
-    with one_blas_thread():
-        if active_kernel() != "numba":  # (loading it sets how its threads wait, first)
-            return fn(*args)
+    if active_kernel() == "numba":  # (loading it sets how its threads wait, first)
         import numba
         from distributed import get_worker
 
         try:
             want = int(get_worker().nthreads)
         except (ValueError, AttributeError):  # not on a worker after all
-            return fn(*args)
-        numba.set_num_threads(max(1, min(want, numba.config.NUMBA_NUM_THREADS)))
+            want = None
+        if want is not None:
+            numba.set_num_threads(max(1, min(want, numba.config.NUMBA_NUM_THREADS)))
+    with one_blas_thread():
         return fn(*args)
 
 

@@ -34,7 +34,6 @@ import os
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from typing import Any
 
 import numpy as np
 
@@ -103,12 +102,9 @@ def gram(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     starts = range(0, n, GRAM_ROWS)
     threads = _threads()
-    parts: Any = _pool(threads).map(block, starts) if threads > 1 else map(block, starts)
-    H = g = None
+    parts = iter(_pool(threads).map(block, starts) if threads > 1 else map(block, starts))
+    H, g = next(parts)  # more than GRAM_SPLIT rows: several blocks
     for Hb, gb in parts:  # in the blocks' order, whichever thread made each
-        if H is None:
-            H, g = Hb, gb
-        else:
-            H += Hb
-            g += gb
+        H += Hb
+        g += gb
     return H, g
