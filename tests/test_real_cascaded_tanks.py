@@ -23,7 +23,8 @@ def test_cascaded_tanks_measured_figures(benchmark_run):
 
 def test_cascaded_tanks_state_form_loses_to_its_arx_so_the_lagged_form_is_fitted(shared_data):
     """The overflow and the square-root outflows: no state-form candidate beats a
-    least-squares ARX on the held-out blocks (measured: held-out MSE 0.0886 against the
+    least-squares ARX on the held-out blocks (measured: held-out MSE 0.0787 at 2 states,
+    kept by the order scan below the search's 3 (0.0886; 1 state 0.109), against the
     ARX's 0.0684), so the lagged form is fitted too, at the ARX's lags (3, 8), at (2, 2)
     and at (4, 4) (0.0494, 0.0449, 0.0588). (2, 2) is returned: it beats the floor, and
     nothing warns of it."""
@@ -46,4 +47,6 @@ def test_cascaded_tanks_state_form_loses_to_its_arx_so_the_lagged_form_is_fitted
     # the state form's own model stays a candidate, itself and not the lagged one
     state = model.candidates_[sel["state_chosen"]]
     assert state is not model and not state.diagnostics_["selection"]["chosen"].startswith("lag")
-    assert state.n_states_ == 3
+    assert state.n_states_ == 2  # the tanks' two levels
+    scan = state.diagnostics_["order_descent"]
+    assert scan["chosen"] == 2 and set(scan) == {"1", "2", "3", "chosen"}

@@ -97,27 +97,30 @@ def test_a_budget_the_fit_never_reaches_changes_nothing(record, monkeypatch):
     assert "time_budget" not in free.diagnostics_
 
 
-def test_a_short_records_higher_orders_share_the_fits_budget(record, monkeypatch):
-    """The order ascent of a short record runs inside the first fit's ledger: spent when
-    the ascent begins, no higher order is fitted, and the skip is named."""
+def test_a_short_records_other_orders_share_the_fits_budget(record, monkeypatch):
+    """The order's choice among whole fits on a short record runs inside the first fit's
+    ledger: spent when it begins, no other order is fitted, and each skip is named (the
+    scan below from one state, where the record holds out two blocks; the ascent)."""
     u, y = record
-    from taylorid.latent import _whole
+    from taylorid.latent import _short, _whole
 
-    ascending = []
-    real = _whole.ascend_order
+    choosing = []
+    real = _whole.choose_short_order
 
-    def ascend(*args, **kwargs):
-        ascending.append(True)
+    def choose(*args, **kwargs):
+        choosing.append(True)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(_whole, "ascend_order", ascend)
-    monkeypatch.setattr(_budget, "clock", lambda: 1e9 if ascending else 0.0)
+    monkeypatch.setattr(_whole, "choose_short_order", choose)
+    monkeypatch.setattr(_budget, "clock", lambda: 1e9 if choosing else 0.0)
     model, warned = _fit(u, y, degrees=(1,), time_budget=60)
     d = model.diagnostics_
     n = model.n_states_
-    assert ascending and list(d["order_ascent"]) == [str(n)]
-    assert d["time_budget"]["skipped"] == [f"the whole fit at {n + 1} states"]
-    assert len(warned) == 1 and f"the whole fit at {n + 1} states" in str(warned[0].message)
+    below = ["the whole fit at 1 state"] if n > 1 and _short.judged_on_two_blocks(model) else []
+    assert choosing and list(d["order_ascent"]) == [str(n)]
+    assert d["time_budget"]["skipped"] == [*below, f"the whole fit at {n + 1} states"]
+    assert len(warned) == 1 and all(step in str(warned[0].message) for step in below)
+    assert f"the whole fit at {n + 1} states" in str(warned[0].message)
 
 
 @pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "10", True])

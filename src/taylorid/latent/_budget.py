@@ -13,7 +13,8 @@ blocks. The steps, in the order they come:
    and the hysteretic ones;
 4. pruning the winner;
 5. the standard errors (`parameter_uncertainty`);
-6. a short record's whole fits at higher orders (`ascend_order`);
+6. a short record's whole fits at other orders (`choose_short_order`): lower, then
+   higher;
 7. the output map's Taylor terms, where the linear map explains little (`choose_output`);
 8. the lagged form, where the state form lost to its floor (`choose_form`).
 

@@ -2,7 +2,7 @@
 budget, a short record's order chosen among whole fits, the output map and the form.
 
 `TaylorIOModel.fit` hands its records here. One fit runs (`TaylorIOModel._fit_once`);
-on a short record, whole fits at higher orders follow (`ascend_order`); where the linear
+on a short record, whole fits at other orders follow (`choose_short_order`); where the linear
 model explains little of the output, a whole fit with Taylor terms in the output map
 competes (`choose_output`); where the state form does not beat its floor, the lagged
 form is fitted too (`choose_form`); all under the fit's one time budget
@@ -22,7 +22,7 @@ from ..utils._threads import one_blas_thread
 from ._budget import say_budget, time_budget
 from ._forms import choose_form, tries_lagged
 from ._output import choose_output, tries_output
-from ._short import ascend_order, is_short
+from ._short import choose_short_order, is_short
 
 __all__ = ["fit_whole"]
 
@@ -46,7 +46,7 @@ def fit_whole(
             fit = lambda m: m._fit_once(u, y, **args)  # noqa: E731
             weak = tries_output(model, init_system)  # a linear map that explains little
             if is_short(model, init_system):  # a short record's order: among whole fits
-                caught[:] = ascend_order(model, list(caught), fit, t_start)
+                caught[:] = choose_short_order(model, list(caught), fit, t_start)
             if weak:  # the Taylor map's own whole fits, their order ascent too
                 internal = lambda m: m._fit_once(u, y, internal=True, **args)  # noqa: E731
                 refits = {"internal signal": _whole_fit(internal), "nonlinear": _whole_fit(fit)}
@@ -67,7 +67,7 @@ def fit_whole(
 
 
 def _whole_fit(fit: Any) -> Any:
-    """``fit`` followed, on a short record, by its order ascent: a sibling estimator's
+    """``fit`` followed, on a short record, by its order's choice: a sibling estimator's
     whole fit, which raises the warnings of the model it keeps."""
 
     def whole(other: Any) -> None:
@@ -76,7 +76,7 @@ def _whole_fit(fit: Any) -> Any:
             fit(other)
         kept = list(got)
         if is_short(other, None):
-            kept = ascend_order(other, kept, fit, time.perf_counter())
+            kept = choose_short_order(other, kept, fit, time.perf_counter())
         for w in kept:
             warnings.warn(w.message, w.category, stacklevel=2)
 
