@@ -86,11 +86,15 @@ def choose_short_order(
     """A short record's order among whole fits: down the orders (`descend_order`), then,
     where no lower order won, up (`ascend_order`); the warnings of the model kept."""
     n = latent_order(model)
-    if judged_on_two_blocks(model):
-        caught = descend_order(model, caught, refit, t_start)
-        if latent_order(model) != n:  # a lower order won: the order above it lost already
-            return caught
-    return ascend_order(model, caught, refit, t_start)
+    if not judged_on_two_blocks(model):
+        return ascend_order(model, caught, refit, t_start)
+    caught = descend_order(model, caught, refit, t_start)
+    scan = model.diagnostics_["order_descent"]
+    if latent_order(model) != n:  # a lower order won: the order above it lost already
+        return caught
+    caught = ascend_order(model, caught, refit, t_start)
+    model.diagnostics_["order_descent"] = scan  # kept where a higher order's fit wins
+    return caught
 
 
 def judged_on_two_blocks(model: Any) -> bool:
