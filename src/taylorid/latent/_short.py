@@ -167,7 +167,7 @@ def descend_order(model: Any, caught: list, refit: Callable[[Any], None], t_star
             break
         fits[k] = fitted
         errors[k] = e = float(fitted[0].diagnostics_["held_out_mse"])
-        rising = k > 1 and k - 1 in errors and e > errors[k - 1]
+        rising = k > 1 and e > errors[k - 1]  # every order below k was fitted
         if rising and e > DESCENT_REACH * min(errors.values()):
             break
     level = min(DESCENT_REACH * min(errors.values()), errors[n])  # n's own error meets it
