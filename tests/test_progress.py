@@ -87,3 +87,12 @@ def test_the_command_line_prints_a_line_a_stage_unless_quiet(record, tmp_path):
         timeout=300,
     )
     assert quiet.returncode == 0 and "stage 1 of" not in quiet.stderr
+
+
+def test_an_order_event_names_its_states_in_words():
+    """A short record's order scan fits one state too: the line says "1 state"."""
+    from taylorid.utils._progress import describe
+
+    one, two = ({"what": "order", "n_states": n, "block_rows": 10} for n in (1, 2))
+    assert describe(one) == "order: 1 state (subspace block rows 10)"
+    assert describe(two) == "order: 2 states (subspace block rows 10)"

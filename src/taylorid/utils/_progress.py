@@ -52,7 +52,8 @@ def describe(e: dict[str, Any]) -> str:
             "about 40 s each kind; `taylorid compile` does it ahead)"
         )
     if what == "order":
-        return f"order: {e['n_states']} states (subspace block rows {e['block_rows']})"
+        n = e["n_states"]
+        return f"order: {n} state{'s' if n != 1 else ''} (subspace block rows {e['block_rows']})"
     if what == "stage":
         return (
             f"{who}: stage {e['stage']} of {e['stages']}, {e['window']}-sample windows: "
