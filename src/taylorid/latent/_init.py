@@ -71,6 +71,7 @@ def init_state(
     head = start_excerpt(est)  # a long record's start reads its first START_SAMPLES
     us, ys = [e.u for e in head], [e.y for e in head]
     diag["start_samples"] = sum(len(y) for y in ys)
+    diag["held_out_samples"] = sum(h.n_samples for h in held)
     auto = s.n_states == "auto"
     top = (s.max_order if s.max_order != "auto" else AUTO_ORDER_START) if auto else s.n_states
     short, n_samples = min(len(y) for y in ys), sum(len(y) for y in ys)

@@ -103,9 +103,7 @@ def judged_on_two_blocks(model: Any) -> bool:
     order win without a margin. On 250 samples of a hydraulic actuator (a tail of 50), a
     4-state fit beat the 5 states chosen by five times there, and simulated later data
     five times worse than its own linear model (NRMSE 1.01 against 0.20)."""
-    f = float(model.validation_fraction)
-    held = int(model.diagnostics_["start_samples"]) * f / (1.0 - f)
-    return held >= 2 * MIN_HELD_BLOCK
+    return int(model.diagnostics_.get("held_out_samples", 0)) >= 2 * MIN_HELD_BLOCK
 
 
 def ascend_order(model: Any, caught: list, refit: Callable[[Any], None], t_start: float) -> list:
