@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from taylorid import Record
 from taylorid.basis import MonomialLibrary
 from taylorid.dynamics import LaggedStructure, StateSpaceStructure, make_windows, simulate_windows
+from taylorid.simulation._windows import count_windows
 from taylorid.solvers import levenberg_marquardt
 
 
@@ -112,6 +113,27 @@ def test_windows_score_every_sample_after_the_burn_in_once():
     assert set(scored.astype(int)) == set(range(burn, K))
     assert len(scored) - len(set(scored)) < length  # only the last, moved-back window overlaps
     assert win.n_residuals == len(scored)
+
+
+def test_a_sample_budget_keeps_windows_spread_over_every_record():
+    length, burn = 100, 10
+    recs = [
+        Record(u=np.arange(K, dtype=float)[:, None] + 10_000 * r, y=np.zeros((K, 1)),
+               x=np.zeros((K, 1)))
+        for r, K in enumerate((4000, 2000))
+    ]  # fmt: skip
+    every = make_windows(recs, length, burn)
+    some = make_windows(recs, length, burn, most=2000)
+    assert len(every.x0) == count_windows([4000, 2000], length, burn) == 68
+    assert len(some.x0) == count_windows([4000, 2000], length, burn, most=2000) == 20
+    first = some.u[:, 0, 0]
+    assert set(map(tuple, some.u[:, :, 0])) <= set(map(tuple, every.u[:, :, 0]))
+    assert first[0] == 0 and first[-1] == 10_000 + 2000 - length  # from the first to the last
+    assert np.sum(first >= 10_000) in (6, 7)  # each record by its share of the windows
+    gaps = np.diff(np.flatnonzero(np.isin(every.u[:, 0, 0], first)))
+    assert gaps.min() >= 3 and gaps.max() <= 4  # evenly spaced
+    assert len(make_windows(recs, length, burn, most=10).x0) == 1  # at least one
+    assert len(make_windows(recs, length, burn, most=10**6).x0) == 68
 
 
 def test_levenberg_marquardt_stops_early_on_held_out_data():

@@ -39,6 +39,7 @@ __all__ = [
     "make_windows",
     "refresh_initial_states",
     "simulate_windows",
+    "spread",
     "window_mse",
     "window_residuals",
 ]
@@ -66,37 +67,49 @@ class Windows:
         return B * (W - self.burn) * p
 
 
-def make_windows(records: list[Any], length: int, burn: int) -> Windows:
+def make_windows(records: list[Any], length: int, burn: int, most: int | None = None) -> Windows:
     """Cut records (`Record`: ``u``, ``y`` and the states ``x`` each window may start from)
     into windows of ``length`` samples.
 
     Windows overlap by ``burn`` samples, so every sample after a record's
     first ``burn`` is scored; when the record does not end on a window, one
     more window ends at its last sample (overlapping the one before it).
-    Records shorter than ``length`` are skipped.
+    Records shorter than ``length`` are skipped. ``most``: at most this many samples in
+    all (and at least one window), the windows kept spread evenly over every record
+    (`spread`), so that a subset still covers the operating points of the whole record.
     """
     length = int(length)
     burn = int(min(burn, length - 1))
     step = length - burn
-    x0s, us, ys = [], [], []
-    for rec in records:
-        u, y, xs = rec.u, rec.y, rec.x
-        K = len(y)
+    cuts = []  # (record, first sample) of every window
+    for r, rec in enumerate(records):
+        K = len(rec.y)
         if K < length:
             continue
         starts = list(range(0, K - length + 1, step))
         if starts[-1] + length < K:
             starts.append(K - length)
-        for s in starts:
-            x0s.append(xs[s])
-            us.append(u[s : s + length])
-            ys.append(y[s : s + length])
-    if not x0s:
+        cuts += [(r, s) for s in starts]
+    if not cuts:
         raise ValueError(f"no record has {length} samples for a window.")
+    cuts = [cuts[i] for i in spread(len(cuts), length, most)]
+    x0s = [records[r].x[s] for r, s in cuts]
+    us = [records[r].u[s : s + length] for r, s in cuts]
+    ys = [records[r].y[s : s + length] for r, s in cuts]
     return Windows(np.array(x0s), np.array(us), np.array(ys), burn)
 
 
-def count_windows(lengths: list[int], length: int, burn: int) -> int:
+def spread(n_windows: int, length: int, most: int | None) -> np.ndarray:
+    """Which of ``n_windows`` windows of ``length`` samples to keep within ``most`` samples:
+    all of them, or as many as fit (at least one) at evenly spaced places from the first
+    to the last."""
+    if most is None or n_windows * length <= most:
+        return np.arange(n_windows)
+    keep = max(1, int(most) // length)
+    return np.unique(np.round(np.linspace(0, n_windows - 1, keep)).astype(int))
+
+
+def count_windows(lengths: list[int], length: int, burn: int, most: int | None = None) -> int:
     """How many windows `make_windows` cuts from records of ``lengths``, without cutting them."""
     length, burn = int(length), int(min(burn, length - 1))
     step = length - burn
@@ -105,7 +118,7 @@ def count_windows(lengths: list[int], length: int, burn: int) -> int:
         if K >= length:
             starts = (K - length) // step + 1
             total += starts + (1 if (starts - 1) * step + length < K else 0)
-    return total
+    return len(spread(total, length, most)) if total else 0
 
 
 def simulate_windows(
