@@ -253,6 +253,32 @@ def test_a_long_record_starts_from_an_excerpt_and_still_beats_its_linear_model(
     assert ours < 0.5 * linear, (ours, linear)
 
 
+def test_a_long_records_short_stage_reads_a_spread_subset_and_loses_nothing(
+    duffing_map, monkeypatch
+):
+    """The short stage of a long record reads a subset of its windows spread over it (here
+    8,000 samples with the short stage cut to 1,500, as Wiener-Hammerstein's 112,000
+    window samples are cut to 32,768); the long stage reads every one. The fit must be
+    as good on later data as the one whose short stage reads them all."""
+    import taylorid.latent._stages as stages
+
+    rng = np.random.default_rng(11)
+    u = rng.uniform(-0.6, 0.6, 10_000)
+    y = duffing_map(u) + 0.003 * rng.normal(size=len(u))
+    fits = {}
+    for cap in (10**9, 1500):
+        monkeypatch.setattr(stages, "SHORT_STAGE_SAMPLES", cap)
+        monkeypatch.setattr(stages, "SHORT_SAMPLES_PER_PARAMETER", 16)
+        fits[cap] = _auto(u[:8000], y[:8000], n_states=2, branches=None, hysteresis=False)
+    short, long_ = fits[1500].diagnostics_["candidates"]["taylor"]["stages"]
+    every = fits[10**9].diagnostics_["candidates"]["taylor"]["stages"]
+    assert short["windows"] * short["window"] <= 1500 < every[0]["windows"] * every[0]["window"]
+    assert long_["windows"] == every[1]["windows"]  # the long stage reads every window
+    ours, linear = _against_linear(fits[1500], u[8000:], y[8000:])
+    full, _ = _against_linear(fits[10**9], u[8000:], y[8000:])
+    assert ours < 0.5 * linear and ours < 1.25 * full, (ours, full, linear)
+
+
 def _actuator(u: np.ndarray, noise: float, seed: int) -> np.ndarray:
     """An oscillating hydraulic actuator: a valve lag driving a lightly damped load through
     a saturating (tanh) flow; three states, the load's position measured."""

@@ -267,7 +267,8 @@ class TaylorIOModel(IOPresentMixin, ModelFileMixin, ParamsMixin):
         Dask arrays under an active ``dask.distributed`` client run the stages' windows
         on its workers (``diagnostics_["window_sums"]``); the model is the in-process
         one to rounding. A record longer than 200,000 estimation samples starts from
-        its first 200,000 (``diagnostics_["start_samples"]``); every sample is fitted.
+        its first 200,000 (``diagnostics_["start_samples"]``), its short stage 32,768
+        window samples spread over it, in the client; the long stage fits every one.
         """
         args = {"dt": dt, "input_names": input_names, "output_names": output_names}
         fit_whole(self, u, y, init_system, args, progress)

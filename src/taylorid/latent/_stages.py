@@ -109,6 +109,15 @@ MIN_HELD_BLOCK = 100
 #: linear start's error falls as one over their square root: what the refinement corrects
 #: is the start's bias, which more samples do not remove. No benchmark record is so long.
 START_SAMPLES = 200_000
+#: The short stage of a long record reads at most this many window samples, its windows
+#: spread evenly over the estimation pieces (`make_windows` with ``most``), and at least
+#: this many per parameter and output; the long stage, the stress test and every held-out
+#: judgement read the whole record. The short stage brings a start near the optimum
+#: that the long stage then refines on every sample: a subset that covers the record's
+#: operating points carries its information (the parameters' uncertainty falls as one
+#: over the square root of the samples), at a cost proportional to the samples read.
+SHORT_STAGE_SAMPLES = 32_768
+SHORT_SAMPLES_PER_PARAMETER = 64
 
 
 def _stage_summary(length: int, burn: int, win: WindowSums, rounds: list[dict[str, Any]]) -> dict:
@@ -281,12 +290,13 @@ def minimise(
     """
     bound = prep.bound
     lengths = [rec.n_samples for rec in prep.records]
-    for length, burn in prep.stages if s.max_iter > 0 else []:
-        B = count_windows(lengths, length, burn) + len(prep.held.x0)
+    for i, (length, burn) in enumerate(prep.stages if s.max_iter > 0 else []):
+        B = count_windows(lengths, length, burn, stage_samples(i, form, prep)) + len(prep.held.x0)
         check_optimiser_budget(B, length, form.n, form.m, form.p, form.n_params)
     if s.max_iter > 0 and prep.stages:
         length, burn = prep.stages[0]
-        warn_slow_stage(s, form, count_windows(lengths, length, burn) * length, diag)
+        B = count_windows(lengths, length, burn, stage_samples(0, form, prep))
+        warn_slow_stage(s, form, B * length, diag)
     stages = []
     start_held = prep.held  # every candidate is judged from the same smoothed start states
     candidates = [theta]  # the start, then each round's best (and last bounded): fallbacks
@@ -295,7 +305,12 @@ def minimise(
     for length, burn in prep.stages if s.max_iter > 0 else []:
         if out_of_time(_budget_step(len(stages) + 1, 0)):
             break
-        win = WindowSums(form, make_windows(prep.records, length, burn), bound, s.client)
+        most = stage_samples(len(stages), form, prep)
+        cut = make_windows(prep.records, length, burn, most)
+        # a subset of the record's windows is a client's work: a cluster's rounds would
+        # cost more in scattering and scheduling than its few chunks' sums
+        subset = len(cut.x0) < count_windows(lengths, length, burn)
+        win = WindowSums(form, cut, bound, None if subset else s.client)
         held = prep.held
         budget, best_val, rounds, escaped = int(s.max_iter), np.inf, [], 0
         bests: list[float] = []  # each round's best held-out error, for the window rule
@@ -371,6 +386,14 @@ def minimise(
         diag["effective_parameters"] = effective_parameters(theta, win, ridge)
     diag["ridge"] = None if ridge is None else float(ridge[0])
     return theta
+
+
+def stage_samples(stage: int, form: Any, prep: FitPlan) -> int | None:
+    """The most window samples stage ``stage`` reads (`SHORT_STAGE_SAMPLES` for the short
+    one, at least `SHORT_SAMPLES_PER_PARAMETER` per parameter and output); None: all."""
+    if stage > 0 or len(prep.stages) < 2:
+        return None
+    return max(SHORT_STAGE_SAMPLES, SHORT_SAMPLES_PER_PARAMETER * form.n_params // form.p)
 
 
 def _budget_step(stage: int, rounds: int) -> str:
