@@ -115,7 +115,12 @@ START_SAMPLES = 200_000
 #: judgement read the whole record. The short stage brings a start near the optimum
 #: that the long stage then refines on every sample: a subset that covers the record's
 #: operating points carries its information (the parameters' uncertainty falls as one
-#: over the square root of the samples), at a cost proportional to the samples read.
+#: over the square root of the samples), at a cost proportional to the samples read. A
+#: Duffing map's fit with its short stage cut to a fifth scores the same later error to
+#: four digits (the class test); 10^6 samples fit in 188 s instead of 312. A plan of
+#: one stage reads every window: the order search's quick refinement, whose halving
+#: decides the order, on a subset did not halve Wiener-Hammerstein's 4-state error at 5
+#: states, and 4 states scored 7.7 mV against 0.33.
 SHORT_STAGE_SAMPLES = 32_768
 SHORT_SAMPLES_PER_PARAMETER = 64
 
@@ -307,8 +312,7 @@ def minimise(
             break
         most = stage_samples(len(stages), form, prep)
         cut = make_windows(prep.records, length, burn, most)
-        # a subset of the record's windows is a client's work: a cluster's rounds would
-        # cost more in scattering and scheduling than its few chunks' sums
+        # a subset of the record's windows (a chunk's work or a few) runs in the client
         subset = len(cut.x0) < count_windows(lengths, length, burn)
         win = WindowSums(form, cut, bound, None if subset else s.client)
         held = prep.held
